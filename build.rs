@@ -22,5 +22,8 @@ fn main() {
     };
     println!("cargo:rustc-link-search=native={}", lib_dir.display());
     println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib_dir.display());
-    println!("cargo:rerun-if-changed={}", lib_dir.join("libembree4.so").display());
+    println!(
+        "cargo:rerun-if-changed={}",
+        lib_dir.join("libembree4.so").display()
+    );
 }

@@ -52,12 +52,12 @@ fi
 
 # --- Python venv with usd-core ----------------------------------------------
 venv="$root/.venv"
-want="(0, ${USD_CORE_VERSION%%.*}, ${USD_CORE_VERSION#*.})"
-have="$("$venv/bin/python" -c "from pxr import Usd; print(Usd.GetVersion())" 2>/dev/null || true)"
+want="(0, ${USD_CORE_VERSION%%.*}, ${USD_CORE_VERSION#*.}) exr"
+have="$("$venv/bin/python" -c "from pxr import Usd; import OpenEXR; print(Usd.GetVersion(), 'exr')" 2>/dev/null || true)"
 if [ "$have" != "$want" ]; then
   python3 -m venv "$venv"
   "$venv/bin/python" -m pip install --quiet --upgrade pip >/dev/null
-  "$venv/bin/python" -m pip install --quiet "usd-core==$USD_CORE_VERSION" "numpy<3"
+  "$venv/bin/python" -m pip install --quiet "usd-core==$USD_CORE_VERSION" "numpy==2.4.6" "OpenEXR==3.5.3"
   did+=("created .venv with usd-core==$USD_CORE_VERSION")
 fi
 

@@ -1,0 +1,76 @@
+//! The `fresco` command line: clap commands over the library.
+//!
+//! Exit codes: 0 success; 1 the work ran but failed a check (e.g. `--expect`);
+//! 2 bad input or an error (the message names the file, prim and field).
+
+pub mod frames;
+pub mod inspect;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use crate::scene::Scene;
+
+#[derive(Parser)]
+#[command(
+    name = "fresco",
+    version,
+    about = "Frequency-based radiance-cache renderer for animated USD shots"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Print a shot's frame range, camera, dome, materials and prims with their motion per frame.
+    Inspect {
+        /// A `.usd/.usda/.usdc/.usdz` stage or a scene JSON.
+        shot: PathBuf,
+        /// Frames to evaluate (default: the stage's range), e.g. `1-24`, `1-24x2`, `1,5,9`.
+        #[arg(long)]
+        frames: Option<String>,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// An error for the exit code 2 path.
+pub fn fail(message: impl std::fmt::Display) -> ExitCode {
+    eprintln!("fresco: error: {message}");
+    ExitCode::from(2)
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Inspect { shot, frames, json } => {
+            let scene = match Scene::load(&shot) {
+                Ok(s) => s,
+                Err(e) => return fail(e),
+            };
+            let frames = match frames.as_deref().map(frames::parse_frames) {
+                Some(Ok(f)) => f,
+                Some(Err(e)) => return fail(format!("--frames: {e}")),
+                None => {
+                    let (a, b) = scene.frame_range();
+                    (a..=b).collect()
+                }
+            };
+            let report = inspect::report(&scene, &frames);
+            if json {
+                match serde_json::to_string_pretty(&report) {
+                    Ok(s) => println!("{s}"),
+                    Err(e) => return fail(e),
+                }
+            } else {
+                inspect::print_human(&report);
+            }
+            ExitCode::SUCCESS
+        }
+    }
+}

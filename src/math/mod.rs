@@ -1,0 +1,13 @@
+//! Small numeric toolbox shared by materials, lights and integrators: local
+//! shading frames, square-to-domain warps, the low-discrepancy sampler and
+//! (in tests only) a chi-square harness for directional samplers. It owns no
+//! scene data and knows nothing about materials or lights.
+
+#[cfg(test)]
+pub mod chi2;
+pub mod frame;
+pub mod sampler;
+pub mod warp;
+
+/// The largest f32 strictly below 1, used to keep remapped uniforms in [0, 1).
+pub const ONE_MINUS_EPSILON: f32 = 1.0 - f32::EPSILON / 2.0;

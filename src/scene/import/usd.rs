@@ -1,0 +1,68 @@
+//! USD stages go through `tools/usd_export.py` (usd-core, in the venv that
+//! `tools/bootstrap.sh` makes) into a scene JSON in a temporary folder, which
+//! is loaded and then removed. `FRESCO_PYTHON` and `FRESCO_USD_EXPORT`
+//! override the interpreter and the script.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use crate::scene::SceneError;
+
+/// True for the USD file extensions.
+pub fn is_usd(path: &Path) -> bool {
+    matches!(
+        path.extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .as_deref(),
+        Some("usd" | "usda" | "usdc" | "usdz")
+    )
+}
+
+/// The Python interpreter with usd-core.
+pub fn python() -> PathBuf {
+    std::env::var_os("FRESCO_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python"))
+}
+
+/// The exporter script.
+pub fn exporter() -> PathBuf {
+    std::env::var_os("FRESCO_USD_EXPORT")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/usd_export.py"))
+}
+
+/// Exports `shot` into `dir/scene.json` (+ `scene.bin`); returns the JSON path.
+pub fn export(shot: &Path, dir: &Path) -> Result<PathBuf, SceneError> {
+    if !shot.is_file() {
+        return Err(SceneError::Io {
+            file: shot.to_path_buf(),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+        });
+    }
+    let out = dir.join("scene.json");
+    let python = python();
+    let output = Command::new(&python)
+        .arg(exporter())
+        .arg(shot)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .map_err(|e| SceneError::Export {
+            file: shot.to_path_buf(),
+            stderr: format!(
+                "cannot run {} ({e}); run tools/bootstrap.sh or set FRESCO_PYTHON",
+                python.display()
+            ),
+        })?;
+    if !output.status.success() {
+        return Err(SceneError::Export {
+            file: shot.to_path_buf(),
+            stderr: String::from_utf8_lossy(&output.stderr)
+                .trim_end()
+                .to_string(),
+        });
+    }
+    Ok(out)
+}

@@ -1,0 +1,566 @@
+#!/usr/bin/env python3
+"""Export a USD shot to fresco's scene JSON plus a binary geometry sidecar.
+
+    usd_export.py SHOT.usda -o OUT.json [--camera /World/Camera]
+
+Writes OUT.json (described exactly by schemas/scene.schema.json) and OUT.bin
+(little-endian f32/u32 arrays addressed by the JSON's {offset, count} views).
+Output is deterministic: the same stage gives the same bytes.
+
+What is exported (DESIGN.md section 4):
+  - stage metadata: timeCodesPerSecond, framesPerSecond, start/end time codes,
+    upAxis, metersPerUnit;
+  - every visible UsdGeomMesh of default or render purpose (instance proxies
+    included), fan-triangulated, with normals and the `st` primvar expanded to
+    triangle corners, GeomSubset material bindings, and its WORLD transform
+    (UsdGeomXformCache, so parent animation composes) at every integer frame of
+    the range, one handle frame on each side, and every authored xform sample of
+    the prim or its ancestors inside that span;
+  - time-sampled points (and authored `velocities`) of deforming meshes;
+  - the camera, the dome light and the UsdPreviewSurface materials.
+
+Errors go to stderr as `FILE: PRIM: FIELD: message`, exit status 2.
+"""
+
+import argparse
+import json
+import math
+import os
+import struct
+import sys
+
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdShade
+
+
+class ExportError(Exception):
+    def __init__(self, prim, field, message):
+        super().__init__(message)
+        self.prim = prim
+        self.field = field
+        self.message = message
+
+
+def fail(prim, field, message):
+    raise ExportError(str(prim), field, message)
+
+
+def warn(source, prim, field, message):
+    print(f"{source}: {prim}: {field}: warning: {message}", file=sys.stderr)
+
+
+# --------------------------------------------------------------------------
+# Binary sidecar: identical arrays are stored once, so identical meshes share
+# their bytes (and the renderer can share their acceleration structure).
+
+
+class Sidecar:
+    def __init__(self):
+        self.data = bytearray()
+        self.views = {}
+
+    def add(self, fmt, values, count):
+        payload = struct.pack("<%d%s" % (len(values), fmt), *values)
+        key = (fmt, payload)
+        if key not in self.views:
+            self.views[key] = {"offset": len(self.data), "count": count}
+            self.data += payload
+        return dict(self.views[key])
+
+
+def check_finite(values, prim, field):
+    for i, x in enumerate(values):
+        if not math.isfinite(x):
+            fail(prim, field, f"non-finite value {x} at component {i}")
+
+
+def flat3(vecs):
+    return [float(c) for v in vecs for c in (v[0], v[1], v[2])]
+
+
+def flat2(vecs):
+    return [float(c) for v in vecs for c in (v[0], v[1])]
+
+
+def matrix_list(m, prim, field):
+    values = [float(m[i][j]) for i in range(4) for j in range(4)]
+    check_finite(values, prim, field)
+    return values
+
+
+# --------------------------------------------------------------------------
+# Time
+
+
+def frame_times(stage):
+    """Integer frames of the range plus one handle frame on each side."""
+    start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
+    first, last = math.floor(start) - 1, math.ceil(end) + 1
+    return [float(t) for t in range(first, last + 1)], (float(first), float(last))
+
+
+def xform_sample_times(prim, frames, span):
+    """Times at which `prim`'s world transform is sampled: one time if no
+    transform on its ancestor chain varies, else every frame plus every
+    authored sample inside the span."""
+    authored = set()
+    varying = False
+    p = prim
+    while p and not p.IsPseudoRoot():
+        xf = UsdGeom.Xformable(p)
+        if xf and xf.TransformMightBeTimeVarying():
+            varying = True
+            interval = Gf.Interval(span[0], span[1])
+            authored.update(xf.GetTimeSamplesInInterval(interval))
+        p = p.GetParent()
+    if not varying:
+        return [frames[1] if len(frames) > 1 else frames[0]]
+    return sorted(set(frames) | {float(t) for t in authored})
+
+
+def attr_sample_times(attr, frames, span):
+    interval = Gf.Interval(span[0], span[1])
+    return sorted(set(frames) | {float(t) for t in attr.GetTimeSamplesInInterval(interval)})
+
+
+def world_xform_samples(prim, times):
+    matrices = []
+    for t in times:
+        cache = UsdGeom.XformCache(Usd.TimeCode(t))
+        m = cache.GetLocalToWorldTransform(prim)
+        matrices.append(matrix_list(m, prim.GetPath(), "xformOp (world transform at t=%g)" % t))
+    return {"times": times, "matrices": matrices}
+
+
+# --------------------------------------------------------------------------
+# Meshes
+
+
+def triangulate(prim, counts, indices, num_points, holes, left_handed):
+    """Fan triangulation. Returns (triangles, corner_of_face_vertex, face_of_tri),
+    where corners index the original face-vertex array."""
+    if sum(counts) != len(indices):
+        fail(prim, "faceVertexCounts",
+             f"counts sum to {sum(counts)} but faceVertexIndices has {len(indices)} entries")
+    for i, ix in enumerate(indices):
+        if ix < 0 or ix >= num_points:
+            fail(prim, "faceVertexIndices",
+                 f"index {ix} at position {i} is out of range ({num_points} points)")
+    holes = set(holes)
+    tris, corners, faces = [], [], []
+    base = 0
+    for f, n in enumerate(counts):
+        if n < 3:
+            fail(prim, "faceVertexCounts", f"face {f} has {n} vertices (at least 3 needed)")
+        if f not in holes:
+            for k in range(1, n - 1):
+                c = (base, base + k, base + k + 1)
+                if left_handed:
+                    c = (c[0], c[2], c[1])
+                corners.append(c)
+                tris.append(tuple(indices[i] for i in c))
+                faces.append(f)
+        base += n
+    return tris, corners, faces
+
+
+def expand_primvar(prim, field, values, interpolation, corners, faces, indices, num_points):
+    """Per-triangle-corner values of a primvar of any interpolation."""
+    out = []
+    for tri, (c, f) in enumerate(zip(corners, faces)):
+        for fv in c:
+            if interpolation in ("vertex", "varying"):
+                i = indices[fv]
+                if len(values) != num_points:
+                    fail(prim, field, f"{len(values)} values for {num_points} points ({interpolation})")
+            elif interpolation == "faceVarying":
+                i = fv
+                if len(values) != len(indices):
+                    fail(prim, field, f"{len(values)} values for {len(indices)} face-vertices (faceVarying)")
+            elif interpolation == "uniform":
+                i = f
+            elif interpolation == "constant":
+                i = 0
+            else:
+                fail(prim, field, f"unsupported interpolation '{interpolation}'")
+            if i >= len(values):
+                fail(prim, field, f"index {i} out of range ({len(values)} values)")
+            out.append(values[i])
+    return out
+
+
+def mesh_normals(mesh, prim):
+    pv = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
+    if pv and pv.HasAuthoredValue():
+        return pv.ComputeFlattened(Usd.TimeCode.Default()), pv.GetInterpolation(), "primvars:normals"
+    attr = mesh.GetNormalsAttr()
+    if attr.HasAuthoredValue():
+        return attr.Get(Usd.TimeCode.EarliestTime()), mesh.GetNormalsInterpolation(), "normals"
+    return None, None, None
+
+
+def export_mesh(mesh, prim, sidecar, frames, span, t0):
+    points_attr = mesh.GetPointsAttr()
+    points = points_attr.Get(Usd.TimeCode(t0)) or points_attr.Get(Usd.TimeCode.EarliestTime())
+    if points is None or len(points) == 0:
+        return None
+    counts = list(mesh.GetFaceVertexCountsAttr().Get(Usd.TimeCode(t0)) or [])
+    indices = list(mesh.GetFaceVertexIndicesAttr().Get(Usd.TimeCode(t0)) or [])
+    holes = list(mesh.GetHoleIndicesAttr().Get() or [])
+    left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
+    pts = flat3(points)
+    check_finite(pts, prim.GetPath(), "points")
+    tris, corners, faces = triangulate(prim.GetPath(), counts, indices, len(points), holes, left)
+    if not tris:
+        return None
+    out = {
+        "points": sidecar.add("f", pts, len(points)),
+        "triangles": sidecar.add("I", [i for t in tris for i in t], len(tris)),
+    }
+    normals, interp, field = mesh_normals(mesh, prim)
+    if normals is not None and len(normals) > 0:
+        per_corner = expand_primvar(prim.GetPath(), field, normals, interp, corners, faces, indices, len(points))
+        values = flat3(per_corner)
+        check_finite(values, prim.GetPath(), field)
+        out["normals"] = sidecar.add("f", values, len(per_corner))
+    st = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("st")
+    if st and st.HasAuthoredValue():
+        uvs = st.ComputeFlattened(Usd.TimeCode(t0))
+        per_corner = expand_primvar(prim.GetPath(), "primvars:st", uvs, st.GetInterpolation(),
+                                    corners, faces, indices, len(points))
+        values = flat2(per_corner)
+        check_finite(values, prim.GetPath(), "primvars:st")
+        out["uvs"] = sidecar.add("f", values, len(per_corner))
+    deformation = None
+    if points_attr.GetNumTimeSamples() > 1:
+        deformation = export_deformation(mesh, prim, sidecar, frames, span, len(points))
+    return out, faces, deformation
+
+
+def export_deformation(mesh, prim, sidecar, frames, span, num_points):
+    points_attr = mesh.GetPointsAttr()
+    times = attr_sample_times(points_attr, frames, span)
+    vel_attr = mesh.GetVelocitiesAttr()
+    has_vel = vel_attr.HasAuthoredValue()
+    samples = {"times": times, "points": []}
+    if has_vel:
+        samples["velocities"] = []
+    for t in times:
+        p = points_attr.Get(Usd.TimeCode(t))
+        if p is None or len(p) != num_points:
+            fail(prim.GetPath(), "points", f"{0 if p is None else len(p)} points at t={t:g}, topology has {num_points}")
+        values = flat3(p)
+        check_finite(values, prim.GetPath(), f"points (t={t:g})")
+        samples["points"].append(sidecar.add("f", values, num_points))
+        if has_vel:
+            v = vel_attr.Get(Usd.TimeCode(t))
+            if v is None or len(v) != num_points:
+                fail(prim.GetPath(), "velocities", f"{0 if v is None else len(v)} velocities at t={t:g} for {num_points} points")
+            values = flat3(v)
+            check_finite(values, prim.GetPath(), f"velocities (t={t:g})")
+            samples["velocities"].append(sidecar.add("f", values, num_points))
+    return samples
+
+
+# --------------------------------------------------------------------------
+# Materials
+
+
+def check_binding_targets(prim):
+    """A binding whose target is missing is an authoring error, not 'unbound'."""
+    p = prim
+    while p and not p.IsPseudoRoot():
+        rel = UsdShade.MaterialBindingAPI(p).GetDirectBindingRel()
+        if rel and rel.HasAuthoredTargets():
+            for target in rel.GetTargets():
+                tp = p.GetStage().GetPrimAtPath(target)
+                if not tp or not tp.IsA(UsdShade.Material):
+                    fail(p.GetPath(), "material:binding",
+                         f"target <{target}> is not a UsdShadeMaterial (does it exist?)")
+        p = p.GetParent()
+
+
+def bound_material(prim):
+    check_binding_targets(prim)
+    material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
+    return material if material else None
+
+
+def input_value(shader, name, default):
+    inp = shader.GetInput(name)
+    if not inp:
+        return default, None
+    if inp.HasConnectedSource():
+        source, _, _ = inp.GetConnectedSource()
+        return default, UsdShade.Shader(source.GetPrim())
+    value = inp.Get()
+    return (default if value is None else value), None
+
+
+def texture_record(tex_shader, source, material_path):
+    file_input = tex_shader.GetInput("file")
+    asset = file_input.Get() if file_input else None
+    if asset is None or not asset.path:
+        fail(tex_shader.GetPath(), "inputs:file", "texture has no file")
+    resolved = asset.resolvedPath
+    if not resolved or not os.path.isfile(resolved):
+        fail(tex_shader.GetPath(), "inputs:file", f"texture file '{asset.path}' not found")
+    record = {"file": resolved}
+    for name, key in (("wrapS", "wrapS"), ("wrapT", "wrapT")):
+        value, _ = input_value(tex_shader, name, None)
+        if value is not None:
+            record[key] = str(value)
+    for name in ("scale", "bias"):
+        value, _ = input_value(tex_shader, name, None)
+        if value is not None:
+            record[name] = [float(c) for c in value]
+    return record
+
+
+def export_material(material, source):
+    path = material.GetPath()
+    shader = material.ComputeSurfaceSource()[0]
+    if not shader:
+        fail(path, "outputs:surface", "material has no surface shader")
+    shader_id = shader.GetIdAttr().Get()
+    if shader_id != "UsdPreviewSurface":
+        fail(shader.GetPath(), "info:id", f"unsupported surface shader '{shader_id}' (UsdPreviewSurface only)")
+    record = {"path": str(path), "kind": "previewSurface"}
+    diffuse, diffuse_src = input_value(shader, "diffuseColor", Gf.Vec3f(0.18, 0.18, 0.18))
+    record["diffuseColor"] = [float(c) for c in diffuse]
+    if diffuse_src is not None:
+        if diffuse_src.GetIdAttr().Get() == "UsdUVTexture":
+            record["diffuseColor"] = [1.0, 1.0, 1.0]
+            record["diffuseTexture"] = texture_record(diffuse_src, source, path)
+        else:
+            warn(source, shader.GetPath(), "inputs:diffuseColor",
+                 f"connected to unsupported '{diffuse_src.GetIdAttr().Get()}', using the fallback")
+    for name, default in (("roughness", 0.5), ("metallic", 0.0)):
+        value, src = input_value(shader, name, default)
+        if src is not None:
+            warn(source, shader.GetPath(), "inputs:" + name, "texture-driven values are not supported; using the constant")
+        value = float(value)
+        if not math.isfinite(value):
+            fail(shader.GetPath(), "inputs:" + name, f"non-finite value {value}")
+        record[name] = min(max(value, 0.0), 1.0)
+    spec, _ = input_value(shader, "specularColor", Gf.Vec3f(0.0, 0.0, 0.0))
+    record["specularColor"] = [float(c) for c in spec]
+    workflow, _ = input_value(shader, "useSpecularWorkflow", 0)
+    record["useSpecularWorkflow"] = bool(workflow)
+    for key in ("diffuseColor", "specularColor"):
+        check_finite(record[key], shader.GetPath(), "inputs:" + key)
+    return record
+
+
+def subset_slots(mesh, prim, faces, slots, materials, source):
+    """Per-triangle material slot from GeomSubsets of family materialBind."""
+    subsets = UsdShade.MaterialBindingAPI(prim).GetMaterialBindSubsets()
+    if not subsets:
+        return None
+    face_slot = {}
+    for subset in subsets:
+        material = bound_material(subset.GetPrim())
+        if material is None:
+            continue
+        mpath = str(material.GetPath())
+        if mpath not in materials:
+            materials[mpath] = export_material(material, source)
+        if mpath not in slots:
+            slots.append(mpath)
+        slot = slots.index(mpath)
+        for f in subset.GetIndicesAttr().Get() or []:
+            face_slot[int(f)] = slot
+    return [face_slot.get(f, 0) for f in faces]
+
+
+# --------------------------------------------------------------------------
+# Camera and dome
+
+
+def sampled_scalar(attr, frames, span, t0):
+    if attr.GetNumTimeSamples() > 1:
+        times = attr_sample_times(attr, frames, span)
+    else:
+        times = [t0]
+    return {"times": times, "values": [float(attr.Get(Usd.TimeCode(t))) for t in times]}
+
+
+def export_camera(stage, wanted, frames, span, t0):
+    cameras = [p for p in stage.Traverse() if p.IsA(UsdGeom.Camera)]
+    if wanted:
+        cameras = [p for p in cameras if str(p.GetPath()) == wanted]
+        if not cameras:
+            fail(wanted, "camera", "no UsdGeomCamera at this path")
+    if not cameras:
+        fail("/", "camera", "the stage has no UsdGeomCamera")
+    prim = cameras[0]
+    cam = UsdGeom.Camera(prim)
+    if cam.GetProjectionAttr().Get() != UsdGeom.Tokens.perspective:
+        fail(prim.GetPath(), "projection", "only perspective cameras are supported")
+    clip = cam.GetClippingRangeAttr().Get(Usd.TimeCode(t0))
+    record = {
+        "path": str(prim.GetPath()),
+        "xform": world_xform_samples(prim, xform_sample_times(prim, frames, span)),
+        "focalLength": sampled_scalar(cam.GetFocalLengthAttr(), frames, span, t0),
+        "horizontalAperture": float(cam.GetHorizontalApertureAttr().Get(Usd.TimeCode(t0))),
+        "verticalAperture": float(cam.GetVerticalApertureAttr().Get(Usd.TimeCode(t0))),
+        "horizontalApertureOffset": float(cam.GetHorizontalApertureOffsetAttr().Get(Usd.TimeCode(t0))),
+        "verticalApertureOffset": float(cam.GetVerticalApertureOffsetAttr().Get(Usd.TimeCode(t0))),
+        "clippingRange": [float(clip[0]), float(clip[1])],
+        "projection": "perspective",
+    }
+    for key in ("horizontalAperture", "verticalAperture"):
+        if not (math.isfinite(record[key]) and record[key] > 0):
+            fail(prim.GetPath(), key, f"must be positive, got {record[key]}")
+    if not all(math.isfinite(c) and c > 0 for c in record["clippingRange"]):
+        fail(prim.GetPath(), "clippingRange", f"must be positive, got {record['clippingRange']}")
+    for v in record["focalLength"]["values"]:
+        if not (math.isfinite(v) and v > 0):
+            fail(prim.GetPath(), "focalLength", f"must be positive, got {v}")
+    return record
+
+
+def export_dome(stage, frames, span, t0, source):
+    domes = [p for p in stage.Traverse() if p.IsA(UsdLux.DomeLight)]
+    if not domes:
+        fail("/", "domeLight", "the stage has no UsdLuxDomeLight (fresco renders dome lighting only)")
+    if len(domes) > 1:
+        warn(source, domes[1].GetPath(), "domeLight", f"{len(domes)} dome lights; using {domes[0].GetPath()}")
+    prim = domes[0]
+    dome = UsdLux.DomeLight(prim)
+    record = {"path": str(prim.GetPath())}
+    tex_attr = dome.GetTextureFileAttr()
+    asset = tex_attr.Get() if tex_attr else None
+    if asset is not None and asset.path:
+        resolved = asset.resolvedPath
+        if not resolved or not os.path.isfile(resolved):
+            fail(prim.GetPath(), "inputs:texture:file", f"dome texture '{asset.path}' not found")
+        fmt = dome.GetTextureFormatAttr().Get() or "automatic"
+        if fmt not in ("latlong", "automatic"):
+            fail(prim.GetPath(), "inputs:texture:format", f"unsupported format '{fmt}' (latlong only)")
+        record["texture"] = resolved
+    record["intensity"] = float(dome.GetIntensityAttr().Get(Usd.TimeCode(t0)))
+    record["exposure"] = float(dome.GetExposureAttr().Get(Usd.TimeCode(t0)))
+    record["color"] = [float(c) for c in dome.GetColorAttr().Get(Usd.TimeCode(t0))]
+    check_finite([record["intensity"], record["exposure"]] + record["color"], prim.GetPath(), "inputs:intensity/exposure/color")
+    if record["intensity"] < 0:
+        fail(prim.GetPath(), "inputs:intensity", f"must not be negative, got {record['intensity']}")
+    record["xform"] = world_xform_samples(prim, xform_sample_times(prim, frames, span))
+    return record
+
+
+# --------------------------------------------------------------------------
+
+
+def renderable(prim):
+    if not prim.IsA(UsdGeom.Mesh):
+        return False
+    img = UsdGeom.Imageable(prim)
+    if img.ComputeVisibility() == UsdGeom.Tokens.invisible:
+        return False
+    return img.ComputePurpose() in (UsdGeom.Tokens.default_, UsdGeom.Tokens.render)
+
+
+def export_stage(stage, source, camera_path):
+    frames, span = frame_times(stage)
+    t0 = float(stage.GetStartTimeCode())
+    sidecar = Sidecar()
+    meshes, mesh_index, materials, prims = [], {}, {}, []
+    predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+    for prim in Usd.PrimRange(stage.GetPseudoRoot(), predicate):
+        if not renderable(prim):
+            continue
+        mesh = UsdGeom.Mesh(prim)
+        exported = export_mesh(mesh, prim, sidecar, frames, span, t0)
+        if exported is None:
+            continue
+        mesh_record, faces, deformation = exported
+        key = json.dumps(mesh_record, sort_keys=True)
+        if key not in mesh_index:
+            mesh_index[key] = len(meshes)
+            meshes.append(mesh_record)
+        slots = []
+        material = bound_material(prim)
+        if material is not None:
+            mpath = str(material.GetPath())
+            if mpath not in materials:
+                materials[mpath] = export_material(material, source)
+            slots.append(mpath)
+        tri_slots = subset_slots(mesh, prim, faces, slots, materials, source)
+        record = {
+            "path": str(prim.GetPath()),
+            "mesh": mesh_index[key],
+            "materials": slots,
+        }
+        if tri_slots is not None and any(tri_slots):
+            if not slots or material is None:
+                # subsets bound but no prim-level binding: slot 0 stays the default material
+                pass
+            record["triangleMaterials"] = sidecar.add("I", tri_slots, len(tri_slots))
+        record["doubleSided"] = bool(mesh.GetDoubleSidedAttr().Get())
+        record["xform"] = world_xform_samples(prim, xform_sample_times(prim, frames, span))
+        if deformation is not None:
+            record["deformation"] = deformation
+        prims.append(record)
+    return {
+        "format": "fresco.scene",
+        "version": 1,
+        "source": source,
+        "geometry": None,
+        "stage": {
+            "timeCodesPerSecond": float(stage.GetTimeCodesPerSecond()),
+            "framesPerSecond": float(stage.GetFramesPerSecond()),
+            "startTimeCode": float(stage.GetStartTimeCode()),
+            "endTimeCode": float(stage.GetEndTimeCode()),
+            "upAxis": str(UsdGeom.GetStageUpAxis(stage)),
+            "metersPerUnit": float(UsdGeom.GetStageMetersPerUnit(stage)),
+        },
+        "meshes": meshes,
+        "materials": [materials[k] for k in sorted(materials)],
+        "prims": prims,
+        "camera": export_camera(stage, camera_path, frames, span, t0),
+        "domeLight": export_dome(stage, frames, span, t0, source),
+    }, sidecar
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("shot", help="a .usda/.usdc/.usdz stage")
+    parser.add_argument("-o", "--output", required=True, help="scene JSON to write (the .bin sidecar goes beside it)")
+    parser.add_argument("--camera", help="camera prim path (default: the first UsdGeomCamera)")
+    args = parser.parse_args(argv)
+    source = os.path.abspath(args.shot)
+    if not os.path.isfile(source):
+        print(f"{source}: /: file: no such file", file=sys.stderr)
+        return 2
+    try:
+        stage = Usd.Stage.Open(source)
+    except Tf.ErrorException as e:
+        msg = " ".join(str(e).split())
+        print(f"{source}: /: stage: usd-core cannot open it: {msg}", file=sys.stderr)
+        return 2
+    if stage is None:
+        print(f"{source}: /: stage: usd-core cannot open it", file=sys.stderr)
+        return 2
+    try:
+        scene, sidecar = export_stage(stage, source, args.camera)
+    except ExportError as e:
+        print(f"{source}: {e.prim}: {e.field}: {e.message}", file=sys.stderr)
+        return 2
+    out_json = os.path.abspath(args.output)
+    stem, _ = os.path.splitext(out_json)
+    out_bin = stem + ".bin"
+    scene["geometry"] = os.path.basename(out_bin)
+    os.makedirs(os.path.dirname(out_json), exist_ok=True)
+    # write to temporary names, then rename: no partial scene is ever left behind
+    with open(out_bin + ".tmp", "wb") as f:
+        f.write(bytes(sidecar.data))
+    with open(out_json + ".tmp", "w") as f:
+        json.dump(scene, f, indent=1, allow_nan=False)
+        f.write("\n")
+    os.replace(out_bin + ".tmp", out_bin)
+    os.replace(out_json + ".tmp", out_json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
