@@ -67,10 +67,11 @@ class Sidecar:
         return dict(self.views[key])
 
 
-def check_finite(values, prim, field):
+def check_finite(values, prim, field, stride=1):
     for i, x in enumerate(values):
         if not math.isfinite(x):
-            fail(prim, field, f"non-finite value {x} at component {i}")
+            where = f"element {i // stride}, component {i % stride}" if stride > 1 else f"component {i}"
+            fail(prim, field, f"non-finite value {x} at {where}")
 
 
 def flat3(vecs):
@@ -208,7 +209,7 @@ def export_mesh(mesh, prim, sidecar, frames, span, t0):
     holes = list(mesh.GetHoleIndicesAttr().Get() or [])
     left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
     pts = flat3(points)
-    check_finite(pts, prim.GetPath(), "points")
+    check_finite(pts, prim.GetPath(), "points", 3)
     tris, corners, faces = triangulate(prim.GetPath(), counts, indices, len(points), holes, left)
     if not tris:
         return None
@@ -249,14 +250,14 @@ def export_deformation(mesh, prim, sidecar, frames, span, num_points):
         if p is None or len(p) != num_points:
             fail(prim.GetPath(), "points", f"{0 if p is None else len(p)} points at t={t:g}, topology has {num_points}")
         values = flat3(p)
-        check_finite(values, prim.GetPath(), f"points (t={t:g})")
+        check_finite(values, prim.GetPath(), f"points (t={t:g})", 3)
         samples["points"].append(sidecar.add("f", values, num_points))
         if has_vel:
             v = vel_attr.Get(Usd.TimeCode(t))
             if v is None or len(v) != num_points:
                 fail(prim.GetPath(), "velocities", f"{0 if v is None else len(v)} velocities at t={t:g} for {num_points} points")
             values = flat3(v)
-            check_finite(values, prim.GetPath(), f"velocities (t={t:g})")
+            check_finite(values, prim.GetPath(), f"velocities (t={t:g})", 3)
             samples["velocities"].append(sidecar.add("f", values, num_points))
     return samples
 

@@ -1,0 +1,78 @@
+//! Shared test support: fixture paths, a minimal valid scene JSON to break in
+//! one place at a time, and on-the-fly USD export.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use serde_json::{json, Value};
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn shot(name: &str) -> PathBuf {
+    repo().join("fixtures/shots").join(name)
+}
+
+pub fn bad(name: &str) -> PathBuf {
+    repo().join("fixtures/bad").join(name)
+}
+
+pub fn all_shots() -> Vec<PathBuf> {
+    let mut shots: Vec<PathBuf> = std::fs::read_dir(repo().join("fixtures/shots"))
+        .expect("fixtures/shots")
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "usda"))
+        .collect();
+    shots.sort();
+    shots
+}
+
+fn identity() -> Value {
+    json!([1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+}
+
+/// Little-endian bytes of f32s.
+pub fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+pub fn u32_bytes(v: &[u32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// A minimal valid scene: one quad (two triangles), one material, camera, dome.
+/// Returns the JSON value and the sidecar bytes (points at 0, triangles at 48).
+pub fn minimal_scene() -> (Value, Vec<u8>) {
+    let points = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 1.0];
+    let mut bin = f32_bytes(&points);
+    bin.extend(u32_bytes(&[0, 2, 1, 0, 3, 2]));
+    let scene = json!({
+        "format": "fresco.scene",
+        "version": 1,
+        "source": "test",
+        "geometry": "scene.bin",
+        "stage": {"timeCodesPerSecond": 24.0, "framesPerSecond": 24.0, "startTimeCode": 1.0,
+                  "endTimeCode": 4.0, "upAxis": "Y", "metersPerUnit": 1.0},
+        "meshes": [{"points": {"offset": 0, "count": 4}, "triangles": {"offset": 48, "count": 2}}],
+        "materials": [{"path": "/World/Looks/Grey", "kind": "previewSurface", "diffuseColor": [0.5, 0.5, 0.5],
+                       "roughness": 0.5, "metallic": 0.0, "specularColor": [0.0, 0.0, 0.0],
+                       "useSpecularWorkflow": false}],
+        "prims": [{"path": "/World/Quad", "mesh": 0, "materials": ["/World/Looks/Grey"], "doubleSided": false,
+                   "xform": {"times": [1.0], "matrices": [identity()]}}],
+        "camera": {"path": "/World/Camera", "xform": {"times": [1.0], "matrices": [identity()]},
+                   "focalLength": {"times": [1.0], "values": [35.0]}, "horizontalAperture": 36.0,
+                   "verticalAperture": 20.25, "clippingRange": [0.1, 1000.0], "projection": "perspective"},
+        "domeLight": {"path": "/World/Dome", "intensity": 1.0, "exposure": 0.0, "color": [1.0, 1.0, 1.0],
+                      "xform": {"times": [1.0], "matrices": [identity()]}}
+    });
+    (scene, bin)
+}
+
+/// Writes a scene JSON (+ sidecar) into `dir`; returns the JSON path.
+pub fn write_scene(dir: &Path, scene: &Value, bin: &[u8]) -> PathBuf {
+    let path = dir.join("scene.json");
+    std::fs::write(&path, serde_json::to_string_pretty(scene).unwrap()).unwrap();
+    std::fs::write(dir.join("scene.bin"), bin).unwrap();
+    path
+}
