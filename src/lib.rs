@@ -5,4 +5,6 @@
 //! time-sampled scene graph with per-prim motion out) feeds the renderer.
 
 pub mod cli;
+pub mod metrics;
+pub mod output;
 pub mod scene;

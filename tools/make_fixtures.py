@@ -900,6 +900,7 @@ def main():
             for lamp, el, az in LAMPS:
                 e, a = math.radians(el), math.radians(az)
                 d = m.TransformDir(Gf.Vec3d(math.cos(e) * math.sin(a), math.sin(e), math.cos(e) * math.cos(a)))
+                d = r6(list(d))
                 dirs.append(f"{lamp} ({d[0]:+.6f}, {d[1]:+.6f}, {d[2]:+.6f})")
             lamp_lines.append(f"  {name}: " + ", ".join(dirs))
     bad, _ = bad_fixtures()

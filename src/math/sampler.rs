@@ -168,7 +168,7 @@ impl Rng {
 mod tests {
     use super::*;
     use crate::math::chi2::chi2_test;
-    use proptest::prelude::*;
+    use proptest::{prop_assert, prop_assert_eq, proptest};
 
     fn cell(p: Vec2, nx: u32, ny: u32) -> u32 {
         let x = (p.x * nx as f32) as u32;

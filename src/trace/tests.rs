@@ -195,13 +195,21 @@ fn abi_rayhit16_fits_library() {
     );
 }
 
-/// Embree's geometric normal (not exposed; documented in the module docs).
+/// Embree's geometric normal (not exposed; documented in the module docs):
+/// `(p1-p0) x (p2-p0)`, unnormalized, in object space for instanced hits.
 #[test]
-fn embree_normal_is_clockwise() {
+fn embree_normal_convention() {
     let (p, t) = unit_triangle();
-    let (tr, _, _) = single(&p, &t, Mat4::IDENTITY);
+    // Rotate +Z (object) to -Y (world), scale by 3.
+    let xf = Mat4::from_scale_rotation_translation(
+        Vec3::splat(3.0),
+        Quat::from_rotation_x(std::f32::consts::FRAC_PI_2),
+        Vec3::ZERO,
+    );
+    assert!((xf.transform_vector3(Vec3::Z) - Vec3::new(0.0, -3.0, 0.0)).length() < 1e-5);
+    let (tr, _, _) = single(&p, &t, xf);
     let mut rh = RayHit1 {
-        ray: rtc_ray(&Ray::new(Vec3::new(0.25, 0.25, 1.0), -Vec3::Z)),
+        ray: rtc_ray(&Ray::new(Vec3::new(0.75, -5.0, 0.75), Vec3::Y)),
         hit: ffi::Hit1 {
             ng_x: 0.0,
             ng_y: 0.0,
@@ -221,9 +229,10 @@ fn embree_normal_is_clockwise() {
             ptr::null_mut(),
         )
     };
-    // (p1-p0) x (p2-p0) = +Z for this triangle; Embree reports -Z.
-    assert_eq!((rh.hit.ng_x, rh.hit.ng_y), (0.0, 0.0));
-    assert!(rh.hit.ng_z < 0.0, "Ng = {:?}", rh.hit);
+    assert_eq!(rh.hit.geom_id, 0);
+    let ng = Vec3::new(rh.hit.ng_x, rh.hit.ng_y, rh.hit.ng_z);
+    eprintln!("Embree Ng for a CCW triangle with object normal +Z under a rotation to -Y: {ng}");
+    assert!((ng - Vec3::Z).length() < 1e-5, "Ng = {ng}");
 }
 
 // ---------------------------------------------------------------- basics

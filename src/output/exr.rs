@@ -1,0 +1,147 @@
+//! EXR frames: beauty as `R`, `G`, `B` and every AOV as dotted channels of one
+//! part (`N.X`, `N.Y`, `N.Z`, `Z`, `objectId`, ...), float32, ZIP-compressed.
+
+use std::path::Path;
+
+use exr::prelude::*;
+use std::result::Result;
+
+use super::{write_atomically, FrameImage, OutputError};
+
+fn channel_name(aov: &str, component: &str) -> String {
+    if component.is_empty() {
+        aov.to_string()
+    } else {
+        format!("{aov}.{component}")
+    }
+}
+
+/// Writes `image` (beauty + AOVs) to `path` atomically.
+pub fn write_frame(path: &Path, image: &FrameImage) -> Result<(), OutputError> {
+    let (w, h) = (image.width, image.height);
+    let mut channels: Vec<AnyChannel<FlatSamples>> = (0..3)
+        .map(|c| {
+            let name = ["R", "G", "B"][c];
+            AnyChannel::new(
+                name,
+                FlatSamples::F32(image.rgb.iter().map(|p| p[c]).collect()),
+            )
+        })
+        .collect();
+    for aov in &image.aovs {
+        let n = aov.components.len();
+        for (c, component) in aov.components.iter().enumerate() {
+            let data: Vec<f32> = aov.data.iter().skip(c).step_by(n).copied().collect();
+            channels.push(AnyChannel::new(
+                channel_name(&aov.name, component).as_str(),
+                FlatSamples::F32(data),
+            ));
+        }
+    }
+    let layer = Layer::new(
+        (w, h),
+        LayerAttributes::default(),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(SmallVec::from_vec(channels)),
+    );
+    write_atomically(path, |tmp| {
+        Image::from_layer(layer)
+            .write()
+            .to_file(tmp)
+            .map_err(|e| e.to_string())
+    })
+}
+
+/// An image's channels by name, for comparison tools and tests.
+pub struct ExrChannels {
+    pub width: usize,
+    pub height: usize,
+    pub channels: Vec<(String, Vec<f32>)>,
+}
+
+impl ExrChannels {
+    pub fn get(&self, name: &str) -> Option<&[f32]> {
+        self.channels
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, d)| d.as_slice())
+    }
+
+    /// The beauty as RGB triples; errors if a channel is missing.
+    pub fn rgb(&self, path: &Path) -> Result<Vec<[f32; 3]>, OutputError> {
+        let get = |n: &str| {
+            self.get(n).ok_or_else(|| OutputError::Read {
+                path: path.to_path_buf(),
+                message: format!("no {n} channel"),
+            })
+        };
+        let (r, g, b) = (get("R")?, get("G")?, get("B")?);
+        Ok((0..r.len()).map(|i| [r[i], g[i], b[i]]).collect())
+    }
+}
+
+/// Reads every channel of the first layer of an EXR.
+pub fn read_channels(path: &Path) -> Result<ExrChannels, OutputError> {
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| OutputError::Read {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+    let layer = image.layer_data;
+    let size = layer.size;
+    let channels = layer
+        .channel_data
+        .list
+        .iter()
+        .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
+        .collect();
+    Ok(ExrChannels {
+        width: size.0,
+        height: size.1,
+        channels,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::Aov;
+
+    #[test]
+    fn round_trip_with_aovs() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.exr");
+        let mut img = FrameImage::new(3, 2);
+        for (i, p) in img.rgb.iter_mut().enumerate() {
+            *p = [i as f32, 0.5, -1.0];
+        }
+        img.aovs
+            .push(Aov::scalar("Z", (0..6).map(|i| i as f32 * 2.0).collect()));
+        img.aovs
+            .push(Aov::vector("N", (0..18).map(|i| i as f32).collect()));
+        write_frame(&path, &img).unwrap();
+        let back = read_channels(&path).unwrap();
+        assert_eq!((back.width, back.height), (3, 2));
+        assert_eq!(back.rgb(&path).unwrap(), img.rgb);
+        assert_eq!(back.get("Z").unwrap(), &[0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
+        assert_eq!(back.get("N.Y").unwrap(), &[1.0, 4.0, 7.0, 10.0, 13.0, 16.0]);
+        // no temporary left behind
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn unwritable_path_is_a_clear_error() {
+        let img = FrameImage::new(1, 1);
+        let err = write_frame(Path::new("/proc/fresco-denied/x.exr"), &img).unwrap_err();
+        assert!(
+            err.to_string().contains("/proc/fresco-denied/x.exr"),
+            "{err}"
+        );
+    }
+}
