@@ -4,7 +4,9 @@
 //! Modules follow the data flow (DESIGN.md section 2): `scene` (USD shot in,
 //! time-sampled scene graph with per-prim motion out) feeds the renderer.
 
+pub mod camera;
 pub mod cli;
 pub mod metrics;
 pub mod output;
 pub mod scene;
+pub mod texture;

@@ -3,7 +3,7 @@
 //!
 //! The harness draws independent samples, bins them in (theta, phi) cells
 //! around a chosen axis, integrates the claimed pdf over each cell with
-//! composite Simpson quadrature, pools low-expectation cells and turns the
+//! Gauss-Legendre quadrature, pools low-expectation cells and turns the
 //! statistic into a p-value with a regularized incomplete gamma function
 //! implemented here. Failed samples (`None`) are compared against the pdf's
 //! missing mass in an extra cell. It does not know any sampler in particular.
@@ -94,7 +94,7 @@ pub struct DirectionalChi2 {
     pub spacing: ThetaSpacing,
     /// Number of samples drawn.
     pub samples: usize,
-    /// Simpson subintervals per cell and axis (even).
+    /// Gauss-Legendre nodes per cell and axis.
     pub integration_res: usize,
     /// p-value threshold.
     pub significance: f64,
@@ -112,7 +112,7 @@ impl Default for DirectionalChi2 {
             phi_bins: 80,
             spacing: ThetaSpacing::Cosine,
             samples: 1_000_000,
-            integration_res: 8,
+            integration_res: 6,
             significance: 0.01,
             min_expected: 5.0,
             seed: 0x5eed,
@@ -198,8 +198,9 @@ impl DirectionalChi2 {
 }
 
 /// Integrates `f` over each of `nt x np` cells of the sphere around
-/// `frame.n` (composite Simpson, `res` even subintervals per cell and axis).
-/// Also reports the first negative or non-finite value met.
+/// `frame.n` with `res x res` Gauss-Legendre nodes per cell. The nodes are
+/// interior, so a pdf that jumps on a cell boundary (the horizon) is still
+/// integrated exactly. Also reports the first negative or non-finite value.
 pub fn integrate_cells(
     frame: &Frame,
     spacing: ThetaSpacing,
@@ -208,40 +209,57 @@ pub fn integrate_cells(
     res: usize,
     f: impl Fn(Vec3) -> f64,
 ) -> (Vec<f64>, Option<String>) {
-    assert!(res >= 2 && res % 2 == 0, "Simpson needs an even resolution");
-    let (gs, gp) = (nt * res + 1, np * res + 1);
-    let (hs, hp) = (1.0 / (nt * res) as f64, TAU / (np * res) as f64);
-    let mut grid = vec![0.0f64; gs * gp];
+    let nodes = gauss_legendre(res);
+    let (hs, hp) = (1.0 / nt as f64, TAU / np as f64);
     let mut error = None;
-    for a in 0..gs {
-        for b in 0..gp {
-            let (local, jac) = spacing.direction(a as f64 * hs, b as f64 * hp);
-            let v = f(frame.to_world(local));
-            if !v.is_finite() || v < 0.0 {
-                error.get_or_insert(format!("integrand {v} at {local} (local)"));
-            }
-            grid[a * gp + b] = if v.is_finite() { v * jac } else { 0.0 };
-        }
-    }
-    let weight = |k: usize| match k {
-        0 => 1.0,
-        k if k == res => 1.0,
-        k if k % 2 == 1 => 4.0,
-        _ => 2.0,
-    };
     let mut cells = vec![0.0f64; nt * np];
     for i in 0..nt {
         for j in 0..np {
             let mut sum = 0.0;
-            for a in 0..=res {
-                for b in 0..=res {
-                    sum += weight(a) * weight(b) * grid[(i * res + a) * gp + j * res + b];
+            for &(xa, wa) in &nodes {
+                for &(xb, wb) in &nodes {
+                    let s = (i as f64 + 0.5 * (xa + 1.0)) * hs;
+                    let phi = (j as f64 + 0.5 * (xb + 1.0)) * hp;
+                    let (local, jac) = spacing.direction(s, phi);
+                    let v = f(frame.to_world(local));
+                    if !v.is_finite() || v < 0.0 {
+                        error.get_or_insert(format!("integrand {v} at {local} (local)"));
+                        continue;
+                    }
+                    sum += 0.25 * wa * wb * v * jac;
                 }
             }
-            cells[i * np + j] = sum * hs * hp / 9.0;
+            cells[i * np + j] = sum * hs * hp;
         }
     }
     (cells, error)
+}
+
+/// Gauss-Legendre nodes and weights on [-1, 1] (Newton on P_n).
+pub fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
+    (0..n)
+        .map(|i| {
+            let mut x = (PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+            let mut dp = 1.0;
+            for _ in 0..100 {
+                let (mut p0, mut p1) = (1.0, x);
+                for k in 2..=n {
+                    let p2 = ((2 * k - 1) as f64 * x * p1 - (k - 1) as f64 * p0) / k as f64;
+                    p0 = p1;
+                    p1 = p2;
+                }
+                let pn = if n == 0 { 1.0 } else { p1 };
+                let pn1 = if n == 1 { 1.0 } else { p0 };
+                dp = n as f64 * (x * pn - pn1) / (x * x - 1.0);
+                let dx = pn / dp;
+                x -= dx;
+                if dx.abs() < 1e-15 {
+                    break;
+                }
+            }
+            (x, 2.0 / ((1.0 - x * x) * dp * dp))
+        })
+        .collect()
 }
 
 /// Integral of `f` over the whole sphere (see [`integrate_cells`]).
@@ -253,7 +271,7 @@ pub fn integrate_sphere(
     f: impl Fn(Vec3) -> f64,
 ) -> f64 {
     let frame = Frame::from_normal(axis.normalize());
-    integrate_cells(&frame, spacing, nt, np, 2, f).0.iter().sum()
+    integrate_cells(&frame, spacing, nt, np, 4, f).0.iter().sum()
 }
 
 /// Pearson chi-square test of observed counts against expected counts,
@@ -394,6 +412,18 @@ mod tests {
             assert!((ln_gamma(n) - fact.ln()).abs() < 1e-10, "n={n}");
         }
         assert!((ln_gamma(0.5) - PI.sqrt().ln()).abs() < 1e-10);
+    }
+
+    #[test]
+    fn gauss_legendre_is_exact_for_polynomials() {
+        for n in [1, 2, 5, 8] {
+            let nodes = gauss_legendre(n);
+            for deg in 0..(2 * n) {
+                let q: f64 = nodes.iter().map(|(x, w)| w * x.powi(deg as i32)).sum();
+                let exact = if deg % 2 == 1 { 0.0 } else { 2.0 / (deg + 1) as f64 };
+                assert!((q - exact).abs() < 1e-12, "n={n} deg={deg} q={q}");
+            }
+        }
     }
 
     #[test]

@@ -5,7 +5,7 @@
 
 use crate::math::ONE_MINUS_EPSILON;
 use glam::{Vec2, Vec3};
-use std::f32::consts::{FRAC_1_PI, FRAC_PI_2, FRAC_PI_4, PI, TAU};
+use std::f32::consts::{FRAC_1_PI, FRAC_PI_2, FRAC_PI_4, TAU};
 
 /// `1 / (2 pi)`.
 pub const INV_2PI: f32 = 0.5 * FRAC_1_PI;
@@ -180,7 +180,7 @@ mod tests {
         for _ in 0..1000 {
             let w = sample_uniform_sphere(rng.next_vec2());
             let (t, p) = (spherical_theta(w), spherical_phi(w));
-            assert!((0.0..=PI).contains(&t) && (0.0..TAU).contains(&p));
+            assert!((0.0..=std::f32::consts::PI).contains(&t) && (0.0..TAU).contains(&p));
             let back = spherical_direction(t.sin(), t.cos(), p);
             assert!((back - w).length() < 1e-5);
         }

@@ -13,10 +13,10 @@
 //!
 //! Conventions: barycentrics are Embree's, `p = (1-u-v) p0 + u p1 + v p2`;
 //! `t` is in units of the ray direction's length (directions need not be unit);
-//! a hit needs `tnear <= t <= tfar`. No normal is returned: Embree's geometric
-//! normal is `(p0-p1) x (p2-p0)`, i.e. the *opposite* of the usual
-//! counter-clockwise `(p1-p0) x (p2-p0)`, and it is in object space for
-//! instanced geometry, so callers build normals from the triangle themselves.
+//! a hit needs `tnear <= t <= tfar`. No normal is returned: callers build it
+//! from the triangle (Embree's own geometric normal is `(p1-p0) x (p2-p0)`,
+//! unnormalized and in *object* space for instanced geometry, so it would need
+//! the instance's inverse transpose anyway). There is no backface culling.
 
 mod ffi;
 #[cfg(test)]

@@ -1,0 +1,167 @@
+//! The pinhole camera of a frame: USD's UsdGeomCamera (looking down -Z, +Y up)
+//! on a `width x height` raster, row 0 at the top.
+//!
+//! Aperture fit: the horizontal aperture is kept and the vertical one follows
+//! the raster's aspect ratio (USD's "match horizontally" conform policy), so
+//! the image never stretches.
+
+use glam::{DMat4, DVec3, Vec2, Vec3};
+
+use crate::scene::CameraState;
+
+/// A camera ray in world space.
+#[derive(Clone, Copy, Debug)]
+pub struct CameraRay {
+    pub origin: Vec3,
+    pub dir: Vec3,
+    /// Start of the visible range along `dir` (the near clipping plane).
+    pub tnear: f32,
+    pub tfar: f32,
+}
+
+#[derive(Clone, Debug)]
+pub struct Camera {
+    pub width: usize,
+    pub height: usize,
+    world_from_camera: DMat4,
+    camera_from_world: DMat4,
+    origin: DVec3,
+    focal: f64,
+    aperture: (f64, f64),
+    offset: (f64, f64),
+    near: f64,
+    far: f64,
+}
+
+impl Camera {
+    pub fn new(state: &CameraState, width: usize, height: usize) -> Camera {
+        let h = state.horizontal_aperture;
+        let v = h * height as f64 / width as f64;
+        Camera {
+            width,
+            height,
+            world_from_camera: state.world_from_camera,
+            camera_from_world: state.world_from_camera.inverse(),
+            origin: state.world_from_camera.transform_point3(DVec3::ZERO),
+            focal: state.focal_length,
+            aperture: (h, v),
+            offset: (
+                state.horizontal_aperture_offset,
+                state.vertical_aperture_offset,
+            ),
+            near: state.clipping_range.0,
+            far: state.clipping_range.1,
+        }
+    }
+
+    pub fn position(&self) -> Vec3 {
+        self.origin.as_vec3()
+    }
+
+    /// Horizontal and vertical fields of view, radians (section 7's f_x, f_y).
+    pub fn fov(&self) -> (f64, f64) {
+        (
+            2.0 * (0.5 * self.aperture.0 / self.focal).atan(),
+            2.0 * (0.5 * self.aperture.1 / self.focal).atan(),
+        )
+    }
+
+    /// The ray through raster position `raster` (pixel x + 0.5 is a pixel centre).
+    pub fn ray(&self, raster: Vec2) -> CameraRay {
+        let u = raster.x as f64 / self.width as f64;
+        let v = raster.y as f64 / self.height as f64;
+        let film = DVec3::new(
+            (u - 0.5) * self.aperture.0 + self.offset.0,
+            (0.5 - v) * self.aperture.1 + self.offset.1,
+            -self.focal,
+        );
+        let d_cam = film.normalize();
+        let dir = self.world_from_camera.transform_vector3(d_cam).normalize();
+        // clipping planes are depths along -Z: convert to distances along the ray
+        let cos = -d_cam.z;
+        CameraRay {
+            origin: self.origin.as_vec3(),
+            dir: dir.as_vec3(),
+            tnear: (self.near / cos) as f32,
+            tfar: (self.far / cos) as f32,
+        }
+    }
+
+    /// Raster position and depth (distance along -Z) of a world point, if it
+    /// lies in front of the camera.
+    pub fn project(&self, p: Vec3) -> Option<(Vec2, f32)> {
+        let c = self.camera_from_world.transform_point3(p.as_dvec3());
+        if c.z >= 0.0 {
+            return None;
+        }
+        let depth = -c.z;
+        let film = (c.x / depth * self.focal, c.y / depth * self.focal);
+        let u = (film.0 - self.offset.0) / self.aperture.0 + 0.5;
+        let v = 0.5 - (film.1 - self.offset.1) / self.aperture.1;
+        Some((
+            Vec2::new(
+                (u * self.width as f64) as f32,
+                (v * self.height as f64) as f32,
+            ),
+            depth as f32,
+        ))
+    }
+
+    /// Distance from the camera to a world point.
+    pub fn distance(&self, p: Vec3) -> f32 {
+        (p.as_dvec3() - self.origin).length() as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::RigidMotion;
+
+    fn state() -> CameraState {
+        CameraState {
+            world_from_camera: DMat4::from_translation(DVec3::new(0.0, 1.0, 5.0)),
+            motion: RigidMotion::default(),
+            focal_length: 35.0,
+            horizontal_aperture: 36.0,
+            vertical_aperture: 20.25,
+            horizontal_aperture_offset: 0.0,
+            vertical_aperture_offset: 0.0,
+            clipping_range: (0.1, 1000.0),
+        }
+    }
+
+    #[test]
+    fn centre_ray_looks_down_minus_z() {
+        let cam = Camera::new(&state(), 64, 36);
+        let r = cam.ray(Vec2::new(32.0, 18.0));
+        assert!((r.dir - Vec3::NEG_Z).length() < 1e-6);
+        assert!((r.origin - Vec3::new(0.0, 1.0, 5.0)).length() < 1e-6);
+        assert!((r.tnear - 0.1).abs() < 1e-6);
+    }
+
+    #[test]
+    fn left_in_the_scene_is_left_in_the_image_and_up_is_up() {
+        let cam = Camera::new(&state(), 64, 36);
+        // camera at z=5 looking at -Z: world -X is to the left, +Y up
+        let (left, _) = cam.project(Vec3::new(-1.0, 1.0, 0.0)).unwrap();
+        let (up, _) = cam.project(Vec3::new(0.0, 2.0, 0.0)).unwrap();
+        assert!(left.x < 32.0 && (left.y - 18.0).abs() < 1e-3);
+        assert!(up.y < 18.0);
+        assert!(
+            cam.project(Vec3::new(0.0, 1.0, 10.0)).is_none(),
+            "behind the camera"
+        );
+    }
+
+    #[test]
+    fn project_inverts_ray() {
+        let cam = Camera::new(&state(), 64, 36);
+        for (x, y) in [(0.5, 0.5), (10.25, 30.0), (63.5, 2.0)] {
+            let r = cam.ray(Vec2::new(x, y));
+            let p = r.origin + r.dir * 7.0;
+            let (raster, _) = cam.project(p).unwrap();
+            assert!((raster - Vec2::new(x, y)).length() < 1e-3, "{raster:?}");
+        }
+    }
+}
