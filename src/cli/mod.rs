@@ -3,8 +3,10 @@
 //! Exit codes: 0 success; 1 the work ran but failed a check (e.g. `--expect`);
 //! 2 bad input or an error (the message names the file, prim and field).
 
+pub mod compare;
 pub mod frames;
 pub mod inspect;
+pub mod render;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -37,6 +39,10 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Render frames of a shot to EXR (+ AOVs), PNG previews and stats JSON.
+    Render(render::RenderArgs),
+    /// Compare an EXR against a reference: RMSE, display RMSE, relative MSE, mean difference.
+    Compare(compare::CompareArgs),
 }
 
 /// An error for the exit code 2 path.
@@ -48,6 +54,8 @@ pub fn fail(message: impl std::fmt::Display) -> ExitCode {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
+        Command::Render(args) => render::run(args),
+        Command::Compare(args) => compare::run(args),
         Command::Inspect { shot, frames, json } => {
             let scene = match Scene::load(&shot) {
                 Ok(s) => s,

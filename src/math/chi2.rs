@@ -112,7 +112,7 @@ impl Default for DirectionalChi2 {
             phi_bins: 80,
             spacing: ThetaSpacing::Cosine,
             samples: 1_000_000,
-            integration_res: 6,
+            integration_res: 4,
             significance: 0.01,
             min_expected: 5.0,
             seed: 0x5eed,
@@ -174,6 +174,8 @@ impl DirectionalChi2 {
             self.theta_bins,
             self.phi_bins,
             self.integration_res,
+            // A hundredth of a sample is far below the statistical noise.
+            0.01 / self.samples as f64,
             |w| pdf(w) as f64,
         );
         let pdf_integral: f64 = cells.iter().sum();
@@ -198,41 +200,87 @@ impl DirectionalChi2 {
 }
 
 /// Integrates `f` over each of `nt x np` cells of the sphere around
-/// `frame.n` with `res x res` Gauss-Legendre nodes per cell. The nodes are
-/// interior, so a pdf that jumps on a cell boundary (the horizon) is still
-/// integrated exactly. Also reports the first negative or non-finite value.
+/// `frame.n`. Each cell gets `res x res` Gauss-Legendre nodes and is split
+/// in four, recursively (at most [`MAX_DEPTH`] times), while the split
+/// changes the estimate by more than `tol`: the nodes are interior, so a jump
+/// on a cell boundary is exact, and a jump across a cell (the horizon seen
+/// from a tilted axis) is resolved by refinement. Also reports the first
+/// negative or non-finite value met.
 pub fn integrate_cells(
     frame: &Frame,
     spacing: ThetaSpacing,
     nt: usize,
     np: usize,
     res: usize,
+    tol: f64,
     f: impl Fn(Vec3) -> f64,
 ) -> (Vec<f64>, Option<String>) {
-    let nodes = gauss_legendre(res);
+    let quad = Quadrature {
+        frame,
+        spacing,
+        nodes: gauss_legendre(res),
+        tol,
+        f,
+        error: std::cell::RefCell::new(None),
+    };
     let (hs, hp) = (1.0 / nt as f64, TAU / np as f64);
-    let mut error = None;
     let mut cells = vec![0.0f64; nt * np];
     for i in 0..nt {
         for j in 0..np {
-            let mut sum = 0.0;
-            for &(xa, wa) in &nodes {
-                for &(xb, wb) in &nodes {
-                    let s = (i as f64 + 0.5 * (xa + 1.0)) * hs;
-                    let phi = (j as f64 + 0.5 * (xb + 1.0)) * hp;
-                    let (local, jac) = spacing.direction(s, phi);
-                    let v = f(frame.to_world(local));
-                    if !v.is_finite() || v < 0.0 {
-                        error.get_or_insert(format!("integrand {v} at {local} (local)"));
-                        continue;
-                    }
-                    sum += 0.25 * wa * wb * v * jac;
-                }
-            }
-            cells[i * np + j] = sum * hs * hp;
+            let rect = [i as f64 * hs, (i + 1) as f64 * hs, j as f64 * hp, (j + 1) as f64 * hp];
+            cells[i * np + j] = quad.adaptive(rect, quad.rect(rect), MAX_DEPTH);
         }
     }
-    (cells, error)
+    (cells, quad.error.into_inner())
+}
+
+/// Deepest refinement of [`integrate_cells`].
+pub const MAX_DEPTH: u32 = 7;
+
+struct Quadrature<'a, F> {
+    frame: &'a Frame,
+    spacing: ThetaSpacing,
+    nodes: Vec<(f64, f64)>,
+    tol: f64,
+    f: F,
+    error: std::cell::RefCell<Option<String>>,
+}
+
+impl<F: Fn(Vec3) -> f64> Quadrature<'_, F> {
+    /// Gauss-Legendre estimate over [s0, s1] x [p0, p1].
+    fn rect(&self, [s0, s1, p0, p1]: [f64; 4]) -> f64 {
+        let mut sum = 0.0;
+        for &(xa, wa) in &self.nodes {
+            for &(xb, wb) in &self.nodes {
+                let s = s0 + 0.5 * (xa + 1.0) * (s1 - s0);
+                let phi = p0 + 0.5 * (xb + 1.0) * (p1 - p0);
+                let (local, jac) = self.spacing.direction(s, phi);
+                let v = (self.f)(self.frame.to_world(local));
+                if !v.is_finite() || v < 0.0 {
+                    self.error
+                        .borrow_mut()
+                        .get_or_insert(format!("integrand {v} at {local} (local)"));
+                    continue;
+                }
+                sum += wa * wb * v * jac;
+            }
+        }
+        0.25 * sum * (s1 - s0) * (p1 - p0)
+    }
+
+    fn adaptive(&self, [s0, s1, p0, p1]: [f64; 4], whole: f64, depth: u32) -> f64 {
+        let (sm, pm) = (0.5 * (s0 + s1), 0.5 * (p0 + p1));
+        let kids = [[s0, sm, p0, pm], [sm, s1, p0, pm], [s0, sm, pm, p1], [sm, s1, pm, p1]];
+        let parts = kids.map(|k| self.rect(k));
+        let split: f64 = parts.iter().sum();
+        if depth == 0 || (split - whole).abs() <= self.tol {
+            return split;
+        }
+        kids.iter()
+            .zip(parts)
+            .map(|(&k, w)| self.adaptive(k, w, depth - 1))
+            .sum()
+    }
 }
 
 /// Gauss-Legendre nodes and weights on [-1, 1] (Newton on P_n).
@@ -271,7 +319,7 @@ pub fn integrate_sphere(
     f: impl Fn(Vec3) -> f64,
 ) -> f64 {
     let frame = Frame::from_normal(axis.normalize());
-    integrate_cells(&frame, spacing, nt, np, 4, f).0.iter().sum()
+    integrate_cells(&frame, spacing, nt, np, 4, 1e-9, f).0.iter().sum()
 }
 
 /// Pearson chi-square test of observed counts against expected counts,

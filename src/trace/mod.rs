@@ -613,7 +613,7 @@ impl Tracer {
                 valid.0.as_ptr(),
                 self.top,
                 &mut p as *mut RayHit16 as *mut sys::RTCRayHit16,
-                ptr::null_mut(),
+                if let Some(c) = std::env::var_os("COH") { &mut sys::RTCIntersectArguments { flags: if c == "1" { sys::RTCRayQueryFlags::COHERENT } else { sys::RTCRayQueryFlags::NONE }, feature_mask: sys::RTCFeatureFlags::RTC_FEATURE_FLAG_ALL, context: ptr::null_mut(), filter: None, intersect: None } } else { ptr::null_mut() },
             )
         };
         for (k, h) in hits.iter_mut().enumerate() {

@@ -1,0 +1,192 @@
+//! `fresco render SHOT`: frames to EXR (+ AOVs), PNG previews, per-frame stats
+//! JSON beside each EXR, and a shot summary.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::frames::{frame_path, parse_frames};
+use super::fail;
+use crate::output::{exr, png, write_atomically};
+use crate::render::{FrameStats, Mode, RenderParams, Renderer};
+use crate::scene::Scene;
+
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    /// A `.usd/.usda/.usdc/.usdz` stage or a scene JSON.
+    pub shot: PathBuf,
+    #[arg(long, value_enum, default_value = "mis")]
+    pub mode: Mode,
+    /// Samples per pixel (`mis`).
+    #[arg(long, default_value_t = RenderParams::default().spp)]
+    pub spp: u32,
+    /// Frames: `1-24`, `1-24x2`, `12`, `1,5,9` (default: the stage's range).
+    #[arg(long)]
+    pub frames: Option<String>,
+    /// Resolution WIDTHxHEIGHT.
+    #[arg(long, default_value = "640x360")]
+    pub res: String,
+    /// Output EXR pattern; `####` or `$F4` is the zero-padded frame number.
+    #[arg(short, long)]
+    pub output: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u32,
+    /// No progress bar and no per-frame lines.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Skip the PNG previews.
+    #[arg(long)]
+    pub no_preview: bool,
+    /// Exposure (stops) of the PNG previews.
+    #[arg(long, default_value_t = 0.0)]
+    pub preview_exposure: f32,
+}
+
+pub fn parse_resolution(s: &str) -> Result<(usize, usize), String> {
+    let (w, h) = s.split_once('x').ok_or_else(|| format!("--res '{s}': expected WIDTHxHEIGHT"))?;
+    let parse = |v: &str| v.parse::<usize>().ok().filter(|&n| n > 0 && n <= 1 << 15);
+    match (parse(w), parse(h)) {
+        (Some(w), Some(h)) => Ok((w, h)),
+        _ => Err(format!("--res '{s}': width and height must be whole numbers in 1..32768")),
+    }
+}
+
+/// `out/shot.####.exr` -> `out/shot.summary.json`.
+pub fn summary_path(pattern: &str) -> PathBuf {
+    let p = Path::new(pattern);
+    let stem = p.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
+    let cut = stem.find(['#', '$']).unwrap_or(stem.len());
+    let base = stem[..cut].trim_end_matches(['.', '_', '-']);
+    let base = if base.is_empty() { "shot" } else { base };
+    p.with_file_name(format!("{base}.summary.json"))
+}
+
+#[derive(Serialize)]
+struct Summary<'a> {
+    shot: String,
+    params: &'a RenderParams,
+    frames: usize,
+    seconds_total: f64,
+    seconds_per_frame: f64,
+    rays_total: u64,
+    per_frame: &'a [FrameStats],
+}
+
+pub fn run(args: RenderArgs) -> ExitCode {
+    let (width, height) = match parse_resolution(&args.res) {
+        Ok(r) => r,
+        Err(e) => return fail(e),
+    };
+    let scene = match Scene::load(&args.shot) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    let frames = match args.frames.as_deref().map(parse_frames) {
+        Some(Ok(f)) => f,
+        Some(Err(e)) => return fail(format!("--frames: {e}")),
+        None => {
+            let (a, b) = scene.frame_range();
+            (a..=b).collect()
+        }
+    };
+    let pattern = args.output.clone().unwrap_or_else(|| {
+        let stem = args.shot.file_stem().map_or("shot".into(), |s| s.to_string_lossy().to_string());
+        format!("out/{stem}.####.exr")
+    });
+    if frames.len() > 1 && frame_path(&pattern, 1) == frame_path(&pattern, 2) {
+        return fail(format!("-o '{pattern}': several frames need a #### or $F4 frame token"));
+    }
+    let params = RenderParams { mode: args.mode, width, height, spp: args.spp, seed: args.seed };
+    let pool = match rayon::ThreadPoolBuilder::new().num_threads(args.threads.unwrap_or(0)).build() {
+        Ok(p) => p,
+        Err(e) => return fail(format!("--threads: {e}")),
+    };
+    pool.install(|| render_frames(&scene, params, &frames, &pattern, &args))
+}
+
+fn render_frames(scene: &Scene, params: RenderParams, frames: &[i64], pattern: &str, args: &RenderArgs) -> ExitCode {
+    let start = Instant::now();
+    let mut renderer = match Renderer::new(scene, params) {
+        Ok(r) => r,
+        Err(e) => return fail(e),
+    };
+    let bar = if args.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(frames.len() as u64) };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} frames  {elapsed_precise} (eta {eta})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut all_stats = Vec::with_capacity(frames.len());
+    for &f in frames {
+        let rendered = match renderer.render(f) {
+            Ok(r) => r,
+            Err(e) => return fail(format!("frame {f}: {e}")),
+        };
+        let exr_path = PathBuf::from(frame_path(pattern, f));
+        if let Err(e) = exr::write_frame(&exr_path, &rendered.image) {
+            return fail(e);
+        }
+        if !args.no_preview {
+            let img = &rendered.image;
+            if let Err(e) = png::write_preview(&exr_path.with_extension("png"), img.width, img.height, &img.rgb, args.preview_exposure) {
+                return fail(e);
+            }
+        }
+        if let Err(e) = write_json(&exr_path.with_extension("json"), &rendered.stats) {
+            return fail(e);
+        }
+        let s = &rendered.stats;
+        if !args.quiet {
+            bar.println(format!(
+                "frame {f}: {:.3} s, {:.2} M rays ({:.2} M rays/s) -> {}",
+                s.seconds.total,
+                s.rays_total as f64 * 1e-6,
+                s.rays_per_second * 1e-6,
+                exr_path.display()
+            ));
+        }
+        bar.inc(1);
+        all_stats.push(rendered.stats);
+    }
+    bar.finish_and_clear();
+    let total = start.elapsed().as_secs_f64();
+    let summary = Summary {
+        shot: scene.source.display().to_string(),
+        params: &renderer.params,
+        frames: all_stats.len(),
+        seconds_total: total,
+        seconds_per_frame: total / all_stats.len().max(1) as f64,
+        rays_total: all_stats.iter().map(|s| s.rays_total).sum(),
+        per_frame: &all_stats,
+    };
+    if let Err(e) = write_json(&summary_path(pattern), &summary) {
+        return fail(e);
+    }
+    ExitCode::SUCCESS
+}
+
+pub fn write_json(path: &Path, value: &impl Serialize) -> Result<(), crate::output::OutputError> {
+    write_atomically(path, |tmp| {
+        let text = serde_json::to_string_pretty(value).map_err(|e| e.to_string())?;
+        std::fs::write(tmp, text + "\n").map_err(|e| e.to_string())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resolution_and_summary_names() {
+        assert_eq!(parse_resolution("640x360").unwrap(), (640, 360));
+        assert!(parse_resolution("640").is_err());
+        assert!(parse_resolution("0x10").is_err());
+        assert_eq!(summary_path("out/helico.####.exr"), PathBuf::from("out/helico.summary.json"));
+        assert_eq!(summary_path("out/helico_$F4.exr"), PathBuf::from("out/helico.summary.json"));
+        assert_eq!(summary_path("still.exr"), PathBuf::from("still.summary.json"));
+    }
+}

@@ -1,0 +1,166 @@
+//! Radiance at a shading point: the direct-lighting estimator of eq. 1 with
+//! multiple importance sampling (one environment sample and one BSDF sample
+//! per pair, power heuristic), Whitted-style mirror recursion, and the ray
+//! counters every mode reports.
+//!
+//! Textures are not applied here: like the paper (eq. 20) a diffuse texture
+//! multiplies the reflected radiance after shading, in every mode, so that
+//! `mis` and the reconstructed modes render the same image.
+
+use glam::{Vec2, Vec3};
+
+use crate::material::Bsdf;
+use crate::math::frame::Frame;
+use crate::math::sampler::Sampler;
+use crate::render::world::{Surface, World};
+
+/// Rays traced, by kind.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct RayCounts {
+    pub camera: u64,
+    pub shadow: u64,
+    pub mirror: u64,
+}
+
+impl RayCounts {
+    pub fn total(&self) -> u64 {
+        self.camera + self.shadow + self.mirror
+    }
+
+    pub fn add(&mut self, o: &RayCounts) {
+        self.camera += o.camera;
+        self.shadow += o.shadow;
+        self.mirror += o.mirror;
+    }
+}
+
+/// Successive 2D sample dimensions of one pixel sample.
+pub struct SampleStream<'a> {
+    sampler: &'a Sampler,
+    index: u32,
+    dim: u32,
+}
+
+impl<'a> SampleStream<'a> {
+    pub fn new(sampler: &'a Sampler, index: u32) -> SampleStream<'a> {
+        SampleStream { sampler, index, dim: 0 }
+    }
+
+    pub fn next_2d(&mut self) -> Vec2 {
+        let u = self.sampler.get_2d(self.index, self.dim);
+        self.dim += 1;
+        u
+    }
+}
+
+/// The power heuristic (beta = 2) weight of `a` against `b`.
+pub fn power_heuristic(a: f32, b: f32) -> f32 {
+    let (a2, b2) = (a * a, b * b);
+    if a2 + b2 > 0.0 && a2.is_finite() {
+        a2 / (a2 + b2)
+    } else if a2.is_finite() {
+        0.0
+    } else {
+        1.0
+    }
+}
+
+/// The shading frame of a surface seen from `wo`: the shading normal where
+/// `wo` is above it, else the geometric normal (shading normals can tilt
+/// past the viewer at silhouettes).
+pub fn shading_frame(s: &Surface, wo: Vec3) -> Frame {
+    if s.ns.dot(wo) > 0.0 {
+        Frame::from_normal(s.ns)
+    } else {
+        Frame::from_normal(s.ng)
+    }
+}
+
+/// One MIS pair: an environment sample `u_light` and a BSDF sample `u_bsdf`.
+/// Returns the estimate of the reflected radiance and per-direction results
+/// the adaptive integrator accumulates statistics from.
+pub fn direct_pair(
+    world: &World,
+    s: &Surface,
+    frame: &Frame,
+    bsdf: &Bsdf,
+    wo: Vec3,
+    u_light: Vec2,
+    u_bsdf: Vec2,
+    rays: &mut RayCounts,
+) -> Vec3 {
+    let wo_l = frame.to_local(wo);
+    let mut l = Vec3::ZERO;
+    // environment sample
+    if let Some(ls) = world.env.sample(u_light) {
+        let wi_l = frame.to_local(ls.wi);
+        if ls.wi.dot(s.ng) > 0.0 && wi_l.z > 0.0 && ls.pdf > 0.0 {
+            let f = bsdf.eval(wo_l, wi_l);
+            if f != Vec3::ZERO && ls.radiance != Vec3::ZERO {
+                rays.shadow += 1;
+                if !world.occluded(&s.spawn(ls.wi, f32::INFINITY)) {
+                    let w = power_heuristic(ls.pdf, bsdf.pdf(wo_l, wi_l));
+                    l += f * ls.radiance * (wi_l.z * w / ls.pdf);
+                }
+            }
+        }
+    }
+    // BSDF sample
+    if let Some(bs) = bsdf.sample(wo_l, u_bsdf) {
+        if !bs.delta && bs.pdf > 0.0 && bs.wi.z > 0.0 && bs.f != Vec3::ZERO {
+            let wi = frame.to_world(bs.wi);
+            if wi.dot(s.ng) > 0.0 {
+                let radiance = world.env.eval(wi);
+                if radiance != Vec3::ZERO {
+                    rays.shadow += 1;
+                    if !world.occluded(&s.spawn(wi, f32::INFINITY)) {
+                        let w = power_heuristic(bs.pdf, world.env.pdf(wi));
+                        l += bs.f * radiance * (bs.wi.z * w / bs.pdf);
+                    }
+                }
+            }
+        }
+    }
+    l
+}
+
+/// Maximum mirror bounces before a path is cut (black).
+pub const MAX_MIRROR_DEPTH: u32 = 8;
+
+/// Radiance leaving surface `s` towards `wo` (unit, pointing away from the
+/// surface), with one MIS pair per call and mirrors followed, textures applied.
+pub fn shade(world: &World, s: &Surface, wo: Vec3, stream: &mut SampleStream, depth: u32, rays: &mut RayCounts) -> Vec3 {
+    let bsdf = &world.bsdfs[s.material];
+    let tex = world.texture(s);
+    match bsdf {
+        Bsdf::Mirror { .. } => mirror(world, s, wo, bsdf, stream, depth, rays) * tex,
+        _ => {
+            let frame = shading_frame(s, wo);
+            let (ul, ub) = (stream.next_2d(), stream.next_2d());
+            direct_pair(world, s, &frame, bsdf, wo, ul, ub, rays) * tex
+        }
+    }
+}
+
+/// A perfect mirror: the reflected ray's radiance times the mirror's
+/// reflectance; the environment where it escapes.
+pub fn mirror(world: &World, s: &Surface, wo: Vec3, bsdf: &Bsdf, stream: &mut SampleStream, depth: u32, rays: &mut RayCounts) -> Vec3 {
+    if depth >= MAX_MIRROR_DEPTH {
+        return Vec3::ZERO;
+    }
+    let frame = shading_frame(s, wo);
+    let Some(bs) = bsdf.sample(frame.to_local(wo), Vec2::ZERO) else {
+        return Vec3::ZERO;
+    };
+    let wi = frame.to_world(bs.wi);
+    if wi.dot(s.ng) <= 0.0 {
+        return Vec3::ZERO;
+    }
+    rays.mirror += 1;
+    let ray = s.spawn(wi, f32::INFINITY);
+    let incoming = match world.intersect(&ray) {
+        Some(hit) => shade(world, &hit, -wi, stream, depth + 1, rays),
+        None => world.env.eval(wi),
+    };
+    incoming * bs.f
+}
