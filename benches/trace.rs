@@ -201,9 +201,20 @@ fn shadow_rays(s: &Scene, n: usize) -> Vec<Ray> {
         .collect()
 }
 
+/// Shadow rays from the primary hit points (tile order) to a point light.
+fn primary_shadow_rays(s: &Scene, primary: &[Ray]) -> Vec<Ray> {
+    let light = Vec3::new(3.0, -4.0, 9.0);
+    primary
+        .iter()
+        .filter_map(|r| s.tracer.intersect1(r).map(|h| r.org + h.t * r.dir))
+        .map(|p| Ray::segment(p, light - p, 1e-4, 1.0))
+        .collect()
+}
+
 struct Cases {
     scene: Scene,
     primary: Vec<Ray>,
+    primary_shadow: Vec<Ray>,
     incoherent: Vec<Ray>,
     occlusion: Vec<Ray>,
     shadow: Vec<Ray>,
@@ -215,9 +226,11 @@ fn cases() -> Cases {
     let incoherent = incoherent_rays(&scene, 1 << 16, f32::INFINITY);
     let occlusion = incoherent_rays(&scene, 1 << 16, f32::INFINITY);
     let shadow = shadow_rays(&scene, 1 << 16);
+    let primary_shadow = primary_shadow_rays(&scene, &primary);
     Cases {
         scene,
         primary,
+        primary_shadow,
         incoherent,
         occlusion,
         shadow,
@@ -252,19 +265,20 @@ fn bulk_occluded(t: &Tracer, rays: &[Ray], out: &mut [bool]) -> usize {
     n
 }
 
-/// Runs `f` (tracing `n` rays) for about a second and prints rays/s.
+/// Runs `f` (tracing `n` rays) repeatedly for about a second and prints the
+/// best rays/s (the least disturbed run on a shared machine).
 fn report(name: &str, n: usize, mut f: impl FnMut() -> usize) {
     let hits = f();
     let start = Instant::now();
-    let mut iters = 0u32;
+    let mut best = f64::INFINITY;
     while start.elapsed() < Duration::from_millis(1000) {
+        let t0 = Instant::now();
         black_box(f());
-        iters += 1;
+        best = best.min(t0.elapsed().as_secs_f64());
     }
-    let rate = (n as f64 * iters as f64) / start.elapsed().as_secs_f64();
     println!(
-        "trace bench: {name:<28} {:>7.2} M rays/s  ({n} rays, {:.0}% hit/occluded)",
-        rate / 1e6,
+        "trace bench: {name:<30} {:>7.2} M rays/s  ({n} rays, {:.0}% hit/occluded)",
+        n as f64 / best / 1e6,
         100.0 * hits as f64 / n as f64
     );
 }
@@ -291,6 +305,16 @@ fn direct_report(c: &Cases) {
     report("incoherent/intersect bulk", c.incoherent.len(), || {
         bulk_intersect(t, &c.incoherent, &mut hits)
     });
+    report(
+        "primary shadow/occluded1 loop",
+        c.primary_shadow.len(),
+        || loop_occluded(t, &c.primary_shadow),
+    );
+    report(
+        "primary shadow/occluded bulk",
+        c.primary_shadow.len(),
+        || bulk_occluded(t, &c.primary_shadow, &mut out),
+    );
     report("occlusion/occluded1 loop", c.occlusion.len(), || {
         loop_occluded(t, &c.occlusion)
     });
@@ -329,6 +353,16 @@ fn bench(cr: &mut Criterion) {
     });
     g.bench_function("intersect_bulk", |b| {
         b.iter(|| bulk_intersect(t, &c.incoherent, &mut hits))
+    });
+    g.finish();
+
+    let mut g = cr.benchmark_group("trace/primary_shadow");
+    g.throughput(Throughput::Elements(c.primary_shadow.len() as u64));
+    g.bench_function("occluded1_loop", |b| {
+        b.iter(|| loop_occluded(t, &c.primary_shadow))
+    });
+    g.bench_function("occluded_bulk", |b| {
+        b.iter(|| bulk_occluded(t, &c.primary_shadow, &mut out))
     });
     g.finish();
 

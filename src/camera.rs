@@ -56,7 +56,10 @@ impl Camera {
 
     /// The viewing axis (-Z of the camera) in world space: depth is measured along it.
     pub fn forward(&self) -> Vec3 {
-        self.world_from_camera.transform_vector3(DVec3::NEG_Z).normalize().as_vec3()
+        self.world_from_camera
+            .transform_vector3(DVec3::NEG_Z)
+            .normalize()
+            .as_vec3()
     }
 
     pub fn position(&self) -> Vec3 {

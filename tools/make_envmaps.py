@@ -72,9 +72,9 @@ LAMP_COLOR = np.array([1.0, 0.9, 0.75])  # warm white
 LAMP_RADIUS = 2.5 * math.pi / 256.0  # radians (2.5 texel heights of the 512x256 map)
 # (name, elevation deg, azimuth deg from +Z towards +X, radiance scale)
 LAMPS = [
-    ("lamp60", 60.0, 30.0, 6000.0),
-    ("lamp35", 35.0, 150.0, 4500.0),
-    ("lamp20", 20.0, 260.0, 3000.0),
+    ("lamp60", 60.0, 30.0, 1200.0),
+    ("lamp35", 35.0, 150.0, 900.0),
+    ("lamp20", 20.0, 260.0, 600.0),
 ]
 SUPERSAMPLE = 8
 

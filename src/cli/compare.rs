@@ -27,11 +27,16 @@ pub fn run(args: CompareArgs) -> ExitCode {
         (Err(e), _) | (_, Err(e)) => return fail(e),
     };
     if (a.0, a.1) != (b.0, b.1) {
-        return fail(format!("images differ in size: {}x{} vs {}x{}", a.0, a.1, b.0, b.1));
+        return fail(format!(
+            "images differ in size: {}x{} vs {}x{}",
+            a.0, a.1, b.0, b.1
+        ));
     }
     let mask = match &args.mask {
         Some(m) => match load(m) {
-            Ok((w, h, rgb)) if (w, h) == (a.0, a.1) => Some(rgb.iter().map(|p| p[0] != 0.0).collect::<Vec<bool>>()),
+            Ok((w, h, rgb)) if (w, h) == (a.0, a.1) => {
+                Some(rgb.iter().map(|p| p[0] != 0.0).collect::<Vec<bool>>())
+            }
             Ok(_) => return fail("mask size differs from the images"),
             Err(e) => return fail(e),
         },

@@ -6,6 +6,7 @@
 pub mod compare;
 pub mod frames;
 pub mod inspect;
+pub mod mitsuba;
 pub mod render;
 
 use std::path::PathBuf;
@@ -43,6 +44,8 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Compare an EXR against a reference: RMSE, display RMSE, relative MSE, mean difference.
     Compare(compare::CompareArgs),
+    /// Write one frame as a Mitsuba 3 scene (XML + PLY) for cross-checking.
+    Mitsuba(mitsuba::MitsubaArgs),
 }
 
 /// An error for the exit code 2 path.
@@ -56,6 +59,7 @@ pub fn main() -> ExitCode {
     match cli.command {
         Command::Render(args) => render::run(args),
         Command::Compare(args) => compare::run(args),
+        Command::Mitsuba(args) => mitsuba::run(args),
         Command::Inspect { shot, frames, json } => {
             let scene = match Scene::load(&shot) {
                 Ok(s) => s,

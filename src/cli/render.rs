@@ -7,8 +7,8 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::frames::{frame_path, parse_frames};
 use super::fail;
+use super::frames::{frame_path, parse_frames};
 use crate::output::{exr, png, write_atomically};
 use crate::render::{FrameStats, Mode, RenderParams, Renderer};
 use crate::scene::Scene;
@@ -48,18 +48,25 @@ pub struct RenderArgs {
 }
 
 pub fn parse_resolution(s: &str) -> Result<(usize, usize), String> {
-    let (w, h) = s.split_once('x').ok_or_else(|| format!("--res '{s}': expected WIDTHxHEIGHT"))?;
+    let (w, h) = s
+        .split_once('x')
+        .ok_or_else(|| format!("--res '{s}': expected WIDTHxHEIGHT"))?;
     let parse = |v: &str| v.parse::<usize>().ok().filter(|&n| n > 0 && n <= 1 << 15);
     match (parse(w), parse(h)) {
         (Some(w), Some(h)) => Ok((w, h)),
-        _ => Err(format!("--res '{s}': width and height must be whole numbers in 1..32768")),
+        _ => Err(format!(
+            "--res '{s}': width and height must be whole numbers in 1..32768"
+        )),
     }
 }
 
 /// `out/shot.####.exr` -> `out/shot.summary.json`.
 pub fn summary_path(pattern: &str) -> PathBuf {
     let p = Path::new(pattern);
-    let stem = p.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
+    let stem = p
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
     let cut = stem.find(['#', '$']).unwrap_or(stem.len());
     let base = stem[..cut].trim_end_matches(['.', '_', '-']);
     let base = if base.is_empty() { "shot" } else { base };
@@ -95,30 +102,56 @@ pub fn run(args: RenderArgs) -> ExitCode {
         }
     };
     let pattern = args.output.clone().unwrap_or_else(|| {
-        let stem = args.shot.file_stem().map_or("shot".into(), |s| s.to_string_lossy().to_string());
+        let stem = args
+            .shot
+            .file_stem()
+            .map_or("shot".into(), |s| s.to_string_lossy().to_string());
         format!("out/{stem}.####.exr")
     });
     if frames.len() > 1 && frame_path(&pattern, 1) == frame_path(&pattern, 2) {
-        return fail(format!("-o '{pattern}': several frames need a #### or $F4 frame token"));
+        return fail(format!(
+            "-o '{pattern}': several frames need a #### or $F4 frame token"
+        ));
     }
-    let params = RenderParams { mode: args.mode, width, height, spp: args.spp, seed: args.seed };
-    let pool = match rayon::ThreadPoolBuilder::new().num_threads(args.threads.unwrap_or(0)).build() {
+    let params = RenderParams {
+        mode: args.mode,
+        width,
+        height,
+        spp: args.spp,
+        seed: args.seed,
+    };
+    let pool = match rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+    {
         Ok(p) => p,
         Err(e) => return fail(format!("--threads: {e}")),
     };
     pool.install(|| render_frames(&scene, params, &frames, &pattern, &args))
 }
 
-fn render_frames(scene: &Scene, params: RenderParams, frames: &[i64], pattern: &str, args: &RenderArgs) -> ExitCode {
+fn render_frames(
+    scene: &Scene,
+    params: RenderParams,
+    frames: &[i64],
+    pattern: &str,
+    args: &RenderArgs,
+) -> ExitCode {
     let start = Instant::now();
     let mut renderer = match Renderer::new(scene, params) {
         Ok(r) => r,
         Err(e) => return fail(e),
     };
-    let bar = if args.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(frames.len() as u64) };
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(frames.len() as u64)
+    };
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} frames  {elapsed_precise} (eta {eta})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} frames  {elapsed_precise} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut all_stats = Vec::with_capacity(frames.len());
     for &f in frames {
@@ -132,7 +165,13 @@ fn render_frames(scene: &Scene, params: RenderParams, frames: &[i64], pattern: &
         }
         if !args.no_preview {
             let img = &rendered.image;
-            if let Err(e) = png::write_preview(&exr_path.with_extension("png"), img.width, img.height, &img.rgb, args.preview_exposure) {
+            if let Err(e) = png::write_preview(
+                &exr_path.with_extension("png"),
+                img.width,
+                img.height,
+                &img.rgb,
+                args.preview_exposure,
+            ) {
                 return fail(e);
             }
         }
@@ -141,13 +180,18 @@ fn render_frames(scene: &Scene, params: RenderParams, frames: &[i64], pattern: &
         }
         let s = &rendered.stats;
         if !args.quiet {
-            bar.println(format!(
+            let line = format!(
                 "frame {f}: {:.3} s, {:.2} M rays ({:.2} M rays/s) -> {}",
                 s.seconds.total,
                 s.rays_total as f64 * 1e-6,
                 s.rays_per_second * 1e-6,
                 exr_path.display()
-            ));
+            );
+            if bar.is_hidden() {
+                println!("{line}");
+            } else {
+                bar.println(line);
+            }
         }
         bar.inc(1);
         all_stats.push(rendered.stats);
@@ -185,8 +229,17 @@ mod tests {
         assert_eq!(parse_resolution("640x360").unwrap(), (640, 360));
         assert!(parse_resolution("640").is_err());
         assert!(parse_resolution("0x10").is_err());
-        assert_eq!(summary_path("out/helico.####.exr"), PathBuf::from("out/helico.summary.json"));
-        assert_eq!(summary_path("out/helico_$F4.exr"), PathBuf::from("out/helico.summary.json"));
-        assert_eq!(summary_path("still.exr"), PathBuf::from("still.summary.json"));
+        assert_eq!(
+            summary_path("out/helico.####.exr"),
+            PathBuf::from("out/helico.summary.json")
+        );
+        assert_eq!(
+            summary_path("out/helico_$F4.exr"),
+            PathBuf::from("out/helico.summary.json")
+        );
+        assert_eq!(
+            summary_path("still.exr"),
+            PathBuf::from("still.summary.json")
+        );
     }
 }

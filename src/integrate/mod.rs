@@ -43,7 +43,11 @@ pub struct SampleStream<'a> {
 
 impl<'a> SampleStream<'a> {
     pub fn new(sampler: &'a Sampler, index: u32) -> SampleStream<'a> {
-        SampleStream { sampler, index, dim: 0 }
+        SampleStream {
+            sampler,
+            index,
+            dim: 0,
+        }
     }
 
     pub fn next_2d(&mut self) -> Vec2 {
@@ -129,11 +133,18 @@ pub const MAX_MIRROR_DEPTH: u32 = 8;
 
 /// Radiance leaving surface `s` towards `wo` (unit, pointing away from the
 /// surface), with one MIS pair per call and mirrors followed, textures applied.
-pub fn shade(world: &World, s: &Surface, wo: Vec3, stream: &mut SampleStream, depth: u32, rays: &mut RayCounts) -> Vec3 {
+pub fn shade(
+    world: &World,
+    s: &Surface,
+    wo: Vec3,
+    stream: &mut SampleStream,
+    depth: u32,
+    rays: &mut RayCounts,
+) -> Vec3 {
     let bsdf = &world.bsdfs[s.material];
     let tex = world.texture(s);
     match bsdf {
-        Bsdf::Mirror { .. } => mirror(world, s, wo, bsdf, stream, depth, rays) * tex,
+        Bsdf::Mirror(_) => mirror(world, s, wo, bsdf, stream, depth, rays) * tex,
         _ => {
             let frame = shading_frame(s, wo);
             let (ul, ub) = (stream.next_2d(), stream.next_2d());
@@ -144,7 +155,15 @@ pub fn shade(world: &World, s: &Surface, wo: Vec3, stream: &mut SampleStream, de
 
 /// A perfect mirror: the reflected ray's radiance times the mirror's
 /// reflectance; the environment where it escapes.
-pub fn mirror(world: &World, s: &Surface, wo: Vec3, bsdf: &Bsdf, stream: &mut SampleStream, depth: u32, rays: &mut RayCounts) -> Vec3 {
+pub fn mirror(
+    world: &World,
+    s: &Surface,
+    wo: Vec3,
+    bsdf: &Bsdf,
+    stream: &mut SampleStream,
+    depth: u32,
+    rays: &mut RayCounts,
+) -> Vec3 {
     if depth >= MAX_MIRROR_DEPTH {
         return Vec3::ZERO;
     }
@@ -162,5 +181,5 @@ pub fn mirror(world: &World, s: &Surface, wo: Vec3, bsdf: &Bsdf, stream: &mut Sa
         Some(hit) => shade(world, &hit, -wi, stream, depth + 1, rays),
         None => world.env.eval(wi),
     };
-    incoming * bs.f
+    incoming * bs.weight()
 }

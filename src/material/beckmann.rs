@@ -99,10 +99,12 @@ impl Beckmann {
         if wo.z <= 0.0 {
             return None;
         }
-        // tan^2 = -alpha^2 ln(1 - u); ln_1p keeps precision for small u.
+        // tan^2 = -alpha^2 ln(1 - u); ln_1p keeps precision for small u, and
+        // sin from tan (not from 1 - cos^2) keeps it near the pole, where
+        // f32 would otherwise snap small slopes onto the exact normal.
         let tan2 = -self.alpha * self.alpha * (-clamp_unit(u.x)).ln_1p();
         let cos_h = 1.0 / (1.0 + tan2).sqrt();
-        let sin_h = (1.0 - cos_h * cos_h).max(0.0).sqrt();
+        let sin_h = tan2.sqrt() * cos_h;
         let h = spherical_direction(sin_h, cos_h, TAU * u.y);
         if wo.dot(h) <= 0.0 {
             return None;
@@ -152,7 +154,7 @@ mod tests {
     fn distribution_is_normalized() {
         for alpha in ALPHAS {
             let b = Beckmann::new(alpha, Vec3::ONE);
-            let total = integrate_sphere(Vec3::Z, ThetaSpacing::Power(2.0), 64, 16, |h| {
+            let total = integrate_sphere(Vec3::Z, ThetaSpacing::Power(2.0), (64, 16), 1e-9, |h| {
                 (b.d(h) * h.z.max(0.0)) as f64
             });
             assert!((total - 1.0).abs() < 1e-4, "alpha={alpha}: {total}");
@@ -189,7 +191,10 @@ mod tests {
                 let a = albedo(&b, wo_at(deg)).x;
                 assert!(a <= 1.0 + 1e-4 && a > 0.0, "alpha={alpha} wo={deg}: {a}");
                 let mc = sampled_albedo(&b, wo_at(deg), 200_000).x;
-                assert!((mc - a).abs() < 0.02 * a, "alpha={alpha} wo={deg}: {mc} vs {a}");
+                assert!(
+                    (mc - a).abs() < 0.02 * a,
+                    "alpha={alpha} wo={deg}: {mc} vs {a}"
+                );
             }
         }
         let smooth: Bsdf = Beckmann::new(0.05, Vec3::ONE).into();
@@ -211,6 +216,9 @@ mod tests {
             assert_reciprocal(&b);
             assert_finite_at_grazing(&b);
         }
-        assert_eq!(Beckmann::new(f32::NAN, Vec3::ONE).alpha(), MIN_BECKMANN_ALPHA);
+        assert_eq!(
+            Beckmann::new(f32::NAN, Vec3::ONE).alpha(),
+            MIN_BECKMANN_ALPHA
+        );
     }
 }

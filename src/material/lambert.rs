@@ -93,7 +93,10 @@ mod tests {
             let a = albedo(&b, wo_at(deg));
             assert!((a - Vec3::ONE).abs().max_element() < 1e-4, "wo={deg}: {a}");
             let mc = sampled_albedo(&b, wo_at(deg), 10_000);
-            assert!((mc - Vec3::ONE).abs().max_element() < 1e-5, "wo={deg}: {mc}");
+            assert!(
+                (mc - Vec3::ONE).abs().max_element() < 1e-5,
+                "wo={deg}: {mc}"
+            );
         }
     }
 

@@ -204,9 +204,13 @@ pub(crate) mod testing {
     /// refined around the mirror direction.
     pub fn albedo(bsdf: &Bsdf, wo: Vec3) -> Vec3 {
         let channel = |k: usize| {
-            integrate_sphere(reflect_local(wo), ThetaSpacing::Power(2.0), 64, 64, |wi| {
-                (bsdf.eval(wo, wi)[k] * wi.z.max(0.0)) as f64
-            })
+            integrate_sphere(
+                reflect_local(wo),
+                ThetaSpacing::Power(2.0),
+                (64, 64),
+                1e-9,
+                |wi| (bsdf.eval(wo, wi)[k] * wi.z.max(0.0)) as f64,
+            )
         };
         Vec3::new(channel(0) as f32, channel(1) as f32, channel(2) as f32)
     }
@@ -233,7 +237,10 @@ pub(crate) mod testing {
             assert!(s.wi.z > 0.0 && (s.wi.length() - 1.0).abs() < 1e-4, "{s:?}");
             assert!(s.pdf > 0.0 && s.pdf.is_finite() && s.f.is_finite(), "{s:?}");
             let (f, pdf) = (bsdf.eval(wo, s.wi), bsdf.pdf(wo, s.wi));
-            assert!((s.f - f).abs().max_element() <= 1e-5 * f.max_element().max(1.0), "{s:?} {f}");
+            assert!(
+                (s.f - f).abs().max_element() <= 1e-5 * f.max_element().max(1.0),
+                "{s:?} {f}"
+            );
             assert!((s.pdf - pdf).abs() <= 1e-5 * pdf.max(1.0), "{s:?} {pdf}");
         }
         assert!(hits > 1000, "only {hits} samples succeeded");
@@ -247,7 +254,10 @@ pub(crate) mod testing {
             let b = crate::math::warp::sample_uniform_hemisphere(rng.next_vec2());
             let (f, g) = (bsdf.eval(a, b), bsdf.eval(b, a));
             let scale = f.max_element().max(1.0);
-            assert!((f - g).abs().max_element() <= 1e-4 * scale, "{a} {b}: {f} vs {g}");
+            assert!(
+                (f - g).abs().max_element() <= 1e-4 * scale,
+                "{a} {b}: {f} vs {g}"
+            );
         }
     }
 
@@ -287,20 +297,30 @@ mod tests {
     #[test]
     fn preview_surface_mapping_follows_the_documented_rule() {
         let c = Vec3::new(0.8, 0.5, 0.2);
-        assert_eq!(Bsdf::from_preview_surface(c, 0.7, 0.0), Lambert::new(c).into());
-        assert_eq!(Bsdf::from_preview_surface(c, 0.0, 0.49), Lambert::new(c).into());
+        assert_eq!(
+            Bsdf::from_preview_surface(c, 0.7, 0.0),
+            Lambert::new(c).into()
+        );
+        assert_eq!(
+            Bsdf::from_preview_surface(c, 0.0, 0.49),
+            Lambert::new(c).into()
+        );
         assert_eq!(
             Bsdf::from_preview_surface(c, 0.5, 0.5),
             Beckmann::new(0.25, c).into()
         );
-        assert_eq!(Bsdf::from_preview_surface(c, 0.0, 1.0), Mirror::new(c).into());
+        assert_eq!(
+            Bsdf::from_preview_surface(c, 0.0, 1.0),
+            Mirror::new(c).into()
+        );
         // Tiny roughness clamps alpha instead of producing a degenerate lobe.
         let Bsdf::Beckmann(b) = Bsdf::from_preview_surface(c, 1e-4, 1.0) else {
             panic!("expected Beckmann");
         };
         assert_eq!(b.alpha(), MIN_BECKMANN_ALPHA);
         // Out-of-range and NaN inputs are clamped, never propagated.
-        let Bsdf::Lambert(l) = Bsdf::from_preview_surface(Vec3::new(2.0, -1.0, f32::NAN), 0.5, f32::NAN)
+        let Bsdf::Lambert(l) =
+            Bsdf::from_preview_surface(Vec3::new(2.0, -1.0, f32::NAN), 0.5, f32::NAN)
         else {
             panic!("expected Lambert");
         };
@@ -310,7 +330,12 @@ mod tests {
 
     #[test]
     fn weight_guards_zero_pdf() {
-        let s = BsdfSample { wi: Vec3::Z, f: Vec3::ONE, pdf: 0.0, delta: false };
+        let s = BsdfSample {
+            wi: Vec3::Z,
+            f: Vec3::ONE,
+            pdf: 0.0,
+            delta: false,
+        };
         assert_eq!(s.weight(), Vec3::ZERO);
     }
 }

@@ -97,8 +97,11 @@ impl Phong {
     /// Direction around the mirror direction with density
     /// `(e + 1) / (2 pi) cos^e(alpha)` over the sphere.
     fn sample_lobe(&self, wo: Vec3, u: Vec2) -> Vec3 {
-        let cos_alpha = u.x.powf(1.0 / (self.exponent + 1.0));
-        let sin_alpha = (1.0 - cos_alpha * cos_alpha).max(0.0).sqrt();
+        // cos = u^(1/(e+1)); sin via expm1 so that large exponents do not
+        // snap directions near the axis onto it through 1 - cos^2.
+        let log_cos = u.x.ln() / (self.exponent + 1.0);
+        let cos_alpha = log_cos.exp();
+        let sin_alpha = (-(2.0 * log_cos).exp_m1()).max(0.0).sqrt();
         let local = spherical_direction(sin_alpha, cos_alpha, TAU * u.y);
         let axis = reflect_local(wo).normalize_or(Vec3::Z);
         Frame::from_normal(axis).to_world(local)
@@ -165,7 +168,10 @@ mod tests {
                     assert!((a - 1.0).abs() < 1e-3, "e={e}: {a}");
                 }
                 let mc = sampled_albedo(&glossy, wo_at(deg), 200_000).x;
-                assert!((mc - a).abs() < 0.02 * a.max(0.05), "e={e} wo={deg}: {mc} vs {a}");
+                assert!(
+                    (mc - a).abs() < 0.02 * a.max(0.05),
+                    "e={e} wo={deg}: {mc} vs {a}"
+                );
             }
             let mixed: Bsdf = Phong::new(Vec3::splat(0.5), Vec3::splat(0.5), e).into();
             let a = albedo(&mixed, wo_at(0.0)).x;

@@ -72,6 +72,9 @@ pub struct Chi2Outcome {
     pub pdf_integral: f64,
     /// Hard failure independent of the p-value (NaN, mass in zero cells...).
     pub error: Option<String>,
+    /// The largest contributions to the statistic: (cell, observed,
+    /// expected), for diagnosing a failure.
+    pub worst: Vec<(usize, f64, f64)>,
 }
 
 impl Chi2Outcome {
@@ -168,7 +171,7 @@ impl DirectionalChi2 {
             }
         }
         obs[ncells] = failures as f64;
-        let (cells, pdf_error) = integrate_cells(
+        let (mut cells, mut pdf_error) = integrate_cells(
             &frame,
             self.spacing,
             self.theta_bins,
@@ -178,6 +181,7 @@ impl DirectionalChi2 {
             0.01 / self.samples as f64,
             |w| pdf(w) as f64,
         );
+        self.recheck_empty_cells(&frame, &obs, &mut cells, &mut pdf_error, &pdf);
         let pdf_integral: f64 = cells.iter().sum();
         let n = self.samples as f64;
         let mut exp: Vec<f64> = cells.iter().map(|c| c * n).collect();
@@ -188,6 +192,31 @@ impl DirectionalChi2 {
         out.pdf_integral = pdf_integral;
         out.error = error.or(pdf_error).or(out.error);
         out
+    }
+
+    /// Cells that received samples but integrate to 0 may hold a sliver of
+    /// support (e.g. above a tilted horizon) that missed every node:
+    /// integrate them again on a forced fine subdivision.
+    fn recheck_empty_cells(
+        &self,
+        frame: &Frame,
+        obs: &[f64],
+        cells: &mut [f64],
+        error: &mut Option<String>,
+        pdf: &impl Fn(Vec3) -> f32,
+    ) {
+        let quad = Quadrature::new(frame, self.spacing, self.integration_res, 0.0, |w| {
+            pdf(w) as f64
+        });
+        for (k, cell) in cells.iter_mut().enumerate() {
+            if *cell == 0.0 && obs[k] > 0.0 {
+                let (i, j) = (k / self.phi_bins, k % self.phi_bins);
+                *cell = quad.cell(i, j, self.theta_bins, self.phi_bins, 5);
+            }
+        }
+        if let Some(e) = quad.error.into_inner() {
+            error.get_or_insert(e);
+        }
     }
 
     fn cell(&self, local: Vec3) -> usize {
@@ -215,20 +244,11 @@ pub fn integrate_cells(
     tol: f64,
     f: impl Fn(Vec3) -> f64,
 ) -> (Vec<f64>, Option<String>) {
-    let quad = Quadrature {
-        frame,
-        spacing,
-        nodes: gauss_legendre(res),
-        tol,
-        f,
-        error: std::cell::RefCell::new(None),
-    };
-    let (hs, hp) = (1.0 / nt as f64, TAU / np as f64);
+    let quad = Quadrature::new(frame, spacing, res, tol, f);
     let mut cells = vec![0.0f64; nt * np];
     for i in 0..nt {
         for j in 0..np {
-            let rect = [i as f64 * hs, (i + 1) as f64 * hs, j as f64 * hp, (j + 1) as f64 * hp];
-            cells[i * np + j] = quad.adaptive(rect, quad.rect(rect), MAX_DEPTH);
+            cells[i * np + j] = quad.cell(i, j, nt, np, 0);
         }
     }
     (cells, quad.error.into_inner())
@@ -246,7 +266,31 @@ struct Quadrature<'a, F> {
     error: std::cell::RefCell<Option<String>>,
 }
 
-impl<F: Fn(Vec3) -> f64> Quadrature<'_, F> {
+impl<'a, F: Fn(Vec3) -> f64> Quadrature<'a, F> {
+    fn new(frame: &'a Frame, spacing: ThetaSpacing, res: usize, tol: f64, f: F) -> Self {
+        Self {
+            frame,
+            spacing,
+            nodes: gauss_legendre(res),
+            tol,
+            f,
+            error: std::cell::RefCell::new(None),
+        }
+    }
+
+    /// Integral over cell (i, j) of an `nt x np` grid, split unconditionally
+    /// `force` times before adaptive refinement takes over.
+    fn cell(&self, i: usize, j: usize, nt: usize, np: usize, force: u32) -> f64 {
+        let (hs, hp) = (1.0 / nt as f64, TAU / np as f64);
+        let rect = [
+            i as f64 * hs,
+            (i + 1) as f64 * hs,
+            j as f64 * hp,
+            (j + 1) as f64 * hp,
+        ];
+        self.adaptive(rect, self.rect(rect), MAX_DEPTH + force, force)
+    }
+
     /// Gauss-Legendre estimate over [s0, s1] x [p0, p1].
     fn rect(&self, [s0, s1, p0, p1]: [f64; 4]) -> f64 {
         let mut sum = 0.0;
@@ -268,17 +312,23 @@ impl<F: Fn(Vec3) -> f64> Quadrature<'_, F> {
         0.25 * sum * (s1 - s0) * (p1 - p0)
     }
 
-    fn adaptive(&self, [s0, s1, p0, p1]: [f64; 4], whole: f64, depth: u32) -> f64 {
+    fn adaptive(&self, rect: [f64; 4], whole: f64, depth: u32, force: u32) -> f64 {
+        let [s0, s1, p0, p1] = rect;
         let (sm, pm) = (0.5 * (s0 + s1), 0.5 * (p0 + p1));
-        let kids = [[s0, sm, p0, pm], [sm, s1, p0, pm], [s0, sm, pm, p1], [sm, s1, pm, p1]];
+        let kids = [
+            [s0, sm, p0, pm],
+            [sm, s1, p0, pm],
+            [s0, sm, pm, p1],
+            [sm, s1, pm, p1],
+        ];
         let parts = kids.map(|k| self.rect(k));
         let split: f64 = parts.iter().sum();
-        if depth == 0 || (split - whole).abs() <= self.tol {
+        if depth == 0 || (force == 0 && (split - whole).abs() <= self.tol) {
             return split;
         }
         kids.iter()
             .zip(parts)
-            .map(|(&k, w)| self.adaptive(k, w, depth - 1))
+            .map(|(&k, w)| self.adaptive(k, w, depth - 1, force.saturating_sub(1)))
             .sum()
     }
 }
@@ -310,16 +360,20 @@ pub fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// Integral of `f` over the whole sphere (see [`integrate_cells`]).
+/// Integral of `f` over the whole sphere (see [`integrate_cells`]), with
+/// cells refined until a split changes them by at most `tol`.
 pub fn integrate_sphere(
     axis: Vec3,
     spacing: ThetaSpacing,
-    nt: usize,
-    np: usize,
+    (nt, np): (usize, usize),
+    tol: f64,
     f: impl Fn(Vec3) -> f64,
 ) -> f64 {
     let frame = Frame::from_normal(axis.normalize());
-    integrate_cells(&frame, spacing, nt, np, 4, 1e-9, f).0.iter().sum()
+    integrate_cells(&frame, spacing, nt, np, 4, tol, f)
+        .0
+        .iter()
+        .sum()
 }
 
 /// Pearson chi-square test of observed counts against expected counts,
@@ -332,6 +386,7 @@ pub fn chi2_test(obs: &[f64], exp: &[f64], min_expected: f64) -> Chi2Outcome {
     let (mut pooled_obs, mut pooled_exp, mut pooled) = (0.0, 0.0, 0usize);
     let (mut stat, mut dof) = (0.0, 0usize);
     let mut error = None;
+    let mut worst = Vec::new();
     for &k in &order {
         let (o, e) = (obs[k], exp[k]);
         if e <= 0.0 {
@@ -345,8 +400,12 @@ pub fn chi2_test(obs: &[f64], exp: &[f64], min_expected: f64) -> Chi2Outcome {
         } else {
             stat += (o - e) * (o - e) / e;
             dof += 1;
+            worst.push((k, o, e));
         }
     }
+    let contribution = |&(_, o, e): &(usize, f64, f64)| (o - e) * (o - e) / e;
+    worst.sort_by(|a, b| contribution(b).total_cmp(&contribution(a)));
+    worst.truncate(4);
     if pooled > 0 {
         stat += (pooled_obs - pooled_exp) * (pooled_obs - pooled_exp) / pooled_exp;
         dof += 1;
@@ -363,6 +422,7 @@ pub fn chi2_test(obs: &[f64], exp: &[f64], min_expected: f64) -> Chi2Outcome {
         failures: 0,
         pdf_integral: f64::NAN,
         error,
+        worst,
     }
 }
 
@@ -468,7 +528,11 @@ mod tests {
             let nodes = gauss_legendre(n);
             for deg in 0..(2 * n) {
                 let q: f64 = nodes.iter().map(|(x, w)| w * x.powi(deg as i32)).sum();
-                let exact = if deg % 2 == 1 { 0.0 } else { 2.0 / (deg + 1) as f64 };
+                let exact = if deg % 2 == 1 {
+                    0.0
+                } else {
+                    2.0 / (deg + 1) as f64
+                };
                 assert!((q - exact).abs() < 1e-12, "n={n} deg={deg} q={q}");
             }
         }
@@ -477,7 +541,12 @@ mod tests {
     #[test]
     fn p_values_match_tables() {
         // 95th percentiles of the chi-square distribution.
-        for (dof, q95) in [(1, 3.841_459), (10, 18.307_038), (100, 124.342_113), (1000, 1_074.679_449)] {
+        for (dof, q95) in [
+            (1, 3.841_459),
+            (10, 18.307_038),
+            (100, 124.342_113),
+            (1000, 1_074.679_449),
+        ] {
             let p = chi2_p_value(q95, dof);
             assert!((p - 0.05).abs() < 1e-5, "dof={dof} p={p}");
         }
@@ -489,10 +558,11 @@ mod tests {
     #[test]
     fn sphere_quadrature_is_exact_for_constants_and_polynomials() {
         for spacing in [ThetaSpacing::Cosine, ThetaSpacing::Power(2.0)] {
-            let area = integrate_sphere(Vec3::Y, spacing, 64, 32, |_| 1.0);
+            let area = integrate_sphere(Vec3::Y, spacing, (64, 32), 1e-9, |_| 1.0);
             assert!((area - 4.0 * PI).abs() < 1e-4, "{spacing:?} {area}");
             // ∫ max(0, z) dω = pi, with a kink on the horizon.
-            let proj = integrate_sphere(Vec3::Z, spacing, 64, 32, |w| (w.z as f64).max(0.0));
+            let proj =
+                integrate_sphere(Vec3::Z, spacing, (64, 32), 1e-9, |w| (w.z as f64).max(0.0));
             assert!((proj - PI).abs() < 1e-3, "{spacing:?} {proj}");
         }
     }

@@ -54,10 +54,11 @@ pub fn cos2_theta(w: Vec3) -> f32 {
     w.z * w.z
 }
 
-/// Squared sine of the polar angle, clamped at 0 against round-off.
+/// Squared sine of the polar angle of a unit vector, as `x^2 + y^2`: unlike
+/// `1 - z^2` it keeps full precision near the pole, where peaked lobes live.
 #[inline]
 pub fn sin2_theta(w: Vec3) -> f32 {
-    (1.0 - cos2_theta(w)).max(0.0)
+    (w.x * w.x + w.y * w.y).min(1.0)
 }
 
 /// Sine of the polar angle.

@@ -116,7 +116,10 @@ impl Sampler {
     pub fn get_1d(&self, sample_index: u32, dimension: u32) -> f32 {
         let key = hash_combine(hash_combine(self.key, TAG_1D), dimension);
         let index = nested_uniform_scramble(sample_index, mix32(key));
-        to_unit(nested_uniform_scramble(sobol_dim0(index), hash_combine(key, 1)))
+        to_unit(nested_uniform_scramble(
+            sobol_dim0(index),
+            hash_combine(key, 1),
+        ))
     }
 }
 

@@ -155,7 +155,13 @@ mod tests {
     fn chi2_uniform_hemisphere_and_sphere() {
         let hemi = DirectionalChi2::default().run(
             |u| Some(sample_uniform_hemisphere(u)),
-            |w| if w.z >= 0.0 { uniform_hemisphere_pdf() } else { 0.0 },
+            |w| {
+                if w.z >= 0.0 {
+                    uniform_hemisphere_pdf()
+                } else {
+                    0.0
+                }
+            },
         );
         assert!(hemi.passed(), "{hemi:?}");
         let sphere = DirectionalChi2::default()
@@ -169,7 +175,13 @@ mod tests {
         // is the harness's own sanity check.
         let out = DirectionalChi2::default().run(
             |u| Some(sample_cosine_hemisphere(u)),
-            |w| if w.z >= 0.0 { uniform_hemisphere_pdf() } else { 0.0 },
+            |w| {
+                if w.z >= 0.0 {
+                    uniform_hemisphere_pdf()
+                } else {
+                    0.0
+                }
+            },
         );
         assert!(!out.passed(), "{out:?}");
     }

@@ -3,6 +3,7 @@
 //! same folder, then rename: an interrupted render never leaves a partial file).
 
 pub mod exr;
+pub mod mitsuba;
 pub mod png;
 
 use std::path::{Path, PathBuf};

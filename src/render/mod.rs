@@ -57,7 +57,13 @@ pub struct RenderParams {
 
 impl Default for RenderParams {
     fn default() -> Self {
-        RenderParams { mode: Mode::Mis, width: 640, height: 360, spp: 16, seed: 0 }
+        RenderParams {
+            mode: Mode::Mis,
+            width: 640,
+            height: 360,
+            spp: 16,
+            seed: 0,
+        }
     }
 }
 
@@ -134,12 +140,18 @@ struct PixelOut {
 impl<'s> Renderer<'s> {
     pub fn new(scene: &'s Scene, params: RenderParams) -> Result<Renderer<'s>, RenderError> {
         if params.width == 0 || params.height == 0 {
-            return Err(RenderError::Invalid("resolution must be at least 1x1".into()));
+            return Err(RenderError::Invalid(
+                "resolution must be at least 1x1".into(),
+            ));
         }
         if params.spp == 0 {
             return Err(RenderError::Invalid("--spp must be at least 1".into()));
         }
-        Ok(Renderer { params, world: World::new(scene)?, tracker: ChangeTracker::new() })
+        Ok(Renderer {
+            params,
+            world: World::new(scene)?,
+            tracker: ChangeTracker::new(),
+        })
     }
 
     pub fn world(&self) -> &World<'s> {
@@ -170,7 +182,12 @@ impl<'s> Renderer<'s> {
             rays,
             rays_total: rays.total(),
             rays_per_second: rays.total() as f64 / t_render.max(1e-9),
-            seconds: StageSeconds { scene: t_scene, commit: t_commit, render: t_render, total },
+            seconds: StageSeconds {
+                scene: t_scene,
+                commit: t_commit,
+                render: t_render,
+                total,
+            },
             changes,
             commit: commit.into(),
             nonfinite_pixels: nonfinite,
@@ -182,7 +199,9 @@ impl<'s> Renderer<'s> {
     fn render_mis(&self, camera: &Camera, frame: i64) -> (Vec<PixelOut>, RayCounts) {
         let (w, h) = (self.params.width, self.params.height);
         let tiles_x = w.div_ceil(TILE);
-        let tiles: Vec<(usize, usize)> = (0..h.div_ceil(TILE)).flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty))).collect();
+        let tiles: Vec<(usize, usize)> = (0..h.div_ceil(TILE))
+            .flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty)))
+            .collect();
         let results: Vec<(Vec<(usize, PixelOut)>, RayCounts)> = tiles
             .par_iter()
             .map(|&(tx, ty)| {
@@ -208,12 +227,23 @@ impl<'s> Renderer<'s> {
         (pixels, rays)
     }
 
-    fn pixel_mis(&self, camera: &Camera, frame: i64, x: usize, y: usize, rays: &mut RayCounts) -> PixelOut {
+    fn pixel_mis(
+        &self,
+        camera: &Camera,
+        frame: i64,
+        x: usize,
+        y: usize,
+        rays: &mut RayCounts,
+    ) -> PixelOut {
         let world = &self.world;
         let pixel = (y * self.params.width + x) as u32;
         let sampler = Sampler::new(self.params.seed, frame as u32, pixel);
         let mut sum = glam::Vec3::ZERO;
-        let mut out = PixelOut { depth: f32::INFINITY, object: -1.0, ..Default::default() };
+        let mut out = PixelOut {
+            depth: f32::INFINITY,
+            object: -1.0,
+            ..Default::default()
+        };
         for i in 0..self.params.spp {
             let mut stream = SampleStream::new(&sampler, i);
             let jitter = stream.next_2d();
@@ -245,9 +275,17 @@ impl<'s> Renderer<'s> {
         let (w, h) = (self.params.width, self.params.height);
         let mut image = FrameImage::new(w, h);
         image.rgb = pixels.iter().map(|p| p.rgb).collect();
-        image.aovs.push(Aov::scalar("Z", pixels.iter().map(|p| p.depth).collect()));
-        image.aovs.push(Aov::vector("N", pixels.iter().flat_map(|p| p.normal).collect()));
-        image.aovs.push(Aov::scalar("objectId", pixels.iter().map(|p| p.object).collect()));
+        image
+            .aovs
+            .push(Aov::scalar("Z", pixels.iter().map(|p| p.depth).collect()));
+        image.aovs.push(Aov::vector(
+            "N",
+            pixels.iter().flat_map(|p| p.normal).collect(),
+        ));
+        image.aovs.push(Aov::scalar(
+            "objectId",
+            pixels.iter().map(|p| p.object).collect(),
+        ));
         image
     }
 }

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use glam::{Mat3, Mat4, Vec2, Vec3};
 
 use crate::light::EnvMap;
-use crate::material::Bsdf;
+use crate::material::{Bsdf, Phong};
 use crate::scene::{ChangeSet, FrameScene, Material, Scene};
 use crate::texture::Texture;
 use crate::trace::{CommitStats, Hit, InstanceId, MeshId, Ray, Tracer};
@@ -38,7 +38,11 @@ impl Surface {
     /// A ray leaving the surface towards `dir`, offset off the surface on the
     /// side `dir` points to.
     pub fn spawn(&self, dir: Vec3, tfar: f32) -> Ray {
-        let side = if dir.dot(self.ng) >= 0.0 { self.ng } else { -self.ng };
+        let side = if dir.dot(self.ng) >= 0.0 {
+            self.ng
+        } else {
+            -self.ng
+        };
         Ray::segment(self.p + side * self.eps, dir, 0.0, tfar)
     }
 }
@@ -64,14 +68,21 @@ pub struct World<'s> {
     pub frame: Option<FrameScene>,
 }
 
-fn bsdf_of(m: &Material) -> Bsdf {
+/// The BSDF of a material (the mapping rule lives in `Bsdf::from_preview_surface`).
+pub fn bsdf_of(m: &Material) -> Bsdf {
     match m {
-        Material::PreviewSurface { diffuse_color, roughness, metallic, .. } => {
-            Bsdf::from_preview_surface(*diffuse_color, *roughness, *metallic)
-        }
-        Material::Phong { diffuse, specular, exponent, .. } => {
-            Bsdf::Phong { kd: *diffuse, ks: *specular, exponent: *exponent }
-        }
+        Material::PreviewSurface {
+            diffuse_color,
+            roughness,
+            metallic,
+            ..
+        } => Bsdf::from_preview_surface(*diffuse_color, *roughness, *metallic),
+        Material::Phong {
+            diffuse,
+            specular,
+            exponent,
+            ..
+        } => Bsdf::Phong(Phong::new(*diffuse, *specular, *exponent)),
     }
 }
 
@@ -83,12 +94,18 @@ impl<'s> World<'s> {
         let mut prim_mesh = Vec::with_capacity(scene.prims.len());
         for prim in &scene.prims {
             let mesh = &scene.meshes[prim.mesh];
-            let deforming = prim.deformation.as_ref().is_some_and(|d| !d.points.is_constant());
+            let deforming = prim
+                .deformation
+                .as_ref()
+                .is_some_and(|d| !d.points.is_constant());
             let id = match (deforming, mesh_ids[prim.mesh]) {
                 // a static mesh's BLAS is shared by every prim that uses it
                 (false, Some(id)) => id,
                 _ => {
-                    let points = prim.deformation.as_ref().map_or(mesh.points.clone(), |d| d.points.values()[0].0.clone());
+                    let points = prim
+                        .deformation
+                        .as_ref()
+                        .map_or(mesh.points.clone(), |d| d.points.values()[0].0.clone());
                     let id = tracer.add_mesh(&points, &mesh.triangles, deforming)?;
                     if !deforming {
                         mesh_ids[prim.mesh] = Some(id);
@@ -104,25 +121,58 @@ impl<'s> World<'s> {
         let mut textures = Vec::with_capacity(bsdfs.len());
         for m in &scene.materials {
             textures.push(match m {
-                Material::PreviewSurface { diffuse_texture: Some(t), .. } => Some(Texture::load(t)?),
+                Material::PreviewSurface {
+                    diffuse_texture: Some(t),
+                    ..
+                } => Some(Texture::load(t)?),
                 _ => None,
             });
         }
         textures.push(None);
         let dome = &scene.dome;
         let env = match &dome.texture {
-            Some(path) => EnvMap::load(path, dome.color, dome.intensity as f32, dome.exposure as f32)?,
+            Some(path) => EnvMap::load(
+                path,
+                dome.color,
+                dome.intensity as f32,
+                dome.exposure as f32,
+            )?,
             None => EnvMap::constant(dome.radiance_scale()),
         };
-        let xforms = scene.prims.iter().map(|_| PrimXform { world_from_object: Mat4::IDENTITY, normal_matrix: Mat3::IDENTITY }).collect();
-        let points = scene.prims.iter().map(|p| scene.meshes[p.mesh].points.clone()).collect();
-        Ok(World { scene, tracer, bsdfs, textures, env, prim_mesh, xforms, points, frame: None })
+        let xforms = scene
+            .prims
+            .iter()
+            .map(|_| PrimXform {
+                world_from_object: Mat4::IDENTITY,
+                normal_matrix: Mat3::IDENTITY,
+            })
+            .collect();
+        let points = scene
+            .prims
+            .iter()
+            .map(|p| scene.meshes[p.mesh].points.clone())
+            .collect();
+        Ok(World {
+            scene,
+            tracer,
+            bsdfs,
+            textures,
+            env,
+            prim_mesh,
+            xforms,
+            points,
+            frame: None,
+        })
     }
 
     /// Brings the world to `frame`: only prims in `changes` (everything on the
     /// initial frame) get new transforms or points; then one commit, which
     /// does nothing when nothing changed.
-    pub fn set_frame(&mut self, frame: FrameScene, changes: &ChangeSet) -> Result<CommitStats, RenderError> {
+    pub fn set_frame(
+        &mut self,
+        frame: FrameScene,
+        changes: &ChangeSet,
+    ) -> Result<CommitStats, RenderError> {
         let all: Vec<usize>;
         let (moved, deformed): (&[usize], &[usize]) = if changes.initial {
             all = (0..self.scene.prims.len()).collect();
@@ -133,7 +183,10 @@ impl<'s> World<'s> {
         for &id in moved {
             let m = frame.prims[id].world_from_object.as_mat4();
             self.tracer.set_transform(InstanceId(id as u32), m);
-            self.xforms[id] = PrimXform { world_from_object: m, normal_matrix: Mat3::from_mat4(m).inverse().transpose() };
+            self.xforms[id] = PrimXform {
+                world_from_object: m,
+                normal_matrix: Mat3::from_mat4(m).inverse().transpose(),
+            };
         }
         for &id in deformed {
             if let Some(points) = &frame.prims[id].points {
@@ -143,7 +196,8 @@ impl<'s> World<'s> {
                 self.points[id] = points.clone();
             }
         }
-        self.env.set_world_from_light(frame.dome.world_from_light.as_mat3());
+        self.env
+            .set_world_from_light(frame.dome.world_from_light.as_mat3());
         self.frame = Some(frame);
         Ok(self.tracer.commit()?)
     }
@@ -158,12 +212,16 @@ impl<'s> World<'s> {
 
     /// The closest surface along a ray.
     pub fn intersect(&self, ray: &Ray) -> Option<Surface> {
-        self.tracer.intersect1(ray).map(|hit| self.surface(&hit, ray))
+        self.tracer
+            .intersect1(ray)
+            .map(|hit| self.surface(&hit, ray))
     }
 
     /// World position of a prim's local vertex `i` at the current frame.
     fn vertex(&self, prim: usize, i: u32) -> Vec3 {
-        self.xforms[prim].world_from_object.transform_point3(self.points[prim][i as usize])
+        self.xforms[prim]
+            .world_from_object
+            .transform_point3(self.points[prim][i as usize])
     }
 
     /// The shading point of a hit.
@@ -173,7 +231,11 @@ impl<'s> World<'s> {
         let mesh = &self.scene.meshes[scene_prim.mesh];
         let tri = hit.triangle as usize;
         let [i0, i1, i2] = mesh.triangles[tri];
-        let (p0, p1, p2) = (self.vertex(prim, i0), self.vertex(prim, i1), self.vertex(prim, i2));
+        let (p0, p1, p2) = (
+            self.vertex(prim, i0),
+            self.vertex(prim, i1),
+            self.vertex(prim, i2),
+        );
         let b = Vec3::new(1.0 - hit.u - hit.v, hit.u, hit.v);
         let p = p0 * b.x + p1 * b.y + p2 * b.z;
         let mut ng = (p1 - p0).cross(p2 - p0).normalize_or_zero();
@@ -196,7 +258,10 @@ impl<'s> World<'s> {
             }
             _ => ng,
         };
-        let uv = mesh.uvs.as_ref().map(|uv| uv[3 * tri] * b.x + uv[3 * tri + 1] * b.y + uv[3 * tri + 2] * b.z);
+        let uv = mesh
+            .uvs
+            .as_ref()
+            .map(|uv| uv[3 * tri] * b.x + uv[3 * tri + 1] * b.y + uv[3 * tri + 2] * b.z);
         let magnitude = p0.abs().max(p1.abs()).max(p2.abs()).max_element();
         Surface {
             p,
@@ -213,7 +278,10 @@ impl<'s> World<'s> {
 
     /// Deforming meshes' authored normals go stale as they deform: shade them with geometric normals.
     fn is_deforming(&self, prim: usize) -> bool {
-        self.scene.prims[prim].deformation.as_ref().is_some_and(|d| !d.points.is_constant())
+        self.scene.prims[prim]
+            .deformation
+            .as_ref()
+            .is_some_and(|d| !d.points.is_constant())
     }
 
     /// The texture factor of a surface (1 where the material has no texture).

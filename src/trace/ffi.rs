@@ -19,7 +19,7 @@
 //! as a Rust enum, and a code the 4.2 headers do not know would be undefined
 //! behaviour to receive as that enum.
 
-use embree4_sys::{RTCRay, RTCRay16, RTCRay8};
+use embree4_sys::{RTCRay, RTCRay16};
 
 pub(crate) const INVALID_ID: u32 = u32::MAX;
 
@@ -61,14 +61,6 @@ pub(crate) struct HitK<const K: usize> {
     pub inst_prim_id: [[u32; K]; 1],
 }
 
-/// `RTCRayHit8` (32-byte aligned).
-#[repr(C, align(32))]
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct RayHit8 {
-    pub ray: RTCRay8,
-    pub hit: HitK<8>,
-}
-
 /// `RTCRayHit16` (64-byte aligned).
 #[repr(C, align(64))]
 #[derive(Clone, Copy, Debug)]
@@ -76,11 +68,6 @@ pub(crate) struct RayHit16 {
     pub ray: RTCRay16,
     pub hit: HitK<16>,
 }
-
-/// Valid mask for a packet, with the packet's alignment.
-#[repr(C, align(32))]
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Valid8(pub [i32; 8]);
 
 /// Valid mask for a packet, with the packet's alignment.
 #[repr(C, align(64))]
@@ -95,9 +82,7 @@ const _: () = {
     assert!(std::mem::size_of::<RayHit1>() == 96);
     assert!(std::mem::align_of::<RayHit1>() == 16);
     assert!(std::mem::offset_of!(RayHit1, hit) == 48);
-    assert!(std::mem::size_of::<HitK<8>>() == 9 * 32);
-    assert!(std::mem::offset_of!(RayHit8, hit) == 12 * 32);
-    assert!(std::mem::size_of::<RayHit8>() == 21 * 32);
+    assert!(std::mem::size_of::<HitK<16>>() == 9 * 64);
     assert!(std::mem::offset_of!(RayHit16, hit) == 12 * 64);
     assert!(std::mem::size_of::<RayHit16>() == 21 * 64);
     assert!(std::mem::size_of::<RTCRay>() == 48);

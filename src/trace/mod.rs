@@ -109,7 +109,11 @@ pub enum TraceError {
     #[error("mesh {0} was not added as deforming")]
     NotDeforming(u32),
     #[error("mesh {mesh} has {expected} points, got {got}")]
-    PointCountMismatch { mesh: u32, expected: usize, got: usize },
+    PointCountMismatch {
+        mesh: u32,
+        expected: usize,
+        got: usize,
+    },
     #[error("too many {0}")]
     TooMany(&'static str),
 }
@@ -129,7 +133,9 @@ unsafe extern "C" fn on_embree_error(user: *mut c_void, code: u32, msg: *const c
         String::new()
     } else {
         // SAFETY: Embree passes a NUL-terminated string valid for the call.
-        unsafe { CStr::from_ptr(msg) }.to_string_lossy().into_owned()
+        unsafe { CStr::from_ptr(msg) }
+            .to_string_lossy()
+            .into_owned()
     };
     if let Ok(mut first) = slot.first.lock() {
         if first.is_none() {
@@ -154,7 +160,6 @@ struct Mesh {
 
 struct Instance {
     geometry: sys::RTCGeometry,
-    mesh: u32,
     world_from_object: Mat4,
     attached: bool,
     dirty: bool,
@@ -203,7 +208,7 @@ impl Tracer {
                 &*errors as *const ErrorSlot as *mut c_void,
             );
             let top = sys::rtcNewScene(device);
-            let mut tracer = Tracer {
+            let tracer = Tracer {
                 device,
                 top,
                 meshes: Vec::new(),
@@ -245,7 +250,9 @@ impl Tracer {
         check_points(positions)?;
         let n = positions.len();
         if u32::try_from(n).is_err() || u32::try_from(triangles.len()).is_err() {
-            return Err(TraceError::InvalidMesh("more than 2^32 points or triangles".into()));
+            return Err(TraceError::InvalidMesh(
+                "more than 2^32 points or triangles".into(),
+            ));
         }
         if let Some((i, tri)) = triangles
             .iter()
@@ -335,7 +342,11 @@ impl Tracer {
 
     /// New vertex positions for a deforming mesh (same count): refit before
     /// the next commit. Queries keep seeing the old positions until then.
-    pub fn update_mesh_points(&mut self, mesh: MeshId, positions: &[Vec3]) -> Result<(), TraceError> {
+    pub fn update_mesh_points(
+        &mut self,
+        mesh: MeshId,
+        positions: &[Vec3],
+    ) -> Result<(), TraceError> {
         let m = self
             .meshes
             .get_mut(mesh.0 as usize)
@@ -383,7 +394,6 @@ impl Tracer {
             m.instances.push(id);
             self.instances.push(Instance {
                 geometry: geom,
-                mesh: mesh.0,
                 world_from_object,
                 attached: false,
                 dirty: true,
@@ -418,8 +428,9 @@ impl Tracer {
                     continue;
                 }
                 if m.has_pending && !m.geometry.is_null() {
-                    let vb = sys::rtcGetGeometryBufferData(m.geometry, sys::RTCBufferType::VERTEX, 0)
-                        as *mut [f32; 3];
+                    let vb =
+                        sys::rtcGetGeometryBufferData(m.geometry, sys::RTCBufferType::VERTEX, 0)
+                            as *mut [f32; 3];
                     if !vb.is_null() {
                         write_points(vb, &m.pending);
                     }
@@ -488,7 +499,7 @@ impl Tracer {
     /// Closest hit along the ray, in the last committed scene.
     #[inline]
     pub fn intersect1(&self, ray: &Ray) -> Option<Hit> {
-        if !self.live || !(ray.tnear <= ray.tfar) {
+        if !self.live || !active(ray) {
             return None;
         }
         let mut rh = RayHit1 {
@@ -528,7 +539,7 @@ impl Tracer {
     /// Whether anything blocks the ray within `[tnear, tfar]`.
     #[inline]
     pub fn occluded1(&self, ray: &Ray) -> bool {
-        if !self.live || !(ray.tnear <= ray.tfar) {
+        if !self.live || !active(ray) {
             return false;
         }
         let mut r = rtc_ray(ray);
@@ -539,43 +550,37 @@ impl Tracer {
 
     /// Closest hits for a tile's worth of rays (`hits.len() == rays.len()`).
     pub fn intersect(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
-        assert_eq!(rays.len(), hits.len(), "intersect: rays and hits differ in length");
+        assert_eq!(
+            rays.len(),
+            hits.len(),
+            "intersect: rays and hits differ in length"
+        );
         if !self.live {
             hits.fill(None);
             return;
         }
-        match BULK {
-            Bulk::Loop => {
-                for (r, h) in rays.iter().zip(hits.iter_mut()) {
-                    *h = self.intersect1(r);
-                }
-            }
-            Bulk::Packet16 => {
-                for (rc, hc) in rays.chunks(PACKET).zip(hits.chunks_mut(PACKET)) {
-                    self.intersect16(rc, hc);
-                }
-            }
+        // 16-wide packets (AVX-512 native here): 1.7x the single-ray loop on
+        // coherent rays and ~1.1x on incoherent ones (benches/trace.rs).
+        for (rc, hc) in rays.chunks(PACKET).zip(hits.chunks_mut(PACKET)) {
+            self.intersect16(rc, hc);
         }
     }
 
     /// Occlusion for a tile's worth of rays (`out.len() == rays.len()`).
     pub fn occluded(&self, rays: &[Ray], out: &mut [bool]) {
-        assert_eq!(rays.len(), out.len(), "occluded: rays and out differ in length");
+        assert_eq!(
+            rays.len(),
+            out.len(),
+            "occluded: rays and out differ in length"
+        );
         if !self.live {
             out.fill(false);
             return;
         }
-        match BULK {
-            Bulk::Loop => {
-                for (r, o) in rays.iter().zip(out.iter_mut()) {
-                    *o = self.occluded1(r);
-                }
-            }
-            Bulk::Packet16 => {
-                for (rc, oc) in rays.chunks(PACKET).zip(out.chunks_mut(PACKET)) {
-                    self.occluded16(rc, oc);
-                }
-            }
+        // 16-wide packets: 1.5x the single-ray loop on coherent shadow rays, on
+        // par with it (within 2%) on incoherent ones (benches/trace.rs).
+        for (rc, oc) in rays.chunks(PACKET).zip(out.chunks_mut(PACKET)) {
+            self.occluded16(rc, oc);
         }
     }
 
@@ -591,7 +596,7 @@ impl Tracer {
         // SAFETY: all-zero is a valid bit pattern for these plain-data structs.
         let mut p: RayHit16 = unsafe { std::mem::zeroed() };
         for (k, r) in rays.iter().enumerate() {
-            if r.tnear <= r.tfar {
+            if active(r) {
                 valid.0[k] = -1;
             }
             p.ray.org_x[k] = r.org.x;
@@ -613,7 +618,7 @@ impl Tracer {
                 valid.0.as_ptr(),
                 self.top,
                 &mut p as *mut RayHit16 as *mut sys::RTCRayHit16,
-                if let Some(c) = std::env::var_os("COH") { &mut sys::RTCIntersectArguments { flags: if c == "1" { sys::RTCRayQueryFlags::COHERENT } else { sys::RTCRayQueryFlags::NONE }, feature_mask: sys::RTCFeatureFlags::RTC_FEATURE_FLAG_ALL, context: ptr::null_mut(), filter: None, intersect: None } } else { ptr::null_mut() },
+                ptr::null_mut(),
             )
         };
         for (k, h) in hits.iter_mut().enumerate() {
@@ -637,7 +642,7 @@ impl Tracer {
         // SAFETY: all-zero is a valid bit pattern for this plain-data struct.
         let mut p: sys::RTCRay16 = unsafe { std::mem::zeroed() };
         for (k, r) in rays.iter().enumerate() {
-            if r.tnear <= r.tfar {
+            if active(r) {
                 valid.0[k] = -1;
             }
             p.org_x[k] = r.org.x;
@@ -658,15 +663,6 @@ impl Tracer {
     }
 }
 
-#[derive(Clone, Copy, PartialEq, Eq)]
-#[allow(dead_code)]
-enum Bulk {
-    Loop,
-    Packet16,
-}
-
-const BULK: Bulk = Bulk::Packet16;
-
 impl Drop for Tracer {
     fn drop(&mut self) {
         // SAFETY: we hold one reference to each handle; Embree refcounts the rest.
@@ -684,6 +680,12 @@ impl Drop for Tracer {
             sys::rtcReleaseDevice(self.device);
         }
     }
+}
+
+/// Embree traces a ray only over a non-empty interval (false for NaN too).
+#[inline]
+fn active(r: &Ray) -> bool {
+    r.tnear <= r.tfar
 }
 
 #[inline]

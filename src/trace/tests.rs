@@ -31,10 +31,7 @@ impl Rng {
 }
 
 fn unit_triangle() -> (Vec<Vec3>, Vec<[u32; 3]>) {
-    (
-        vec![Vec3::ZERO, Vec3::X, Vec3::Y],
-        vec![[0, 1, 2]],
-    )
+    (vec![Vec3::ZERO, Vec3::X, Vec3::Y], vec![[0, 1, 2]])
 }
 
 /// Axis-aligned cube [-1, 1]^3, 12 triangles.
@@ -88,11 +85,7 @@ fn sphere(n: u32, radius: f32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     (p, t)
 }
 
-fn single(
-    positions: &[Vec3],
-    triangles: &[[u32; 3]],
-    xf: Mat4,
-) -> (Tracer, MeshId, InstanceId) {
+fn single(positions: &[Vec3], triangles: &[[u32; 3]], xf: Mat4) -> (Tracer, MeshId, InstanceId) {
     let mut tr = Tracer::new().unwrap();
     let m = tr.add_mesh(positions, triangles, false).unwrap();
     let i = tr.add_instance(m, xf).unwrap();
@@ -250,9 +243,15 @@ fn unit_triangle_hit_and_barycentrics() {
     assert_eq!(h.instance, inst.0);
     // From below, too (no backface culling), with a non-unit direction.
     let h = tr
-        .intersect1(&Ray::new(Vec3::new(0.5, 0.25, -3.0), Vec3::new(0.0, 0.0, 2.0)))
+        .intersect1(&Ray::new(
+            Vec3::new(0.5, 0.25, -3.0),
+            Vec3::new(0.0, 0.0, 2.0),
+        ))
         .expect("hit");
-    assert!(close(h.t, 1.5) && close(h.u, 0.5) && close(h.v, 0.25), "{h:?}");
+    assert!(
+        close(h.t, 1.5) && close(h.u, 0.5) && close(h.v, 0.25),
+        "{h:?}"
+    );
     // Misses: outside the triangle, parallel, pointing away.
     assert!(tr
         .intersect1(&Ray::new(Vec3::new(0.6, 0.6, 1.0), -Vec3::Z))
@@ -299,7 +298,9 @@ fn cube_hits_analytic() {
         .intersect1(&Ray::new(Vec3::new(10.5, 0.0, 0.0), Vec3::X))
         .unwrap();
     assert!(close(h.t, 0.5));
-    assert!(tr.intersect1(&Ray::new(Vec3::new(0.0, 5.0, 0.0), Vec3::X)).is_none());
+    assert!(tr
+        .intersect1(&Ray::new(Vec3::new(0.0, 5.0, 0.0), Vec3::X))
+        .is_none());
 }
 
 #[test]
@@ -320,10 +321,16 @@ fn occlusion_and_ray_interval() {
         .intersect1(&Ray::segment(org, Vec3::X, 4.5, 100.0))
         .unwrap();
     assert!(close(h.t, 6.0), "{h:?}");
-    assert!(tr.intersect1(&Ray::segment(org, Vec3::X, 0.0, 3.9)).is_none());
-    assert!(tr.intersect1(&Ray::segment(org, Vec3::X, 4.1, 5.9)).is_none());
+    assert!(tr
+        .intersect1(&Ray::segment(org, Vec3::X, 0.0, 3.9))
+        .is_none());
+    assert!(tr
+        .intersect1(&Ray::segment(org, Vec3::X, 4.1, 5.9))
+        .is_none());
     // Empty / inverted / NaN intervals miss.
-    assert!(tr.intersect1(&Ray::segment(org, Vec3::X, 5.0, 4.0)).is_none());
+    assert!(tr
+        .intersect1(&Ray::segment(org, Vec3::X, 5.0, 4.0))
+        .is_none());
     assert!(!tr.occluded1(&Ray::segment(org, Vec3::X, 5.0, 4.0)));
     assert!(!tr.occluded1(&Ray::segment(org, Vec3::X, f32::NAN, 10.0)));
     // Bulk agrees on the interval cases.
@@ -350,12 +357,23 @@ fn bounds_of_committed_scene() {
     let m = tr.add_mesh(&p, &t, false).unwrap();
     tr.add_instance(m, Mat4::from_translation(Vec3::new(3.0, 0.0, 0.0)))
         .unwrap();
-    tr.add_instance(m, Mat4::from_scale(Vec3::splat(2.0))).unwrap();
-    assert_eq!(tr.bounds(), (Vec3::ZERO, Vec3::ZERO), "nothing committed yet");
+    tr.add_instance(m, Mat4::from_scale(Vec3::splat(2.0)))
+        .unwrap();
+    assert_eq!(
+        tr.bounds(),
+        (Vec3::ZERO, Vec3::ZERO),
+        "nothing committed yet"
+    );
     tr.commit().unwrap();
     let (lo, hi) = tr.bounds();
-    assert!((lo - Vec3::new(-2.0, -2.0, -2.0)).abs().max_element() < 1e-4, "{lo}");
-    assert!((hi - Vec3::new(4.0, 2.0, 2.0)).abs().max_element() < 1e-4, "{hi}");
+    assert!(
+        (lo - Vec3::new(-2.0, -2.0, -2.0)).abs().max_element() < 1e-4,
+        "{lo}"
+    );
+    assert!(
+        (hi - Vec3::new(4.0, 2.0, 2.0)).abs().max_element() < 1e-4,
+        "{hi}"
+    );
 }
 
 // ---------------------------------------------------------------- instances
@@ -623,7 +641,11 @@ fn incoherent_rays(n: usize, seed: u64) -> Vec<Ray> {
                 rng.range(0.01, 3.0),
             );
             let dir = rng.unit() * rng.range(0.5, 2.0);
-            let tfar = if k % 3 == 0 { rng.range(0.5, 5.0) } else { f32::INFINITY };
+            let tfar = if k % 3 == 0 {
+                rng.range(0.5, 5.0)
+            } else {
+                f32::INFINITY
+            };
             Ray::segment(org, dir, rng.range(0.0, 0.01), tfar)
         })
         .collect()
@@ -783,13 +805,16 @@ fn empty_scene_misses() {
     let mut tr = Tracer::new().unwrap();
     let rays = incoherent_rays(100, 1);
     let check = |tr: &Tracer| {
-        let mut hits = vec![Some(Hit {
-            t: 0.0,
-            instance: 0,
-            triangle: 0,
-            u: 0.0,
-            v: 0.0,
-        }); rays.len()];
+        let mut hits = vec![
+            Some(Hit {
+                t: 0.0,
+                instance: 0,
+                triangle: 0,
+                u: 0.0,
+                v: 0.0,
+            });
+            rays.len()
+        ];
         let mut occ = vec![true; rays.len()];
         tr.intersect(&rays, &mut hits);
         tr.occluded(&rays, &mut occ);

@@ -1,0 +1,319 @@
+//! Piecewise-constant 1D and 2D distributions (pbrt-v4's
+//! `PiecewiseConstant1D/2D`) for importance sampling tabulated functions.
+//! Owns the CDF tables and the exact densities of what they sample; it does
+//! not know what the tabulated function means (see the environment map).
+//!
+//! CDFs are accumulated and stored in f64 so that a bin's sampled mass
+//! matches its claimed density even for large, high-dynamic-range tables.
+
+use glam::Vec2;
+
+/// A piecewise-constant density on `[min, max]` proportional to `|func|`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PiecewiseConstant1D {
+    func: Vec<f32>,
+    cdf: Vec<f64>,
+    min: f32,
+    max: f32,
+    integral: f64,
+}
+
+impl PiecewiseConstant1D {
+    /// Tabulates `func` over `[min, max]`. Negative values count by their
+    /// magnitude and NaN as 0. A table with no mass (all zero, or empty)
+    /// becomes uniform so sampling still works.
+    pub fn new(func: &[f32], min: f32, max: f32) -> Self {
+        let clean = |v: f32| if v.is_finite() { v.abs() } else { 0.0 };
+        let mut func: Vec<f32> = func.iter().map(|&v| clean(v)).collect();
+        if func.is_empty() {
+            func.push(1.0);
+        }
+        let width = (max - min) as f64 / func.len() as f64;
+        let mut cdf = Self::running_sum(&func, width);
+        let mut integral = cdf[func.len()];
+        if !(integral > 0.0 && integral.is_finite()) {
+            func.iter_mut().for_each(|v| *v = 1.0);
+            cdf = Self::running_sum(&func, width);
+            integral = cdf[func.len()];
+        }
+        cdf.iter_mut().for_each(|c| *c /= integral);
+        Self {
+            func,
+            cdf,
+            min,
+            max,
+            integral,
+        }
+    }
+
+    fn running_sum(func: &[f32], width: f64) -> Vec<f64> {
+        let mut cdf = Vec::with_capacity(func.len() + 1);
+        let mut acc = 0.0f64;
+        cdf.push(0.0);
+        for &v in func {
+            acc += v as f64 * width;
+            cdf.push(acc);
+        }
+        cdf
+    }
+
+    /// Number of bins.
+    pub fn len(&self) -> usize {
+        self.func.len()
+    }
+
+    /// Always false: empty tables become one uniform bin.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Integral of the (cleaned) function over `[min, max]`.
+    pub fn integral(&self) -> f32 {
+        self.integral as f32
+    }
+
+    /// The (cleaned) tabulated values.
+    pub fn func(&self) -> &[f32] {
+        &self.func
+    }
+
+    /// Bin whose CDF interval contains `u`: the largest `i` with
+    /// `cdf[i] <= u`, so zero-mass bins (flat CDF) are never chosen.
+    fn find_interval(&self, u: f64) -> usize {
+        let n = self.func.len();
+        self.cdf
+            .partition_point(|&c| c <= u)
+            .saturating_sub(1)
+            .min(n - 1)
+    }
+
+    /// Maps `u` in [0, 1) to `(x, pdf(x), bin)`; `pdf` is with respect to
+    /// `x` and is > 0 for every `x` returned from a bin with mass.
+    pub fn sample_continuous(&self, u: f32) -> (f32, f32, usize) {
+        let u = u as f64;
+        let o = self.find_interval(u);
+        let mass = self.cdf[o + 1] - self.cdf[o];
+        let du = if mass > 0.0 {
+            ((u - self.cdf[o]) / mass).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let t = (o as f64 + du) / self.func.len() as f64;
+        let x = self.min as f64 + t * (self.max - self.min) as f64;
+        // Round-off must not push x onto the next bin's edge.
+        let x = (x as f32).clamp(self.min, self.max);
+        (x, self.pdf_of_bin(o), o)
+    }
+
+    fn pdf_of_bin(&self, o: usize) -> f32 {
+        (self.func[o] as f64 / self.integral) as f32
+    }
+
+    /// Bin containing `x` (clamped to the domain).
+    pub fn bin(&self, x: f32) -> usize {
+        let n = self.func.len();
+        let t = (x - self.min) / (self.max - self.min);
+        ((t * n as f32).max(0.0) as usize).min(n - 1)
+    }
+
+    /// Density at `x` (0 outside the domain).
+    pub fn pdf(&self, x: f32) -> f32 {
+        if !(x >= self.min && x <= self.max) {
+            return 0.0;
+        }
+        self.pdf_of_bin(self.bin(x))
+    }
+
+    /// The `u` that [`Self::sample_continuous`] maps to `x`; `None` outside
+    /// the domain.
+    pub fn invert(&self, x: f32) -> Option<f32> {
+        if !(x >= self.min && x <= self.max) {
+            return None;
+        }
+        let o = self.bin(x);
+        let n = self.func.len() as f64;
+        let t = (x - self.min) as f64 / (self.max - self.min) as f64;
+        let du = (t * n - o as f64).clamp(0.0, 1.0);
+        Some((self.cdf[o] + du * (self.cdf[o + 1] - self.cdf[o])) as f32)
+    }
+}
+
+/// A piecewise-constant density on [0, 1]^2 over an `nu x nv` table stored
+/// row by row (`func[v * nu + u]`), sampled as marginal in v then
+/// conditional in u.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PiecewiseConstant2D {
+    conditional: Vec<PiecewiseConstant1D>,
+    marginal: PiecewiseConstant1D,
+}
+
+impl PiecewiseConstant2D {
+    /// Tabulates `func` (`nu * nv` values, rows of constant v).
+    pub fn new(func: &[f32], nu: usize, nv: usize) -> Self {
+        assert_eq!(func.len(), nu * nv, "table size must be nu * nv");
+        assert!(nu > 0 && nv > 0, "table must not be empty");
+        let conditional: Vec<PiecewiseConstant1D> = func
+            .chunks_exact(nu)
+            .map(|row| PiecewiseConstant1D::new(row, 0.0, 1.0))
+            .collect();
+        // Rows with no mass became uniform: weigh them by their true mass, 0.
+        let row_mass: Vec<f32> = func
+            .chunks_exact(nu)
+            .zip(&conditional)
+            .map(|(row, c)| {
+                if row.iter().any(|v| v.abs() > 0.0) {
+                    c.integral()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let marginal = PiecewiseConstant1D::new(&row_mass, 0.0, 1.0);
+        Self {
+            conditional,
+            marginal,
+        }
+    }
+
+    /// Table resolution `(nu, nv)`.
+    pub fn resolution(&self) -> (usize, usize) {
+        (self.conditional[0].len(), self.marginal.len())
+    }
+
+    /// Integral of the table over [0, 1]^2.
+    pub fn integral(&self) -> f32 {
+        self.marginal.integral()
+    }
+
+    /// Maps `u` in [0, 1)^2 to `(p, pdf(p), [iu, iv])`.
+    pub fn sample_continuous(&self, u: Vec2) -> (Vec2, f32, [usize; 2]) {
+        let (v, pdf_v, iv) = self.marginal.sample_continuous(u.y);
+        let (x, pdf_u, iu) = self.conditional[iv].sample_continuous(u.x);
+        (Vec2::new(x, v), pdf_u * pdf_v, [iu, iv])
+    }
+
+    /// Density at `p` (0 outside [0, 1]^2).
+    pub fn pdf(&self, p: Vec2) -> f32 {
+        if !(p.y >= 0.0 && p.y <= 1.0) {
+            return 0.0;
+        }
+        let iv = self.marginal.bin(p.y);
+        self.conditional[iv].pdf(p.x) * self.marginal.pdf(p.y)
+    }
+
+    /// The `u` that [`Self::sample_continuous`] maps to `p`.
+    pub fn invert(&self, p: Vec2) -> Option<Vec2> {
+        let uy = self.marginal.invert(p.y)?;
+        let ux = self.conditional[self.marginal.bin(p.y)].invert(p.x)?;
+        Some(Vec2::new(ux, uy))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::chi2::chi2_test;
+    use crate::math::sampler::Rng;
+
+    #[test]
+    fn one_d_density_and_inverse() {
+        let d = PiecewiseConstant1D::new(&[1.0, 0.0, 3.0, -4.0], -1.0, 3.0);
+        assert!((d.integral() - 8.0).abs() < 1e-6);
+        assert_eq!(d.pdf(0.5), 0.0);
+        assert!((d.pdf(-0.5) - 0.125).abs() < 1e-7);
+        assert!((d.pdf(2.5) - 0.5).abs() < 1e-7);
+        assert_eq!(d.pdf(3.5), 0.0);
+        let mut rng = Rng::new(4, 4);
+        for _ in 0..10_000 {
+            let u = rng.next_f32();
+            let (x, pdf, o) = d.sample_continuous(u);
+            assert!(
+                o != 1 && pdf > 0.0 && (pdf - d.pdf(x)).abs() < 1e-6,
+                "{u} {x}"
+            );
+            assert!((d.invert(x).unwrap() - u).abs() < 1e-5, "{u} {x}");
+        }
+        assert!(d.invert(7.0).is_none());
+    }
+
+    #[test]
+    fn one_d_histogram_chi2() {
+        let f = [0.5, 2.0, 0.0, 1.0, 8.0, 0.25, 0.0, 3.0];
+        let d = PiecewiseConstant1D::new(&f, 0.0, 1.0);
+        // Half-bins: checks uniformity inside bins, too.
+        let mut obs = vec![0.0f64; 16];
+        let n = 200_000;
+        let mut rng = Rng::new(9, 0);
+        for _ in 0..n {
+            let (x, _, _) = d.sample_continuous(rng.next_f32());
+            obs[((x * 16.0) as usize).min(15)] += 1.0;
+        }
+        let total: f32 = f.iter().sum();
+        let exp: Vec<f64> = (0..16)
+            .map(|k| (f[k / 2] / total) as f64 * n as f64 / 2.0)
+            .collect();
+        let out = chi2_test(&obs, &exp, 5.0);
+        assert!(out.passed(), "{out:?}");
+    }
+
+    #[test]
+    fn degenerate_tables_become_uniform() {
+        for d in [
+            PiecewiseConstant1D::new(&[0.0, 0.0], 0.0, 2.0),
+            PiecewiseConstant1D::new(&[f32::NAN, 0.0], 0.0, 2.0),
+            PiecewiseConstant1D::new(&[], 0.0, 2.0),
+        ] {
+            assert!((d.pdf(1.5) - 0.5).abs() < 1e-7);
+            let (x, pdf, _) = d.sample_continuous(0.75);
+            assert!((x - 1.5).abs() < 1e-6 && (pdf - 0.5).abs() < 1e-7);
+        }
+    }
+
+    #[test]
+    fn two_d_matches_table_and_integrates_to_one() {
+        let (nu, nv) = (5, 3);
+        let f: Vec<f32> = (0..nu * nv).map(|i| ((i * 7) % 5) as f32).collect();
+        let d = PiecewiseConstant2D::new(&f, nu, nv);
+        let total: f32 = f.iter().sum::<f32>() / (nu * nv) as f32;
+        assert!((d.integral() - total).abs() < 1e-6);
+        let mut sum = 0.0f64;
+        for v in 0..nv {
+            for u in 0..nu {
+                let p = Vec2::new((u as f32 + 0.5) / nu as f32, (v as f32 + 0.5) / nv as f32);
+                let pdf = d.pdf(p);
+                assert!((pdf - f[v * nu + u] / total).abs() < 1e-5);
+                sum += pdf as f64 / (nu * nv) as f64;
+            }
+        }
+        assert!((sum - 1.0).abs() < 1e-6);
+        let n = 300_000;
+        let mut obs = vec![0.0f64; nu * nv];
+        let mut rng = Rng::new(1, 2);
+        for _ in 0..n {
+            let (p, pdf, [iu, iv]) = d.sample_continuous(rng.next_vec2());
+            assert!(pdf > 0.0 && (pdf - d.pdf(p)).abs() < 1e-4 * pdf);
+            assert_eq!([iu, iv], [((p.x * nu as f32) as usize).min(nu - 1), iv]);
+            obs[iv * nu + iu] += 1.0;
+            let back = d.invert(p).unwrap();
+            let again = d.sample_continuous(back).0;
+            assert!((again - p).abs().max_element() < 1e-4, "{p} {again}");
+        }
+        let exp: Vec<f64> = f
+            .iter()
+            .map(|&v| (v / total) as f64 * n as f64 / (nu * nv) as f64)
+            .collect();
+        let out = chi2_test(&obs, &exp, 5.0);
+        assert!(out.passed(), "{out:?}");
+    }
+
+    #[test]
+    fn two_d_zero_rows_are_never_sampled() {
+        let f = [0.0, 0.0, 1.0, 2.0, 0.0, 0.0];
+        let d = PiecewiseConstant2D::new(&f, 2, 3);
+        let mut rng = Rng::new(3, 3);
+        for _ in 0..10_000 {
+            let (_, pdf, [_, iv]) = d.sample_continuous(rng.next_vec2());
+            assert!(iv == 1 && pdf > 0.0);
+        }
+    }
+}

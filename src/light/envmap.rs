@@ -1,0 +1,818 @@
+//! The distant environment light: a lat-long RGB radiance image (or a
+//! constant) at infinity, with USD's dome-light orientation, and its
+//! importance sampling.
+//!
+//! Conventions (light space = the dome's local frame, +Y up):
+//! - row 0 of the image is the +Y pole: `v = acos(d.y) / pi`;
+//! - `u = 0.5 + atan2(-d.x, d.z) / (2 pi)`: the centre column faces +Z,
+//!   `u = 0.25` faces +X, `u = 0.75` faces -X, the left/right edge -Z;
+//! - texel (x, y) covers `[x, x+1]/W x [y, y+1]/H`, centre at `(x + 0.5)/W`;
+//! - radiance = texel x color x intensity x 2^exposure, applied at build.
+//!
+//! `eval` is bilinear (wrapping in u, clamping in v). Sampling uses a
+//! piecewise-constant pdf over texels, weighted by the luminance of the
+//! bilinear reconstruction averaged over the texel (a 3x3 tent of weights
+//! 1/8, 3/4, 1/8 per axis) times sin(theta): the pdf is exactly the density
+//! of the samples, is > 0 wherever `eval` is > 0, and is only approximately
+//! proportional to `eval`. `sample` returns `eval` and `pdf` of its own
+//! direction bit for bit, as MIS requires.
+//!
+//! This module does not own visibility, MIS or the USD parsing of the dome.
+
+use crate::light::distribution::PiecewiseConstant2D;
+use crate::light::LightError;
+use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
+use glam::{Mat3, Vec2, Vec3};
+use rayon::prelude::*;
+use std::f32::consts::{PI, TAU};
+use std::path::Path;
+
+/// A direction drawn from the environment.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EnvSample {
+    /// Unit direction towards the environment, world space.
+    pub wi: Vec3,
+    /// `eval(wi)`.
+    pub radiance: Vec3,
+    /// `pdf(wi)`, solid angle, > 0.
+    pub pdf: f32,
+}
+
+/// Environment (dome) light.
+#[derive(Clone, Debug)]
+pub struct EnvMap {
+    source: Source,
+    world_from_light: Mat3,
+    light_from_world: Mat3,
+}
+
+#[derive(Clone, Debug)]
+enum Source {
+    Constant(Vec3),
+    LatLong(LatLong),
+}
+
+#[derive(Clone, Debug)]
+struct LatLong {
+    width: usize,
+    height: usize,
+    texels: Vec<Vec3>,
+    distribution: PiecewiseConstant2D,
+}
+
+/// Rec. 709 luminance.
+fn luminance(c: Vec3) -> f32 {
+    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
+}
+
+impl EnvMap {
+    /// A uniform environment of the given radiance, sampled uniformly over
+    /// the sphere (negative or NaN components become 0).
+    pub fn constant(radiance: Vec3) -> Self {
+        let fix = |x: f32| if x > 0.0 { x.min(f32::MAX) } else { 0.0 };
+        let radiance = Vec3::new(fix(radiance.x), fix(radiance.y), fix(radiance.z));
+        Self::with_source(Source::Constant(radiance))
+    }
+
+    /// A lat-long map from `width x height` texels in scanline order (row 0
+    /// = +Y pole), scaled by `color * intensity * 2^exposure`.
+    pub fn from_pixels(
+        width: usize,
+        height: usize,
+        rgb: Vec<Vec3>,
+        color: Vec3,
+        intensity: f32,
+        exposure: f32,
+    ) -> Result<Self, LightError> {
+        Self::build(
+            Path::new("<pixels>"),
+            width,
+            height,
+            rgb,
+            color,
+            intensity,
+            exposure,
+        )
+    }
+
+    /// Loads the first layer with R, G and B channels (f16, f32 or u32; any
+    /// alpha is ignored) of a lat-long EXR file, scaled by
+    /// `color * intensity * 2^exposure`.
+    pub fn load(
+        path: impl AsRef<Path>,
+        color: Vec3,
+        intensity: f32,
+        exposure: f32,
+    ) -> Result<Self, LightError> {
+        let path = path.as_ref();
+        let (width, height, rgb) = read_exr_rgb(path)?;
+        Self::build(path, width, height, rgb, color, intensity, exposure)
+    }
+
+    fn build(
+        path: &Path,
+        width: usize,
+        height: usize,
+        mut rgb: Vec<Vec3>,
+        color: Vec3,
+        intensity: f32,
+        exposure: f32,
+    ) -> Result<Self, LightError> {
+        if height == 0 || width != 2 * height {
+            return Err(LightError::NotLatLong {
+                path: path.into(),
+                width,
+                height,
+            });
+        }
+        if rgb.len() != width * height {
+            let reason = format!("{} texels for {width}x{height}", rgb.len());
+            return Err(LightError::Unsupported {
+                path: path.into(),
+                reason,
+            });
+        }
+        check_texels(path, width, &rgb)?;
+        let scale = color * intensity * exposure.exp2();
+        if !scale.is_finite() || scale.min_element() < 0.0 {
+            return Err(LightError::BadScale {
+                path: path.into(),
+                color: color.to_array(),
+                intensity,
+                exposure,
+            });
+        }
+        // Scaling finite texels may still overflow: saturate instead.
+        rgb.par_iter_mut()
+            .for_each(|t| *t = (*t * scale).min(Vec3::splat(f32::MAX)));
+        let distribution = sampling_distribution(width, height, &rgb);
+        Ok(Self::with_source(Source::LatLong(LatLong {
+            width,
+            height,
+            texels: rgb,
+            distribution,
+        })))
+    }
+
+    fn with_source(source: Source) -> Self {
+        Self {
+            source,
+            world_from_light: Mat3::IDENTITY,
+            light_from_world: Mat3::IDENTITY,
+        }
+    }
+
+    /// Sets the dome's world transform. Only its rotation matters: the
+    /// columns are Gram-Schmidt orthonormalized (scale and shear dropped), a
+    /// mirroring transform (negative determinant) stays mirroring, and a
+    /// degenerate matrix (zero, NaN, rank < 2) leaves the identity.
+    pub fn set_world_from_light(&mut self, m: Mat3) {
+        self.world_from_light = orthonormalize(m).unwrap_or(Mat3::IDENTITY);
+        self.light_from_world = self.world_from_light.transpose();
+    }
+
+    /// The orthonormal world-from-light rotation in use.
+    pub fn world_from_light(&self) -> Mat3 {
+        self.world_from_light
+    }
+
+    /// The inverse of [`Self::world_from_light`].
+    pub fn light_from_world(&self) -> Mat3 {
+        self.light_from_world
+    }
+
+    /// True for [`Self::constant`] maps.
+    pub fn is_constant(&self) -> bool {
+        matches!(self.source, Source::Constant(_))
+    }
+
+    /// Image width in texels (1 for a constant map).
+    pub fn width(&self) -> usize {
+        match &self.source {
+            Source::Constant(_) => 1,
+            Source::LatLong(m) => m.width,
+        }
+    }
+
+    /// Image height in texels (1 for a constant map).
+    pub fn height(&self) -> usize {
+        match &self.source {
+            Source::Constant(_) => 1,
+            Source::LatLong(m) => m.height,
+        }
+    }
+
+    /// Radiance of texel (x, y), scale applied; coordinates are clamped.
+    pub fn texel(&self, x: usize, y: usize) -> Vec3 {
+        match &self.source {
+            Source::Constant(l) => *l,
+            Source::LatLong(m) => m.texel(x.min(m.width - 1), y.min(m.height - 1)),
+        }
+    }
+
+    /// World direction through the centre of texel (x, y).
+    pub fn texel_direction(&self, x: usize, y: usize) -> Vec3 {
+        let (w, h) = (self.width() as f32, self.height() as f32);
+        let uv = Vec2::new((x as f32 + 0.5) / w, (y as f32 + 0.5) / h);
+        self.world_from_light * Self::uv_to_direction(uv)
+    }
+
+    /// Lat-long coordinates in [0, 1]^2 of a unit light-space direction.
+    pub fn direction_to_uv(d: Vec3) -> Vec2 {
+        let u = 0.5 + (-d.x).atan2(d.z) / TAU;
+        // atan2 = +pi (exactly -Z) gives u = 1: wrap onto the left edge.
+        let u = if u >= 1.0 { u - 1.0 } else { u.max(0.0) };
+        Vec2::new(u, d.y.clamp(-1.0, 1.0).acos() / PI)
+    }
+
+    /// Unit light-space direction of lat-long coordinates.
+    pub fn uv_to_direction(uv: Vec2) -> Vec3 {
+        let phi = (uv.x - 0.5) * TAU;
+        let (sin_t, cos_t) = (uv.y * PI).sin_cos();
+        Vec3::new(-sin_t * phi.sin(), cos_t, sin_t * phi.cos())
+    }
+
+    /// Radiance arriving from world direction `dir` (need not be unit;
+    /// a zero or non-finite direction gives 0).
+    pub fn eval(&self, dir: Vec3) -> Vec3 {
+        match &self.source {
+            Source::Constant(l) => *l,
+            Source::LatLong(m) => match (self.light_from_world * dir).try_normalize() {
+                Some(d) => m.bilinear(Self::direction_to_uv(d)),
+                None => Vec3::ZERO,
+            },
+        }
+    }
+
+    /// Draws a world direction from `u` in [0, 1)^2; `None` only for a
+    /// direction the pdf cannot represent (exactly at a pole).
+    pub fn sample(&self, u: Vec2) -> Option<EnvSample> {
+        let wi = match &self.source {
+            Source::Constant(l) => {
+                let wi = sample_uniform_sphere(u);
+                let pdf = uniform_sphere_pdf();
+                return Some(EnvSample {
+                    wi,
+                    radiance: *l,
+                    pdf,
+                });
+            }
+            Source::LatLong(m) => {
+                let (uv, _, _) = m.distribution.sample_continuous(u);
+                (self.world_from_light * Self::uv_to_direction(uv)).try_normalize()?
+            }
+        };
+        // Recomputed from wi so sample, eval and pdf agree exactly.
+        let pdf = self.pdf(wi);
+        (pdf > 0.0).then(|| EnvSample {
+            wi,
+            radiance: self.eval(wi),
+            pdf,
+        })
+    }
+
+    /// Solid-angle density of [`Self::sample`] for world direction `dir`:
+    /// `pdf_uv / (2 pi^2 sin theta)`, 0 exactly at the poles.
+    pub fn pdf(&self, dir: Vec3) -> f32 {
+        match &self.source {
+            Source::Constant(_) => uniform_sphere_pdf(),
+            Source::LatLong(m) => {
+                let Some(d) = (self.light_from_world * dir).try_normalize() else {
+                    return 0.0;
+                };
+                let sin_theta = (d.x * d.x + d.z * d.z).sqrt().min(1.0);
+                if sin_theta <= 0.0 {
+                    return 0.0;
+                }
+                let pdf =
+                    m.distribution.pdf(Self::direction_to_uv(d)) / (2.0 * PI * PI * sin_theta);
+                if pdf.is_finite() {
+                    pdf
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+}
+
+impl LatLong {
+    fn texel(&self, x: usize, y: usize) -> Vec3 {
+        self.texels[y * self.width + x]
+    }
+
+    /// Texel at signed coordinates, wrapping in x and clamping in y.
+    fn texel_wrapped(&self, x: i64, y: i64) -> Vec3 {
+        let x = x.rem_euclid(self.width as i64) as usize;
+        let y = y.clamp(0, self.height as i64 - 1) as usize;
+        self.texel(x, y)
+    }
+
+    fn bilinear(&self, uv: Vec2) -> Vec3 {
+        let x = uv.x * self.width as f32 - 0.5;
+        let y = uv.y * self.height as f32 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let (xi, yi) = (x0 as i64, y0 as i64);
+        let top = self
+            .texel_wrapped(xi, yi)
+            .lerp(self.texel_wrapped(xi + 1, yi), fx);
+        let bottom = self
+            .texel_wrapped(xi, yi + 1)
+            .lerp(self.texel_wrapped(xi + 1, yi + 1), fx);
+        top.lerp(bottom, fy)
+    }
+}
+
+/// Per-texel sampling weights: luminance of the bilinear reconstruction
+/// averaged over the texel (3x3 tent) times sin(theta) at the texel centre.
+fn sampling_distribution(width: usize, height: usize, texels: &[Vec3]) -> PiecewiseConstant2D {
+    let lum: Vec<f32> = texels.par_iter().map(|&t| luminance(t)).collect();
+    let at = |x: i64, y: i64| {
+        let x = x.rem_euclid(width as i64) as usize;
+        let y = y.clamp(0, height as i64 - 1) as usize;
+        lum[y * width + x]
+    };
+    const TENT: [f32; 3] = [0.125, 0.75, 0.125];
+    let mut weights = vec![0.0f32; width * height];
+    weights
+        .par_chunks_mut(width)
+        .enumerate()
+        .for_each(|(y, row)| {
+            let sin_theta = ((y as f32 + 0.5) / height as f32 * PI).sin();
+            for (x, w) in row.iter_mut().enumerate() {
+                let mut sum = 0.0;
+                for (dy, wy) in TENT.iter().enumerate() {
+                    for (dx, wx) in TENT.iter().enumerate() {
+                        sum += wy * wx * at(x as i64 + dx as i64 - 1, y as i64 + dy as i64 - 1);
+                    }
+                }
+                *w = sum * sin_theta;
+            }
+        });
+    PiecewiseConstant2D::new(&weights, width, height)
+}
+
+/// First NaN, infinite or negative texel, in scanline then R, G, B order.
+fn check_texels(path: &Path, width: usize, rgb: &[Vec3]) -> Result<(), LightError> {
+    let bad = rgb.iter().enumerate().find_map(|(i, t)| {
+        let (k, value) = t
+            .to_array()
+            .into_iter()
+            .enumerate()
+            .find(|(_, v)| !(v.is_finite() && *v >= 0.0))?;
+        Some((i, ['R', 'G', 'B'][k], value))
+    });
+    match bad {
+        None => Ok(()),
+        Some((i, channel, value)) => Err(LightError::BadTexel {
+            path: path.into(),
+            x: i % width,
+            y: i / width,
+            channel,
+            value,
+        }),
+    }
+}
+
+/// Gram-Schmidt on the columns, keeping the handedness of `m`.
+fn orthonormalize(m: Mat3) -> Option<Mat3> {
+    let x = m.x_axis.try_normalize()?;
+    let y = (m.y_axis - x * x.dot(m.y_axis)).try_normalize()?;
+    let z = x.cross(y);
+    let z = if m.determinant() < 0.0 { -z } else { z };
+    Some(Mat3::from_cols(x, y, z))
+}
+
+type FlatLayer = exr::prelude::Layer<exr::prelude::AnyChannels<exr::prelude::FlatSamples>>;
+type FlatChannel = exr::prelude::AnyChannel<exr::prelude::FlatSamples>;
+
+/// The channel of `layer` named exactly `name`.
+fn channel<'a>(layer: &'a FlatLayer, name: &str) -> Option<&'a FlatChannel> {
+    layer.channel_data.list.iter().find(|c| c.name == *name)
+}
+
+/// Reads (width, height, texels) of the first layer with R, G, B.
+fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<Vec3>), LightError> {
+    let image = exr::prelude::read_all_flat_layers_from_file(path).map_err(|e| match e {
+        exr::error::Error::Io(io) if io.kind() == std::io::ErrorKind::NotFound => {
+            LightError::NotFound { path: path.into() }
+        }
+        source => LightError::Read {
+            path: path.into(),
+            source,
+        },
+    })?;
+    let Some((layer, [r, g, b])) = image
+        .layer_data
+        .iter()
+        .find_map(|l| Some((l, [channel(l, "R")?, channel(l, "G")?, channel(l, "B")?])))
+    else {
+        let found = image.layer_data.first().map_or(String::new(), |l| {
+            let names: Vec<String> = l
+                .channel_data
+                .list
+                .iter()
+                .map(|c| c.name.to_string())
+                .collect();
+            names.join(", ")
+        });
+        return Err(LightError::MissingChannels {
+            path: path.into(),
+            found,
+        });
+    };
+    let (width, height) = (layer.size.width(), layer.size.height());
+    let n = width * height;
+    if [r, g, b].iter().any(|c| c.sample_data.len() != n) {
+        let reason = "subsampled channels".to_string();
+        return Err(LightError::Unsupported {
+            path: path.into(),
+            reason,
+        });
+    }
+    let rgb = r
+        .sample_data
+        .values_as_f32()
+        .zip(g.sample_data.values_as_f32())
+        .zip(b.sample_data.values_as_f32())
+        .map(|((r, g), b)| Vec3::new(r, g, b))
+        .collect();
+    Ok((width, height, rgb))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::chi2::{integrate_sphere, DirectionalChi2, ThetaSpacing};
+    use crate::math::sampler::{Rng, Sampler};
+    use crate::math::warp::sample_uniform_sphere;
+
+    /// A map whose texel (x, y) holds (x, y, 1).
+    fn index_map() -> EnvMap {
+        let (w, h) = (16, 8);
+        let rgb = (0..w * h)
+            .map(|i| Vec3::new((i % w) as f32, (i / w) as f32, 1.0))
+            .collect();
+        EnvMap::from_pixels(w, h, rgb, Vec3::ONE, 1.0, 0.0).unwrap()
+    }
+
+    /// Dim sky with three bright spots: one mid-latitude, one next to the
+    /// +Y pole and one across the u wrap seam.
+    fn spots_map() -> EnvMap {
+        let (w, h) = (64, 32);
+        let mut rgb = vec![Vec3::splat(0.05); w * h];
+        rgb[12 * w + 20] = Vec3::new(400.0, 300.0, 200.0);
+        rgb[w + 40] = Vec3::new(0.0, 0.0, 900.0);
+        rgb[20 * w + 63] = Vec3::splat(250.0);
+        rgb[20 * w] = Vec3::splat(100.0);
+        EnvMap::from_pixels(w, h, rgb, Vec3::ONE, 1.0, 0.0).unwrap()
+    }
+
+    /// A smooth sky: bright towards +Y and towards one azimuth.
+    fn smooth_map() -> EnvMap {
+        let (w, h) = (64, 32);
+        let rgb = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32 / w as f32, (i / w) as f32 / h as f32);
+                let s = 1.0 + 4.0 * (1.0 - y) * (1.0 + (TAU * x).cos());
+                Vec3::new(s, 0.8 * s, 0.5 + s)
+            })
+            .collect();
+        EnvMap::from_pixels(w, h, rgb, Vec3::ONE, 1.0, 0.0).unwrap()
+    }
+
+    fn rotation() -> Mat3 {
+        Mat3::from_axis_angle(Vec3::new(0.3, 1.0, -0.5).normalize(), 1.1)
+    }
+
+    fn close(a: Vec3, b: Vec3, tol: f32) -> bool {
+        (a - b).abs().max_element() <= tol * b.abs().max_element().max(1.0)
+    }
+
+    #[test]
+    fn axis_directions_land_on_documented_texels() {
+        let uv = EnvMap::direction_to_uv;
+        assert_eq!(uv(Vec3::Z), Vec2::new(0.5, 0.5));
+        assert!((uv(Vec3::X) - Vec2::new(0.25, 0.5)).length() < 1e-6);
+        assert!((uv(-Vec3::X) - Vec2::new(0.75, 0.5)).length() < 1e-6);
+        assert_eq!(uv(-Vec3::Z), Vec2::new(0.0, 0.5));
+        assert_eq!(uv(Vec3::Y).y, 0.0);
+        assert_eq!(uv(-Vec3::Y).y, 1.0);
+        for (u, d) in [
+            (0.5, Vec3::Z),
+            (0.25, Vec3::X),
+            (0.75, -Vec3::X),
+            (0.0, -Vec3::Z),
+        ] {
+            let back = EnvMap::uv_to_direction(Vec2::new(u, 0.5));
+            assert!((back - d).length() < 1e-6, "u={u}: {back}");
+        }
+        assert!((EnvMap::uv_to_direction(Vec2::ZERO) - Vec3::Y).length() < 1e-6);
+        // Bilinear lookups of a map encoding (x, y): axes fall between the
+        // documented columns / rows, poles on the clamped first/last row.
+        let m = index_map();
+        let e = |d: Vec3| m.eval(d);
+        assert!(
+            close(e(Vec3::Z), Vec3::new(7.5, 3.5, 1.0), 1e-5),
+            "{}",
+            e(Vec3::Z)
+        );
+        assert!(
+            close(e(Vec3::X), Vec3::new(3.5, 3.5, 1.0), 1e-5),
+            "{}",
+            e(Vec3::X)
+        );
+        assert!(
+            close(e(-Vec3::X), Vec3::new(11.5, 3.5, 1.0), 1e-5),
+            "{}",
+            e(-Vec3::X)
+        );
+        let seam = 0.5 * (m.texel(15, 3) + m.texel(0, 4));
+        let seam = 0.5 * (seam + 0.5 * (m.texel(15, 4) + m.texel(0, 3)));
+        assert!(close(e(-Vec3::Z), seam, 1e-5), "{}", e(-Vec3::Z));
+        assert!(
+            close(e(Vec3::Y), Vec3::new(7.5, 0.0, 1.0), 1e-5),
+            "{}",
+            e(Vec3::Y)
+        );
+        assert!(
+            close(e(-Vec3::Y), Vec3::new(7.5, 7.0, 1.0), 1e-5),
+            "{}",
+            e(-Vec3::Y)
+        );
+        // Through a texel centre, eval returns that texel exactly.
+        for y in 0..m.height() {
+            for x in 0..m.width() {
+                let d = m.texel_direction(x, y);
+                assert!(
+                    close(m.eval(d), Vec3::new(x as f32, y as f32, 1.0), 1e-4),
+                    "{x},{y}"
+                );
+                let c = EnvMap::direction_to_uv(d) * Vec2::new(16.0, 8.0);
+                assert!((c - Vec2::new(x as f32 + 0.5, y as f32 + 0.5)).length() < 1e-3);
+            }
+        }
+    }
+
+    #[test]
+    fn chi2_sample_matches_pdf() {
+        for (name, map) in [("spots", spots_map()), ("smooth", smooth_map())] {
+            for rotated in [false, true] {
+                let mut map = map.clone();
+                if rotated {
+                    map.set_world_from_light(rotation());
+                }
+                let out = DirectionalChi2::default()
+                    .with_axis(Vec3::Y)
+                    .with_significance(0.01 / 4.0)
+                    .run(|u| map.sample(u).map(|s| s.wi), |w| map.pdf(w));
+                assert!(out.passed(), "{name} rotated={rotated}: {out:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn sample_returns_eval_and_pdf_of_its_direction() {
+        let mut map = spots_map();
+        map.set_world_from_light(rotation());
+        let mut rng = Rng::new(2, 2);
+        let mut hits = 0;
+        for _ in 0..100_000 {
+            let Some(s) = map.sample(rng.next_vec2()) else {
+                continue;
+            };
+            hits += 1;
+            assert!((s.wi.length() - 1.0).abs() < 1e-5);
+            assert_eq!(s.pdf, map.pdf(s.wi));
+            assert_eq!(s.radiance, map.eval(s.wi));
+            assert!(s.pdf > 0.0 && s.pdf.is_finite());
+        }
+        assert!(hits > 99_990, "{hits}");
+    }
+
+    #[test]
+    fn pdf_integrates_to_one() {
+        for map in [spots_map(), smooth_map()] {
+            for rotated in [false, true] {
+                let mut map = map.clone();
+                if rotated {
+                    map.set_world_from_light(rotation());
+                }
+                let total = integrate_sphere(Vec3::Z, ThetaSpacing::Cosine, (64, 128), 1e-7, |w| {
+                    map.pdf(w) as f64
+                });
+                assert!((total - 1.0).abs() < 1e-3, "rotated={rotated}: {total}");
+            }
+        }
+    }
+
+    #[test]
+    fn importance_sampled_irradiance_matches_quadrature() {
+        // Unbiasedness of light sampling with a bilinear eval and a
+        // piecewise-constant pdf: E[eval cos / pdf] = ∫ eval cos.
+        let mut map = spots_map();
+        map.set_world_from_light(rotation());
+        for n in [Vec3::Y, Vec3::new(1.0, -0.2, 0.4).normalize()] {
+            let exact = integrate_sphere(n, ThetaSpacing::Cosine, (64, 128), 1e-7, |w| {
+                (luminance(map.eval(w)) * w.dot(n).max(0.0)) as f64
+            });
+            let sampler = Sampler::new(1, 0, 0);
+            let count = 1 << 18;
+            let estimate: f64 = (0..count)
+                .filter_map(|i| map.sample(sampler.get_2d(i, 0)))
+                .map(|s| (luminance(s.radiance) * s.wi.dot(n).max(0.0) / s.pdf) as f64)
+                .sum::<f64>()
+                / count as f64;
+            assert!(
+                (estimate - exact).abs() < 0.01 * exact,
+                "n={n}: {estimate} vs {exact}"
+            );
+        }
+    }
+
+    #[test]
+    fn constant_map_is_constant_and_gives_pi_l_irradiance() {
+        let l = Vec3::new(0.5, 1.0, 2.0);
+        let mut map = EnvMap::constant(l);
+        map.set_world_from_light(rotation());
+        assert!(map.is_constant());
+        let mut rng = Rng::new(3, 3);
+        for _ in 0..1000 {
+            assert_eq!(map.eval(sample_uniform_sphere(rng.next_vec2())), l);
+        }
+        let n = Vec3::new(0.2, 0.9, -0.3).normalize();
+        let sampler = Sampler::new(4, 0, 0);
+        let count = 1 << 16;
+        let sum: Vec3 = (0..count)
+            .filter_map(|i| map.sample(sampler.get_2d(i, 0)))
+            .map(|s| s.radiance * s.wi.dot(n).max(0.0) / s.pdf)
+            .sum();
+        let e = sum / count as f32;
+        assert!(close(e, PI * l, 2e-3), "{e} vs {}", PI * l);
+        assert_eq!(map.pdf(Vec3::X), 1.0 / (4.0 * PI));
+        assert!(!smooth_map().is_constant());
+    }
+
+    #[test]
+    fn dome_transform_rotates_lookups_and_samples() {
+        let base = smooth_map();
+        let r = rotation();
+        let mut rotated = base.clone();
+        // Scale is dropped: only the rotation applies.
+        rotated.set_world_from_light(r * 3.0);
+        assert!((rotated.world_from_light() - r).abs_diff_eq(Mat3::ZERO, 1e-5));
+        let mut rng = Rng::new(6, 1);
+        for _ in 0..2000 {
+            let d = sample_uniform_sphere(rng.next_vec2());
+            assert!(close(rotated.eval(r * d), base.eval(d), 1e-4));
+            let (p, q) = (rotated.pdf(r * d), base.pdf(d));
+            assert!((p - q).abs() <= 1e-3 * q.max(1e-3), "{p} vs {q}");
+            let u = rng.next_vec2();
+            if let (Some(a), Some(b)) = (rotated.sample(u), base.sample(u)) {
+                assert!((a.wi - r * b.wi).length() < 1e-4);
+            }
+        }
+        // A mirroring transform mirrors the lookup.
+        let mut mirrored = base.clone();
+        mirrored.set_world_from_light(Mat3::from_diagonal(Vec3::new(-1.0, 1.0, 1.0)));
+        assert!(close(mirrored.eval(-Vec3::X), base.eval(Vec3::X), 1e-6));
+        // Degenerate transforms fall back to the identity.
+        let mut degenerate = base.clone();
+        degenerate.set_world_from_light(Mat3::ZERO);
+        assert_eq!(degenerate.world_from_light(), Mat3::IDENTITY);
+    }
+
+    #[test]
+    fn scale_applies_color_intensity_and_exposure() {
+        let rgb = vec![Vec3::ONE; 8];
+        let m =
+            EnvMap::from_pixels(4, 2, rgb.clone(), Vec3::new(1.0, 0.5, 0.25), 3.0, 2.0).unwrap();
+        assert_eq!(m.texel(1, 1), Vec3::new(12.0, 6.0, 3.0));
+        assert!(close(
+            m.eval(Vec3::new(0.3, 0.1, 0.9)),
+            Vec3::new(12.0, 6.0, 3.0),
+            1e-6
+        ));
+        let bad = EnvMap::from_pixels(4, 2, rgb.clone(), Vec3::ONE, f32::NAN, 0.0);
+        assert!(matches!(bad, Err(LightError::BadScale { .. })));
+        let bad = EnvMap::from_pixels(4, 2, rgb, Vec3::ONE, 1.0, 1e3);
+        assert!(matches!(bad, Err(LightError::BadScale { .. })));
+        let short = EnvMap::from_pixels(4, 2, vec![Vec3::ONE; 7], Vec3::ONE, 1.0, 0.0);
+        assert!(matches!(short, Err(LightError::Unsupported { .. })));
+    }
+
+    fn temp_path(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("fresco-envmap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join(name)
+    }
+
+    #[test]
+    fn load_reads_f16_f32_u32_channels() {
+        use exr::prelude::{f16, write_rgb_file, write_rgba_file};
+        let path = temp_path("mixed.exr");
+        write_rgb_file(&path, 8, 4, |x, y| {
+            (
+                f16::from_f32(x as f32 * 0.5),
+                y as f32 + 0.25,
+                (x + y) as u32,
+            )
+        })
+        .unwrap();
+        let m = EnvMap::load(&path, Vec3::ONE, 2.0, -1.0).unwrap();
+        assert_eq!((m.width(), m.height()), (8, 4));
+        assert_eq!(m.texel(3, 2), Vec3::new(1.5, 2.25, 5.0));
+        let rgba = temp_path("rgba.exr");
+        write_rgba_file(&rgba, 4, 2, |x, _| (x as f32, 1.0f32, 2.0f32, 0.0f32)).unwrap();
+        let m = EnvMap::load(&rgba, Vec3::ONE, 1.0, 0.0).unwrap();
+        assert_eq!(m.texel(3, 1), Vec3::new(3.0, 1.0, 2.0));
+    }
+
+    #[test]
+    fn load_errors_name_the_file_and_the_problem() {
+        use exr::prelude::{write_rgb_file, Image, SpecificChannels, WritableImage};
+        let missing = temp_path("does-not-exist.exr");
+        let err = EnvMap::load(&missing, Vec3::ONE, 1.0, 0.0).unwrap_err();
+        assert!(matches!(err, LightError::NotFound { .. }), "{err}");
+        assert!(err.to_string().contains("does-not-exist.exr"), "{err}");
+
+        let wide = temp_path("wide.exr");
+        write_rgb_file(&wide, 12, 4, |_, _| (1.0f32, 1.0f32, 1.0f32)).unwrap();
+        let err = EnvMap::load(&wide, Vec3::ONE, 1.0, 0.0).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                LightError::NotLatLong {
+                    width: 12,
+                    height: 4,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(err.to_string().contains("wide.exr"), "{err}");
+
+        let nan = temp_path("nan.exr");
+        write_rgb_file(&nan, 8, 4, |x, y| {
+            let g = if (x, y) == (3, 1) { f32::NAN } else { 1.0 };
+            let b = if (x, y) == (5, 2) { -1.0 } else { 1.0 };
+            (1.0f32, g, b)
+        })
+        .unwrap();
+        let err = EnvMap::load(&nan, Vec3::ONE, 1.0, 0.0).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                LightError::BadTexel {
+                    x: 3,
+                    y: 1,
+                    channel: 'G',
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(err.to_string().contains("nan.exr") && err.to_string().contains("(3, 1)"));
+
+        let inf = temp_path("inf.exr");
+        write_rgb_file(&inf, 8, 4, |x, y| {
+            let r = if (x, y) == (7, 3) { f32::INFINITY } else { 0.0 };
+            (r, 0.0f32, 0.0f32)
+        })
+        .unwrap();
+        let err = EnvMap::load(&inf, Vec3::ONE, 1.0, 0.0).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                LightError::BadTexel {
+                    x: 7,
+                    y: 3,
+                    channel: 'R',
+                    ..
+                }
+            ),
+            "{err}"
+        );
+
+        let luma = temp_path("luma.exr");
+        let channels = SpecificChannels::build()
+            .with_channel("Y")
+            .with_pixel_fn(|_| (0.5f32,));
+        Image::from_channels((8, 4), channels)
+            .write()
+            .to_file(&luma)
+            .unwrap();
+        let err = EnvMap::load(&luma, Vec3::ONE, 1.0, 0.0).unwrap_err();
+        assert!(
+            matches!(err, LightError::MissingChannels { ref found, .. } if found == "Y"),
+            "{err}"
+        );
+
+        let junk = temp_path("junk.exr");
+        std::fs::write(&junk, b"not an exr file").unwrap();
+        let err = EnvMap::load(&junk, Vec3::ONE, 1.0, 0.0).unwrap_err();
+        assert!(matches!(err, LightError::Read { .. }), "{err}");
+        assert!(err.to_string().contains("junk.exr"), "{err}");
+    }
+}

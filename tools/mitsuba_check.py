@@ -1,0 +1,151 @@
+#!/usr/bin/env python3
+"""Cross-check fresco's converged `mis` image against Mitsuba 3 on one frame.
+
+    tools/mitsuba_check.sh SHOT.usda [--frame 1] [--res 320x180] [--spp 1024]
+                           [--variants scalar_rgb,llvm_ad_rgb] [-o out/xcheck/NAME]
+
+Steps: a white-metal override of the shot (tools/white_metals.py, see there
+why); fresco renders it twice (seeds 1 and 2); `fresco mitsuba` writes the
+same frame as a Mitsuba scene, which Mitsuba's `direct` integrator renders
+twice per variant; pixels whose camera ray hits a mirror (which `direct`
+does not follow) are masked out, with a one-pixel border; `fresco compare`
+measures every pair. Agreement means: mean relative difference <= 1% and
+RMSE(fresco, Mitsuba) no larger than RMSE between two seeds of either
+renderer (the difference between renderers is within their noise).
+Writes results.json in the output folder and prints a table.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import OpenEXR
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FRESCO = os.path.join(ROOT, "target", "release", "fresco")
+
+
+def run(cmd, **kw):
+    print("+", " ".join(cmd), file=sys.stderr)
+    return subprocess.run(cmd, check=True, **kw)
+
+
+def read_channel(path, name):
+    with OpenEXR.File(path) as f:
+        return np.array(f.channels()[name].pixels)
+
+
+def write_mask(path, mask):
+    rgb = np.repeat(mask.astype(np.float32)[:, :, None], 3, axis=2)
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with OpenEXR.File(header, {"RGB": rgb}) as f:
+        f.write(path)
+
+
+def compare(a, b, mask):
+    out = run([FRESCO, "compare", a, b, "--mask", mask, "--json"], capture_output=True, text=True)
+    return json.loads(out.stdout)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("shot")
+    ap.add_argument("--frame", type=int, default=1)
+    ap.add_argument("--res", default="320x180")
+    ap.add_argument("--spp", type=int, default=1024)
+    ap.add_argument("--variants", default="scalar_rgb,llvm_ad_rgb")
+    ap.add_argument("--sampler", default="multijitter")
+    ap.add_argument("-o", "--output", default=None)
+    args = ap.parse_args()
+    name = os.path.splitext(os.path.basename(args.shot))[0]
+    out = os.path.abspath(args.output or os.path.join(ROOT, "out", "xcheck", name))
+    os.makedirs(out, exist_ok=True)
+    shot = os.path.join(out, f"{name}_white_metals.usda")
+    run([os.path.join(ROOT, ".venv", "bin", "python"), os.path.join(ROOT, "tools", "white_metals.py"), args.shot, shot])
+
+    results = {"shot": os.path.abspath(args.shot), "frame": args.frame, "res": args.res, "spp": args.spp, "runs": {}}
+    ours = {}
+    for seed in (1, 2):
+        path = os.path.join(out, f"fresco_seed{seed}.exr")
+        t = time.time()
+        run([FRESCO, "render", shot, "--mode", "mis", "--frames", str(args.frame), "--res", args.res,
+             "--spp", str(args.spp), "--seed", str(seed), "-o", path, "--quiet"])
+        results["runs"][f"fresco_seed{seed}"] = {"seconds": time.time() - t}
+        ours[seed] = path
+
+    mts_dir = os.path.join(out, "mitsuba_scene")
+    run([FRESCO, "mitsuba", shot, "--frame", str(args.frame), "--res", args.res, "--spp", str(args.spp),
+         "--sampler", args.sampler, "-o", mts_dir], capture_output=True)
+    export = json.load(open(os.path.join(mts_dir, "export.json")))
+
+    # mask: pixels whose first camera hit is a mirror, dilated by one pixel
+    ids = read_channel(ours[1], "objectId")
+    mirror = np.isin(ids, export["mirror_prims"])
+    grown = mirror.copy()
+    grown[1:, :] |= mirror[:-1, :]
+    grown[:-1, :] |= mirror[1:, :]
+    grown[:, 1:] |= mirror[:, :-1]
+    grown[:, :-1] |= mirror[:, 1:]
+    mask_path = os.path.join(out, "mask.exr")
+    write_mask(mask_path, ~grown)
+
+    import mitsuba as mi
+    theirs = {}
+    for variant in [v for v in args.variants.split(",") if v]:
+        try:
+            mi.set_variant(variant)
+            scene = mi.load_file(export["xml"])
+        except Exception as e:  # e.g. llvm_ad_rgb without libLLVM
+            results["runs"][f"mitsuba_{variant}"] = {"error": str(e).splitlines()[0]}
+            print(f"mitsuba {variant}: not available: {e}", file=sys.stderr)
+            continue
+        for seed in (1, 2):
+            t = time.time()
+            img = mi.render(scene, seed=seed)
+            if variant.startswith("llvm"):
+                import drjit as dr
+                dr.eval(img)
+            seconds = time.time() - t
+            path = os.path.join(out, f"mitsuba_{variant}_seed{seed}.exr")
+            mi.Bitmap(img).write(path)
+            results["runs"][f"mitsuba_{variant}_seed{seed}"] = {"seconds": seconds}
+            theirs[(variant, seed)] = path
+
+    rows = []
+    noise_ours = compare(ours[1], ours[2], mask_path)
+    rows.append(("fresco seed1 vs seed2", noise_ours))
+    verdicts = {}
+    for variant in sorted({v for v, _ in theirs}):
+        noise_theirs = compare(theirs[(variant, 1)], theirs[(variant, 2)], mask_path)
+        cross = compare(ours[1], theirs[(variant, 1)], mask_path)
+        cross2 = compare(ours[2], theirs[(variant, 2)], mask_path)
+        rows += [(f"mitsuba {variant} seed1 vs seed2", noise_theirs), (f"fresco vs mitsuba {variant} (seed1)", cross),
+                 (f"fresco vs mitsuba {variant} (seed2)", cross2)]
+        noise = min(noise_ours["rmse"], noise_theirs["rmse"])
+        verdicts[variant] = {
+            "mean_relative_difference": cross["mean_relative_difference"],
+            "rmse_cross": cross["rmse"],
+            "rmse_noise_fresco": noise_ours["rmse"],
+            "rmse_noise_mitsuba": noise_theirs["rmse"],
+            "agree": abs(cross["mean_relative_difference"]) <= 0.01 and cross["rmse"] <= max(noise_ours["rmse"], noise_theirs["rmse"]),
+            "within_smaller_noise": cross["rmse"] <= noise,
+        }
+    results["comparisons"] = {name: r for name, r in rows}
+    results["verdicts"] = verdicts
+    with open(os.path.join(out, "results.json"), "w") as f:
+        json.dump(results, f, indent=1)
+    print(f"{'pair':44} {'rmse':>10} {'disp_rmse':>10} {'rel_mse':>10} {'mean rel diff':>14}")
+    for name, r in rows:
+        print(f"{name:44} {r['rmse']:10.5f} {r['display_rmse']:10.5f} {r['rel_mse']:10.6f} {100 * r['mean_relative_difference']:+13.3f}%")
+    for k, v in results["runs"].items():
+        print(f"{k:44} {v.get('seconds', float('nan')):8.2f} s {v.get('error', '')}")
+    for variant, v in verdicts.items():
+        print(f"verdict {variant}: {'AGREE' if v['agree'] else 'DISAGREE'} {v}")
+    return 0 if verdicts and all(v["agree"] for v in verdicts.values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
