@@ -220,5 +220,8 @@ mod tests {
             Beckmann::new(f32::NAN, Vec3::ONE).alpha(),
             MIN_BECKMANN_ALPHA
         );
+        // cos^4 underflows to 0 here: D must still be 0, not NaN.
+        let h = Vec3::new(1.0, 0.0, 1e-20);
+        assert_eq!(Beckmann::new(0.5, Vec3::ONE).d(h), 0.0);
     }
 }

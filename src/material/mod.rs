@@ -119,7 +119,7 @@ impl Bsdf {
     pub fn from_preview_surface(diffuse_color: Vec3, roughness: f32, metallic: f32) -> Bsdf {
         let color = sanitize_color(diffuse_color).min(Vec3::ONE);
         let roughness = roughness.max(0.0).min(1.0);
-        if !(metallic >= 0.5) {
+        if metallic.is_nan() || metallic < 0.5 {
             Bsdf::Lambert(Lambert::new(color))
         } else if roughness > 0.0 {
             Bsdf::Beckmann(Beckmann::new(roughness * roughness, color))
@@ -265,6 +265,8 @@ pub(crate) mod testing {
     pub fn assert_finite_at_grazing(bsdf: &Bsdf) {
         let graze = Vec3::new((1.0f32 - 1e-14).sqrt(), 0.0, 1e-7);
         let dirs = [
+            Vec3::new(1.0, 0.0, 1e-20),
+            Vec3::new(0.0, -1.0, 1e-30),
             graze,
             Vec3::new(-graze.x, 0.0, 1e-7),
             Vec3::new(0.0, graze.x, 1e-7),
