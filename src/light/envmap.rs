@@ -702,16 +702,33 @@ mod tests {
         assert!(matches!(short, Err(LightError::Unsupported { .. })));
     }
 
-    fn temp_path(name: &str) -> std::path::PathBuf {
-        let dir = std::env::temp_dir().join(format!("fresco-envmap-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir.join(name)
+    /// A scratch directory per test, removed when dropped.
+    struct TempDir(std::path::PathBuf);
+
+    impl TempDir {
+        fn new(test: &str) -> Self {
+            let name = format!("fresco-envmap-{}-{test}", std::process::id());
+            let dir = std::env::temp_dir().join(name);
+            std::fs::create_dir_all(&dir).unwrap();
+            Self(dir)
+        }
+
+        fn path(&self, file: &str) -> std::path::PathBuf {
+            self.0.join(file)
+        }
+    }
+
+    impl Drop for TempDir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
     }
 
     #[test]
     fn load_reads_f16_f32_u32_channels() {
         use exr::prelude::{f16, write_rgb_file, write_rgba_file};
-        let path = temp_path("mixed.exr");
+        let dir = TempDir::new("load");
+        let path = dir.path("mixed.exr");
         write_rgb_file(&path, 8, 4, |x, y| {
             (
                 f16::from_f32(x as f32 * 0.5),
@@ -723,7 +740,7 @@ mod tests {
         let m = EnvMap::load(&path, Vec3::ONE, 2.0, -1.0).unwrap();
         assert_eq!((m.width(), m.height()), (8, 4));
         assert_eq!(m.texel(3, 2), Vec3::new(1.5, 2.25, 5.0));
-        let rgba = temp_path("rgba.exr");
+        let rgba = dir.path("rgba.exr");
         write_rgba_file(&rgba, 4, 2, |x, _| (x as f32, 1.0f32, 2.0f32, 0.0f32)).unwrap();
         let m = EnvMap::load(&rgba, Vec3::ONE, 1.0, 0.0).unwrap();
         assert_eq!(m.texel(3, 1), Vec3::new(3.0, 1.0, 2.0));
@@ -732,12 +749,13 @@ mod tests {
     #[test]
     fn load_errors_name_the_file_and_the_problem() {
         use exr::prelude::{write_rgb_file, Image, SpecificChannels, WritableImage};
-        let missing = temp_path("does-not-exist.exr");
+        let dir = TempDir::new("errors");
+        let missing = dir.path("does-not-exist.exr");
         let err = EnvMap::load(&missing, Vec3::ONE, 1.0, 0.0).unwrap_err();
         assert!(matches!(err, LightError::NotFound { .. }), "{err}");
         assert!(err.to_string().contains("does-not-exist.exr"), "{err}");
 
-        let wide = temp_path("wide.exr");
+        let wide = dir.path("wide.exr");
         write_rgb_file(&wide, 12, 4, |_, _| (1.0f32, 1.0f32, 1.0f32)).unwrap();
         let err = EnvMap::load(&wide, Vec3::ONE, 1.0, 0.0).unwrap_err();
         assert!(
@@ -753,7 +771,7 @@ mod tests {
         );
         assert!(err.to_string().contains("wide.exr"), "{err}");
 
-        let nan = temp_path("nan.exr");
+        let nan = dir.path("nan.exr");
         write_rgb_file(&nan, 8, 4, |x, y| {
             let g = if (x, y) == (3, 1) { f32::NAN } else { 1.0 };
             let b = if (x, y) == (5, 2) { -1.0 } else { 1.0 };
@@ -775,7 +793,7 @@ mod tests {
         );
         assert!(err.to_string().contains("nan.exr") && err.to_string().contains("(3, 1)"));
 
-        let inf = temp_path("inf.exr");
+        let inf = dir.path("inf.exr");
         write_rgb_file(&inf, 8, 4, |x, y| {
             let r = if (x, y) == (7, 3) { f32::INFINITY } else { 0.0 };
             (r, 0.0f32, 0.0f32)
@@ -795,7 +813,7 @@ mod tests {
             "{err}"
         );
 
-        let luma = temp_path("luma.exr");
+        let luma = dir.path("luma.exr");
         let channels = SpecificChannels::build()
             .with_channel("Y")
             .with_pixel_fn(|_| (0.5f32,));
@@ -809,7 +827,7 @@ mod tests {
             "{err}"
         );
 
-        let junk = temp_path("junk.exr");
+        let junk = dir.path("junk.exr");
         std::fs::write(&junk, b"not an exr file").unwrap();
         let err = EnvMap::load(&junk, Vec3::ONE, 1.0, 0.0).unwrap_err();
         assert!(matches!(err, LightError::Read { .. }), "{err}");

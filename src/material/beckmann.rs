@@ -7,7 +7,9 @@
 //! `D(h) cos(theta_h)` (not the visible normals), then reflects `wo`.
 //! Single scattering only: rough metals lose some energy.
 
-use crate::material::{finite_or_zero, sanitize_color, BsdfSample, MIN_BECKMANN_ALPHA};
+use crate::material::{
+    clamp_nan_low, finite_or_zero, sanitize_color, BsdfSample, MIN_BECKMANN_ALPHA,
+};
 use crate::math::frame::{reflect, same_upper_hemisphere, tan2_theta};
 use crate::math::warp::{clamp_unit, spherical_direction};
 use glam::{Vec2, Vec3};
@@ -26,7 +28,7 @@ impl Beckmann {
     /// reflectance `f0` (clamped to [0, 1]).
     pub fn new(alpha: f32, f0: Vec3) -> Self {
         Self {
-            alpha: alpha.max(MIN_BECKMANN_ALPHA).min(1e3),
+            alpha: clamp_nan_low(alpha, MIN_BECKMANN_ALPHA, 1e3),
             f0: sanitize_color(f0).min(Vec3::ONE),
         }
     }

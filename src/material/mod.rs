@@ -118,7 +118,7 @@ impl Bsdf {
     /// inputs count as 0.
     pub fn from_preview_surface(diffuse_color: Vec3, roughness: f32, metallic: f32) -> Bsdf {
         let color = sanitize_color(diffuse_color).min(Vec3::ONE);
-        let roughness = roughness.max(0.0).min(1.0);
+        let roughness = clamp_nan_low(roughness, 0.0, 1.0);
         if metallic.is_nan() || metallic < 0.5 {
             Bsdf::Lambert(Lambert::new(color))
         } else if roughness > 0.0 {
@@ -157,6 +157,16 @@ impl From<Mirror> for Bsdf {
 pub(crate) fn sanitize_color(c: Vec3) -> Vec3 {
     let fix = |x: f32| if x > 0.0 { x.min(f32::MAX) } else { 0.0 };
     Vec3::new(fix(c.x), fix(c.y), fix(c.z))
+}
+
+/// Clamps `x` to `[lo, hi]` with NaN going to `lo` (`f32::clamp` would
+/// propagate the NaN from a scene file).
+pub(crate) fn clamp_nan_low(x: f32, lo: f32, hi: f32) -> f32 {
+    if x >= lo {
+        x.min(hi)
+    } else {
+        lo
+    }
 }
 
 /// Last-line guard: any non-finite component becomes 0.

@@ -6,7 +6,7 @@
 //! energy. Sampling mixes a cosine lobe and the Phong lobe around the mirror
 //! direction, weighted by the max components of `kd` and `ks`.
 
-use crate::material::{finite_or_zero, sanitize_color, BsdfSample};
+use crate::material::{clamp_nan_low, finite_or_zero, sanitize_color, BsdfSample};
 use crate::math::frame::{reflect_local, same_upper_hemisphere, Frame};
 use crate::math::warp::{
     clamp_unit, cosine_hemisphere_pdf, sample_cosine_hemisphere, spherical_direction, INV_2PI,
@@ -36,7 +36,7 @@ impl Phong {
         Self {
             kd,
             ks,
-            exponent: exponent.max(0.0).min(f32::MAX),
+            exponent: clamp_nan_low(exponent, 0.0, f32::MAX),
             diffuse_weight: if reflects { md / (md + ms) } else { 0.0 },
             reflects,
         }

@@ -551,7 +551,7 @@ mod tests {
             assert!((p - 0.05).abs() < 1e-5, "dof={dof} p={p}");
         }
         for x in [0.1, 1.0, 7.0, 30.0] {
-            assert!((regularized_gamma_q(1.0, x) - (-x as f64).exp()).abs() < 1e-12);
+            assert!((regularized_gamma_q(1.0, x) - (-x).exp()).abs() < 1e-12);
         }
     }
 

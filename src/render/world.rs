@@ -86,6 +86,11 @@ pub fn bsdf_of(m: &Material) -> Bsdf {
     }
 }
 
+/// A file a prim refers to could not be used: name the shot, the prim and the field.
+fn input_error(scene: &Scene, prim: &str, field: &str, e: impl std::fmt::Display) -> RenderError {
+    RenderError::Invalid(format!("{}: {prim}: {field}: {e}", scene.source.display()))
+}
+
 impl<'s> World<'s> {
     /// Builds every BLAS and the environment; nothing is committed until the first frame.
     pub fn new(scene: &'s Scene) -> Result<World<'s>, RenderError> {
@@ -122,9 +127,14 @@ impl<'s> World<'s> {
         for m in &scene.materials {
             textures.push(match m {
                 Material::PreviewSurface {
+                    path,
                     diffuse_texture: Some(t),
                     ..
-                } => Some(Texture::load(t)?),
+                } => {
+                    Some(Texture::load(t).map_err(|e| {
+                        input_error(scene, path, "inputs:diffuseColor (texture)", e)
+                    })?)
+                }
                 _ => None,
             });
         }
@@ -136,7 +146,8 @@ impl<'s> World<'s> {
                 dome.color,
                 dome.intensity as f32,
                 dome.exposure as f32,
-            )?,
+            )
+            .map_err(|e| input_error(scene, &dome.path, "inputs:texture:file", e))?,
             None => EnvMap::constant(dome.radiance_scale()),
         };
         let xforms = scene
