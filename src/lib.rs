@@ -6,15 +6,19 @@
 //! syncs `trace` (Embree) with what changed, shades with `integrate` over
 //! `material` and `light`, and hands images to `output`.
 
+pub mod bench;
 pub mod camera;
 pub mod cli;
+pub mod frequency;
 pub mod integrate;
 pub mod light;
 pub mod material;
 pub mod math;
 pub mod metrics;
 pub mod output;
+pub mod reconstruct;
 pub mod render;
+pub mod sampling;
 pub mod scene;
 pub mod texture;
 pub mod trace;

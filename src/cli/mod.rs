@@ -3,6 +3,7 @@
 //! Exit codes: 0 success; 1 the work ran but failed a check (e.g. `--expect`);
 //! 2 bad input or an error (the message names the file, prim and field).
 
+pub mod bench;
 pub mod compare;
 pub mod frames;
 pub mod inspect;
@@ -46,6 +47,8 @@ pub enum Command {
     Compare(compare::CompareArgs),
     /// Write one frame as a Mitsuba 3 scene (XML + PLY) for cross-checking.
     Mitsuba(mitsuba::MitsubaArgs),
+    /// Run time against error: references, tracer throughput, each mode's ladder, Mitsuba 3.
+    Bench(bench::BenchArgs),
 }
 
 /// An error for the exit code 2 path.
@@ -60,6 +63,7 @@ pub fn main() -> ExitCode {
         Command::Render(args) => render::run(args),
         Command::Compare(args) => compare::run(args),
         Command::Mitsuba(args) => mitsuba::run(args),
+        Command::Bench(args) => bench::run(args),
         Command::Inspect { shot, frames, json } => {
             let scene = match Scene::load(&shot) {
                 Ok(s) => s,

@@ -42,6 +42,21 @@ pub struct RenderArgs {
     /// Skip the PNG previews.
     #[arg(long)]
     pub no_preview: bool,
+    /// Maximum reconstruction radius f_max (pixels); B_min = 1 / (2 f_max).
+    #[arg(long, default_value_t = RenderParams::default().f_max)]
+    pub fmax: f32,
+    /// Spherical sampling budget N_max (MIS pairs per radiance point).
+    #[arg(long, default_value_t = RenderParams::default().n_max)]
+    pub nmax: u32,
+    /// Floor on the spherical sample count per radiance point.
+    #[arg(long, default_value_t = RenderParams::default().n_min)]
+    pub nmin: u32,
+    /// Stride of the initial uniform radiance points (density 1 / stride^2).
+    #[arg(long, default_value_t = RenderParams::default().init_stride)]
+    pub init_stride: usize,
+    /// Occluder motion model for the temporal bandwidth: `rigid` (v + omega x r) or the paper's `linear`.
+    #[arg(long, value_enum, default_value = "rigid")]
+    pub motion: crate::integrate::point::MotionModel,
     /// Exposure (stops) of the PNG previews.
     #[arg(long, default_value_t = 0.0)]
     pub preview_exposure: f32,
@@ -119,6 +134,12 @@ pub fn run(args: RenderArgs) -> ExitCode {
         height,
         spp: args.spp,
         seed: args.seed,
+        f_max: args.fmax,
+        n_max: args.nmax,
+        n_min: args.nmin,
+        init_stride: args.init_stride,
+        motion: args.motion,
+        ..RenderParams::default()
     };
     let pool = match rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))

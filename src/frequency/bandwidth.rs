@@ -122,16 +122,28 @@ mod tests {
     #[test]
     fn pixel_density_formula_and_clamps() {
         let fov = 1.0; // radians
-        // 1000 px over 1 rad: B_S = 100 cycles/rad -> 0.1 cycles/px.
+                       // 1000 px over 1 rad: B_S = 100 cycles/rad -> 0.1 cycles/px.
         let d = pixel_density(100.0, fov, 0.5, 1000, 1000, 8.0);
         assert_eq!(d, Clamped::exact(100.0 * 1e-3));
         // Vertical wins when it has more radians per pixel.
         let d = pixel_density(100.0, 1.0, 1.0, 1000, 500, 8.0);
         assert_eq!(d, Clamped::exact(100.0 * 2e-3));
-        assert_eq!(pixel_density(0.0, fov, fov, 100, 100, 8.0), Clamped::new(1.0 / 16.0, true));
-        assert_eq!(pixel_density(1e9, fov, fov, 100, 100, 8.0), Clamped::new(1.0, true));
-        assert_eq!(pixel_density(f64::INFINITY, fov, fov, 100, 100, 8.0).value, 1.0);
-        assert_eq!(pixel_density(f64::NAN, fov, fov, 100, 100, 8.0), Clamped::new(1.0, true));
+        assert_eq!(
+            pixel_density(0.0, fov, fov, 100, 100, 8.0),
+            Clamped::new(1.0 / 16.0, true)
+        );
+        assert_eq!(
+            pixel_density(1e9, fov, fov, 100, 100, 8.0),
+            Clamped::new(1.0, true)
+        );
+        assert_eq!(
+            pixel_density(f64::INFINITY, fov, fov, 100, 100, 8.0).value,
+            1.0
+        );
+        assert_eq!(
+            pixel_density(f64::NAN, fov, fov, 100, 100, 8.0),
+            Clamped::new(1.0, true)
+        );
         assert_eq!(min_pixel_density(super::super::F_MAX), 1.0 / 16.0);
     }
 

@@ -124,10 +124,99 @@ pub fn occluded_image_angular_variance(p: &ChainParams) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::super::operators::{chain_occluded, chain_unoccluded};
+    use super::super::operators::{chain_occluded, chain_occluded_in, chain_unoccluded, Scalar};
     use super::super::params::{ChainInputs, MIN_T_MIN};
     use super::*;
     use proptest::prelude::*;
+    use std::ops::{Add, Div, Mul, Neg, Sub};
+
+    /// Double-double arithmetic (~32 digits), to run the occluded chain at
+    /// a = 1e12 without f64's eps * a cancellation.
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    struct Dd {
+        hi: f64,
+        lo: f64,
+    }
+
+    fn two_sum(a: f64, b: f64) -> (f64, f64) {
+        let s = a + b;
+        let bb = s - a;
+        (s, (a - (s - bb)) + (b - bb))
+    }
+
+    fn quick_two_sum(a: f64, b: f64) -> Dd {
+        let s = a + b;
+        Dd {
+            hi: s,
+            lo: b - (s - a),
+        }
+    }
+
+    impl Add for Dd {
+        type Output = Dd;
+        fn add(self, y: Dd) -> Dd {
+            let (s, e) = two_sum(self.hi, y.hi);
+            let (t, f) = two_sum(self.lo, y.lo);
+            let r = quick_two_sum(s, e + t);
+            quick_two_sum(r.hi, r.lo + f)
+        }
+    }
+
+    impl Neg for Dd {
+        type Output = Dd;
+        fn neg(self) -> Dd {
+            Dd {
+                hi: -self.hi,
+                lo: -self.lo,
+            }
+        }
+    }
+
+    impl Sub for Dd {
+        type Output = Dd;
+        fn sub(self, y: Dd) -> Dd {
+            self + -y
+        }
+    }
+
+    impl Mul for Dd {
+        type Output = Dd;
+        fn mul(self, y: Dd) -> Dd {
+            let p = self.hi * y.hi;
+            let e = self.hi.mul_add(y.hi, -p) + (self.hi * y.lo + self.lo * y.hi);
+            quick_two_sum(p, e)
+        }
+    }
+
+    impl Div for Dd {
+        type Output = Dd;
+        fn div(self, y: Dd) -> Dd {
+            let q1 = self.hi / y.hi;
+            let r = self - y * Dd::from_f64(q1);
+            let q2 = r.hi / y.hi;
+            let r = r - y * Dd::from_f64(q2);
+            let q3 = r.hi / y.hi;
+            quick_two_sum(q1, q2) + Dd::from_f64(q3)
+        }
+    }
+
+    impl Scalar for Dd {
+        fn from_f64(x: f64) -> Self {
+            Dd { hi: x, lo: 0.0 }
+        }
+        fn to_f64(self) -> f64 {
+            self.hi + self.lo
+        }
+    }
+
+    #[test]
+    fn double_double_arithmetic() {
+        let third = Dd::from_f64(1.0) / Dd::from_f64(3.0);
+        let back = third * Dd::from_f64(3.0) - Dd::from_f64(1.0);
+        assert!(back.to_f64().abs() < 1e-30);
+        let big = Dd::from_f64(1e16) + Dd::from_f64(1.0) - Dd::from_f64(1e16);
+        assert_eq!(big.to_f64(), 1.0);
+    }
 
     fn params(b_l: f64, ci: f64, cos_v: f64, k: f64, d: f64, t: f64, b: f64) -> ChainParams {
         ChainParams::new(ChainInputs {
@@ -147,7 +236,24 @@ mod tests {
     }
 
     fn occluded_errors(p: &ChainParams, a: f64) -> [f64; 3] {
-        let c = chain_occluded(p, a);
+        let c = chain_occluded_in::<Dd>(p, a);
+        let (object_space, image_space) = (c.object_space.to_f64(), c.image_space.to_f64());
+        occluded_errors_of(p, object_space, image_space)
+    }
+
+    fn occluded_errors_of(
+        p: &ChainParams,
+        object_space: super::super::operators::Mat2,
+        image_space: super::super::operators::Mat2,
+    ) -> [f64; 3] {
+        struct C {
+            object_space: super::super::operators::Mat2,
+            image_space: super::super::operators::Mat2,
+        }
+        let c = C {
+            object_space,
+            image_space,
+        };
         [
             rel_err(c.object_space.at(0, 0), occluded_object_spatial_variance(p)),
             rel_err(c.object_space.at(1, 1), occluded_object_angular_variance(p)),
@@ -186,8 +292,14 @@ mod tests {
             k in -5.0..5.0f64, d in 0.1..20.0f64, t in 0.1..20.0f64, b in 1e-3..50.0f64,
         ) {
             let p = params(b_l, ci, cos_v, k, d, t, b);
-            for e in occluded_errors(&p, 1e8) {
-                prop_assert!(e < 1e-4, "{e}");
+            // Double-double chain at a = 1e12: the limit to ~1e-7.
+            for e in occluded_errors(&p, 1e12) {
+                prop_assert!(e < 1e-6, "{e}");
+            }
+            // The f64 chain agrees too, to the precision f64 allows.
+            let c = chain_occluded(&p, 1e7);
+            for e in occluded_errors_of(&p, c.object_space, c.image_space) {
+                prop_assert!(e < 1e-2, "{e}");
             }
         }
 
@@ -217,35 +329,44 @@ mod tests {
 
     #[test]
     fn occluded_chain_converges_to_closed_form_as_a_grows() {
-        // Truncation error of the finite-a chain falls like 1/a; f64
-        // cancellation grows like eps * a, so the error is smallest near
-        // a = 1e8 and the run must fall by ~1e6 between a = 1e2 and 1e8.
+        // The finite-a chain (double-double) approaches the closed forms
+        // like 1/a: each factor 100 in a cuts the error by ~100.
         for &(b_l, ci, cos_v, k, d, t, b) in &[
             (6.0, 0.8, 0.6, 0.3, 3.0, 1.5, 0.5),
             (20.0, 0.3, 0.9, -2.0, 10.0, 0.4, 4.0),
             (1.0, 1.0, 1.0, 0.0, 1.0, 5.0, 40.0),
+            (0.0, 0.05, 0.1, 0.0, 0.1, 19.0, 43.0),
         ] {
             let p = params(b_l, ci, cos_v, k, d, t, b);
-            let errs: Vec<f64> = [1e2, 1e4, 1e6, 1e8]
+            let errs: Vec<f64> = [1e4, 1e6, 1e8, 1e10, 1e12]
                 .iter()
                 .map(|&a| occluded_errors(&p, a).into_iter().fold(0.0, f64::max))
                 .collect();
-            for w in errs.windows(2).take(2) {
-                assert!(w[1] < w[0] * 0.05 || w[1] < 1e-9, "{errs:?}");
+            for w in errs.windows(2) {
+                assert!(w[1] < w[0] * 0.02 || w[1] < 1e-13, "{errs:?}");
             }
-            assert!(errs[3] < 1e-6, "{errs:?}");
+            assert!(errs[4] < 1e-8, "{errs:?}");
         }
     }
 
     /// Reflects eye rays off a circle (2D) and returns |d phi / d alpha| of
     /// the reflected direction, the distance and cos theta_v at the hit.
-    fn circle_mirror_magnification(convex: bool, r: f64, eye: [f64; 2], alpha: f64) -> (f64, f64, f64) {
+    fn circle_mirror_magnification(
+        convex: bool,
+        r: f64,
+        eye: [f64; 2],
+        alpha: f64,
+    ) -> (f64, f64, f64) {
         let trace = |a: f64| {
             let u = [a.cos(), a.sin()];
             let eu = eye[0] * u[0] + eye[1] * u[1];
             let disc = eu * eu - (eye[0] * eye[0] + eye[1] * eye[1]) + r * r;
             assert!(disc > 0.0);
-            let s = if convex { -eu - disc.sqrt() } else { -eu + disc.sqrt() };
+            let s = if convex {
+                -eu - disc.sqrt()
+            } else {
+                -eu + disc.sqrt()
+            };
             assert!(s > 0.0);
             let hit = [eye[0] + s * u[0], eye[1] + s * u[1]];
             let sign = if convex { 1.0 } else { -1.0 };
@@ -284,9 +405,15 @@ mod tests {
                 let (mag, d, cos_v) = circle_mirror_magnification(convex, r, eye, alpha);
                 let p = params(3.0, 1.0, cos_v, k, d, 1.0, 0.0);
                 let closed = (unoccluded_image_angular_variance(&p) / p.sigma_l2()).sqrt();
-                assert!((closed - mag).abs() < 1e-5 * mag.max(1.0), "{convex} {alpha}: {closed} vs {mag}");
+                assert!(
+                    (closed - mag).abs() < 1e-5 * mag.max(1.0),
+                    "{convex} {alpha}: {closed} vs {mag}"
+                );
                 let print_sign = (1.0 - 2.0 * p.c_v() * d * k).abs();
-                assert!((print_sign - mag).abs() > 1e-2, "the printed sign must not match");
+                assert!(
+                    (print_sign - mag).abs() > 1e-2,
+                    "the printed sign must not match"
+                );
             }
         }
     }
@@ -297,11 +424,13 @@ mod tests {
             let flat = params(6.0, 0.9, 0.7, 0.0, 3.0, 2.0, b);
             let convex = params(6.0, 0.9, 0.7, 0.5, 3.0, 2.0, b);
             assert!(
-                unoccluded_image_angular_variance(&convex) > unoccluded_image_angular_variance(&flat)
+                unoccluded_image_angular_variance(&convex)
+                    > unoccluded_image_angular_variance(&flat)
             );
             if b > 0.0 {
                 assert!(
-                    occluded_image_angular_variance(&convex) > occluded_image_angular_variance(&flat)
+                    occluded_image_angular_variance(&convex)
+                        > occluded_image_angular_variance(&flat)
                 );
             }
         }
@@ -325,7 +454,13 @@ mod tests {
         let ks = [0.0, 1.0, -1.0, 1e6, -1e6];
         let ds = [0.0, 1e-3, 1.0, 1e6];
         let ts = [-1.0, 0.0, 1e-12, 1e-3, 1.0, 1e6];
-        let bs = [0.0, 4e-5, 1.0, 4.0 * std::f64::consts::PI.powi(2), f64::INFINITY];
+        let bs = [
+            0.0,
+            4e-5,
+            1.0,
+            4.0 * std::f64::consts::PI.powi(2),
+            f64::INFINITY,
+        ];
         for &b_l in &b_ls {
             for &ci in &cis {
                 for &cv in &cos_vs {
@@ -357,9 +492,13 @@ mod tests {
                                     }
                                     if b.is_finite() {
                                         let c = chain_unoccluded(&p);
-                                        assert!(c.object_space.is_finite() && c.image_space.is_finite());
+                                        assert!(
+                                            c.object_space.is_finite() && c.image_space.is_finite()
+                                        );
                                         let c = chain_occluded(&p, 1e8);
-                                        assert!(c.object_space.is_finite() && c.image_space.is_finite());
+                                        assert!(
+                                            c.object_space.is_finite() && c.image_space.is_finite()
+                                        );
                                     }
                                 }
                             }

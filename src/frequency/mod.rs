@@ -41,11 +41,21 @@
 //! renderer can count clamps in its stats; the few functions on user
 //! parameters that clamp silently say so in their doc comment.
 //!
-//! # Paper vs. implementation (DESIGN.md section 8)
+//! # Paper vs. implementation (DESIGN.md section 8 and beyond)
 //!
-//! The closed forms are derived from the operator chain as printed, not
-//! copied from the paper's print (which has the sign of k flipped and lacks
-//! a factor c_v^2 in the occluded (sigma_S^o)^2); see [`closed_forms`].
+//! - The closed forms are derived from the operator chain as printed, not
+//!   copied from the paper's print (which has the sign of k flipped and
+//!   lacks a factor c_v^2 in the occluded (sigma_S^o)^2); k > 0 is convex.
+//!   See [`closed_forms`].
+//! - Eq. 4's printed Sigma_o is the squared standard error of mu_o (it
+//!   shrinks like 1 / samples); the text uses it as the occluders' spread,
+//!   so [`visibility`] computes the weighted covariance and keeps the
+//!   printed one for diagnostics.
+//! - Eq. 3's easing as printed is 0.88 of the budget without occlusion and
+//!   divides a world-unit sigma_V by an angle; see [`sample_count`] for the
+//!   saturating easing and the scale-invariant coverage ratio used instead.
+//! - Eq. 2's Gamma functions use the classical three-term Stirling series
+//!   after shifting the argument to >= 10 (error < 1e-10); see [`brdf_cone`].
 
 pub mod bandwidth;
 pub mod brdf_cone;
@@ -63,7 +73,7 @@ pub use bandwidth::{
 };
 pub use operators::Mat2;
 pub use params::{ChainInputs, ChainParams};
-pub use visibility::{ConeFrame, Occlusion, OccluderHit, VisibilityStats};
+pub use visibility::{ConeFrame, OccluderHit, Occlusion, VisibilityStats};
 
 /// Maximum reconstruction filter radius f_max in pixels (section 7).
 pub const F_MAX: f64 = 8.0;

@@ -9,49 +9,51 @@
 //! field's spectrum is transformed by an operator M as Sigma' = M^T Sigma M.
 
 use super::params::ChainParams;
-use std::ops::{Add, Mul, Sub};
+use std::fmt::Debug;
+use std::ops::{Add, Div, Mul, Neg, Sub};
 
-/// A 2x2 f64 matrix, row-major (`rows[r][c]`), as printed in the paper.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Mat2 {
-    /// `rows[r][c]` is the entry in row r, column c.
-    pub rows: [[f64; 2]; 2],
+/// The number type of the operators: f64 for the renderer; the tests also
+/// run the chain in double-double precision to take a -> inf further than
+/// f64 allows.
+pub trait Scalar:
+    Copy
+    + Debug
+    + PartialEq
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    /// Conversion from f64 (exact for f64 and double-double).
+    fn from_f64(x: f64) -> Self;
+    /// Nearest f64.
+    fn to_f64(self) -> f64;
 }
 
-impl Mat2 {
+impl Scalar for f64 {
+    fn from_f64(x: f64) -> Self {
+        x
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
+}
+
+/// A 2x2 matrix, row-major (`rows[r][c]`), as printed in the paper.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Mat2<T = f64> {
+    /// `rows[r][c]` is the entry in row r, column c.
+    pub rows: [[T; 2]; 2],
+}
+
+impl Mat2<f64> {
     /// The zero matrix.
     pub const ZERO: Mat2 = Mat2::new([[0.0, 0.0], [0.0, 0.0]]);
     /// The identity matrix.
     pub const IDENTITY: Mat2 = Mat2::new([[1.0, 0.0], [0.0, 1.0]]);
 
-    /// Builds a matrix from its rows, as printed.
-    pub const fn new(rows: [[f64; 2]; 2]) -> Self {
-        Self { rows }
-    }
-
-    /// Entry in row `r`, column `c` (0-based).
-    pub fn at(&self, r: usize, c: usize) -> f64 {
-        self.rows[r][c]
-    }
-
-    /// Transpose.
-    pub fn transpose(&self) -> Mat2 {
-        let m = &self.rows;
-        Mat2::new([[m[0][0], m[1][0]], [m[0][1], m[1][1]]])
-    }
-
-    /// Trace.
-    pub fn trace(&self) -> f64 {
-        self.rows[0][0] + self.rows[1][1]
-    }
-
-    /// Determinant.
-    pub fn det(&self) -> f64 {
-        let m = &self.rows;
-        m[0][0] * m[1][1] - m[0][1] * m[1][0]
-    }
-
-    /// Inverse (None when singular).
+    /// Inverse (None when singular or not finite).
     pub fn inverse(&self) -> Option<Mat2> {
         let det = self.det();
         if det == 0.0 || !det.is_finite() {
@@ -61,115 +63,172 @@ impl Mat2 {
         Some(Mat2::new([[m[1][1], -m[0][1]], [-m[1][0], m[0][0]]]) * (1.0 / det))
     }
 
-    /// The congruence `op^T self op`: how a covariance transforms under `op`.
-    pub fn congruence(&self, op: &Mat2) -> Mat2 {
-        op.transpose() * *self * *op
-    }
-
     /// True when all four entries are finite.
     pub fn is_finite(&self) -> bool {
         self.rows.iter().flatten().all(|x| x.is_finite())
     }
 }
 
-impl Mul for Mat2 {
-    type Output = Mat2;
-    fn mul(self, o: Mat2) -> Mat2 {
+impl<T: Scalar> Mat2<T> {
+    /// Builds a matrix from its rows, as printed.
+    pub const fn new(rows: [[T; 2]; 2]) -> Self {
+        Self { rows }
+    }
+
+    /// Entry in row `r`, column `c` (0-based).
+    pub fn at(&self, r: usize, c: usize) -> T {
+        self.rows[r][c]
+    }
+
+    /// Transpose.
+    pub fn transpose(&self) -> Self {
+        let m = &self.rows;
+        Self::new([[m[0][0], m[1][0]], [m[0][1], m[1][1]]])
+    }
+
+    /// Trace.
+    pub fn trace(&self) -> T {
+        self.rows[0][0] + self.rows[1][1]
+    }
+
+    /// Determinant.
+    pub fn det(&self) -> T {
+        let m = &self.rows;
+        m[0][0] * m[1][1] - m[0][1] * m[1][0]
+    }
+
+    /// The congruence `op^T self op`: how a covariance transforms under `op`.
+    pub fn congruence(&self, op: &Self) -> Self {
+        op.transpose() * *self * *op
+    }
+
+    /// Every entry times `s`.
+    pub fn scale(&self, s: T) -> Self {
+        let m = &self.rows;
+        Self::new([[m[0][0] * s, m[0][1] * s], [m[1][0] * s, m[1][1] * s]])
+    }
+
+    /// Entry-wise conversion to f64.
+    pub fn to_f64(&self) -> Mat2 {
+        let m = &self.rows;
+        Mat2::new([
+            [m[0][0].to_f64(), m[0][1].to_f64()],
+            [m[1][0].to_f64(), m[1][1].to_f64()],
+        ])
+    }
+}
+
+impl<T: Scalar> Mul for Mat2<T> {
+    type Output = Self;
+    fn mul(self, o: Self) -> Self {
         let (a, b) = (&self.rows, &o.rows);
         let e = |r: usize, c: usize| a[r][0] * b[0][c] + a[r][1] * b[1][c];
-        Mat2::new([[e(0, 0), e(0, 1)], [e(1, 0), e(1, 1)]])
+        Self::new([[e(0, 0), e(0, 1)], [e(1, 0), e(1, 1)]])
     }
 }
 
-impl Mul<f64> for Mat2 {
+impl Mul<f64> for Mat2<f64> {
     type Output = Mat2;
     fn mul(self, s: f64) -> Mat2 {
-        let m = &self.rows;
-        Mat2::new([[m[0][0] * s, m[0][1] * s], [m[1][0] * s, m[1][1] * s]])
+        self.scale(s)
     }
 }
 
-impl Add for Mat2 {
-    type Output = Mat2;
-    fn add(self, o: Mat2) -> Mat2 {
+impl<T: Scalar> Add for Mat2<T> {
+    type Output = Self;
+    fn add(self, o: Self) -> Self {
         let (a, b) = (&self.rows, &o.rows);
-        Mat2::new([
+        Self::new([
             [a[0][0] + b[0][0], a[0][1] + b[0][1]],
             [a[1][0] + b[1][0], a[1][1] + b[1][1]],
         ])
     }
 }
 
-impl Sub for Mat2 {
-    type Output = Mat2;
-    fn sub(self, o: Mat2) -> Mat2 {
-        self + o * -1.0
+impl<T: Scalar> Sub for Mat2<T> {
+    type Output = Self;
+    fn sub(self, o: Self) -> Self {
+        let (a, b) = (&self.rows, &o.rows);
+        Self::new([
+            [a[0][0] - b[0][0], a[0][1] - b[0][1]],
+            [a[1][0] - b[1][0], a[1][1] - b[1][1]],
+        ])
     }
+}
+
+fn zero<T: Scalar>() -> T {
+    T::from_f64(0.0)
+}
+
+fn one<T: Scalar>() -> T {
+    T::from_f64(1.0)
 }
 
 /// Free-space travel over `distance` (world units): the angular shear
 /// T(d) = [[1, -d], [0, 1]] (eq. 23; eq. 27 with d = eye distance; eq. 30
 /// with d = t_min).
-pub fn travel(distance: f64) -> Mat2 {
-    Mat2::new([[1.0, -distance], [0.0, 1.0]])
+pub fn travel<T: Scalar>(distance: T) -> Mat2<T> {
+    Mat2::new([[one(), -distance], [zero(), one()]])
 }
 
 /// Re-parametrisation of the incident light field in the surface frame:
 /// foreshortening by c_i = cos(theta_i) and curvature shear by k,
 /// C_L = [[c_i, 0], [k, 1]] (eq. 24). k > 0 is convex (see
 /// [`super::closed_forms`]).
-pub fn curvature_incident(cos_theta_i: f64, curvature: f64) -> Mat2 {
-    Mat2::new([[cos_theta_i, 0.0], [curvature, 1.0]])
+pub fn curvature_incident<T: Scalar>(cos_theta_i: T, curvature: T) -> Mat2<T> {
+    Mat2::new([[cos_theta_i, zero()], [curvature, one()]])
 }
 
 /// The BRDF bandlimit operator B = [[0, 0], [0, b]] with b = 1 /
 /// cov_theta_theta(rho) (eq. 25); b = 0 is a perfect mirror.
-pub fn brdf_bandlimit_operator(b: f64) -> Mat2 {
-    Mat2::new([[0.0, 0.0], [0.0, b]])
+pub fn brdf_bandlimit_operator<T: Scalar>(b: T) -> Mat2<T> {
+    Mat2::new([[zero(), zero()], [zero(), b]])
 }
 
 /// Re-parametrisation towards the eye: mirror, inverse curvature shear and
 /// scale by c_v = 1 / cos(theta_v), C_v = [[c_v, 0], [c_v k, -1]] (eq. 26).
-pub fn curvature_outgoing(c_v: f64, curvature: f64) -> Mat2 {
-    Mat2::new([[c_v, 0.0], [c_v * curvature, -1.0]])
+pub fn curvature_outgoing<T: Scalar>(c_v: T, curvature: T) -> Mat2<T> {
+    Mat2::new([[c_v, zero()], [c_v * curvature, -one::<T>()]])
 }
 
 /// Emitted covariance of a distant environment, no spatial content:
 /// Sigma = [[0, 0], [0, sigma_L^2]] (eq. 22).
-pub fn emission_unoccluded(sigma_l2: f64) -> Mat2 {
-    Mat2::new([[0.0, 0.0], [0.0, sigma_l2]])
+pub fn emission_unoccluded<T: Scalar>(sigma_l2: T) -> Mat2<T> {
+    Mat2::new([[zero(), zero()], [zero(), sigma_l2]])
 }
 
 /// Emitted covariance with an (undefined, large) spatial content `a` that
 /// stands for the occluders: Sigma = [[a, 0], [0, sigma_L^2]] (eq. 31). The
 /// closed forms take a -> infinity.
-pub fn emission_occluded(a: f64, sigma_l2: f64) -> Mat2 {
-    Mat2::new([[a, 0.0], [0.0, sigma_l2]])
+pub fn emission_occluded<T: Scalar>(a: T, sigma_l2: T) -> Mat2<T> {
+    Mat2::new([[a, zero()], [zero(), sigma_l2]])
 }
 
 /// BRDF band-limiting of a covariance (eq. 28, middle):
 /// Sigma_rho = Sigma_c - Sigma_c^T B Sigma_c / (1 + tr(Sigma_c^T B)).
 /// For finite b; this is (Sigma_c^-1 + B)^-1 when Sigma_c is invertible.
-pub fn bandlimit_covariance(sigma_c: &Mat2, b_op: &Mat2) -> Mat2 {
+pub fn bandlimit_covariance<T: Scalar>(sigma_c: &Mat2<T>, b_op: &Mat2<T>) -> Mat2<T> {
     let sct_b = sigma_c.transpose() * *b_op;
     let num = sct_b * *sigma_c;
-    *sigma_c - num * (1.0 / (1.0 + sct_b.trace()))
+    *sigma_c - num.scale(one::<T>() / (one::<T>() + sct_b.trace()))
 }
 
 /// The covariances produced by the operator chain.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ChainCovariances {
+pub struct ChainCovariances<T = f64> {
     /// Object-space covariance Sigma^o_{S,theta} = C_v^T Sigma_rho C_v (eq. 28).
-    pub object_space: Mat2,
+    pub object_space: Mat2<T>,
     /// Image-space covariance Sigma_{S,theta} = T^T Sigma^o T, T = T(d) (eq. 29).
-    pub image_space: Mat2,
+    pub image_space: Mat2<T>,
 }
 
-fn chain_from_emission(sigma: Mat2, p: &ChainParams) -> ChainCovariances {
-    let sigma_c = sigma.congruence(&curvature_incident(p.cos_theta_i(), p.curvature()));
-    let sigma_rho = bandlimit_covariance(&sigma_c, &brdf_bandlimit_operator(p.bandlimit()));
-    let object_space = sigma_rho.congruence(&curvature_outgoing(p.c_v(), p.curvature()));
-    let image_space = object_space.congruence(&travel(p.eye_distance()));
+fn chain_from_emission<T: Scalar>(sigma: Mat2<T>, p: &ChainParams) -> ChainCovariances<T> {
+    let f = T::from_f64;
+    let k = f(p.curvature());
+    let sigma_c = sigma.congruence(&curvature_incident(f(p.cos_theta_i()), k));
+    let sigma_rho = bandlimit_covariance(&sigma_c, &brdf_bandlimit_operator(f(p.bandlimit())));
+    let object_space = sigma_rho.congruence(&curvature_outgoing(f(p.c_v()), k));
+    let image_space = object_space.congruence(&travel(f(p.eye_distance())));
     ChainCovariances {
         object_space,
         image_space,
@@ -180,16 +239,29 @@ fn chain_from_emission(sigma: Mat2, p: &ChainParams) -> ChainCovariances {
 /// BRDF bandlimit, C_v (object space), travel T(d) to the eye (image space).
 /// Reference implementation for finite b.
 pub fn chain_unoccluded(p: &ChainParams) -> ChainCovariances {
-    chain_from_emission(emission_unoccluded(p.sigma_l2()), p)
+    chain_unoccluded_in::<f64>(p)
+}
+
+/// [`chain_unoccluded`] in any [`Scalar`] type.
+pub fn chain_unoccluded_in<T: Scalar>(p: &ChainParams) -> ChainCovariances<T> {
+    chain_from_emission(emission_unoccluded(T::from_f64(p.sigma_l2())), p)
 }
 
 /// The occluded chain, eq. 30-32 then 28-29: emission [[a,0],[0,sigma_L^2]],
 /// travel T(t_min) from the occluders to the surface applied before C_L,
-/// then as [`chain_unoccluded`]. The closed forms are its limit a -> inf;
-/// in f64 the chain loses about eps * a relative precision (the bandlimit
-/// subtracts two O(a) terms), so use a <= 1e8. Reference for finite b.
+/// then as [`chain_unoccluded`]. The closed forms are its limit a -> inf
+/// (the error falls like 1/a). In f64 the bandlimit subtracts two O(a)
+/// terms and loses about eps * a relative precision, so a ~ 1e6..1e8 is as
+/// far as f64 goes; [`chain_occluded_in`] with a wider type goes further.
+/// Reference for finite b.
 pub fn chain_occluded(p: &ChainParams, a: f64) -> ChainCovariances {
-    let sigma_t = emission_occluded(a, p.sigma_l2()).congruence(&travel(p.t_min()));
+    chain_occluded_in::<f64>(p, a)
+}
+
+/// [`chain_occluded`] in any [`Scalar`] type.
+pub fn chain_occluded_in<T: Scalar>(p: &ChainParams, a: f64) -> ChainCovariances<T> {
+    let f = T::from_f64;
+    let sigma_t = emission_occluded(f(a), f(p.sigma_l2())).congruence(&travel(f(p.t_min())));
     chain_from_emission(sigma_t, p)
 }
 

@@ -7,6 +7,8 @@
 //! multiplies the reflected radiance after shading, in every mode, so that
 //! `mis` and the reconstructed modes render the same image.
 
+pub mod point;
+
 use glam::{Vec2, Vec3};
 
 use crate::material::Bsdf;
@@ -93,6 +95,35 @@ pub fn direct_pair(
     u_bsdf: Vec2,
     rays: &mut RayCounts,
 ) -> Vec3 {
+    direct_pair_with(
+        world,
+        s,
+        frame,
+        bsdf,
+        wo,
+        u_light,
+        u_bsdf,
+        rays,
+        &mut |ray, _, _| world.occluded(ray),
+    )
+}
+
+/// [`direct_pair`] with the shadow query supplied by the caller: `occluded`
+/// gets each shadow ray, its direction's BSDF pdf and the luminance the
+/// sample contributes if unoccluded (the adaptive integrator records
+/// visibility statistics through it).
+#[allow(clippy::too_many_arguments)]
+pub fn direct_pair_with(
+    world: &World,
+    s: &Surface,
+    frame: &Frame,
+    bsdf: &Bsdf,
+    wo: Vec3,
+    u_light: Vec2,
+    u_bsdf: Vec2,
+    rays: &mut RayCounts,
+    occluded: &mut dyn FnMut(&crate::trace::Ray, f32, f32) -> bool,
+) -> Vec3 {
     let wo_l = frame.to_local(wo);
     let mut l = Vec3::ZERO;
     // environment sample
@@ -102,9 +133,14 @@ pub fn direct_pair(
             let f = bsdf.eval(wo_l, wi_l);
             if f != Vec3::ZERO && ls.radiance != Vec3::ZERO {
                 rays.shadow += 1;
-                if !world.occluded(&s.spawn(ls.wi, f32::INFINITY)) {
-                    let w = power_heuristic(ls.pdf, bsdf.pdf(wo_l, wi_l));
-                    l += f * ls.radiance * (wi_l.z * w / ls.pdf);
+                let pdf_bsdf = bsdf.pdf(wo_l, wi_l);
+                let c = f * ls.radiance * (wi_l.z * power_heuristic(ls.pdf, pdf_bsdf) / ls.pdf);
+                if !occluded(
+                    &s.spawn(ls.wi, f32::INFINITY),
+                    pdf_bsdf,
+                    crate::math::luminance(c),
+                ) {
+                    l += c;
                 }
             }
         }
@@ -117,9 +153,15 @@ pub fn direct_pair(
                 let radiance = world.env.eval(wi);
                 if radiance != Vec3::ZERO {
                     rays.shadow += 1;
-                    if !world.occluded(&s.spawn(wi, f32::INFINITY)) {
-                        let w = power_heuristic(bs.pdf, world.env.pdf(wi));
-                        l += bs.f * radiance * (bs.wi.z * w / bs.pdf);
+                    let c = bs.f
+                        * radiance
+                        * (bs.wi.z * power_heuristic(bs.pdf, world.env.pdf(wi)) / bs.pdf);
+                    if !occluded(
+                        &s.spawn(wi, f32::INFINITY),
+                        bs.pdf,
+                        crate::math::luminance(c),
+                    ) {
+                        l += c;
                     }
                 }
             }

@@ -1,11 +1,16 @@
 //! Piecewise-constant 1D and 2D distributions (pbrt-v4's
-//! `PiecewiseConstant1D/2D`) for importance sampling tabulated functions.
+//! `PiecewiseConstant1D/2D`) for importance sampling tabulated functions,
+//! used either as densities or as discrete choices of a bin (with the
+//! uniform remapped into the bin for further sampling), and the linear /
+//! bilinear densities on the unit interval / square (pbrt-v4's
+//! `SampleLinear`, `SampleBilinear`, `BilinearPDF`) to sample inside a bin.
 //! Owns the CDF tables and the exact densities of what they sample; it does
 //! not know what the tabulated function means (see the environment map).
 //!
 //! CDFs are accumulated and stored in f64 so that a bin's sampled mass
 //! matches its claimed density even for large, high-dynamic-range tables.
 
+use crate::math::ONE_MINUS_EPSILON;
 use glam::Vec2;
 
 /// A piecewise-constant density on `[min, max]` proportional to `|func|`.
@@ -109,6 +114,32 @@ impl PiecewiseConstant1D {
         (self.func[o] as f64 / self.integral) as f32
     }
 
+    /// Draws bin `o` with probability [`Self::pmf`]`(o)`; returns `(o,
+    /// pmf, u')` with `u'` in [0, 1) the position of `u` inside the bin's
+    /// CDF interval, uniform and independent of the choice.
+    pub fn sample_discrete(&self, u: f32) -> (usize, f32, f32) {
+        let u = u as f64;
+        let o = self.find_interval(u);
+        let mass = self.cdf[o + 1] - self.cdf[o];
+        let remapped = if mass > 0.0 {
+            ((u - self.cdf[o]) / mass).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (o, self.pmf(o), (remapped as f32).min(ONE_MINUS_EPSILON))
+    }
+
+    /// Probability that [`Self::sample_discrete`] draws bin `o` (0 past the
+    /// last bin).
+    pub fn pmf(&self, o: usize) -> f32 {
+        let n = self.func.len();
+        if o >= n {
+            return 0.0;
+        }
+        let width = (self.max - self.min) as f64 / n as f64;
+        (self.func[o] as f64 * width / self.integral) as f32
+    }
+
     /// Bin containing `x` (clamped to the domain).
     pub fn bin(&self, x: f32) -> usize {
         let n = self.func.len();
@@ -192,6 +223,24 @@ impl PiecewiseConstant2D {
         (Vec2::new(x, v), pdf_u * pdf_v, [iu, iv])
     }
 
+    /// Draws the bin `[iu, iv]` with probability [`Self::pmf`]; returns it,
+    /// its probability and `u` remapped to [0, 1)^2 inside the bin (uniform
+    /// and independent of the choice), for sampling within the bin.
+    pub fn sample_discrete(&self, u: Vec2) -> ([usize; 2], f32, Vec2) {
+        let (iv, pmf_v, rv) = self.marginal.sample_discrete(u.y);
+        let (iu, pmf_u, ru) = self.conditional[iv].sample_discrete(u.x);
+        ([iu, iv], pmf_u * pmf_v, Vec2::new(ru, rv))
+    }
+
+    /// Probability that [`Self::sample_discrete`] draws bin `(iu, iv)`: its
+    /// value over the table's sum (0 outside the table).
+    pub fn pmf(&self, iu: usize, iv: usize) -> f32 {
+        match self.conditional.get(iv) {
+            Some(row) => row.pmf(iu) * self.marginal.pmf(iv),
+            None => 0.0,
+        }
+    }
+
     /// Density at `p` (0 outside [0, 1]^2).
     pub fn pdf(&self, p: Vec2) -> f32 {
         if !(p.y >= 0.0 && p.y <= 1.0) {
@@ -207,6 +256,64 @@ impl PiecewiseConstant2D {
         let ux = self.conditional[self.marginal.bin(p.y)].invert(p.x)?;
         Some(Vec2::new(ux, uy))
     }
+}
+
+/// Density on [0, 1] proportional to `lerp(x, a, b)` (`a, b >= 0`):
+/// `2 lerp(x, a, b) / (a + b)`, 1 when `a + b == 0`, 0 outside.
+pub fn linear_pdf(x: f32, a: f32, b: f32) -> f32 {
+    if !(0.0..=1.0).contains(&x) {
+        return 0.0;
+    }
+    let (a, b) = (a as f64, b as f64);
+    if !(a + b > 0.0) {
+        return 1.0;
+    }
+    (2.0 * (a + (b - a) * x as f64) / (a + b)) as f32
+}
+
+/// Inverts the CDF of [`linear_pdf`] at `u` in [0, 1): pbrt-v4's
+/// `SampleLinear`, `u (a + b) / (a + sqrt(lerp(u, a^2, b^2)))`, evaluated in
+/// f64 (no overflow for huge weights, no cancellation for `a >> b`), and
+/// uniform when `a + b == 0`. Returns a value in [0, 1).
+pub fn sample_linear(u: f32, a: f32, b: f32) -> f32 {
+    let (u, a, b) = (u as f64, a as f64, b as f64);
+    if !(a + b > 0.0) {
+        return (u as f32).clamp(0.0, ONE_MINUS_EPSILON);
+    }
+    if u == 0.0 && a == 0.0 {
+        return 0.0;
+    }
+    let x = u * (a + b) / (a + (a * a + u * (b * b - a * a)).max(0.0).sqrt());
+    (x as f32).clamp(0.0, ONE_MINUS_EPSILON)
+}
+
+/// Density on [0, 1]^2 proportional to the bilinear interpolation of the
+/// corner weights `w = [w(0,0), w(1,0), w(0,1), w(1,1)]` (all >= 0), as
+/// pbrt-v4's `BilinearPDF`: `4 bilerp(p, w) / sum(w)`, 1 when all are 0, 0
+/// outside the square.
+pub fn bilinear_pdf(p: Vec2, w: [f32; 4]) -> f32 {
+    if !((0.0..=1.0).contains(&p.x) && (0.0..=1.0).contains(&p.y)) {
+        return 0.0;
+    }
+    let w = w.map(|v| v as f64);
+    let sum = w[0] + w[1] + w[2] + w[3];
+    if !(sum > 0.0) {
+        return 1.0;
+    }
+    let (x, y) = (p.x as f64, p.y as f64);
+    let bilerp =
+        (1.0 - x) * (1.0 - y) * w[0] + x * (1.0 - y) * w[1] + (1.0 - x) * y * w[2] + x * y * w[3];
+    (4.0 * bilerp / sum) as f32
+}
+
+/// Draws a point of [0, 1]^2 from [`bilinear_pdf`] (pbrt-v4's
+/// `SampleBilinear`): `y` from the marginal, linear between the sums of the
+/// bottom and top weights, then `x` from the conditional, linear at that `y`.
+pub fn sample_bilinear(u: Vec2, w: [f32; 4]) -> Vec2 {
+    let y = sample_linear(u.y, w[0] + w[1], w[2] + w[3]);
+    let lerp = |a: f32, b: f32| (a as f64 + (b as f64 - a as f64) * y as f64) as f32;
+    let x = sample_linear(u.x, lerp(w[0], w[2]), lerp(w[1], w[3]));
+    Vec2::new(x, y)
 }
 
 #[cfg(test)]
@@ -315,5 +422,96 @@ mod tests {
             let (_, pdf, [_, iv]) = d.sample_continuous(rng.next_vec2());
             assert!(iv == 1 && pdf > 0.0);
         }
+    }
+
+    #[test]
+    fn discrete_sampling_matches_pmf_and_remaps_uniformly() {
+        let f = [0.5, 2.0, 0.0, 1.0, 8.0, 0.25];
+        let d = PiecewiseConstant2D::new(&f, 3, 2);
+        let total: f32 = f.iter().sum();
+        for (k, v) in f.iter().enumerate() {
+            assert!((d.pmf(k % 3, k / 3) - v / total).abs() < 1e-7);
+        }
+        assert_eq!(d.pmf(0, 2), 0.0);
+        assert_eq!(d.pmf(3, 0), 0.0);
+        // Counts per bin, and per quarter of the remapped square inside it.
+        let n = 400_000;
+        let mut obs = vec![0.0f64; 6 * 4];
+        let mut rng = Rng::new(21, 5);
+        for _ in 0..n {
+            let u = rng.next_vec2();
+            let ([iu, iv], pmf, r) = d.sample_discrete(u);
+            assert_eq!(pmf, d.pmf(iu, iv));
+            assert!(pmf > 0.0 && (0.0..1.0).contains(&r.x) && (0.0..1.0).contains(&r.y));
+            // Same bin as the continuous sampler.
+            assert_eq!([iu, iv], d.sample_continuous(u).2);
+            let q = (r.x >= 0.5) as usize + 2 * (r.y >= 0.5) as usize;
+            obs[(iv * 3 + iu) * 4 + q] += 1.0;
+        }
+        let exp: Vec<f64> = (0..24)
+            .map(|k| (f[k / 4] / total) as f64 * n as f64 / 4.0)
+            .collect();
+        let out = chi2_test(&obs, &exp, 5.0);
+        assert!(out.passed(), "{out:?}");
+    }
+
+    #[test]
+    fn linear_and_bilinear_sampling_match_their_densities() {
+        let mut rng = Rng::new(6, 6);
+        // Linear: CDF inversion is exact (x's CDF at u is u).
+        for (a, b) in [(1.0, 3.0), (0.0, 2.0), (5.0, 0.0), (1e30, 1.0), (0.0, 0.0)] {
+            for _ in 0..2000 {
+                let u = rng.next_f32();
+                let x = sample_linear(u, a, b);
+                assert!((0.0..1.0).contains(&x), "{a} {b}: {x}");
+                let (a, b, x) = (a as f64, b as f64, x as f64);
+                let cdf = if a + b > 0.0 {
+                    x * (a * (2.0 - x) + b * x) / (a + b)
+                } else {
+                    x
+                };
+                assert!((cdf - u as f64).abs() < 1e-5, "{a} {b}: {u} -> {x}");
+            }
+            assert!(
+                (linear_pdf(0.25, a, b) as f64 - {
+                    let (a, b) = (a as f64, b as f64);
+                    if a + b > 0.0 {
+                        2.0 * (0.75 * a + 0.25 * b) / (a + b)
+                    } else {
+                        1.0
+                    }
+                })
+                .abs()
+                    < 1e-6
+            );
+        }
+        // Bilinear: chi-square on an 8x8 grid; the midpoint rule integrates
+        // a bilinear density exactly.
+        for w in [
+            [1.0, 4.0, 0.5, 2.0],
+            [0.0, 0.0, 1.0, 3.0],
+            [0.0, 7.0, 0.0, 0.0],
+        ] {
+            let n = 300_000;
+            let mut obs = vec![0.0f64; 64];
+            for _ in 0..n {
+                let p = sample_bilinear(rng.next_vec2(), w);
+                assert!(p.x >= 0.0 && p.x < 1.0 && p.y >= 0.0 && p.y < 1.0);
+                let (i, j) = ((p.x * 8.0) as usize, (p.y * 8.0) as usize);
+                obs[j * 8 + i] += 1.0;
+            }
+            let exp: Vec<f64> = (0..64)
+                .map(|k| {
+                    let (i, j) = (k % 8, k / 8);
+                    let c = Vec2::new((i as f32 + 0.5) / 8.0, (j as f32 + 0.5) / 8.0);
+                    bilinear_pdf(c, w) as f64 / 64.0 * n as f64
+                })
+                .collect();
+            let out = chi2_test(&obs, &exp, 5.0);
+            assert!(out.passed(), "{w:?}: {out:?}");
+        }
+        assert_eq!(bilinear_pdf(Vec2::new(0.3, 0.9), [0.0; 4]), 1.0);
+        assert_eq!(bilinear_pdf(Vec2::new(1.1, 0.5), [1.0; 4]), 0.0);
+        assert!((bilinear_pdf(Vec2::new(0.0, 1.0), [1.0, 2.0, 3.0, 4.0]) - 1.2).abs() < 1e-6);
     }
 }

@@ -10,18 +10,28 @@
 //! - radiance = texel x color x intensity x 2^exposure, applied at build.
 //!
 //! `eval` is bilinear (wrapping in u, clamping in v). Sampling uses a
-//! piecewise-constant pdf over texels, weighted by the luminance of the
-//! bilinear reconstruction averaged over the texel (a 3x3 tent of weights
-//! 1/8, 3/4, 1/8 per axis) times sin(theta): the pdf is exactly the density
-//! of the samples, is > 0 wherever `eval` is > 0, and is only approximately
-//! proportional to `eval`. `sample` returns `eval` and `pdf` of its own
-//! direction bit for bit, as MIS requires.
+//! piecewise-bilinear pdf in uv on the dual grid of texel centres, so that
+//! it is proportional to the luminance of `eval` itself (up to the smooth
+//! sin(theta) factor; this is what Mitsuba's hierarchical warp does): the
+//! corner weight of texel (x, y) is its luminance times sin(theta) of its
+//! row centre (never 0, also on the rows next to the poles). A cell spans
+//! adjacent texel centres: `W` cells per row (u wraps), `H - 1` full rows
+//! plus the half rows `v < 0.5/H` and `v > 1 - 0.5/H`, where `eval` clamps
+//! v and the cell is constant in v. A cell is chosen with a
+//! [`PiecewiseConstant2D`] over cell integrals (mean corner weight x cell
+//! area), then a point inside it from the bilinear density of its corners
+//! (pbrt-v4's `SampleBilinear`). The pdf is exactly the density of the
+//! samples, continuous, > 0 exactly where `eval` is > 0 (poles aside), and
+//! `luminance(eval) / pdf` varies only with sin(theta) across a cell, also
+//! over the edge of a small bright lamp. `sample` returns `eval` and `pdf`
+//! of its own direction bit for bit, as MIS requires.
 //!
 //! This module does not own visibility, MIS or the USD parsing of the dome.
 
-use crate::light::distribution::PiecewiseConstant2D;
+use crate::light::distribution::{bilinear_pdf, sample_bilinear, PiecewiseConstant2D};
 use crate::light::LightError;
 use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
+use crate::math::ONE_MINUS_EPSILON;
 use glam::{Mat3, Vec2, Vec3};
 use rayon::prelude::*;
 use std::f32::consts::{PI, TAU};
@@ -57,7 +67,12 @@ struct LatLong {
     width: usize,
     height: usize,
     texels: Vec<Vec3>,
-    distribution: PiecewiseConstant2D,
+    /// Per texel: luminance x sin(theta of its row centre), the corner
+    /// weights of the bilinear pdf.
+    weights: Vec<f32>,
+    /// Cell choice: `(height + 1)` rows of `width` cells (see the module
+    /// doc), weighted by their integral of the bilinear pdf.
+    cells: PiecewiseConstant2D,
 }
 
 /// Rec. 709 luminance.
@@ -145,13 +160,9 @@ impl EnvMap {
         // Scaling finite texels may still overflow: saturate instead.
         rgb.par_iter_mut()
             .for_each(|t| *t = (*t * scale).min(Vec3::splat(f32::MAX)));
-        let distribution = sampling_distribution(width, height, &rgb);
-        Ok(Self::with_source(Source::LatLong(LatLong {
-            width,
-            height,
-            texels: rgb,
-            distribution,
-        })))
+        Ok(Self::with_source(Source::LatLong(LatLong::new(
+            width, height, rgb,
+        ))))
     }
 
     fn with_source(source: Source) -> Self {
@@ -258,8 +269,7 @@ impl EnvMap {
                 });
             }
             Source::LatLong(m) => {
-                let (uv, _, _) = m.distribution.sample_continuous(u);
-                (self.world_from_light * Self::uv_to_direction(uv)).try_normalize()?
+                (self.world_from_light * Self::uv_to_direction(m.sample_uv(u))).try_normalize()?
             }
         };
         // Recomputed from wi so sample, eval and pdf agree exactly.
@@ -284,8 +294,7 @@ impl EnvMap {
                 if sin_theta <= 0.0 {
                     return 0.0;
                 }
-                let pdf =
-                    m.distribution.pdf(Self::direction_to_uv(d)) / (2.0 * PI * PI * sin_theta);
+                let pdf = m.pdf_uv(Self::direction_to_uv(d)) / (2.0 * PI * PI * sin_theta);
                 if pdf.is_finite() {
                     pdf
                 } else {
@@ -297,6 +306,42 @@ impl EnvMap {
 }
 
 impl LatLong {
+    fn new(width: usize, height: usize, texels: Vec<Vec3>) -> Self {
+        let weights: Vec<f32> = texels
+            .par_chunks(width)
+            .enumerate()
+            .flat_map_iter(|(y, row)| {
+                let sin_theta = ((y as f32 + 0.5) / height as f32 * PI).sin();
+                row.iter().map(move |&t| luminance(t) * sin_theta)
+            })
+            .collect();
+        let mut map = Self {
+            width,
+            height,
+            texels,
+            weights,
+            // Replaced below, once the corner weights can be looked up.
+            cells: PiecewiseConstant2D::new(&[1.0], 1, 1),
+        };
+        let integrals: Vec<f32> = (0..width * (height + 1))
+            .into_par_iter()
+            .map(|k| {
+                let (iu, iv) = (k % width, k / width);
+                let mean = map
+                    .cell_corners(iu, iv)
+                    .iter()
+                    .map(|&w| w as f64)
+                    .sum::<f64>()
+                    / 4.0;
+                let (v0, v1) = map.cell_rows(iv);
+                // In units of a texel's area.
+                (mean * ((v1 - v0) * height as f32) as f64).min(f32::MAX as f64) as f32
+            })
+            .collect();
+        map.cells = PiecewiseConstant2D::new(&integrals, width, height + 1);
+        map
+    }
+
     fn texel(&self, x: usize, y: usize) -> Vec3 {
         self.texels[y * self.width + x]
     }
@@ -306,6 +351,71 @@ impl LatLong {
         let x = x.rem_euclid(self.width as i64) as usize;
         let y = y.clamp(0, self.height as i64 - 1) as usize;
         self.texel(x, y)
+    }
+
+    /// Corner weight of texel (x, y), wrapping in x and clamping in y.
+    fn weight(&self, x: i64, y: i64) -> f32 {
+        let x = x.rem_euclid(self.width as i64) as usize;
+        let y = y.clamp(0, self.height as i64 - 1) as usize;
+        self.weights[y * self.width + x]
+    }
+
+    /// Corner weights `[w(0,0), w(1,0), w(0,1), w(1,1)]` of cell
+    /// `(iu, iv)`: texel columns `iu`, `iu + 1` (wrapping) and rows
+    /// `iv - 1`, `iv` (clamped, as `eval` does; equal in the half rows).
+    fn cell_corners(&self, iu: usize, iv: usize) -> [f32; 4] {
+        let (x, y) = (iu as i64, iv as i64 - 1);
+        [
+            self.weight(x, y),
+            self.weight(x + 1, y),
+            self.weight(x, y + 1),
+            self.weight(x + 1, y + 1),
+        ]
+    }
+
+    /// The v interval of cell row `iv`: between the centres of texel rows
+    /// `iv - 1` and `iv`, cut at the poles.
+    fn cell_rows(&self, iv: usize) -> (f32, f32) {
+        let h = self.height as f32;
+        (
+            ((iv as f32 - 0.5) / h).max(0.0),
+            ((iv as f32 + 0.5) / h).min(1.0),
+        )
+    }
+
+    /// Draws lat-long coordinates from the piecewise-bilinear density.
+    fn sample_uv(&self, u: Vec2) -> Vec2 {
+        let ([iu, iv], _, r) = self.cells.sample_discrete(u);
+        let p = sample_bilinear(r, self.cell_corners(iu, iv));
+        // f64: at large widths f32 would quantize the offset in the cell.
+        let x = (iu as f64 + 0.5 + p.x as f64) / self.width as f64;
+        let x = if x >= 1.0 { x - 1.0 } else { x };
+        let (v0, v1) = self.cell_rows(iv);
+        let y = v0 as f64 + p.y as f64 * (v1 - v0) as f64;
+        Vec2::new(
+            (x as f32).min(ONE_MINUS_EPSILON),
+            (y as f32).clamp(0.0, 1.0),
+        )
+    }
+
+    /// Density in uv of [`Self::sample_uv`]: the cell's probability times
+    /// the bilinear density inside it over the cell's area. The cell and
+    /// the fractions inside it are found exactly as `bilinear` does.
+    fn pdf_uv(&self, uv: Vec2) -> f32 {
+        let x = uv.x * self.width as f32 - 0.5;
+        let y = uv.y.clamp(0.0, 1.0) * self.height as f32 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let iu = (x0 as i64).rem_euclid(self.width as i64) as usize;
+        let iv = (y0 as i64 + 1).clamp(0, self.height as i64) as usize;
+        // In the half rows the two corner rows are equal: fy is irrelevant.
+        let (v0, v1) = self.cell_rows(iv);
+        let area = (v1 - v0) / self.width as f32;
+        let inside = bilinear_pdf(
+            Vec2::new(fx, fy).clamp(Vec2::ZERO, Vec2::ONE),
+            self.cell_corners(iu, iv),
+        );
+        self.cells.pmf(iu, iv) * inside / area
     }
 
     fn bilinear(&self, uv: Vec2) -> Vec3 {
@@ -322,35 +432,6 @@ impl LatLong {
             .lerp(self.texel_wrapped(xi + 1, yi + 1), fx);
         top.lerp(bottom, fy)
     }
-}
-
-/// Per-texel sampling weights: luminance of the bilinear reconstruction
-/// averaged over the texel (3x3 tent) times sin(theta) at the texel centre.
-fn sampling_distribution(width: usize, height: usize, texels: &[Vec3]) -> PiecewiseConstant2D {
-    let lum: Vec<f32> = texels.par_iter().map(|&t| luminance(t)).collect();
-    let at = |x: i64, y: i64| {
-        let x = x.rem_euclid(width as i64) as usize;
-        let y = y.clamp(0, height as i64 - 1) as usize;
-        lum[y * width + x]
-    };
-    const TENT: [f32; 3] = [0.125, 0.75, 0.125];
-    let mut weights = vec![0.0f32; width * height];
-    weights
-        .par_chunks_mut(width)
-        .enumerate()
-        .for_each(|(y, row)| {
-            let sin_theta = ((y as f32 + 0.5) / height as f32 * PI).sin();
-            for (x, w) in row.iter_mut().enumerate() {
-                let mut sum = 0.0;
-                for (dy, wy) in TENT.iter().enumerate() {
-                    for (dx, wx) in TENT.iter().enumerate() {
-                        sum += wy * wx * at(x as i64 + dx as i64 - 1, y as i64 + dy as i64 - 1);
-                    }
-                }
-                *w = sum * sin_theta;
-            }
-        });
-    PiecewiseConstant2D::new(&weights, width, height)
 }
 
 /// First NaN, infinite or negative texel, in scanline then R, G, B order.
@@ -609,8 +690,8 @@ mod tests {
 
     #[test]
     fn importance_sampled_irradiance_matches_quadrature() {
-        // Unbiasedness of light sampling with a bilinear eval and a
-        // piecewise-constant pdf: E[eval cos / pdf] = ∫ eval cos.
+        // Unbiasedness of light sampling with the bilinear pdf:
+        // E[eval cos / pdf] = ∫ eval cos.
         let mut map = spots_map();
         map.set_world_from_light(rotation());
         for n in [Vec3::Y, Vec3::new(1.0, -0.2, 0.4).normalize()] {
@@ -628,6 +709,64 @@ mod tests {
                 (estimate - exact).abs() < 0.01 * exact,
                 "n={n}: {estimate} vs {exact}"
             );
+        }
+    }
+
+    /// A 256x128 sky of radiance 1 with a lamp of radiance 1000: the ~50
+    /// texels whose centres lie within `LAMP_RADIUS` of a mid-latitude
+    /// direction (the helico fixture's lamps, scaled down).
+    fn lamp_map() -> (EnvMap, Vec3) {
+        let (w, h) = (256, 128);
+        let centre = EnvMap::uv_to_direction(Vec2::new(0.3, 0.4));
+        let mut rgb = vec![Vec3::ONE; w * h];
+        let mut lit = 0;
+        for y in 0..h {
+            for x in 0..w {
+                let uv = Vec2::new((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+                if EnvMap::uv_to_direction(uv).dot(centre) > LAMP_RADIUS.cos() {
+                    rgb[y * w + x] = Vec3::splat(1000.0);
+                    lit += 1;
+                }
+            }
+        }
+        assert!((40..=60).contains(&lit), "{lit} lamp texels");
+        let map = EnvMap::from_pixels(w, h, rgb, Vec3::ONE, 1.0, 0.0).unwrap();
+        (map, centre)
+    }
+
+    const LAMP_RADIUS: f32 = 0.095;
+
+    #[test]
+    fn radiance_over_pdf_is_nearly_constant_over_a_lamp() {
+        // Light sampling of a small bright lamp is only noise-free when
+        // L / pdf is flat over it, edges (where the bilinear eval falls off
+        // towards the sky) included. Measured: the former piecewise-constant
+        // tent pdf gave max/min = OLD; the bilinear pdf gives NEW.
+        let (mut map, centre) = lamp_map();
+        for rotated in [false, true] {
+            if rotated {
+                map.set_world_from_light(rotation());
+            }
+            let axis = map.world_from_light() * centre;
+            let frame = crate::math::frame::Frame::from_normal(axis);
+            let mut rng = Rng::new(12, 7);
+            let (mut lo, mut hi) = (f32::INFINITY, 0.0f32);
+            for _ in 0..50_000 {
+                // Uniform in the cone of half-angle LAMP_RADIUS.
+                let u = rng.next_vec2();
+                let cos_t = 1.0 - u.x * (1.0 - LAMP_RADIUS.cos());
+                let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+                let phi = TAU * u.y;
+                let d = frame.to_world(Vec3::new(sin_t * phi.cos(), sin_t * phi.sin(), cos_t));
+                let ratio = luminance(map.eval(d)) / map.pdf(d);
+                lo = lo.min(ratio);
+                hi = hi.max(ratio);
+            }
+            eprintln!(
+                "rotated={rotated}: L/pdf over the lamp in [{lo}, {hi}], max/min {}",
+                hi / lo
+            );
+            assert!(hi / lo < 1.5, "rotated={rotated}: max/min {}", hi / lo);
         }
     }
 

@@ -4,6 +4,7 @@
 //! solid-angle pdfs, and the errors of building a light. Does not own
 //! visibility, MIS weighting or BSDFs (the integrator combines those).
 
+pub mod bandwidth;
 pub mod distribution;
 pub mod envmap;
 

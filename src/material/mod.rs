@@ -10,6 +10,7 @@
 //! reflectors: everything below the horizon is zero).
 
 pub mod beckmann;
+pub mod cone;
 pub mod lambert;
 pub mod mirror;
 pub mod phong;

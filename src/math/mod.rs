@@ -11,3 +11,8 @@ pub mod warp;
 
 /// The largest f32 strictly below 1, used to keep remapped uniforms in [0, 1).
 pub const ONE_MINUS_EPSILON: f32 = 1.0 - f32::EPSILON / 2.0;
+
+/// Rec. 709 luminance of a linear RGB colour.
+pub fn luminance(c: glam::Vec3) -> f32 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}

@@ -3,6 +3,8 @@
 //! stats. Modes are a closed set (`mis` now; `adaptive` and `cached` follow
 //! the paper's Algorithm 1).
 
+pub mod adaptive;
+pub mod gbuffer;
 pub mod world;
 
 use std::time::Instant;
@@ -12,11 +14,15 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::camera::Camera;
+use crate::integrate::point::{MotionModel, PointContext};
 use crate::integrate::{shade, RayCounts, SampleStream};
+use crate::light::bandwidth::EnvBandwidth;
 use crate::math::sampler::Sampler;
 use crate::output::{Aov, FrameImage};
+use crate::reconstruct::FilterSigmas;
 use crate::scene::{ChangeSet, ChangeTracker, Scene};
 use crate::trace::{CommitStats, Ray};
+use adaptive::{render_sparse, SparseStats};
 use world::World;
 
 /// Anything that stops a render.
@@ -42,6 +48,9 @@ pub enum RenderError {
 pub enum Mode {
     /// Every pixel, `spp` samples, environment + BSDF sampling with MIS.
     Mis,
+    /// Frequency-driven sparse pixels, adaptive spherical sampling,
+    /// cross-bilateral reconstruction; no cache (Durand et al. 2005-style).
+    Adaptive,
 }
 
 /// Every parameter of a render, shared by the CLI, the stats JSON and the docs.
@@ -53,6 +62,18 @@ pub struct RenderParams {
     /// Samples per pixel (`mis`): each one camera ray and one MIS pair.
     pub spp: u32,
     pub seed: u32,
+    /// Maximum reconstruction radius in pixels; B_min = 1 / (2 f_max) (section 7).
+    pub f_max: f32,
+    /// Spherical sampling budget N_max per radiance point (MIS pairs).
+    pub n_max: u32,
+    /// Floor on the spherical sample count (our addition: see `PointContext::n_min`).
+    pub n_min: u32,
+    /// Stride of the initial uniform points (density 1 / stride^2).
+    pub init_stride: usize,
+    /// Eq. 21's feature standard deviations.
+    pub filter: FilterSigmas,
+    /// Occluder velocities: rigid (v + omega x r) or the paper's linear.
+    pub motion: MotionModel,
 }
 
 impl Default for RenderParams {
@@ -63,6 +84,12 @@ impl Default for RenderParams {
             height: 360,
             spp: 16,
             seed: 0,
+            f_max: crate::frequency::F_MAX as f32,
+            n_max: 64,
+            n_min: 8,
+            init_stride: 4,
+            filter: FilterSigmas::default(),
+            motion: MotionModel::Rigid,
         }
     }
 }
@@ -92,6 +119,9 @@ pub struct FrameStats {
     pub commit: CommitReport,
     /// Pixels whose radiance came out non-finite and were zeroed (should be 0).
     pub nonfinite_pixels: u64,
+    /// The sparse modes' points, densities and stage times.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sparse: Option<SparseStats>,
 }
 
 #[derive(Clone, Copy, Debug, Default, Serialize)]
@@ -125,6 +155,9 @@ pub struct Renderer<'s> {
     pub params: RenderParams,
     world: World<'s>,
     tracker: ChangeTracker,
+    /// The environment's bandwidth hierarchy (section 4), built once.
+    bandwidth: EnvBandwidth,
+    animated: bool,
 }
 
 /// What one pixel produces.
@@ -147,10 +180,25 @@ impl<'s> Renderer<'s> {
         if params.spp == 0 {
             return Err(RenderError::Invalid("--spp must be at least 1".into()));
         }
+        let world = World::new(scene)?;
+        let bandwidth = if params.mode == Mode::Mis || world.env.is_constant() {
+            EnvBandwidth::zero()
+        } else {
+            let env = &world.env;
+            let (w, h) = (env.width(), env.height());
+            let lum: Vec<f32> = (0..w * h)
+                .map(|i| crate::math::luminance(env.texel(i % w, i / w)))
+                .collect();
+            EnvBandwidth::new(w, h, &lum)
+        };
+        let animated =
+            !scene.prims.iter().all(|p| p.is_static()) || !scene.dome.xform.is_constant();
         Ok(Renderer {
             params,
-            world: World::new(scene)?,
+            world,
             tracker: ChangeTracker::new(),
+            bandwidth,
+            animated,
         })
     }
 
@@ -168,10 +216,18 @@ impl<'s> Renderer<'s> {
         let t_scene = start.elapsed().as_secs_f64();
         let commit = self.world.set_frame(state, &changes)?;
         let t_commit = start.elapsed().as_secs_f64() - t_scene;
-        let (pixels, rays) = self.render_mis(&camera, frame);
+        let (image, rays, nonfinite, sparse) = match self.params.mode {
+            Mode::Mis => {
+                let (pixels, rays) = self.render_mis(&camera, frame);
+                let nonfinite = pixels.iter().filter(|p| p.nonfinite).count() as u64;
+                (self.assemble(&pixels), rays, nonfinite, None)
+            }
+            Mode::Adaptive => {
+                let (image, rays, nonfinite, stats) = self.render_adaptive(&camera, frame);
+                (image, rays, nonfinite, Some(stats))
+            }
+        };
         let t_render = start.elapsed().as_secs_f64() - t_scene - t_commit;
-        let image = self.assemble(&pixels);
-        let nonfinite = pixels.iter().filter(|p| p.nonfinite).count() as u64;
         let total = start.elapsed().as_secs_f64();
         let stats = FrameStats {
             frame,
@@ -191,6 +247,7 @@ impl<'s> Renderer<'s> {
             changes,
             commit: commit.into(),
             nonfinite_pixels: nonfinite,
+            sparse,
         };
         Ok(RenderedFrame { image, stats })
     }
@@ -269,6 +326,65 @@ impl<'s> Renderer<'s> {
         }
         out.rgb = (sum / self.params.spp as f32).to_array();
         out
+    }
+
+    fn point_context(&self, frame: i64) -> PointContext<'_> {
+        let (lo, hi) = self.world.tracer().bounds();
+        PointContext {
+            world: &self.world,
+            bandwidth: &self.bandwidth,
+            seed: self.params.seed,
+            frame: frame as u32,
+            n_max: self.params.n_max,
+            n_min: self.params.n_min.min(self.params.n_max),
+            motion: self.params.motion,
+            animated: self.animated,
+            t_min_unoccluded: crate::frequency::t_min_unoccluded(((hi - lo).length() * 0.5) as f64),
+        }
+    }
+
+    fn render_adaptive(
+        &self,
+        camera: &Camera,
+        frame: i64,
+    ) -> (FrameImage, RayCounts, u64, SparseStats) {
+        let ctx = self.point_context(frame);
+        let sparse = render_sparse(&self.world, camera, &self.params, &ctx, &[]);
+        let (w, h) = (self.params.width, self.params.height);
+        let mut image = FrameImage::new(w, h);
+        let mut nonfinite = 0;
+        image.rgb = sparse
+            .rgb
+            .iter()
+            .map(|c| {
+                if c.is_finite() {
+                    c.to_array()
+                } else {
+                    nonfinite += 1;
+                    [0.0; 3]
+                }
+            })
+            .collect();
+        let gb = &sparse.gbuffer;
+        image.aovs.push(Aov::scalar(
+            "Z",
+            gb.pixels.iter().map(|p| p.depth).collect(),
+        ));
+        image.aovs.push(Aov::vector(
+            "N",
+            gb.pixels.iter().flat_map(|p| p.normal.to_array()).collect(),
+        ));
+        image.aovs.push(Aov::scalar(
+            "objectId",
+            gb.pixels.iter().map(|p| p.object).collect(),
+        ));
+        image
+            .aovs
+            .push(Aov::scalar("density", sparse.density.clone()));
+        image.aovs.push(Aov::scalar("B_S", sparse.b_s.clone()));
+        image.aovs.push(Aov::scalar("spp", sparse.samples.clone()));
+        image.aovs.push(Aov::scalar("shaded", sparse.mask.clone()));
+        (image, sparse.rays, nonfinite, sparse.stats)
     }
 
     fn assemble(&self, pixels: &[PixelOut]) -> FrameImage {

@@ -1,0 +1,479 @@
+//! `fresco bench`: run time against error, one reproducible suite.
+//!
+//! For each shot (default `helico`, `car`, `killeroo` from `fixtures/shots/`)
+//! and frame (default 1):
+//! 1. a converged `mis` reference, rendered once and cached on disk
+//!    (`cache`: key = hash of the shot's files, the parameters and the code version);
+//! 2. tracer throughput on the first frame (`throughput`): coherent primary,
+//!    incoherent closest-hit and occlusion rays, one thread and all threads;
+//! 3. every mode that exists ([`Mode::value_variants`], so new modes join
+//!    without edits): `mis` over the spp ladder, any other mode once at its
+//!    defaults; each run timed over repeats (median), its rays counted and its
+//!    errors to the reference measured (`metrics::compare`);
+//! 4. the Mitsuba 3 curve on helico's white-metal override (`mitsuba`);
+//! 5. read-outs (equal error, equal time: `readout`), plots (`plot`) and the
+//!    report (`report`: `bench.json`, `bench.md`).
+//!
+//! Reproducibility: ladders use seed 0, references seed 7919, so a ladder
+//! image is never a prefix of the reference's own samples (that would make
+//! its error look smaller than it is). Every repeat of a run uses a fresh
+//! [`Renderer`] (a mode that caches across frames must not see its own
+//! previous render of the same frame).
+
+pub mod cache;
+pub mod mitsuba;
+pub mod plot;
+pub mod readout;
+pub mod record;
+pub mod report;
+pub mod throughput;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::ValueEnum;
+use serde::Serialize;
+
+use crate::metrics::compare;
+use crate::output::exr;
+use crate::render::{Mode, RenderParams, Renderer};
+use crate::scene::Scene;
+use record::{BenchRun, Budget};
+use report::{ConfigSummary, Report};
+
+/// Anything that stops the bench.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BenchError(pub String);
+
+impl From<crate::render::RenderError> for BenchError {
+    fn from(e: crate::render::RenderError) -> Self {
+        BenchError(e.to_string())
+    }
+}
+
+impl From<crate::scene::SceneError> for BenchError {
+    fn from(e: crate::scene::SceneError) -> Self {
+        BenchError(e.to_string())
+    }
+}
+
+impl From<crate::output::OutputError> for BenchError {
+    fn from(e: crate::output::OutputError) -> Self {
+        BenchError(e.to_string())
+    }
+}
+
+/// A shot to bench: its short name and its file.
+#[derive(Clone, Debug, Serialize)]
+pub struct ShotSpec {
+    pub name: String,
+    pub path: PathBuf,
+}
+
+/// Everything a bench run needs to know.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchConfig {
+    pub quick: bool,
+    pub out_dir: PathBuf,
+    pub shots: Vec<ShotSpec>,
+    pub width: usize,
+    pub height: usize,
+    pub frames: Vec<i64>,
+    /// Threads of the rayon pool the bench runs in (and Mitsuba gets).
+    pub threads: usize,
+    pub repeats: usize,
+    /// The `mis` spp ladder.
+    pub ladder: Vec<u32>,
+    pub reference_spp: u32,
+    pub seed: u32,
+    pub reference_seed: u32,
+    pub mitsuba: bool,
+    /// Time floor of each throughput measurement.
+    pub throughput_seconds: f64,
+    /// Repository root (where `tools/` and the venvs are).
+    pub root: PathBuf,
+    /// The command line, as typed.
+    pub command: String,
+}
+
+/// 1, 2, 4, ... up to `max` (included when it is a power of two).
+pub fn spp_ladder(max: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    let mut n = 1u32;
+    while n <= max.max(1) {
+        out.push(n);
+        match n.checked_mul(2) {
+            Some(m) => n = m,
+            None => break,
+        }
+    }
+    out
+}
+
+/// Median (mean of the two middle values for an even count); 0 when empty.
+pub fn median(values: &[f64]) -> f64 {
+    let mut v: Vec<f64> = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// The folder holding `tools/white_metals.py`: the working directory or an
+/// ancestor of the running binary (`target/release/fresco`).
+pub fn find_root() -> PathBuf {
+    let is_root = |p: &Path| p.join("tools/white_metals.py").is_file();
+    if let Ok(cwd) = std::env::current_dir() {
+        if is_root(&cwd) {
+            return cwd;
+        }
+    }
+    if let Ok(exe) = std::env::current_exe() {
+        for dir in exe.ancestors().skip(1) {
+            if is_root(dir) {
+                return dir.to_path_buf();
+            }
+        }
+    }
+    PathBuf::from(".")
+}
+
+/// `NAME` -> `ROOT/fixtures/shots/NAME.usda`; a path stays a path.
+pub fn shot_spec(root: &Path, s: &str) -> ShotSpec {
+    let p = Path::new(s);
+    if p.extension().is_some() || s.contains('/') {
+        let name = p
+            .file_stem()
+            .map_or(s.to_string(), |n| n.to_string_lossy().to_string());
+        ShotSpec {
+            name,
+            path: p.to_path_buf(),
+        }
+    } else {
+        ShotSpec {
+            name: s.to_string(),
+            path: root.join("fixtures/shots").join(format!("{s}.usda")),
+        }
+    }
+}
+
+impl BenchConfig {
+    /// The quick (a few minutes on 2 cores) or full (up to an hour) preset.
+    pub fn preset(quick: bool) -> BenchConfig {
+        let root = find_root();
+        let shots = ["helico", "car", "killeroo"]
+            .iter()
+            .map(|s| shot_spec(&root, s))
+            .collect();
+        BenchConfig {
+            quick,
+            out_dir: PathBuf::from("out/bench"),
+            shots,
+            width: if quick { 160 } else { 320 },
+            height: if quick { 90 } else { 180 },
+            frames: vec![1],
+            threads: rayon::current_num_threads(),
+            repeats: if quick { 1 } else { 3 },
+            ladder: spp_ladder(if quick { 64 } else { 256 }),
+            reference_spp: if quick { 512 } else { 4096 },
+            seed: 0,
+            reference_seed: 7919,
+            mitsuba: true,
+            throughput_seconds: if quick { 0.25 } else { 1.0 },
+            root,
+            command: String::new(),
+        }
+    }
+
+    fn summary(&self) -> ConfigSummary {
+        ConfigSummary {
+            quick: self.quick,
+            shots: self.shots.iter().map(|s| s.name.clone()).collect(),
+            width: self.width,
+            height: self.height,
+            frames: self.frames.clone(),
+            threads: self.threads,
+            repeats: self.repeats,
+            ladder: self.ladder.clone(),
+            reference_spp: self.reference_spp,
+            seed: self.seed,
+            reference_seed: self.reference_seed,
+            mitsuba: self.mitsuba,
+        }
+    }
+}
+
+/// `MODEL NAME, N cores` from /proc/cpuinfo.
+pub fn machine_line() -> String {
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = info
+        .lines()
+        .find(|l| l.starts_with("model name"))
+        .and_then(|l| l.split_once(':'))
+        .map_or("unknown CPU".to_string(), |(_, v)| v.trim().to_string());
+    let cores = info.lines().filter(|l| l.starts_with("processor")).count();
+    let cores = if cores > 0 {
+        cores
+    } else {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    };
+    format!("{model}, {cores} cores")
+}
+
+/// The CLI name of a mode (`mis`, `adaptive`, `cached`).
+pub fn mode_name(mode: Mode) -> String {
+    mode.to_possible_value()
+        .map_or(format!("{mode:?}").to_lowercase(), |v| {
+            v.get_name().to_string()
+        })
+}
+
+/// The cached reference of (shot, frame) at the bench's resolution.
+pub fn reference_for(
+    cfg: &BenchConfig,
+    scene: &Scene,
+    name: &str,
+    frame: i64,
+) -> Result<cache::Reference, BenchError> {
+    let params = RenderParams {
+        mode: Mode::Mis,
+        width: cfg.width,
+        height: cfg.height,
+        spp: cfg.reference_spp,
+        seed: cfg.reference_seed,
+        ..RenderParams::default()
+    };
+    eprintln!(
+        "bench: {name} frame {frame}: reference (mis, {} spp, {}x{})",
+        params.spp, params.width, params.height
+    );
+    let r = cache::reference(scene, name, frame, &params, &cfg.out_dir.join("refs"))?;
+    eprintln!(
+        "bench: {name} frame {frame}: reference {} ({} s) {}",
+        if r.info.cached {
+            "reused from the cache"
+        } else {
+            "rendered"
+        },
+        report::sig(r.info.seconds, 4),
+        r.info.path.display()
+    );
+    Ok(r)
+}
+
+/// One timed run: `cfg.repeats` renders of `frame`, each with a fresh renderer.
+fn render_run(
+    cfg: &BenchConfig,
+    scene: &Scene,
+    name: &str,
+    frame: i64,
+    params: RenderParams,
+    budget: Budget,
+    reference: &cache::Reference,
+    mask: Option<&[bool]>,
+) -> Result<BenchRun, BenchError> {
+    let mode = mode_name(params.mode);
+    let mut seconds = Vec::new();
+    let mut totals = Vec::new();
+    let mut first = None;
+    for _ in 0..cfg.repeats.max(1) {
+        let mut renderer = Renderer::new(scene, params.clone())?;
+        let rendered = renderer.render(frame)?;
+        seconds.push(rendered.stats.seconds.render);
+        totals.push(rendered.stats.seconds.total);
+        if first.is_none() {
+            first = Some(rendered);
+        }
+    }
+    let rendered = first.expect("at least one repeat");
+    let error = compare(&rendered.image.rgb, &reference.rgb, mask);
+    let image = cfg.out_dir.join("images").join(format!(
+        "{name}_f{frame}_{mode}_{}.exr",
+        match budget {
+            Budget::Spp(n) => format!("spp{n:04}"),
+            Budget::Default => "default".into(),
+        }
+    ));
+    exr::write_frame(&image, &rendered.image)?;
+    let run = BenchRun {
+        shot: name.to_string(),
+        frame,
+        width: params.width,
+        height: params.height,
+        renderer: "fresco".into(),
+        mode: mode.clone(),
+        variant: None,
+        sampler: None,
+        budget,
+        spp: Some(rendered.stats.spp),
+        seconds: median(&seconds),
+        seconds_repeats: seconds,
+        seconds_total: Some(median(&totals)),
+        rays: Some(rendered.stats.rays_total),
+        error,
+        image: Some(image),
+        stats: serde_json::to_value(&rendered.stats).ok(),
+    };
+    eprintln!(
+        "bench: {name} frame {frame}: {mode} {}: {} s, {} rays, RMSE {}, display RMSE {}, relMSE {}",
+        budget.label(),
+        report::sig(run.seconds, 4),
+        report::fmt_count(rendered.stats.rays_total),
+        report::sig(error.rmse, 4),
+        report::sig(error.display_rmse, 4),
+        report::sig(error.rel_mse, 4)
+    );
+    Ok(run)
+}
+
+/// The runs of every mode in `modes` on one frame: `mis` over the spp
+/// ladder, any other mode once at its defaults.
+pub fn mode_runs(
+    cfg: &BenchConfig,
+    scene: &Scene,
+    name: &str,
+    frame: i64,
+    reference: &cache::Reference,
+    mask: Option<&[bool]>,
+    modes: &[Mode],
+) -> Result<Vec<BenchRun>, BenchError> {
+    let mut out = Vec::new();
+    for &mode in modes {
+        let budgets: Vec<Budget> = if mode == Mode::Mis {
+            cfg.ladder.iter().map(|&n| Budget::Spp(n)).collect()
+        } else {
+            vec![Budget::Default]
+        };
+        for budget in budgets {
+            let spp = match budget {
+                Budget::Spp(n) => n,
+                Budget::Default => RenderParams::default().spp,
+            };
+            let params = RenderParams {
+                mode,
+                width: cfg.width,
+                height: cfg.height,
+                spp,
+                seed: cfg.seed,
+                ..RenderParams::default()
+            };
+            out.push(render_run(
+                cfg, scene, name, frame, params, budget, reference, mask,
+            )?);
+        }
+    }
+    Ok(out)
+}
+
+/// Runs the whole bench (inside the caller's rayon pool) and writes its
+/// outputs into `cfg.out_dir`.
+pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
+    let start = Instant::now();
+    std::fs::create_dir_all(&cfg.out_dir)
+        .map_err(|e| BenchError(format!("{}: cannot create: {e}", cfg.out_dir.display())))?;
+    eprintln!(
+        "bench: {} preset, {}x{}, ladder {:?} spp, reference {} spp, {} repeat(s), {} thread(s) -> {}",
+        if cfg.quick { "quick" } else { "full" },
+        cfg.width,
+        cfg.height,
+        cfg.ladder,
+        cfg.reference_spp,
+        cfg.repeats,
+        cfg.threads,
+        cfg.out_dir.display()
+    );
+    let mut report = Report {
+        machine: machine_line(),
+        command: cfg.command.clone(),
+        code_version: cache::code_version(),
+        config: cfg.summary(),
+        wall_seconds: 0.0,
+        throughput: Vec::new(),
+        references: Vec::new(),
+        runs: Vec::new(),
+        readouts: Vec::new(),
+        mitsuba: None,
+        plots: Vec::new(),
+        notes: Vec::new(),
+    };
+    let modes = Mode::value_variants();
+    for shot in &cfg.shots {
+        eprintln!("bench: {}: loading {}", shot.name, shot.path.display());
+        let scene = Scene::load(&shot.path)?;
+        for (i, &frame) in cfg.frames.iter().enumerate() {
+            let reference = reference_for(cfg, &scene, &shot.name, frame)?;
+            report.references.push(reference.info.clone());
+            if i == 0 {
+                report.throughput.extend(throughput::measure(
+                    &scene,
+                    &shot.name,
+                    frame,
+                    cfg.width,
+                    cfg.height,
+                    cfg.throughput_seconds,
+                )?);
+            }
+            let runs = mode_runs(cfg, &scene, &shot.name, frame, &reference, None, modes)?;
+            report.runs.extend(runs);
+        }
+    }
+    for &mode in modes {
+        if mode != Mode::Mis {
+            report.notes.push(format!(
+                "mode `{}` ran once at its defaults (RenderParams::default(), spp {}): it has no budget ladder in the bench yet",
+                mode_name(mode),
+                RenderParams::default().spp
+            ));
+        }
+    }
+    if cfg.mitsuba {
+        mitsuba::stage(cfg, &mut report)?;
+    } else {
+        report
+            .notes
+            .push("Mitsuba curve skipped: --no-mitsuba".into());
+    }
+    report.notes.push(format!(
+        "errors include the reference's own noise: at ladder spp n against a reference of {} spp the measured MSE is about (1 + n/{}) times the true one",
+        cfg.reference_spp, cfg.reference_spp
+    ));
+    report.derive(&cfg.out_dir)?;
+    report.wall_seconds = start.elapsed().as_secs_f64();
+    report.write(&cfg.out_dir)?;
+    eprintln!(
+        "bench: done in {} s: {} and {}",
+        report::sig(report.wall_seconds, 4),
+        cfg.out_dir.join("bench.md").display(),
+        cfg.out_dir.join("bench.json").display()
+    );
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ladder_and_median() {
+        assert_eq!(spp_ladder(64), vec![1, 2, 4, 8, 16, 32, 64]);
+        assert_eq!(spp_ladder(100), vec![1, 2, 4, 8, 16, 32, 64]);
+        assert_eq!(spp_ladder(0), vec![1]);
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert_eq!(median(&[]), 0.0);
+    }
+
+    #[test]
+    fn shot_names_and_paths() {
+        let s = shot_spec(Path::new("/repo"), "helico");
+        assert_eq!(s.path, Path::new("/repo/fixtures/shots/helico.usda"));
+        let s = shot_spec(Path::new("/repo"), "other/dir/car.usda");
+        assert_eq!(
+            (s.name.as_str(), s.path.as_path()),
+            ("car", Path::new("other/dir/car.usda"))
+        );
+    }
+}

@@ -1,0 +1,198 @@
+//! SVG plots of bench curves (plotters, SVG backend only: no system fonts
+//! needed, text sizes are estimated). One generic [`Plot`] description
+//! (title, axes, log or linear, series) and one writer, so that new figures
+//! (cumulative time over frames, per-frame reuse) are a function building a
+//! `Plot`, like [`rmse_vs_seconds`] (the paper's Figure 1).
+
+use std::path::Path;
+
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::prelude::*;
+
+use super::record::Curve;
+use super::report::sig;
+use super::BenchError;
+
+/// One series: points joined by a line (when `line`) and marked by dots.
+#[derive(Clone, Debug)]
+pub struct Series {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    pub line: bool,
+}
+
+/// A 2D plot.
+#[derive(Clone, Debug)]
+pub struct Plot {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub log_x: bool,
+    pub log_y: bool,
+    pub series: Vec<Series>,
+}
+
+const COLORS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+
+/// RMSE against seconds, log-log, one series per curve (the paper's Figure 1).
+pub fn rmse_vs_seconds(title: &str, curves: &[Curve]) -> Plot {
+    Plot {
+        title: title.to_string(),
+        x_label: "seconds (render stage, median of repeats)".into(),
+        y_label: "RMSE to the reference".into(),
+        log_x: true,
+        log_y: true,
+        series: curves
+            .iter()
+            .map(|c| Series {
+                label: c.label.clone(),
+                points: c.points.clone(),
+                line: c.points.len() > 1,
+            })
+            .collect(),
+    }
+}
+
+/// Padded data range of one axis (positive values only on a log axis).
+fn axis_range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite() && (!log || *v > 0.0)) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return if log { (0.1, 10.0) } else { (0.0, 1.0) };
+    }
+    if log {
+        let (l, h) = (lo.log10(), hi.log10());
+        let pad = ((h - l) * 0.08).max(0.1);
+        (10f64.powf(l - pad), 10f64.powf(h + pad))
+    } else {
+        let pad = ((hi - lo) * 0.05).max(hi.abs().max(1e-9) * 0.05);
+        (lo - pad, hi + pad)
+    }
+}
+
+fn draw<XS, YS>(
+    root: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    plot: &Plot,
+    xs: XS,
+    ys: YS,
+) -> Result<(), String>
+where
+    XS: AsRangedCoord<Value = f64>,
+    YS: AsRangedCoord<Value = f64>,
+    XS::CoordDescType: ValueFormatter<f64>,
+    YS::CoordDescType: ValueFormatter<f64>,
+{
+    let e = |e: &dyn std::fmt::Display| e.to_string();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(root)
+        .caption(&plot.title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(64)
+        .build_cartesian_2d(xs, ys)
+        .map_err(|x| e(&x))?;
+    let fmt = |v: &f64| sig(*v, 3);
+    chart
+        .configure_mesh()
+        .x_desc(plot.x_label.as_str())
+        .y_desc(plot.y_label.as_str())
+        .x_label_formatter(&fmt)
+        .y_label_formatter(&fmt)
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|x| e(&x))?;
+    for (i, s) in plot.series.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|&(x, y)| {
+                x.is_finite()
+                    && y.is_finite()
+                    && (!plot.log_x || x > 0.0)
+                    && (!plot.log_y || y > 0.0)
+            })
+            .collect();
+        if s.line && pts.len() > 1 {
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                .map_err(|x| e(&x))?;
+        }
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
+            .map_err(|x| e(&x))?
+            .label(s.label.as_str())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}
+
+/// Writes `plot` as an SVG of `size` pixels to `path` (atomically).
+pub fn write_svg(path: &Path, plot: &Plot, size: (u32, u32)) -> Result<(), BenchError> {
+    let all = || plot.series.iter().flat_map(|s| s.points.iter());
+    let (x0, x1) = axis_range(all().map(|p| p.0), plot.log_x);
+    let (y0, y1) = axis_range(all().map(|p| p.1), plot.log_y);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        let result = match (plot.log_x, plot.log_y) {
+            (true, true) => draw(&root, plot, (x0..x1).log_scale(), (y0..y1).log_scale()),
+            (true, false) => draw(&root, plot, (x0..x1).log_scale(), y0..y1),
+            (false, true) => draw(&root, plot, x0..x1, (y0..y1).log_scale()),
+            (false, false) => draw(&root, plot, x0..x1, y0..y1),
+        };
+        result.map_err(|e| BenchError(format!("{}: plot: {e}", path.display())))?;
+    }
+    crate::output::write_atomically(path, |tmp| {
+        std::fs::write(tmp, svg).map_err(|e| e.to_string())
+    })?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_a_log_log_svg() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.svg");
+        let curves = vec![
+            Curve {
+                label: "mis".into(),
+                points: vec![(0.01, 0.2), (0.02, 0.14), (0.04, 0.1)],
+            },
+            Curve {
+                label: "cached".into(),
+                points: vec![(0.015, 0.05)],
+            },
+        ];
+        write_svg(&path, &rmse_vs_seconds("helico", &curves), (640, 420)).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.starts_with("<svg"), "{}", &text[..40.min(text.len())]);
+        assert!(text.contains("mis") && text.contains("cached"));
+    }
+}

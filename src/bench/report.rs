@@ -1,0 +1,573 @@
+//! The bench's report: everything measured ([`Report`]), the read-outs and
+//! plots derived from it, and the writers of `bench.json` and `bench.md`.
+//! New figures and tables (issue 6: cumulative time over frames, per-frame
+//! reuse) are added as one more derived section here and one more plot in
+//! `plot.rs`; the records they need are already in [`BenchRun`].
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::mitsuba::MitsubaSummary;
+use super::plot;
+use super::readout::{error_at_time, time_to_reach, Readout};
+use super::record::{curves, BenchRun, Budget, ReferenceInfo, ThroughputRun};
+use super::BenchError;
+
+/// The parameters of a bench run, as reported.
+#[derive(Clone, Debug, Serialize)]
+pub struct ConfigSummary {
+    pub quick: bool,
+    pub shots: Vec<String>,
+    pub width: usize,
+    pub height: usize,
+    pub frames: Vec<i64>,
+    pub threads: usize,
+    pub repeats: usize,
+    pub ladder: Vec<u32>,
+    pub reference_spp: u32,
+    pub seed: u32,
+    pub reference_seed: u32,
+    pub mitsuba: bool,
+}
+
+/// Equal-error and equal-time read-outs of one curve against the target
+/// (`mis` at 64 spp of the same shot and frame).
+#[derive(Clone, Debug, Serialize)]
+pub struct ReadoutRow {
+    pub shot: String,
+    pub frame: i64,
+    pub curve: String,
+    /// What the target is (`mis 64 spp`).
+    pub target: String,
+    pub target_rmse: f64,
+    pub target_seconds: f64,
+    /// Seconds the curve needs to reach `target_rmse`.
+    pub time_to_target_rmse: Readout,
+    /// `target_seconds / time_to_target_rmse` where that is exact.
+    pub equal_error_speedup: Option<f64>,
+    /// RMSE the curve reaches in `target_seconds`.
+    pub rmse_at_target_seconds: Readout,
+}
+
+/// Everything one `fresco bench` measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    pub machine: String,
+    pub command: String,
+    pub code_version: String,
+    pub config: ConfigSummary,
+    pub wall_seconds: f64,
+    pub throughput: Vec<ThroughputRun>,
+    pub references: Vec<ReferenceInfo>,
+    pub runs: Vec<BenchRun>,
+    pub readouts: Vec<ReadoutRow>,
+    pub mitsuba: Option<MitsubaSummary>,
+    pub plots: Vec<PathBuf>,
+    pub notes: Vec<String>,
+}
+
+/// `x` with `digits` significant digits, plain notation from 1e-4 to 1e6.
+pub fn sig(x: f64, digits: usize) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    if x == 0.0 {
+        return "0".into();
+    }
+    let mag = x.abs().log10().floor() as i32;
+    if !(-4..6).contains(&mag) {
+        return format!("{:.*e}", digits.saturating_sub(1), x);
+    }
+    let decimals = (digits as i32 - 1 - mag).max(0) as usize;
+    format!("{x:.decimals$}")
+}
+
+/// A ray count: `921.6 k`, `15.94 M`.
+pub fn fmt_count(n: u64) -> String {
+    let x = n as f64;
+    if x >= 1e9 {
+        format!("{} G", sig(x * 1e-9, 4))
+    } else if x >= 1e6 {
+        format!("{} M", sig(x * 1e-6, 4))
+    } else if x >= 1e3 {
+        format!("{} k", sig(x * 1e-3, 4))
+    } else {
+        n.to_string()
+    }
+}
+
+/// Column alignment of a Markdown table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Align {
+    Left,
+    Right,
+}
+
+/// A Markdown (GFM) table, columns padded to equal width, `|` in cells escaped.
+pub fn md_table(headers: &[&str], align: &[Align], rows: &[Vec<String>]) -> String {
+    let escape = |s: &str| s.replace('|', "\\|");
+    let n = headers.len();
+    let cells: Vec<Vec<String>> = std::iter::once(headers.iter().map(|h| escape(h)).collect())
+        .chain(rows.iter().map(|r| {
+            (0..n)
+                .map(|i| r.get(i).map_or(String::new(), |c| escape(c)))
+                .collect()
+        }))
+        .collect();
+    let width: Vec<usize> = (0..n)
+        .map(|i| {
+            cells
+                .iter()
+                .map(|r| r[i].chars().count())
+                .max()
+                .unwrap_or(0)
+                .max(3)
+        })
+        .collect();
+    let right = |i: usize| align.get(i) == Some(&Align::Right);
+    let line = |r: &[String]| {
+        let mut s = String::from("|");
+        for (i, c) in r.iter().enumerate() {
+            let pad = width[i] - c.chars().count();
+            if right(i) {
+                s += &format!(" {}{} |", " ".repeat(pad), c);
+            } else {
+                s += &format!(" {}{} |", c, " ".repeat(pad));
+            }
+        }
+        s + "\n"
+    };
+    let mut out = line(&cells[0]);
+    out += "|";
+    for (i, w) in width.iter().enumerate() {
+        out += &if right(i) {
+            format!(" {}: |", "-".repeat(w - 1))
+        } else {
+            format!(" {} |", "-".repeat(*w))
+        };
+    }
+    out += "\n";
+    for r in &cells[1..] {
+        out += &line(r);
+    }
+    out
+}
+
+fn seconds(x: f64) -> String {
+    sig(x, 4)
+}
+
+/// Distinct (shot, frame) pairs of the runs, in order of first appearance.
+fn shot_frames(runs: &[BenchRun]) -> Vec<(String, i64)> {
+    let mut out: Vec<(String, i64)> = Vec::new();
+    for r in runs {
+        if !out.iter().any(|(s, f)| s == &r.shot && *f == r.frame) {
+            out.push((r.shot.clone(), r.frame));
+        }
+    }
+    out
+}
+
+/// The run the read-outs are measured against: `mis` at 64 spp, else the
+/// largest `mis` ladder point below it, else the largest one.
+fn target_run<'a>(runs: &[&'a BenchRun]) -> Option<&'a BenchRun> {
+    let mis: Vec<&BenchRun> = runs
+        .iter()
+        .copied()
+        .filter(|r| r.renderer == "fresco" && r.mode == "mis")
+        .collect();
+    let spp = |r: &BenchRun| match r.budget {
+        Budget::Spp(n) => n,
+        Budget::Default => 0,
+    };
+    mis.iter()
+        .copied()
+        .filter(|r| spp(r) <= 64)
+        .max_by_key(|r| spp(r))
+        .or_else(|| mis.iter().copied().max_by_key(|r| spp(r)))
+}
+
+impl Report {
+    /// Derives the read-outs and writes the plots (one per shot and frame) into `dir`.
+    pub fn derive(&mut self, dir: &Path) -> Result<(), BenchError> {
+        self.readouts.clear();
+        self.plots.clear();
+        let multi_frame = self.config.frames.len() > 1;
+        for (shot, frame) in shot_frames(&self.runs) {
+            let runs: Vec<&BenchRun> = self
+                .runs
+                .iter()
+                .filter(|r| r.shot == shot && r.frame == frame)
+                .collect();
+            let curves_rmse = curves(&runs, |r| r.error.rmse);
+            if let Some(t) = target_run(&runs) {
+                let target = format!("mis {} spp", t.budget.label());
+                for c in &curves_rmse {
+                    let time = time_to_reach(&c.points, t.error.rmse);
+                    self.readouts.push(ReadoutRow {
+                        shot: shot.clone(),
+                        frame,
+                        curve: c.label.clone(),
+                        target: target.clone(),
+                        target_rmse: t.error.rmse,
+                        target_seconds: t.seconds,
+                        time_to_target_rmse: time,
+                        equal_error_speedup: time.value().map(|v| t.seconds / v),
+                        rmse_at_target_seconds: error_at_time(&c.points, t.seconds),
+                    });
+                }
+            }
+            let (w, h) = runs.first().map_or((0, 0), |r| (r.width, r.height));
+            let file = if multi_frame {
+                format!("rmse_vs_seconds_{shot}_f{frame}.svg")
+            } else {
+                format!("rmse_vs_seconds_{shot}.svg")
+            };
+            let path = dir.join(file);
+            let title = format!("{shot}, frame {frame}, {w}x{h}: RMSE vs time");
+            plot::write_svg(
+                &path,
+                &plot::rmse_vs_seconds(&title, &curves_rmse),
+                (760, 500),
+            )?;
+            self.plots.push(path);
+        }
+        Ok(())
+    }
+
+    /// Writes `bench.json` and `bench.md` into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<(), BenchError> {
+        let json = serde_json::to_string_pretty(self).map_err(|e| BenchError(e.to_string()))?;
+        crate::output::write_atomically(&dir.join("bench.json"), |tmp| {
+            std::fs::write(tmp, json + "\n").map_err(|e| e.to_string())
+        })?;
+        let md = self.markdown(dir);
+        crate::output::write_atomically(&dir.join("bench.md"), |tmp| {
+            std::fs::write(tmp, md).map_err(|e| e.to_string())
+        })?;
+        Ok(())
+    }
+
+    /// The Markdown report; paths are shown relative to `dir`.
+    pub fn markdown(&self, dir: &Path) -> String {
+        use Align::{Left as L, Right as R};
+        let c = &self.config;
+        let rel = |p: &Path| p.strip_prefix(dir).unwrap_or(p).display().to_string();
+        let mut md = String::from("# fresco bench\n\n");
+        md += &format!("- machine: {}\n", self.machine);
+        md += &format!("- command: `{}`\n", self.command);
+        md += &format!("- code version: {}\n", self.code_version);
+        md += &format!(
+            "- {}x{}, frame(s) {}, `mis` ladder {} spp, references `mis` at {} spp (seed {}; ladders use seed {}), {} repeat(s) (median), {} thread(s)\n",
+            c.width,
+            c.height,
+            c.frames.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(","),
+            c.ladder.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(","),
+            c.reference_spp,
+            c.reference_seed,
+            c.seed,
+            c.repeats,
+            c.threads,
+        );
+        md += "- seconds: fresco's render stage of the frame (`FrameStats.seconds.render`: excludes scene evaluation and the BVH commit, like Mitsuba's `mi.render`, whose BVH is built in `load_file`; the whole call is `seconds_total` in bench.json); Mitsuba: `mi.render` (+ `dr.eval` for LLVM)\n";
+        md += &format!(
+            "- wall time of the bench: {} s\n\n",
+            sig(self.wall_seconds, 4)
+        );
+
+        if !self.throughput.is_empty() {
+            md += "## Tracer throughput\n\n";
+            md += "Bulk API, 256 rays per call, frame's BVH; M rays/s.\n\n";
+            let mut rows = Vec::new();
+            let mut keys: Vec<(String, i64, String)> = Vec::new();
+            for t in &self.throughput {
+                let k = (t.shot.clone(), t.frame, t.kind.clone());
+                if !keys.contains(&k) {
+                    keys.push(k);
+                }
+            }
+            for (shot, frame, kind) in keys {
+                let of = |one: bool| {
+                    self.throughput.iter().find(|t| {
+                        t.shot == shot
+                            && t.frame == frame
+                            && t.kind == kind
+                            && (t.threads == 1) == one
+                    })
+                };
+                let (one, all) = (of(true), of(false));
+                let rps = |t: Option<&ThroughputRun>| {
+                    t.map_or("-".into(), |t| sig(t.rays_per_second * 1e-6, 4))
+                };
+                rows.push(vec![
+                    shot.clone(),
+                    kind.clone(),
+                    one.map_or(String::new(), |t| t.rays_per_pass.to_string()),
+                    rps(one),
+                    all.map_or("-".into(), |t| {
+                        format!("{} ({} threads)", rps(Some(t)), t.threads)
+                    }),
+                    match (one, all) {
+                        (Some(a), Some(b)) => {
+                            format!("{:.2}x", b.rays_per_second / a.rays_per_second)
+                        }
+                        _ => "-".into(),
+                    },
+                ]);
+            }
+            md += &md_table(
+                &[
+                    "shot",
+                    "rays",
+                    "rays per pass",
+                    "1 thread",
+                    "all threads",
+                    "scaling",
+                ],
+                &[L, L, R, R, R, R],
+                &rows,
+            );
+            md += "\n";
+        }
+
+        if !self.references.is_empty() {
+            md += "## References\n\n";
+            let rows: Vec<Vec<String>> = self
+                .references
+                .iter()
+                .map(|r| {
+                    vec![
+                        r.shot.clone(),
+                        r.frame.to_string(),
+                        format!("{}x{}", r.width, r.height),
+                        r.spp.to_string(),
+                        seconds(r.seconds),
+                        if r.cached {
+                            "cached".into()
+                        } else {
+                            "rendered".into()
+                        },
+                        format!("`{}`", r.key),
+                        rel(&r.path),
+                    ]
+                })
+                .collect();
+            md += &md_table(
+                &["shot", "frame", "res", "spp", "seconds", "", "key", "file"],
+                &[L, R, L, R, R, L, L, L],
+                &rows,
+            );
+            md += "\n";
+        }
+
+        for (shot, frame) in shot_frames(&self.runs) {
+            md += &format!("## {shot}, frame {frame}\n\n");
+            let runs: Vec<&BenchRun> = self
+                .runs
+                .iter()
+                .filter(|r| r.shot == shot && r.frame == frame)
+                .collect();
+            let mut labels: Vec<String> = Vec::new();
+            for r in &runs {
+                if !labels.contains(&r.curve()) {
+                    labels.push(r.curve());
+                }
+            }
+            for label in labels {
+                md += &format!("### {label}\n\n");
+                let rows: Vec<Vec<String>> = runs
+                    .iter()
+                    .filter(|r| r.curve() == label)
+                    .map(|r| {
+                        let spp = match (r.budget, r.spp) {
+                            (Budget::Spp(n), Some(a)) if a != n => format!("{n} ({a})"),
+                            (b, _) => b.label(),
+                        };
+                        vec![
+                            spp,
+                            seconds(r.seconds),
+                            r.rays.map_or("-".into(), fmt_count),
+                            sig(r.error.rmse, 4),
+                            sig(r.error.display_rmse, 4),
+                            sig(r.error.rel_mse, 4),
+                        ]
+                    })
+                    .collect();
+                md += &md_table(
+                    &["spp", "seconds", "rays", "RMSE", "display RMSE", "relMSE"],
+                    &[R, R, R, R, R, R],
+                    &rows,
+                );
+                md += "\n";
+            }
+        }
+
+        if !self.readouts.is_empty() {
+            md += "## Equal error and equal time\n\n";
+            md += "Per shot, against `mis` at 64 spp: the seconds each curve needs to reach that RMSE, and the RMSE it reaches in that time (log-log interpolation between ladder points; `<=` / `>`: outside the measured range).\n\n";
+            let rows: Vec<Vec<String>> = self
+                .readouts
+                .iter()
+                .map(|r| {
+                    vec![
+                        r.shot.clone(),
+                        r.curve.clone(),
+                        format!(
+                            "{}: RMSE {} in {} s",
+                            r.target,
+                            sig(r.target_rmse, 4),
+                            seconds(r.target_seconds)
+                        ),
+                        r.time_to_target_rmse.display(seconds),
+                        r.equal_error_speedup
+                            .map_or("-".into(), |s| format!("{s:.2}x")),
+                        r.rmse_at_target_seconds.display(|v| sig(v, 4)),
+                    ]
+                })
+                .collect();
+            md += &md_table(
+                &[
+                    "shot",
+                    "curve",
+                    "target",
+                    "seconds to target RMSE",
+                    "speed-up",
+                    "RMSE at target seconds",
+                ],
+                &[L, L, L, R, R, R],
+                &rows,
+            );
+            md += "\n";
+        }
+
+        if let Some(m) = &self.mitsuba {
+            md += "## Mitsuba 3\n\n";
+            md += &format!(
+                "`direct` integrator on `{}` (white metals: Mitsuba's `roughconductor` with `material: none` equals our Schlick Fresnel only for F0 = 1), errors against our reference of that shot{}.\n\n",
+                m.shot,
+                if m.masked_pixels > 0 {
+                    format!(", {} mirror pixels masked", m.masked_pixels)
+                } else {
+                    String::new()
+                }
+            );
+            let rows: Vec<Vec<String>> = m
+                .variants
+                .iter()
+                .map(|v| {
+                    let firsts = v
+                        .scenes
+                        .iter()
+                        .map(|(s, t)| {
+                            format!(
+                                "{s}: load {} s, first render {} s",
+                                sig(t.load_seconds, 3),
+                                sig(t.first_render_seconds, 3)
+                            )
+                        })
+                        .collect::<Vec<_>>()
+                        .join("; ");
+                    vec![
+                        v.variant.clone(),
+                        if v.available {
+                            "yes".into()
+                        } else {
+                            "no".into()
+                        },
+                        v.threads.map_or("-".into(), |t| t.to_string()),
+                        if firsts.is_empty() {
+                            "-".into()
+                        } else {
+                            firsts
+                        },
+                        v.error.clone().unwrap_or_default(),
+                    ]
+                })
+                .collect();
+            md += &md_table(
+                &[
+                    "variant",
+                    "ran",
+                    "threads",
+                    "load, first (untimed, JIT) render",
+                    "error",
+                ],
+                &[L, L, R, L, L],
+                &rows,
+            );
+            md += "\n";
+            for s in &m.sanity {
+                md += &format!(
+                    "- sanity: Mitsuba {} {} at {} spp vs our reference: mean relative difference {:+.3}%, RMSE {}\n",
+                    s.variant,
+                    s.sampler,
+                    s.spp,
+                    100.0 * s.mean_relative_difference,
+                    sig(s.rmse, 4)
+                );
+            }
+            md += "\n";
+        }
+
+        if !self.plots.is_empty() {
+            md += "## Plots\n\n";
+            for p in &self.plots {
+                md += &format!("- [{}]({})\n", rel(p), rel(p));
+            }
+            md += "\n";
+        }
+        if !self.notes.is_empty() {
+            md += "## Notes\n\n";
+            for n in &self.notes {
+                md += &format!("- {n}\n");
+            }
+            md += "\n";
+        }
+        md
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn markdown_table_pads_aligns_and_escapes() {
+        let t = md_table(
+            &["spp", "RMSE", "note"],
+            &[Align::Right, Align::Right, Align::Left],
+            &[
+                vec!["1".into(), "0.2".into(), "a|b".into()],
+                vec!["256".into(), "0.01234".into(), String::new()],
+            ],
+        );
+        let expected = "\
+| spp |    RMSE | note |
+| --: | ------: | ---- |
+|   1 |     0.2 | a\\|b |
+| 256 | 0.01234 |      |
+";
+        assert_eq!(t, expected);
+    }
+
+    #[test]
+    fn markdown_table_fills_missing_cells() {
+        let t = md_table(&["a", "b"], &[], &[vec!["x".into()]]);
+        assert_eq!(t, "| a   | b   |\n| --- | --- |\n| x   |     |\n");
+        // every line has the same number of cell separators
+        assert!(t.lines().all(|l| l.matches('|').count() == 3));
+    }
+
+    #[test]
+    fn significant_digits() {
+        assert_eq!(sig(0.012345, 3), "0.0123");
+        assert_eq!(sig(1.5, 4), "1.500");
+        assert_eq!(sig(12345.0, 3), "12345");
+        assert_eq!(sig(0.0, 3), "0");
+        assert_eq!(sig(1.5e-6, 3), "1.50e-6");
+        assert_eq!(fmt_count(921_600), "921.6 k");
+        assert_eq!(fmt_count(15_937_701), "15.94 M");
+        assert_eq!(fmt_count(12), "12");
+    }
+}

@@ -1,0 +1,266 @@
+//! Radiance points (section 4): the outgoing radiance of one shading point
+//! with a hemispherical sample count adapted to the environment's bandwidth
+//! in the BRDF cone, the BRDF and the occlusion, plus the statistics the
+//! sampling density, the reconstruction filter and the cache read.
+//!
+//! A point first takes N_L = 4 B^2 MIS pairs (B the environment bandwidth
+//! across the cone) whose shadow rays are closest-hit queries feeding the
+//! visibility statistics of eq. 4-6 (and the occluders' angular speed for
+//! eq. 19); eq. 3 then adds f_V pairs where the cone is occluded, up to N_max.
+
+use glam::{DVec3, Vec3};
+
+use super::{direct_pair, direct_pair_with, shading_frame, RayCounts};
+use crate::frequency::brdf_cone::MAX_CONE_SIGMA;
+use crate::frequency::sample_count::{
+    cone_light_bandwidth, coverage_ratio, n_light_samples, spherical_sample_count,
+};
+use crate::frequency::temporal::{
+    combined_temporal_bandwidth, dome_rotation_bandwidth, relative_angular_speed,
+};
+use crate::frequency::{
+    occluded_bandwidths, ChainInputs, ChainParams, ConeFrame, OccluderHit, VisibilityStats,
+};
+use crate::material::cone::{brdf_cone, BrdfCone};
+use crate::math::sampler::Sampler;
+use crate::render::gbuffer::ShadingPoint;
+use crate::render::world::World;
+use crate::trace::Ray;
+
+/// One shaded radiance point.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RadiancePoint {
+    /// Pixel (y * width + x) it sits on in the current frame.
+    pub pixel: u32,
+    /// Reconstruction group (object, and the mirror it is seen through).
+    pub group: u64,
+    pub p: Vec3,
+    pub n: Vec3,
+    /// View direction it was shaded for (towards the viewer), unit.
+    pub wo: Vec3,
+    /// Radiance towards `wo` times the mirror throughput, before texturing.
+    pub radiance: Vec3,
+    /// Mean direction towards occluders (unit; zero when nothing occludes).
+    pub mu_v: Vec3,
+    /// Angular spread of the occluded samples (radians; 0 when none).
+    pub sigma_v: f32,
+    /// Fraction of the cone's BRDF weight that is occluded (the paper's ratio).
+    pub occlusion_ratio: f32,
+    /// Fraction of the first batch's radiance that occluders block (how deep
+    /// the shadow is): 0 when occluders only hide dark parts of the sky.
+    pub blocked: f32,
+    /// Eq. 6's minimum occluder distance (+inf when nothing occludes).
+    pub t_min: f32,
+    /// Object-space bandwidths for the cache (cycles/unit, cycles/radian).
+    pub b_x: f32,
+    pub b_theta: f32,
+    /// Temporal bandwidth (cycles/second, eq. 19 and the dome rotation).
+    pub b_t: f32,
+    /// Screen density the point stands for (points per pixel).
+    pub density: f32,
+    /// Spherical MIS pairs it took (N_Omega).
+    pub samples: u32,
+    /// Whether the cone is the whole hemisphere (view-independent radiance).
+    pub view_independent: bool,
+}
+
+/// How occluder velocities are modelled (eq. 18's v_dot).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum MotionModel {
+    /// v + omega x r: rotation included (beyond the paper).
+    Rigid,
+    /// The paper's linear motion: the prim's origin velocity only.
+    Linear,
+}
+
+/// Everything a point needs besides its shading point.
+pub struct PointContext<'a> {
+    pub world: &'a World<'a>,
+    pub bandwidth: &'a crate::light::bandwidth::EnvBandwidth,
+    pub seed: u32,
+    pub frame: u32,
+    pub n_max: u32,
+    /// Floor on N_Omega: 4 B^2 is a quadrature rate, a Monte Carlo estimate
+    /// needs a few samples even for a smooth integrand.
+    pub n_min: u32,
+    pub motion: MotionModel,
+    /// Whether anything in the scene moves (else no velocity work at all).
+    pub animated: bool,
+    /// t_min used where nothing occludes (Appendix A).
+    pub t_min_unoccluded: f64,
+}
+
+/// Geometry of the pixel the point is shaded for, from the G-buffer.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PixelGeometry {
+    /// Curvature (1/unit, > 0 convex), from the screen-space estimator.
+    pub curvature: f32,
+    /// Density the pixel asked for.
+    pub density: f32,
+}
+
+/// Environment bandwidth B_L (cycles/radian) over a cone.
+pub fn light_bandwidth(ctx: &PointContext, cone: &BrdfCone) -> f64 {
+    if ctx.bandwidth.is_zero() {
+        return 0.0;
+    }
+    let local = ctx.world.env.light_from_world() * cone.mu;
+    let half_angle = (3.0 * cone.sigma).min(std::f32::consts::FRAC_PI_2);
+    ctx.bandwidth.query(local, half_angle) as f64
+}
+
+fn velocity(ctx: &PointContext, prim: u32, p: Vec3) -> DVec3 {
+    let Some(frame) = &ctx.world.frame else {
+        return DVec3::ZERO;
+    };
+    let m = &frame.prims[prim as usize].motion;
+    match ctx.motion {
+        MotionModel::Rigid => m.velocity_at(p.as_dvec3()),
+        MotionModel::Linear => m.linear,
+    }
+}
+
+/// Shades one radiance point at `sp` for pixel `pixel`.
+pub fn shade_point(
+    ctx: &PointContext,
+    sp: &ShadingPoint,
+    pixel: u32,
+    geom: PixelGeometry,
+    rays: &mut RayCounts,
+) -> RadiancePoint {
+    let world = ctx.world;
+    let s = &sp.surface;
+    let bsdf = &world.bsdfs[s.material];
+    let frame = shading_frame(s, sp.wo);
+    let cone = brdf_cone(bsdf, frame.n, sp.wo);
+    let b_l = light_bandwidth(ctx, &cone);
+    let sigma = cone.sigma as f64;
+    let n_l = n_light_samples(cone_light_bandwidth(b_l, sigma), ctx.n_max).value;
+    let sampler = Sampler::new(ctx.seed, ctx.frame, pixel);
+    let cone_frame = ConeFrame::from_axis(cone.mu.as_dvec3());
+    let mut stats = VisibilityStats::new(cone_frame);
+    let receiver_velocity = if ctx.animated {
+        velocity(ctx, s.prim, s.p)
+    } else {
+        DVec3::ZERO
+    };
+    let cos_cone = (3.0 * sigma).min(std::f64::consts::FRAC_PI_2).cos() as f32;
+    let mut sum = Vec3::ZERO;
+    let (mut energy, mut energy_blocked) = (0.0f64, 0.0f64);
+
+    // first batch: closest-hit shadow rays that feed eq. 4-6 (and eq. 19)
+    for i in 0..n_l {
+        let (ul, ub) = (sampler.get_2d(i, 0), sampler.get_2d(i, 1));
+        let mut observe = |ray: &Ray, pdf_bsdf: f32, contribution: f32| -> bool {
+            let hit = world.tracer().intersect1(ray);
+            energy += contribution as f64;
+            if hit.is_some() {
+                energy_blocked += contribution as f64;
+            }
+            let in_cone =
+                ray.dir.dot(cone.mu) >= cos_cone - 1e-6 || cone.sigma as f64 >= MAX_CONE_SIGMA;
+            if in_cone {
+                let occluder = hit.map(|h| {
+                    let offset = ray.dir * h.t;
+                    let speed = if ctx.animated {
+                        let q = ray.org + offset;
+                        relative_angular_speed(
+                            q.as_dvec3(),
+                            velocity(ctx, h.instance, q),
+                            s.p.as_dvec3(),
+                            receiver_velocity,
+                        )
+                    } else {
+                        0.0
+                    };
+                    OccluderHit {
+                        point: offset.as_dvec3(),
+                        angular_speed_times_bl: speed * b_l,
+                    }
+                });
+                stats.add(pdf_bsdf as f64, occluder);
+            }
+            hit.is_some()
+        };
+        sum += direct_pair_with(world, s, &frame, bsdf, sp.wo, ul, ub, rays, &mut observe);
+    }
+    let occlusion = stats.finish();
+    let coverage = occlusion
+        .as_ref()
+        .map(|o| coverage_ratio(o.angular_spread, sigma));
+    let n_omega = spherical_sample_count(n_l, coverage, ctx.n_max)
+        .max(n_l)
+        .max(ctx.n_min);
+
+    // remaining samples: the same estimator with plain occlusion queries
+    for i in n_l..n_omega {
+        let (ul, ub) = (sampler.get_2d(i, 0), sampler.get_2d(i, 1));
+        sum += direct_pair(world, s, &frame, bsdf, sp.wo, ul, ub, rays);
+    }
+    let radiance = sum / n_omega as f32 * sp.throughput;
+
+    let (mu_v, sigma_v, ratio, t_min, b_occ) = match &occlusion {
+        Some(o) => {
+            let m = cone_frame.tangent * o.mu_o.x
+                + cone_frame.binormal * o.mu_o.y
+                + cone_frame.axis * o.mu_o.z;
+            (
+                m.normalize_or_zero().as_vec3(),
+                o.angular_spread as f32,
+                o.occlusion_ratio as f32,
+                o.t_min.value,
+                o.temporal_bandwidth(),
+            )
+        }
+        None => (Vec3::ZERO, 0.0, 0.0, f64::INFINITY, 0.0),
+    };
+    let b_dome = match &world.frame {
+        Some(f) if f.dome.angular_velocity != DVec3::ZERO => {
+            dome_rotation_bandwidth(f.dome.angular_velocity, b_l)
+        }
+        _ => 0.0,
+    };
+    let chain = ChainParams::new(ChainInputs {
+        light_bandwidth: b_l,
+        cos_theta_i: frame.n.dot(cone.mu).abs() as f64,
+        cos_theta_v: frame.n.dot(sp.wo).abs() as f64,
+        curvature: geom.curvature as f64,
+        eye_distance: sp.distance as f64,
+        t_min: if t_min.is_finite() {
+            t_min
+        } else {
+            ctx.t_min_unoccluded
+        },
+        bandlimit: cone.bandlimit as f64,
+    })
+    .value;
+    let bw = occluded_bandwidths(&chain);
+    RadiancePoint {
+        pixel,
+        group: sp.group(),
+        p: s.p,
+        n: s.ns,
+        wo: sp.wo,
+        radiance: if radiance.is_finite() {
+            radiance
+        } else {
+            Vec3::ZERO
+        },
+        mu_v,
+        sigma_v,
+        occlusion_ratio: ratio,
+        blocked: if energy > 0.0 {
+            (energy_blocked / energy) as f32
+        } else {
+            0.0
+        },
+        t_min: t_min as f32,
+        b_x: bw.spatial as f32,
+        b_theta: bw.angular as f32,
+        b_t: combined_temporal_bandwidth(b_occ, b_dome) as f32,
+        density: geom.density,
+        samples: n_omega,
+        view_independent: cone.is_hemisphere(),
+    }
+}

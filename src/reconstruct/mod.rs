@@ -1,0 +1,214 @@
+//! Image reconstruction (section 6): the cross-bilateral filter of eq. 20-21
+//! over the sparse radiance points.
+//!
+//! Owns: gathering, for every pixel, the points of its own group (same object,
+//! seen directly or through the same mirror) within `f_max` pixels, weighting
+//! them by their feature distances {p, n, mu_v, sigma_v}, and multiplying the
+//! texture after the filter. A pixel with no usable neighbour is reported as a
+//! hole so the caller can give it a point of its own. Does not own where
+//! points are (sampling) or their radiance (integrate).
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::integrate::point::RadiancePoint;
+use crate::render::gbuffer::GBuffer;
+
+/// User standard deviations of eq. 21's feature distances.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct FilterSigmas {
+    /// World-space distance, in units of the local point spacing.
+    pub position: f32,
+    /// Normal difference |n_i - n_p|.
+    pub normal: f32,
+    /// Mean-occluder-direction difference |mu_v,i - mu_v,p|.
+    pub occluder_direction: f32,
+    /// Occlusion coverage difference |sigma_v,i - sigma_v,p| (radians).
+    pub occluder_spread: f32,
+}
+
+impl Default for FilterSigmas {
+    fn default() -> Self {
+        FilterSigmas {
+            position: 1.0,
+            normal: 0.25,
+            occluder_direction: 0.3,
+            occluder_spread: 0.15,
+        }
+    }
+}
+
+/// What each pixel knows for the filter, beyond the G-buffer: its own
+/// visibility features (upsampled from the points) and the world-space
+/// spacing between points around it.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PixelFeatures {
+    pub mu_v: Vec3,
+    pub sigma_v: f32,
+    /// World distance between neighbouring points at this pixel's density.
+    pub spacing: f32,
+}
+
+/// Points bucketed by the pixel they sit on (compressed rows).
+pub struct PointGrid {
+    width: usize,
+    height: usize,
+    start: Vec<u32>,
+    ids: Vec<u32>,
+}
+
+impl PointGrid {
+    pub fn new(width: usize, height: usize, points: &[RadiancePoint]) -> PointGrid {
+        let mut count = vec![0u32; width * height + 1];
+        for p in points {
+            count[p.pixel as usize + 1] += 1;
+        }
+        for i in 1..count.len() {
+            count[i] += count[i - 1];
+        }
+        let mut fill = count.clone();
+        let mut ids = vec![0u32; points.len()];
+        for (i, p) in points.iter().enumerate() {
+            let slot = &mut fill[p.pixel as usize];
+            ids[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+        PointGrid {
+            width,
+            height,
+            start: count,
+            ids,
+        }
+    }
+
+    /// Ids of the points on pixels within `radius` (a square window) of (x, y).
+    pub fn around(&self, x: usize, y: usize, radius: usize) -> impl Iterator<Item = u32> + '_ {
+        let (x0, x1) = (x.saturating_sub(radius), (x + radius + 1).min(self.width));
+        let (y0, y1) = (y.saturating_sub(radius), (y + radius + 1).min(self.height));
+        (y0..y1).flat_map(move |yy| {
+            let row = yy * self.width;
+            let (a, b) = (self.start[row + x0] as usize, self.start[row + x1] as usize);
+            self.ids[a..b].iter().copied()
+        })
+    }
+}
+
+/// The filter weight of eq. 21 between a pixel and a point.
+pub fn bilateral_weight(
+    sig: &FilterSigmas,
+    p_i: Vec3,
+    n_i: Vec3,
+    f_i: &PixelFeatures,
+    point: &RadiancePoint,
+) -> f32 {
+    let spacing = (f_i.spacing * sig.position).max(1e-20);
+    let dp = (p_i - point.p).length_squared() / (spacing * spacing);
+    let dn = (n_i - point.n).length_squared() / (sig.normal * sig.normal);
+    let dmu = (f_i.mu_v - point.mu_v).length_squared()
+        / (sig.occluder_direction * sig.occluder_direction);
+    let ds = (f_i.sigma_v - point.sigma_v).powi(2) / (sig.occluder_spread * sig.occluder_spread);
+    (-0.5 * (dp + dn + dmu + ds)).exp()
+}
+
+/// Reconstructed radiance per pixel (texture applied) and the pixels left
+/// without any usable point.
+pub struct Reconstruction {
+    pub rgb: Vec<Vec3>,
+    pub holes: Vec<usize>,
+}
+
+/// Eq. 20: L_i = T_i sum_p W_{p->i} L_p / sum_p W_{p->i}, over the points of
+/// the pixel's group within `radius_px(i)` pixels (at most `f_max`).
+pub fn reconstruct(
+    gbuffer: &GBuffer,
+    features: &[PixelFeatures],
+    textures: &[Vec3],
+    points: &[RadiancePoint],
+    grid: &PointGrid,
+    radius_px: &[f32],
+    f_max: f32,
+    sigmas: &FilterSigmas,
+) -> Reconstruction {
+    let w = gbuffer.width;
+    let results: Vec<(Vec3, bool)> = (0..gbuffer.pixels.len())
+        .into_par_iter()
+        .map(|i| {
+            let px = &gbuffer.pixels[i];
+            let Some(sp) = &px.shading else {
+                return (px.direct, false);
+            };
+            let group = sp.group();
+            let (x, y) = (i % w, i / w);
+            let radius = radius_px[i].clamp(1.0, f_max).ceil() as usize;
+            let mut sum = Vec3::ZERO;
+            let mut weight = 0.0f32;
+            for id in grid.around(x, y, radius) {
+                let p = &points[id as usize];
+                if p.group != group {
+                    continue;
+                }
+                let wgt = bilateral_weight(sigmas, sp.surface.p, sp.surface.ns, &features[i], p);
+                sum += p.radiance * wgt;
+                weight += wgt;
+            }
+            if weight > 1e-6 && sum.is_finite() {
+                (sum / weight * textures[i], false)
+            } else {
+                (Vec3::ZERO, true)
+            }
+        })
+        .collect();
+    let holes = results
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.1)
+        .map(|(i, _)| i)
+        .collect();
+    Reconstruction {
+        rgb: results.into_iter().map(|r| r.0).collect(),
+        holes,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_finds_points_in_the_window() {
+        let mut pts = Vec::new();
+        for (i, px) in [0u32, 5, 5, 17, 99].iter().enumerate() {
+            pts.push(RadiancePoint {
+                pixel: *px,
+                radiance: Vec3::splat(i as f32),
+                ..RadiancePoint::default()
+            });
+        }
+        let grid = PointGrid::new(10, 10, &pts);
+        let mut found: Vec<u32> = grid.around(5, 0, 0).collect();
+        found.sort();
+        assert_eq!(found, vec![1, 2]);
+        let mut near: Vec<u32> = grid.around(6, 1, 1).collect();
+        near.sort();
+        assert_eq!(near, vec![1, 2, 3]);
+        assert_eq!(grid.around(9, 9, 0).collect::<Vec<_>>(), vec![4]);
+    }
+
+    #[test]
+    fn weight_is_one_for_identical_features_and_falls_off() {
+        let s = FilterSigmas::default();
+        let f = PixelFeatures {
+            mu_v: Vec3::ZERO,
+            sigma_v: 0.0,
+            spacing: 1.0,
+        };
+        let p = RadiancePoint {
+            n: Vec3::Z,
+            ..RadiancePoint::default()
+        };
+        assert_eq!(bilateral_weight(&s, Vec3::ZERO, Vec3::Z, &f, &p), 1.0);
+        let far = bilateral_weight(&s, Vec3::new(3.0, 0.0, 0.0), Vec3::Z, &f, &p);
+        let turned = bilateral_weight(&s, Vec3::ZERO, Vec3::X, &f, &p);
+        assert!(far < 0.02 && turned < 0.01, "{far} {turned}");
+    }
+}

@@ -1,0 +1,408 @@
+//! One frame of the sparse modes (Algorithm 1): G-buffer, initial uniform
+//! radiance points, upsampled visibility statistics, the screen-space
+//! bandwidth B_S and its pixel density, rejection sampling of new points
+//! where the density is not yet covered (by the initial points and, in
+//! `cached` mode, by the points reused from the cache), and cross-bilateral
+//! reconstruction. Without a cache this is the Durand et al. 2005-style
+//! `adaptive` baseline.
+
+use std::time::Instant;
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::gbuffer::{self, GBuffer, ShadingPoint};
+use super::world::World;
+use super::RenderParams;
+use crate::camera::Camera;
+use crate::frequency::{occluded_bandwidths, pixel_density, ChainInputs, ChainParams};
+use crate::integrate::point::{
+    light_bandwidth, shade_point, PixelGeometry, PointContext, RadiancePoint,
+};
+use crate::integrate::{shading_frame, RayCounts};
+use crate::material::cone::brdf_cone;
+use crate::reconstruct::{reconstruct, PixelFeatures, PointGrid};
+use crate::sampling::{covered_density, initial_pixels, rejection_sample};
+
+/// Per-frame statistics of the sparse modes.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SparseStats {
+    pub pixels_total: usize,
+    /// Pixels with a surface to shade (not background, not mirror-to-sky).
+    pub pixels_shadeable: usize,
+    pub points_initial: usize,
+    pub points_new: usize,
+    pub points_reused: usize,
+    /// Points given to pixels the filter left without neighbours.
+    pub points_holes: usize,
+    /// Newly shaded points (initial + new + holes) over all pixels.
+    pub shaded_fraction: f64,
+    /// Spherical MIS pairs per newly shaded point.
+    pub samples_per_point_mean: f64,
+    pub samples_per_point_max: u32,
+    pub mean_density: f64,
+    pub seconds_gbuffer: f64,
+    pub seconds_initial: f64,
+    pub seconds_density: f64,
+    pub seconds_shade: f64,
+    pub seconds_reconstruct: f64,
+}
+
+/// What a sparse frame produces.
+pub struct SparseFrame {
+    pub rgb: Vec<Vec3>,
+    pub gbuffer: GBuffer,
+    pub density: Vec<f32>,
+    pub b_s: Vec<f32>,
+    /// Spherical sample count at pixels holding a new point (0 elsewhere).
+    pub samples: Vec<f32>,
+    /// 1 where a new point was shaded, 2 where a reused point sits, 0 elsewhere.
+    pub mask: Vec<f32>,
+    /// Newly shaded points (the cache inserts them).
+    pub new_points: Vec<RadiancePoint>,
+    pub rays: RayCounts,
+    pub stats: SparseStats,
+}
+
+/// Per-pixel frequency inputs computed once from the G-buffer.
+#[derive(Clone, Copy, Default)]
+struct PixelInfo {
+    curvature: f32,
+    texture: Vec3,
+    /// World size of one pixel at the shading point (for the filter spacing).
+    footprint: f32,
+}
+
+/// Screen-space curvature estimate (section 7): the largest |dn| / |dp|
+/// between a pixel and its neighbours of the same group, signed positive
+/// where normals diverge (convex).
+fn curvature(gb: &GBuffer, x: usize, y: usize) -> f32 {
+    let Some(c) = &gb.at(x, y).shading else {
+        return 0.0;
+    };
+    let mut best = 0.0f32;
+    for (dx, dy) in [(1i64, 0i64), (0, 1), (-1, 0), (0, -1)] {
+        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+        if nx < 0 || ny < 0 || nx >= gb.width as i64 || ny >= gb.height as i64 {
+            continue;
+        }
+        let Some(o) = &gb.at(nx as usize, ny as usize).shading else {
+            continue;
+        };
+        if o.group() != c.group() {
+            continue;
+        }
+        let dp = o.surface.p - c.surface.p;
+        let dn = o.surface.ns - c.surface.ns;
+        let len = dp.length();
+        if len > 0.0 {
+            let k = dn.length() / len * dn.dot(dp).signum();
+            if k.abs() > best.abs() && k.is_finite() {
+                best = k;
+            }
+        }
+    }
+    best
+}
+
+/// Visibility statistics at a pixel, bilaterally upsampled from points.
+#[derive(Clone, Copy, Default)]
+struct Upsampled {
+    features: PixelFeatures,
+    inv_t_min: f32,
+}
+
+fn upsample(
+    gb: &GBuffer,
+    grid: &PointGrid,
+    points: &[RadiancePoint],
+    i: usize,
+    radius: usize,
+) -> Upsampled {
+    let Some(sp) = &gb.pixels[i].shading else {
+        return Upsampled::default();
+    };
+    let (x, y) = (i % gb.width, i / gb.width);
+    let (mut wsum, mut mu, mut sv, mut inv_t) = (0.0f32, Vec3::ZERO, 0.0f32, 0.0f32);
+    let scale = sp.surface.p.length().max(1e-30);
+    for id in grid.around(x, y, radius) {
+        let p = &points[id as usize];
+        if p.group != sp.group() {
+            continue;
+        }
+        let (px, py) = (
+            (p.pixel as usize % gb.width) as f32,
+            (p.pixel as usize / gb.width) as f32,
+        );
+        let d2 = (px - x as f32).powi(2) + (py - y as f32).powi(2);
+        let r = radius as f32 * 0.5;
+        let w_screen = (-0.5 * d2 / (r * r)).exp();
+        let w_normal = p.n.dot(sp.surface.ns).max(0.0).powi(8);
+        let w_depth = (-((p.p - sp.surface.p).length() / scale * 20.0).powi(2)).exp();
+        let w = w_screen * w_normal * w_depth.max(1e-3);
+        wsum += w;
+        mu += p.mu_v * w;
+        sv += p.sigma_v * w;
+        // occluders that block little light barely change the radiance:
+        // they count in proportion to the share of light they block
+        inv_t += if p.t_min.is_finite() && p.t_min > 0.0 {
+            w * p.blocked / p.t_min
+        } else {
+            0.0
+        };
+    }
+    if wsum <= 0.0 {
+        return Upsampled::default();
+    }
+    Upsampled {
+        features: PixelFeatures {
+            mu_v: (mu / wsum).normalize_or_zero(),
+            sigma_v: sv / wsum,
+            spacing: 0.0,
+        },
+        inv_t_min: inv_t / wsum,
+    }
+}
+
+/// The screen-space bandwidth B_S (eq. 7-8) of a pixel's shading point.
+fn screen_bandwidth(ctx: &PointContext, sp: &ShadingPoint, curvature: f32, t_min: f64) -> f64 {
+    let s = &sp.surface;
+    let bsdf = &ctx.world.bsdfs[s.material];
+    let frame = shading_frame(s, sp.wo);
+    let cone = brdf_cone(bsdf, frame.n, sp.wo);
+    let chain = ChainParams::new(ChainInputs {
+        light_bandwidth: light_bandwidth(ctx, &cone),
+        cos_theta_i: frame.n.dot(cone.mu).abs() as f64,
+        cos_theta_v: frame.n.dot(sp.wo).abs() as f64,
+        curvature: curvature as f64,
+        eye_distance: sp.distance as f64,
+        t_min,
+        bandlimit: cone.bandlimit as f64,
+    })
+    .value;
+    occluded_bandwidths(&chain).screen
+}
+
+fn shade_pixels(
+    ctx: &PointContext,
+    gb: &GBuffer,
+    pixels: &[usize],
+    densities: &[f32],
+    info: &[PixelInfo],
+) -> (Vec<RadiancePoint>, RayCounts) {
+    let results: Vec<(RadiancePoint, RayCounts)> = pixels
+        .par_iter()
+        .filter_map(|&i| {
+            let sp = gb.pixels[i].shading.as_ref()?;
+            let mut rays = RayCounts::default();
+            let geom = PixelGeometry {
+                curvature: info[i].curvature,
+                density: densities[i],
+            };
+            Some((shade_point(ctx, sp, i as u32, geom, &mut rays), rays))
+        })
+        .collect();
+    let mut rays = RayCounts::default();
+    let points = results
+        .into_iter()
+        .map(|(p, r)| {
+            rays.add(&r);
+            p
+        })
+        .collect();
+    (points, rays)
+}
+
+/// Renders one sparse frame. `reused` are cache points already reprojected
+/// and validated for this frame (empty in `adaptive` mode).
+pub fn render_sparse(
+    world: &World,
+    camera: &Camera,
+    params: &RenderParams,
+    ctx: &PointContext,
+    reused: &[RadiancePoint],
+) -> SparseFrame {
+    let (w, h) = (camera.width, camera.height);
+    let n = w * h;
+    let mut stats = SparseStats {
+        pixels_total: n,
+        ..Default::default()
+    };
+    let t0 = Instant::now();
+    let gb = gbuffer::build(world, camera);
+    let mut rays = gb.rays;
+    let info: Vec<PixelInfo> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let Some(sp) = &gb.pixels[i].shading else {
+                return PixelInfo::default();
+            };
+            let footprint = camera.fov().0 as f32 / w as f32 * sp.distance;
+            PixelInfo {
+                curvature: curvature(&gb, i % w, i / w),
+                texture: world.texture(&sp.surface) * 1.0,
+                footprint,
+            }
+        })
+        .collect();
+    stats.pixels_shadeable = gb.pixels.iter().filter(|p| p.shading.is_some()).count();
+    stats.seconds_gbuffer = t0.elapsed().as_secs_f64();
+
+    // initial uniform points (density B_min = 1 / stride^2)
+    let t1 = Instant::now();
+    let stride = params.init_stride.max(1);
+    let init_density = 1.0 / (stride * stride) as f32;
+    let init: Vec<usize> = initial_pixels(w, h, stride, params.seed, ctx.frame as i64)
+        .into_iter()
+        .map(|(x, y)| y * w + x)
+        .collect();
+    let (mut points, r) = shade_pixels(ctx, &gb, &init, &vec![init_density; n], &info);
+    rays.add(&r);
+    stats.points_initial = points.len();
+    stats.seconds_initial = t1.elapsed().as_secs_f64();
+
+    // statistics, bandwidth and density per pixel
+    let t2 = Instant::now();
+    let mut known: Vec<RadiancePoint> = points.clone();
+    known.extend_from_slice(reused);
+    let grid = PointGrid::new(w, h, &known);
+    let up: Vec<Upsampled> = (0..n)
+        .into_par_iter()
+        .map(|i| upsample(&gb, &grid, &known, i, 2 * stride))
+        .collect();
+    let (fov_x, fov_y) = camera.fov();
+    let b_s: Vec<f32> = (0..n)
+        .into_par_iter()
+        .map(|i| match &gb.pixels[i].shading {
+            Some(sp) => {
+                let t_min = if up[i].inv_t_min > 0.0 {
+                    1.0 / up[i].inv_t_min as f64
+                } else {
+                    ctx.t_min_unoccluded
+                };
+                screen_bandwidth(ctx, sp, info[i].curvature, t_min) as f32
+            }
+            None => 0.0,
+        })
+        .collect();
+    let density: Vec<f32> = (0..n)
+        .map(|i| match gb.pixels[i].shading {
+            Some(_) => {
+                pixel_density(
+                    b_s[i] as f64,
+                    fov_x,
+                    fov_y,
+                    w as u32,
+                    h as u32,
+                    params.f_max as f64,
+                )
+                .value as f32
+            }
+            None => 0.0,
+        })
+        .collect();
+    let covered = covered_density(
+        w,
+        h,
+        known.iter().map(|p| {
+            (
+                Vec2::new(
+                    (p.pixel as usize % w) as f32 + 0.5,
+                    (p.pixel as usize / w) as f32 + 0.5,
+                ),
+                p.density,
+            )
+        }),
+    );
+    let mut taken = vec![false; n];
+    for p in &known {
+        taken[p.pixel as usize] = true;
+    }
+    let new_pixels: Vec<usize> =
+        rejection_sample(&density, &covered, params.seed, ctx.frame as i64)
+            .into_iter()
+            .filter(|&i| !taken[i] && gb.pixels[i].shading.is_some())
+            .collect();
+    stats.seconds_density = t2.elapsed().as_secs_f64();
+
+    // new points where the density is not covered yet
+    let t3 = Instant::now();
+    let (new, r) = shade_pixels(ctx, &gb, &new_pixels, &density, &info);
+    rays.add(&r);
+    stats.points_new = new.len();
+    points.extend(new);
+    stats.seconds_shade = t3.elapsed().as_secs_f64();
+
+    // reconstruction (eq. 20-21); pixels left without neighbours get a point
+    let t4 = Instant::now();
+    let mut all = points.clone();
+    all.extend_from_slice(reused);
+    let features: Vec<PixelFeatures> = (0..n)
+        .map(|i| {
+            let spacing = info[i].footprint / density[i].max(1e-6).sqrt();
+            PixelFeatures {
+                spacing,
+                ..up[i].features
+            }
+        })
+        .collect();
+    let textures: Vec<Vec3> = info.iter().map(|p| p.texture).collect();
+    let radius: Vec<f32> = density.iter().map(|d| 2.0 / d.max(1e-6).sqrt()).collect();
+    let grid = PointGrid::new(w, h, &all);
+    let mut rec = reconstruct(
+        &gb,
+        &features,
+        &textures,
+        &all,
+        &grid,
+        &radius,
+        params.f_max,
+        &params.filter,
+    );
+    if !rec.holes.is_empty() {
+        let (fill, r) = shade_pixels(ctx, &gb, &rec.holes, &density, &info);
+        rays.add(&r);
+        for p in &fill {
+            rec.rgb[p.pixel as usize] = p.radiance * textures[p.pixel as usize];
+        }
+        stats.points_holes = fill.len();
+        points.extend(fill);
+    }
+    stats.seconds_reconstruct = t4.elapsed().as_secs_f64();
+
+    let mut samples = vec![0.0f32; n];
+    let mut mask = vec![0.0f32; n];
+    for p in reused {
+        mask[p.pixel as usize] = 2.0;
+    }
+    for p in &points {
+        samples[p.pixel as usize] = p.samples as f32;
+        mask[p.pixel as usize] = 1.0;
+    }
+    let shaded = points.len();
+    stats.points_reused = reused.len();
+    stats.shaded_fraction = shaded as f64 / n.max(1) as f64;
+    stats.samples_per_point_mean =
+        points.iter().map(|p| p.samples as f64).sum::<f64>() / shaded.max(1) as f64;
+    stats.samples_per_point_max = points.iter().map(|p| p.samples).max().unwrap_or(0);
+    let shadeable: Vec<f32> = density
+        .iter()
+        .zip(&gb.pixels)
+        .filter(|(_, p)| p.shading.is_some())
+        .map(|(d, _)| *d)
+        .collect();
+    stats.mean_density =
+        shadeable.iter().map(|&d| d as f64).sum::<f64>() / shadeable.len().max(1) as f64;
+    SparseFrame {
+        rgb: rec.rgb,
+        gbuffer: gb,
+        density,
+        b_s,
+        samples,
+        mask,
+        new_points: points,
+        rays,
+        stats,
+    }
+}

@@ -1,0 +1,169 @@
+//! The extended G-buffer of the sparse modes (the paper's Figure 2a): one ray
+//! through every pixel centre, followed through mirrors, so that every pixel
+//! knows the surface whose radiance it shows (its *shading point*), the
+//! direction it is seen from, and the features the reconstruction filter
+//! compares. A mirror pixel's shading point is the reflected surface (the
+//! paper's cache entry "receives an additional 3D position, normal and object
+//! ID describing the reflected object"), carried with the mirror's tint.
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use crate::camera::Camera;
+use crate::integrate::{shading_frame, RayCounts, MAX_MIRROR_DEPTH};
+use crate::material::Bsdf;
+use crate::trace::Ray;
+
+use super::world::{Surface, World};
+use super::TILE;
+
+/// The surface a pixel shows, after mirror bounces.
+#[derive(Clone, Copy, Debug)]
+pub struct ShadingPoint {
+    pub surface: Surface,
+    /// Direction towards the viewer (or the mirror that reflects it), unit.
+    pub wo: Vec3,
+    /// Product of the mirror reflectances on the way (1 without mirrors).
+    pub throughput: Vec3,
+    /// The first mirror prim on the path, if any.
+    pub via_mirror: Option<u32>,
+    /// Distance from the eye along the (bent) path, for the frequency analysis.
+    pub distance: f32,
+}
+
+impl ShadingPoint {
+    /// Points are only ever blended with points of the same group: same
+    /// object, seen directly or through the same mirror.
+    pub fn group(&self) -> u64 {
+        ((self.via_mirror.map_or(u32::MAX, |m| m) as u64) << 32) | self.surface.prim as u64
+    }
+}
+
+/// One pixel of the G-buffer.
+#[derive(Clone, Copy, Debug)]
+pub struct GPixel {
+    pub shading: Option<ShadingPoint>,
+    /// Radiance of the pixel that needs no shading: the environment seen
+    /// directly or through mirrors (zero when there is a shading point).
+    pub direct: Vec3,
+    /// Primary hit (for AOVs): camera depth, shading normal, prim id (-1 none).
+    pub depth: f32,
+    pub normal: Vec3,
+    pub object: f32,
+}
+
+pub struct GBuffer {
+    pub width: usize,
+    pub height: usize,
+    pub pixels: Vec<GPixel>,
+    pub rays: RayCounts,
+}
+
+impl GBuffer {
+    pub fn at(&self, x: usize, y: usize) -> &GPixel {
+        &self.pixels[y * self.width + x]
+    }
+}
+
+/// Traces the pixel centres of the whole frame.
+pub fn build(world: &World, camera: &Camera) -> GBuffer {
+    let (w, h) = (camera.width, camera.height);
+    let tiles_x = w.div_ceil(TILE);
+    let tiles: Vec<(usize, usize)> = (0..h.div_ceil(TILE))
+        .flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty)))
+        .collect();
+    let results: Vec<(Vec<(usize, GPixel)>, RayCounts)> = tiles
+        .par_iter()
+        .map(|&(tx, ty)| {
+            let mut rays = RayCounts::default();
+            let mut out = Vec::with_capacity(TILE * TILE);
+            for y in ty * TILE..((ty + 1) * TILE).min(h) {
+                for x in tx * TILE..((tx + 1) * TILE).min(w) {
+                    out.push((y * w + x, pixel(world, camera, x, y, &mut rays)));
+                }
+            }
+            (out, rays)
+        })
+        .collect();
+    let empty = GPixel {
+        shading: None,
+        direct: Vec3::ZERO,
+        depth: f32::INFINITY,
+        normal: Vec3::ZERO,
+        object: -1.0,
+    };
+    let mut pixels = vec![empty; w * h];
+    let mut rays = RayCounts::default();
+    for (tile, r) in results {
+        rays.add(&r);
+        for (i, p) in tile {
+            pixels[i] = p;
+        }
+    }
+    GBuffer {
+        width: w,
+        height: h,
+        pixels,
+        rays,
+    }
+}
+
+fn pixel(world: &World, camera: &Camera, x: usize, y: usize, rays: &mut RayCounts) -> GPixel {
+    let cr = camera.ray(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+    rays.camera += 1;
+    let mut out = GPixel {
+        shading: None,
+        direct: Vec3::ZERO,
+        depth: f32::INFINITY,
+        normal: Vec3::ZERO,
+        object: -1.0,
+    };
+    let Some(first) = world.intersect(&Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar)) else {
+        out.direct = world.env.eval(cr.dir);
+        return out;
+    };
+    out.depth = first.t * cr.dir.dot(camera.forward());
+    out.normal = first.ns;
+    out.object = first.prim as f32;
+    let mut surface = first;
+    let mut dir = cr.dir;
+    let mut throughput = Vec3::ONE;
+    let mut via_mirror = None;
+    let mut distance = first.t;
+    for _ in 0..MAX_MIRROR_DEPTH {
+        let bsdf = &world.bsdfs[surface.material];
+        if !matches!(bsdf, Bsdf::Mirror(_)) {
+            out.shading = Some(ShadingPoint {
+                surface,
+                wo: -dir,
+                throughput,
+                via_mirror,
+                distance,
+            });
+            return out;
+        }
+        via_mirror.get_or_insert(surface.prim);
+        let frame = shading_frame(&surface, -dir);
+        let Some(bs) = bsdf.sample(frame.to_local(-dir), Vec2::ZERO) else {
+            return out;
+        };
+        throughput *= bs.weight() * world.texture(&surface);
+        let wi = frame.to_world(bs.wi);
+        if wi.dot(surface.ng) <= 0.0 {
+            return out;
+        }
+        rays.mirror += 1;
+        match world.intersect(&surface.spawn(wi, f32::INFINITY)) {
+            Some(next) => {
+                distance += next.t;
+                surface = next;
+                dir = wi;
+            }
+            None => {
+                out.direct = world.env.eval(wi) * throughput;
+                return out;
+            }
+        }
+    }
+    out
+}

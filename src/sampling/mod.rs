@@ -1,0 +1,163 @@
+//! Screen-space sampling (section 5.1): where radiance points go.
+//!
+//! Owns: the initial uniform sparse points, the splat of the density that
+//! existing points already cover, and rejection sampling of new points from
+//! the difference (a density of 1 yields exactly one point, 0 none). Does not
+//! own the densities themselves (the frequency analysis gives them) or the
+//! shading of points.
+
+use glam::Vec2;
+
+use crate::math::sampler::Rng;
+
+/// Pixels of the initial uniform sampling: one jittered pixel per
+/// `stride x stride` cell (density 1 / stride^2), deterministic per frame.
+pub fn initial_pixels(
+    width: usize,
+    height: usize,
+    stride: usize,
+    seed: u32,
+    frame: i64,
+) -> Vec<(usize, usize)> {
+    let stride = stride.max(1);
+    let mut out = Vec::with_capacity(width.div_ceil(stride) * height.div_ceil(stride));
+    for cy in 0..height.div_ceil(stride) {
+        for cx in 0..width.div_ceil(stride) {
+            let mut rng = Rng::new(
+                ((seed as u64) << 32) ^ (frame as u64),
+                ((cy * width.div_ceil(stride) + cx) as u64) << 1 | 1,
+            );
+            let w = stride.min(width - cx * stride);
+            let h = stride.min(height - cy * stride);
+            let x = cx * stride + ((rng.next_f32() * w as f32) as usize).min(w - 1);
+            let y = cy * stride + ((rng.next_f32() * h as f32) as usize).min(h - 1);
+            out.push((x, y));
+        }
+    }
+    out
+}
+
+/// The radius (pixels) of the disc one point covers at `density` points per
+/// pixel: pi r^2 density = 1.
+pub fn coverage_radius(density: f32) -> f32 {
+    (1.0 / (std::f32::consts::PI * density.max(1e-6))).sqrt()
+}
+
+/// Splats the density existing points already provide: each point spreads one
+/// unit of "points" uniformly over the disc it covers (radius from the
+/// density it was placed for), so a region sampled at density d reads d.
+pub fn covered_density(
+    width: usize,
+    height: usize,
+    points: impl Iterator<Item = (Vec2, f32)>,
+) -> Vec<f32> {
+    let mut covered = vec![0.0f32; width * height];
+    for (raster, density) in points {
+        let r = coverage_radius(density).max(0.5);
+        let (x0, x1) = (
+            (raster.x - r).floor().max(0.0) as usize,
+            ((raster.x + r).ceil() as usize).min(width),
+        );
+        let (y0, y1) = (
+            (raster.y - r).floor().max(0.0) as usize,
+            ((raster.y + r).ceil() as usize).min(height),
+        );
+        // count the pixel centres inside the disc so the splat sums to one point
+        let inside = |x: usize, y: usize| {
+            (Vec2::new(x as f32 + 0.5, y as f32 + 0.5) - raster).length_squared() <= r * r
+        };
+        let n = (y0..y1)
+            .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+            .filter(|&(x, y)| inside(x, y))
+            .count();
+        if n == 0 {
+            let (x, y) = (raster.x as usize, raster.y as usize);
+            if x < width && y < height {
+                covered[y * width + x] += 1.0;
+            }
+            continue;
+        }
+        let share = 1.0 / n as f32;
+        for y in y0..y1 {
+            for x in x0..x1 {
+                if inside(x, y) {
+                    covered[y * width + x] += share;
+                }
+            }
+        }
+    }
+    covered
+}
+
+/// Rejection sampling of new points: pixel i gets one if a uniform number is
+/// below `density[i] - covered[i]` (clamped to [0, 1]): a remaining density of
+/// 1 always yields one point, 0 never does.
+pub fn rejection_sample(density: &[f32], covered: &[f32], seed: u32, frame: i64) -> Vec<usize> {
+    let mut rng = Rng::new(((seed as u64) << 32) ^ (frame as u64) ^ 0x5eed_0000_0000, 7);
+    let mut out = Vec::new();
+    for (i, (&d, &c)) in density.iter().zip(covered).enumerate() {
+        let remaining = (d - c).clamp(0.0, 1.0);
+        let u = rng.next_f32();
+        if remaining >= 1.0 || u < remaining {
+            out.push(i);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn initial_pixels_one_per_cell() {
+        let px = initial_pixels(37, 21, 4, 1, 3);
+        assert_eq!(px.len(), 10 * 6);
+        for &(x, y) in &px {
+            assert!(x < 37 && y < 21);
+        }
+        assert_eq!(px, initial_pixels(37, 21, 4, 1, 3), "deterministic");
+    }
+
+    #[test]
+    fn rejection_sampling_expected_count_is_the_summed_density() {
+        let n = 200_000;
+        let density: Vec<f32> = (0..n).map(|i| (i % 100) as f32 / 99.0).collect();
+        let covered = vec![0.0; n];
+        let expected: f32 = density.iter().sum();
+        let got = rejection_sample(&density, &covered, 3, 1).len() as f32;
+        // binomial std is below sqrt(n)/2 ~ 224
+        assert!((got - expected).abs() < 5.0 * 224.0, "{got} vs {expected}");
+        // density 1 always, 0 never
+        let ones = rejection_sample(&[1.0; 100], &[0.0; 100], 1, 1);
+        assert_eq!(ones.len(), 100);
+        assert!(rejection_sample(&[0.0; 100], &[0.0; 100], 1, 1).is_empty());
+        // covered density is subtracted
+        assert!(rejection_sample(&[1.0; 100], &[1.0; 100], 1, 1).is_empty());
+    }
+
+    #[test]
+    fn splatting_a_uniform_sampling_reads_its_density() {
+        let (w, h) = (64, 64);
+        let pts: Vec<(Vec2, f32)> = initial_pixels(w, h, 4, 2, 1)
+            .into_iter()
+            .map(|(x, y)| (Vec2::new(x as f32 + 0.5, y as f32 + 0.5), 1.0 / 16.0))
+            .collect();
+        let total: f32 = covered_density(w, h, pts.iter().copied()).iter().sum();
+        assert!(
+            (total - pts.len() as f32).abs() < 0.05 * pts.len() as f32,
+            "{total} vs {}",
+            pts.len()
+        );
+        let covered = covered_density(w, h, pts.into_iter());
+        let interior: Vec<f32> = (8..56)
+            .flat_map(|y| (8..56).map(move |x| (x, y)))
+            .map(|(x, y)| covered[y * w + x])
+            .collect();
+        let mean = interior.iter().sum::<f32>() / interior.len() as f32;
+        assert!(
+            (mean - 1.0 / 16.0).abs() < 0.01,
+            "mean covered density {mean}"
+        );
+    }
+}
