@@ -740,8 +740,9 @@ mod tests {
     fn radiance_over_pdf_is_nearly_constant_over_a_lamp() {
         // Light sampling of a small bright lamp is only noise-free when
         // L / pdf is flat over it, edges (where the bilinear eval falls off
-        // towards the sky) included. Measured: the former piecewise-constant
-        // tent pdf gave max/min = OLD; the bilinear pdf gives NEW.
+        // towards the sky) included. Measured max/min: 38.7 with the former
+        // piecewise-constant pdf over texels (3x3 tent of the luminance),
+        // 1.015 (the sin(theta) variation) with the bilinear pdf.
         let (mut map, centre) = lamp_map();
         for rotated in [false, true] {
             if rotated {
@@ -762,12 +763,43 @@ mod tests {
                 lo = lo.min(ratio);
                 hi = hi.max(ratio);
             }
-            eprintln!(
-                "rotated={rotated}: L/pdf over the lamp in [{lo}, {hi}], max/min {}",
+            assert!(
+                hi / lo < 1.5,
+                "rotated={rotated}: L/pdf in [{lo}, {hi}], max/min {}",
                 hi / lo
             );
-            assert!(hi / lo < 1.5, "rotated={rotated}: max/min {}", hi / lo);
         }
+    }
+
+    #[test]
+    fn pdf_is_positive_exactly_where_eval_is() {
+        // Black sky, one lit texel and one lit row next to the -Y pole.
+        let (w, h) = (32, 16);
+        let mut rgb = vec![Vec3::ZERO; w * h];
+        rgb[5 * w + 9] = Vec3::new(0.0, 0.0, 3.0);
+        rgb[(h - 1) * w..].fill(Vec3::splat(0.5));
+        let mut map = EnvMap::from_pixels(w, h, rgb, Vec3::ONE, 1.0, 0.0).unwrap();
+        map.set_world_from_light(rotation());
+        let mut rng = Rng::new(4, 9);
+        let (mut lit, mut dark) = (0, 0);
+        for i in 0..200_000 {
+            let d = if i % 2 == 0 {
+                sample_uniform_sphere(rng.next_vec2())
+            } else {
+                match map.sample(rng.next_vec2()) {
+                    Some(s) => s.wi,
+                    None => continue,
+                }
+            };
+            let (l, p) = (map.eval(d), map.pdf(d));
+            assert_eq!(l.max_element() > 0.0, p > 0.0, "{d}: {l} {p}");
+            if p > 0.0 {
+                lit += 1;
+            } else {
+                dark += 1;
+            }
+        }
+        assert!(lit > 100_000 && dark > 50_000, "{lit} {dark}");
     }
 
     #[test]

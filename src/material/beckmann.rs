@@ -3,17 +3,24 @@
 //! distribution, the height-correlated Smith masking-shadowing
 //! `G = 1 / (1 + Lambda(wo) + Lambda(wi))` using Walter's rational
 //! approximation of Lambda, and Schlick's Fresnel with a colour `f0` (a
-//! tinted metal; there is no diffuse layer). Sampling draws `h` from
-//! `D(h) cos(theta_h)` (not the visible normals), then reflects `wo`.
-//! Single scattering only: rough metals lose some energy.
+//! tinted metal; there is no diffuse layer). Sampling draws `h` from the
+//! distribution of normals visible from `wo` (Heitz & d'Eon 2014),
+//! `D_wo(h) = G1(wo) max(0, wo.h) D(h) / cos(theta_o)`, with Jakob's (2014)
+//! inversion for Beckmann (as pbrt-v3's `BeckmannSample`), then reflects
+//! `wo`: the sample weight is `F G / G1(wo) <= 1`. The pdf uses the same
+//! rational `G1 = 1 / (1 + Lambda)` as `eval`, while the sampled slopes
+//! follow the exact Smith-Beckmann visible distribution: the pdf's
+//! normalization is off by the rational approximation's error (at most
+//! 0.32% in G1, so a <= 0.32% scale of the BSDF-sampled estimates; Mitsuba
+//! does the same). Single scattering only: rough metals lose some energy.
 
 use crate::material::{
     clamp_nan_low, finite_or_zero, sanitize_color, BsdfSample, MIN_BECKMANN_ALPHA,
 };
 use crate::math::frame::{reflect, same_upper_hemisphere, tan2_theta};
-use crate::math::warp::{clamp_unit, spherical_direction};
 use glam::{Vec2, Vec3};
-use std::f32::consts::{PI, TAU};
+use std::f32::consts::PI;
+use std::f64::consts::{FRAC_2_SQRT_PI, PI as PI64};
 
 /// Beckmann microfacet reflector.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -72,6 +79,11 @@ impl Beckmann {
         (1.0 - 1.259 * a + 0.396 * a * a) / (3.535 * a + 2.181 * a * a)
     }
 
+    /// Smith masking of one direction, `1 / (1 + Lambda(w))`.
+    pub fn g1(&self, w: Vec3) -> f32 {
+        1.0 / (1.0 + self.lambda(w))
+    }
+
     /// Height-correlated masking-shadowing (symmetric, so reciprocal).
     pub fn g(&self, wo: Vec3, wi: Vec3) -> f32 {
         1.0 / (1.0 + self.lambda(wo) + self.lambda(wi))
@@ -95,19 +107,13 @@ impl Beckmann {
         finite_or_zero(self.fresnel(wo.dot(h)) * scalar)
     }
 
-    /// Reflects `wo` about `h ~ D(h) cos(theta_h)`; `None` when `wo` is
-    /// below the horizon or the reflection leaves the hemisphere.
+    /// Reflects `wo` about `h ~ D_wo(h)`, the visible normals; `None` when
+    /// `wo` is below the horizon or the reflection leaves the hemisphere.
     pub fn sample(&self, wo: Vec3, u: Vec2) -> Option<BsdfSample> {
         if wo.z <= 0.0 {
             return None;
         }
-        // tan^2 = -alpha^2 ln(1 - u); ln_1p keeps precision for small u, and
-        // sin from tan (not from 1 - cos^2) keeps it near the pole, where
-        // f32 would otherwise snap small slopes onto the exact normal.
-        let tan2 = -self.alpha * self.alpha * (-clamp_unit(u.x)).ln_1p();
-        let cos_h = 1.0 / (1.0 + tan2).sqrt();
-        let sin_h = tan2.sqrt() * cos_h;
-        let h = spherical_direction(sin_h, cos_h, TAU * u.y);
+        let h = self.sample_visible_normal(wo, u);
         if wo.dot(h) <= 0.0 {
             return None;
         }
@@ -121,8 +127,31 @@ impl Beckmann {
         })
     }
 
-    /// `D(h) cos(theta_h) / (4 wo.h)` with `h` the half vector of (wo, wi),
-    /// 0 below the horizon (where samples are rejected).
+    /// A normal from `D_wo` for `wo.z > 0`: in the stretched configuration
+    /// of unit roughness (seen at `tan = alpha tan(theta_o)`), slope `x`
+    /// along `wo`'s azimuth has density `~ exp(-x^2) (1 - x tan)` on
+    /// `x < 1 / tan` and slope `y` is Gaussian; they are rotated to `wo`'s
+    /// azimuth and scaled by `alpha`. In f64 throughout: `h` is built from
+    /// the slopes, so near-normal lobes keep their full precision.
+    fn sample_visible_normal(&self, wo: Vec3, u: Vec2) -> Vec3 {
+        let (x, y, z) = (wo.x as f64, wo.y as f64, wo.z as f64);
+        let alpha = self.alpha as f64;
+        let sin_o = (x * x + y * y).sqrt();
+        let (cos_phi, sin_phi) = if sin_o > 0.0 {
+            (x / sin_o, y / sin_o)
+        } else {
+            (1.0, 0.0)
+        };
+        let sx = visible_slope(alpha * sin_o / z, u.x as f64);
+        let sy = visible_slope(0.0, u.y as f64);
+        let mx = alpha * (cos_phi * sx - sin_phi * sy);
+        let my = alpha * (sin_phi * sx + cos_phi * sy);
+        let n = (mx * mx + my * my + 1.0).sqrt();
+        Vec3::new((-mx / n) as f32, (-my / n) as f32, (1.0 / n) as f32)
+    }
+
+    /// `D_wo(h) / (4 wo.h) = D(h) G1(wo) / (4 cos_o)` with `h` the half
+    /// vector of (wo, wi), 0 below the horizon (where samples are rejected).
     pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
         if !same_upper_hemisphere(wo, wi) {
             return 0.0;
@@ -130,11 +159,10 @@ impl Beckmann {
         let Some(h) = (wo + wi).try_normalize() else {
             return 0.0;
         };
-        let wo_h = wo.dot(h);
-        if wo_h <= 0.0 {
+        if wo.dot(h) <= 0.0 {
             return 0.0;
         }
-        let pdf = self.d(h) * h.z / (4.0 * wo_h);
+        let pdf = self.d(h) * self.g1(wo) / (4.0 * wo.z);
         if pdf.is_finite() {
             pdf
         } else {
@@ -143,12 +171,114 @@ impl Beckmann {
     }
 }
 
+/// Slopes beyond this carry less than 1e-15 of the Beckmann mass.
+const MAX_SLOPE: f64 = 6.0;
+
+/// Inverts, at `u` in [0, 1), the CDF of the slope `x` of unit-roughness
+/// Beckmann normals visible at `tan` (Jakob 2014):
+/// `F(x) = (1 + erf(x) + tan exp(-x^2) / sqrt(pi)) / (1 + erf(cot) + tan
+/// exp(-cot^2) / sqrt(pi))` on `x <= cot = 1 / tan`, whose density is
+/// `~ exp(-x^2) (1 - x tan)`; `tan = 0` gives the Gaussian of the
+/// orthogonal slope. Newton's method bracketed by bisection, in the slope
+/// domain, from the initial guess of Jakob's routine; `F` is solved to
+/// 1e-13, so the density is exact to f32 precision.
+fn visible_slope(tan: f64, u: f64) -> f64 {
+    let cot = if tan > 0.0 { 1.0 / tan } else { f64::INFINITY };
+    let (mut lo, mut hi) = (-MAX_SLOPE, cot.min(MAX_SLOPE));
+    let k = tan / PI64.sqrt();
+    let norm = 1.0 / (1.0 + erf(hi) + k * (-hi * hi).exp());
+    // Jakob's fit of the inverse, in the erf domain.
+    let theta = tan.atan();
+    let fit = 1.0 + theta * (-0.876 + theta * (0.4265 - 0.0594 * theta));
+    let c = erf(hi);
+    let mut x = erf_inv_approx(c - (1.0 + c) * (1.0 - u).powf(fit));
+    for _ in 0..64 {
+        if !(x >= lo && x <= hi) {
+            x = 0.5 * (lo + hi);
+        }
+        let e = (-x * x).exp();
+        let f = norm * (1.0 + erf(x) + k * e) - u;
+        if f.abs() <= 1e-13 || hi - lo <= 1e-13 {
+            break;
+        }
+        if f > 0.0 {
+            hi = x;
+        } else {
+            lo = x;
+        }
+        // The density; 0 at the support's end, where bisection takes over.
+        let d = norm * FRAC_2_SQRT_PI * e * (1.0 - x * tan);
+        x -= f / d;
+    }
+    x.clamp(-MAX_SLOPE, cot.min(MAX_SLOPE))
+}
+
+/// The error function to about 2e-15 (absolute): its series
+/// `2/sqrt(pi) exp(-x^2) sum_n 2^n x^(2n+1) / (2n+1)!!`, whose terms are all
+/// positive (no cancellation), for `|x| < 6`; +-1 beyond.
+fn erf(x: f64) -> f64 {
+    let a = x.abs();
+    if a >= MAX_SLOPE {
+        return 1.0f64.copysign(x);
+    }
+    let x2 = 2.0 * a * a;
+    let (mut term, mut sum) = (a, a);
+    let mut n = 0.0;
+    while term > 1e-17 * sum {
+        n += 1.0;
+        term *= x2 / (2.0 * n + 1.0);
+        sum += term;
+    }
+    (FRAC_2_SQRT_PI * (-a * a).exp() * sum).copysign(x)
+}
+
+/// Giles' (2010) single-precision inverse error function, good to ~1e-7:
+/// only a starting point for [`visible_slope`]'s Newton iteration.
+fn erf_inv_approx(x: f64) -> f64 {
+    let x = x.clamp(-0.99999, 0.99999);
+    let w = -((1.0 - x) * (1.0 + x)).ln();
+    let p = if w < 5.0 {
+        let w = w - 2.5;
+        [
+            2.810_226_36e-8,
+            3.432_739_39e-7,
+            -3.523_387_7e-6,
+            -4.391_506_54e-6,
+            2.185_808_7e-4,
+            -1.253_725_03e-3,
+            -4.177_681_64e-3,
+            2.466_407_27e-1,
+            1.501_409_41,
+        ]
+        .iter()
+        .fold(0.0, |p, &c| c + p * w)
+    } else {
+        let w = w.sqrt() - 3.0;
+        [
+            -2.002_142_57e-4,
+            1.009_505_58e-4,
+            1.349_343_22e-3,
+            -3.673_428_44e-3,
+            5.739_507_73e-3,
+            -7.622_461_3e-3,
+            9.438_870_47e-3,
+            1.001_674_06,
+            2.832_976_82,
+        ]
+        .iter()
+        .fold(0.0, |p, &c| c + p * w)
+    };
+    p * x
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::material::testing::*;
     use crate::material::Bsdf;
     use crate::math::chi2::{integrate_sphere, ThetaSpacing};
+    use crate::math::warp::spherical_direction;
+    use std::f32::consts::TAU;
 
     const ALPHAS: [f32; 3] = [0.05, 0.2, 0.6];
 
@@ -202,6 +332,59 @@ mod tests {
         let smooth: Bsdf = Beckmann::new(0.05, Vec3::ONE).into();
         let a = albedo(&smooth, wo_at(0.0)).x;
         assert!(a > 0.9, "{a}");
+    }
+
+    #[test]
+    fn visible_normals_lower_the_weight_variance() {
+        // Variance of the sample weight f cos / pdf (0 for a rejected
+        // sample) of visible-normal sampling vs the former D(h) cos(theta_h)
+        // sampling, computed here; both estimate the directional albedo.
+        let mut rng = crate::math::sampler::Rng::new(31, 4);
+        let n = 200_000;
+        for alpha in ALPHAS {
+            let b = Beckmann::new(alpha, Vec3::ONE);
+            for deg in [60.0, 80.0] {
+                let wo = wo_at(deg);
+                let stats = |w: &[f64]| {
+                    let mean = w.iter().sum::<f64>() / n as f64;
+                    let var = w.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n as f64;
+                    (mean, var)
+                };
+                let new: Vec<f64> = (0..n)
+                    .map(|_| match b.sample(wo, rng.next_vec2()) {
+                        Some(s) => (s.f.x * s.wi.z / s.pdf) as f64,
+                        None => 0.0,
+                    })
+                    .collect();
+                let old: Vec<f64> = (0..n)
+                    .map(|_| {
+                        let u = rng.next_vec2();
+                        let tan2 = -alpha * alpha * (-u.x).ln_1p();
+                        let cos_h = 1.0 / (1.0 + tan2).sqrt();
+                        let h = spherical_direction(tan2.sqrt() * cos_h, cos_h, TAU * u.y);
+                        let wi = reflect(wo, h).normalize();
+                        let wo_h = wo.dot(h);
+                        if wo_h <= 0.0 || wi.z <= 0.0 {
+                            return 0.0;
+                        }
+                        let pdf = b.d(h) * h.z / (4.0 * wo_h);
+                        (b.eval(wo, wi).x * wi.z / pdf) as f64
+                    })
+                    .collect();
+                let ((m_new, v_new), (m_old, v_old)) = (stats(&new), stats(&old));
+                let se = ((v_new + v_old) / n as f64).sqrt();
+                // Same albedo, up to the rational G1's <= 0.32% in the pdf.
+                assert!(
+                    (m_new - m_old).abs() < 0.004 * m_old + 4.0 * se,
+                    "alpha={alpha} wo={deg}: mean {m_new} vs {m_old}"
+                );
+                assert!(
+                    v_new < 0.5 * v_old,
+                    "alpha={alpha} wo={deg}: variance {v_new} vs {v_old}"
+                );
+                eprintln!("alpha={alpha} wo={deg}: mean {m_new:.5} vs {m_old:.5}, variance {v_new:.3e} vs {v_old:.3e}");
+            }
+        }
     }
 
     #[test]

@@ -230,7 +230,7 @@ pub fn render_sparse(
         ..Default::default()
     };
     let t0 = Instant::now();
-    let gb = gbuffer::build(world, camera);
+    let gb = gbuffer::build(world, camera, params.spp, params.seed, ctx.frame);
     let mut rays = gb.rays;
     let info: Vec<PixelInfo> = (0..n)
         .into_par_iter()

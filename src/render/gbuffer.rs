@@ -65,8 +65,11 @@ impl GBuffer {
     }
 }
 
-/// Traces the pixel centres of the whole frame.
-pub fn build(world: &World, camera: &Camera) -> GBuffer {
+/// Traces the pixel centres of the whole frame. Pixels that see the
+/// environment (directly or through mirrors) need no shading point; their
+/// radiance is averaged over `env_spp` jittered rays so that tiny bright
+/// lamps, seen or mirrored, are not aliased.
+pub fn build(world: &World, camera: &Camera, env_spp: u32, seed: u32, frame: u32) -> GBuffer {
     let (w, h) = (camera.width, camera.height);
     let tiles_x = w.div_ceil(TILE);
     let tiles: Vec<(usize, usize)> = (0..h.div_ceil(TILE))
@@ -79,7 +82,11 @@ pub fn build(world: &World, camera: &Camera) -> GBuffer {
             let mut out = Vec::with_capacity(TILE * TILE);
             for y in ty * TILE..((ty + 1) * TILE).min(h) {
                 for x in tx * TILE..((tx + 1) * TILE).min(w) {
-                    out.push((y * w + x, pixel(world, camera, x, y, &mut rays)));
+                    let mut px = pixel(world, camera, Vec2::new(x as f32 + 0.5, y as f32 + 0.5), &mut rays);
+                    if px.shading.is_none() && env_spp > 1 {
+                        px.direct = environment_pixel(world, camera, x, y, env_spp, seed, frame, &mut rays).unwrap_or(px.direct);
+                    }
+                    out.push((y * w + x, px));
                 }
             }
             (out, rays)
@@ -108,8 +115,25 @@ pub fn build(world: &World, camera: &Camera) -> GBuffer {
     }
 }
 
-fn pixel(world: &World, camera: &Camera, x: usize, y: usize, rays: &mut RayCounts) -> GPixel {
-    let cr = camera.ray(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+/// Mean environment radiance over jittered rays of pixel (x, y); rays that
+/// end on a surface to shade are left out (`None` if all of them do).
+#[allow(clippy::too_many_arguments)]
+fn environment_pixel(world: &World, camera: &Camera, x: usize, y: usize, n: u32, seed: u32, frame: u32, rays: &mut RayCounts) -> Option<Vec3> {
+    let sampler = crate::math::sampler::Sampler::new(seed, frame, (y * camera.width + x) as u32);
+    let (mut sum, mut count) = (Vec3::ZERO, 0u32);
+    for i in 0..n {
+        let raster = Vec2::new(x as f32, y as f32) + sampler.get_2d(i, 0);
+        let p = pixel(world, camera, raster, rays);
+        if p.shading.is_none() {
+            sum += p.direct;
+            count += 1;
+        }
+    }
+    (count > 0).then(|| sum / count as f32)
+}
+
+fn pixel(world: &World, camera: &Camera, raster: Vec2, rays: &mut RayCounts) -> GPixel {
+    let cr = camera.ray(raster);
     rays.camera += 1;
     let mut out = GPixel {
         shading: None,
