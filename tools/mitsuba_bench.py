@@ -16,14 +16,17 @@ ladder and report that render's time as `first_render_seconds` (for
 disk can make it fast on later runs), then for every spp render `--repeats`
 times with `mi.render(scene, spp=N, seed=0)`, timing each call; for LLVM
 variants the time includes `dr.eval` and `dr.sync_thread` of the image, so
-that all the work is done when the clock stops. The first repeat's image is
+that all the work is done when the clock stops, and every spp after the
+first is rendered once untimed before its repeats (`warmup_seconds`: Dr.Jit
+compiles new kernels for some sample counts, e.g. every `multijitter` grid),
+so that the timed renders measure rendering, not compilation. The first repeat's image is
 written as EXR (outside the timing). `spp_actual` is the sampler's sample
 count after the render (`multijitter` rounds some counts up to a grid).
 
 Writes `OUT/results_VARIANT.json`:
   {"variant", "available", "error", "threads", "mitsuba_version",
    "scenes": {SAMPLER: {"load_seconds", "first_render_seconds"}},
-   "runs": [{"sampler", "spp", "spp_actual", "seconds": [...], "exr"}]}
+   "runs": [{"sampler", "spp", "spp_actual", "seconds": [...], "warmup_seconds", "exr"}]}
 Exit code 0 when the file was written (a variant that does not load is
 recorded with "available": false), 2 on bad arguments.
 """
@@ -105,7 +108,14 @@ def main():
         log(f"{args.variant} {sampler}: loaded in {load:.2f} s, first render (untimed warm-up) {first:.2f} s")
         for spp in ladder:
             seconds = []
+            warmup = None
             path = os.path.join(args.output, f"{args.variant}_{sampler}_spp{spp:04d}.exr")
+            if llvm and spp != ladder[0]:
+                # Dr.Jit bakes some sampler constants into the kernel: a new
+                # spp may compile new kernels; compile them untimed
+                t = time.perf_counter()
+                render(scene, spp)
+                warmup = time.perf_counter() - t
             for r in range(max(1, args.repeats)):
                 t = time.perf_counter()
                 img = render(scene, spp)
@@ -119,7 +129,7 @@ def main():
             seconds_sorted = sorted(seconds)
             log(f"{args.variant} {sampler} spp {spp}: {seconds_sorted[len(seconds) // 2]:.4f} s (median of {len(seconds)})")
             result["runs"].append({"sampler": sampler, "spp": spp, "spp_actual": actual,
-                                   "seconds": seconds, "exr": path})
+                                   "seconds": seconds, "warmup_seconds": warmup, "exr": path})
             save()
     save()
     return 0

@@ -46,6 +46,9 @@ pub struct VariantResult {
     pub mitsuba_version: Option<String>,
     #[serde(default)]
     pub scenes: BTreeMap<String, SceneTiming>,
+    /// Sum of the untimed per-spp warm-up renders (LLVM: kernel compilation).
+    #[serde(default)]
+    pub warmup_seconds_total: f64,
     #[serde(default, skip_serializing)]
     pub runs: Vec<ScriptRun>,
 }
@@ -56,6 +59,9 @@ pub struct ScriptRun {
     pub spp: u32,
     pub spp_actual: Option<u32>,
     pub seconds: Vec<f64>,
+    /// LLVM: the untimed render before the repeats (kernel compilation).
+    #[serde(default)]
+    pub warmup_seconds: Option<f64>,
     pub exr: PathBuf,
 }
 
@@ -244,6 +250,7 @@ pub fn stage(cfg: &BenchConfig, report: &mut Report) -> Result<(), BenchError> {
                 threads: None,
                 mitsuba_version: None,
                 scenes: BTreeMap::new(),
+                warmup_seconds_total: 0.0,
                 runs: Vec::new(),
             },
             (Err(e), None) => return Err(BenchError(format!("{}: {e}", mitsuba_python.display()))),
@@ -283,7 +290,10 @@ pub fn stage(cfg: &BenchConfig, report: &mut Report) -> Result<(), BenchError> {
                 rays: None,
                 error,
                 image: Some(run.exr.clone()),
-                stats: None,
+                stats: Some(serde_json::json!({
+                    "spp_actual": run.spp_actual,
+                    "warmup_seconds": run.warmup_seconds,
+                })),
             });
         }
         for (sampler, (spp, mrd, rmse)) in top {
@@ -295,6 +305,7 @@ pub fn stage(cfg: &BenchConfig, report: &mut Report) -> Result<(), BenchError> {
                 rmse,
             });
         }
+        result.warmup_seconds_total = result.runs.iter().filter_map(|r| r.warmup_seconds).sum();
         result.runs.clear();
         summary.variants.push(result);
     }

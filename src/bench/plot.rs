@@ -62,6 +62,20 @@ pub fn rmse_vs_seconds(title: &str, curves: &[Curve]) -> Plot {
     }
 }
 
+/// Labels of a log axis: only 1, 2 and 5 times a power of ten (every
+/// tick of a decade would overlap), with one significant digit.
+pub fn log_label(v: f64) -> String {
+    if !(v > 0.0) || !v.is_finite() {
+        return String::new();
+    }
+    let mantissa = v / 10f64.powf(v.log10().floor());
+    if [1.0, 2.0, 5.0, 10.0].iter().any(|m| (mantissa - m).abs() < 1e-6 * m) {
+        sig(v, 1)
+    } else {
+        String::new()
+    }
+}
+
 /// Padded data range of one axis (positive values only on a log axis).
 fn axis_range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -103,14 +117,17 @@ where
         .y_label_area_size(64)
         .build_cartesian_2d(xs, ys)
         .map_err(|x| e(&x))?;
-    let fmt = |v: &f64| sig(*v, 3);
+    let (log_x, log_y) = (plot.log_x, plot.log_y);
+    let fx = move |v: &f64| if log_x { log_label(*v) } else { sig(*v, 3) };
+    let fy = move |v: &f64| if log_y { log_label(*v) } else { sig(*v, 3) };
     chart
         .configure_mesh()
         .x_desc(plot.x_label.as_str())
         .y_desc(plot.y_label.as_str())
-        .x_label_formatter(&fmt)
-        .y_label_formatter(&fmt)
-        .light_line_style(RGBColor(235, 235, 235))
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
+        .bold_line_style(RGBColor(225, 225, 225))
+        .light_line_style(TRANSPARENT)
         .draw()
         .map_err(|x| e(&x))?;
     for (i, s) in plot.series.iter().enumerate() {
@@ -175,6 +192,15 @@ pub fn write_svg(path: &Path, plot: &Plot, size: (u32, u32)) -> Result<(), Bench
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn log_axis_labels_only_one_two_five() {
+        assert_eq!(log_label(0.01), "0.01");
+        assert_eq!(log_label(0.2), "0.2");
+        assert_eq!(log_label(50.0), "50");
+        assert_eq!(log_label(0.03), "");
+        assert_eq!(log_label(0.0), "");
+    }
 
     #[test]
     fn writes_a_log_log_svg() {

@@ -37,17 +37,20 @@ pub struct ConfigSummary {
 pub struct ReadoutRow {
     pub shot: String,
     pub frame: i64,
+    /// `RMSE`, `display RMSE` or `relMSE`: the error the row reads off.
+    pub metric: String,
     pub curve: String,
     /// What the target is (`mis 64 spp`).
     pub target: String,
-    pub target_rmse: f64,
+    /// The target's error (in `metric`).
+    pub target_error: f64,
     pub target_seconds: f64,
-    /// Seconds the curve needs to reach `target_rmse`.
-    pub time_to_target_rmse: Readout,
-    /// `target_seconds / time_to_target_rmse` where that is exact.
+    /// Seconds the curve needs to reach `target_error`.
+    pub time_to_target_error: Readout,
+    /// `target_seconds / time_to_target_error` where that is exact.
     pub equal_error_speedup: Option<f64>,
-    /// RMSE the curve reaches in `target_seconds`.
-    pub rmse_at_target_seconds: Readout,
+    /// Error (in `metric`) the curve reaches in `target_seconds`.
+    pub error_at_target_seconds: Readout,
 }
 
 /// Everything one `fresco bench` measured.
@@ -169,6 +172,13 @@ fn shot_frames(runs: &[BenchRun]) -> Vec<(String, i64)> {
     out
 }
 
+/// The errors read-outs are made for.
+pub const METRICS: [(&str, fn(&BenchRun) -> f64); 3] = [
+    ("RMSE", |r| r.error.rmse),
+    ("display RMSE", |r| r.error.display_rmse),
+    ("relMSE", |r| r.error.rel_mse),
+];
+
 /// The run the read-outs are measured against: `mis` at 64 spp, else the
 /// largest `mis` ladder point below it, else the largest one.
 fn target_run<'a>(runs: &[&'a BenchRun]) -> Option<&'a BenchRun> {
@@ -203,19 +213,33 @@ impl Report {
             let curves_rmse = curves(&runs, |r| r.error.rmse);
             if let Some(t) = target_run(&runs) {
                 let target = format!("mis {} spp", t.budget.label());
-                for c in &curves_rmse {
-                    let time = time_to_reach(&c.points, t.error.rmse);
-                    self.readouts.push(ReadoutRow {
-                        shot: shot.clone(),
-                        frame,
-                        curve: c.label.clone(),
-                        target: target.clone(),
-                        target_rmse: t.error.rmse,
-                        target_seconds: t.seconds,
-                        time_to_target_rmse: time,
-                        equal_error_speedup: time.value().map(|v| t.seconds / v),
-                        rmse_at_target_seconds: error_at_time(&c.points, t.seconds),
-                    });
+                for (metric, of) in METRICS {
+                    for c in curves(&runs, of) {
+                        // the target's own curve reads the target point itself
+                        // (a noisy curve may cross its own target earlier)
+                        let own = c.label == t.curve();
+                        let time = if own {
+                            Readout::Exact(t.seconds)
+                        } else {
+                            time_to_reach(&c.points, of(t))
+                        };
+                        self.readouts.push(ReadoutRow {
+                            shot: shot.clone(),
+                            frame,
+                            metric: metric.to_string(),
+                            curve: c.label.clone(),
+                            target: target.clone(),
+                            target_error: of(t),
+                            target_seconds: t.seconds,
+                            time_to_target_error: time,
+                            equal_error_speedup: time.value().map(|v| t.seconds / v),
+                            error_at_target_seconds: if own {
+                                Readout::Exact(of(t))
+                            } else {
+                                error_at_time(&c.points, t.seconds)
+                            },
+                        });
+                    }
                 }
             }
             let (w, h) = runs.first().map_or((0, 0), |r| (r.width, r.height));
@@ -405,40 +429,33 @@ impl Report {
 
         if !self.readouts.is_empty() {
             md += "## Equal error and equal time\n\n";
-            md += "Per shot, against `mis` at 64 spp: the seconds each curve needs to reach that RMSE, and the RMSE it reaches in that time (log-log interpolation between ladder points; `<=` / `>`: outside the measured range).\n\n";
-            let rows: Vec<Vec<String>> = self
-                .readouts
-                .iter()
-                .map(|r| {
-                    vec![
-                        r.shot.clone(),
-                        r.curve.clone(),
-                        format!(
-                            "{}: RMSE {} in {} s",
-                            r.target,
-                            sig(r.target_rmse, 4),
-                            seconds(r.target_seconds)
-                        ),
-                        r.time_to_target_rmse.display(seconds),
-                        r.equal_error_speedup
-                            .map_or("-".into(), |s| format!("{s:.2}x")),
-                        r.rmse_at_target_seconds.display(|v| sig(v, 4)),
-                    ]
-                })
-                .collect();
-            md += &md_table(
-                &[
-                    "shot",
-                    "curve",
-                    "target",
-                    "seconds to target RMSE",
-                    "speed-up",
-                    "RMSE at target seconds",
-                ],
-                &[L, L, L, R, R, R],
-                &rows,
-            );
-            md += "\n";
+            md += "Per shot, against `mis` at 64 spp: the seconds each curve needs to reach that error, the speed-up that makes at equal error, and the error it reaches in that time (log-log interpolation between ladder points, first downward crossing; `<=` / `>`: outside the measured range). RMSE first (as asked); display RMSE and relMSE are less dominated by a few lamp highlights.\n\n";
+            for (metric, _) in METRICS {
+                let rows: Vec<Vec<String>> = self
+                    .readouts
+                    .iter()
+                    .filter(|r| r.metric == metric)
+                    .map(|r| {
+                        vec![
+                            r.shot.clone(),
+                            r.curve.clone(),
+                            format!("{} {} in {} s", r.target, sig(r.target_error, 4), seconds(r.target_seconds)),
+                            r.time_to_target_error.display(seconds),
+                            r.equal_error_speedup.map_or("-".into(), |s| format!("{s:.2}x")),
+                            r.error_at_target_seconds.display(|v| sig(v, 4)),
+                        ]
+                    })
+                    .collect();
+                md += &format!("### {metric}\n\n");
+                let time_col = format!("seconds to target {metric}");
+                let err_col = format!("{metric} at target seconds");
+                md += &md_table(
+                    &["shot", "curve", "target", &time_col, "speed-up", &err_col],
+                    &[L, L, L, R, R, R],
+                    &rows,
+                );
+                md += "\n";
+            }
         }
 
         if let Some(m) = &self.mitsuba {
@@ -456,7 +473,7 @@ impl Report {
                 .variants
                 .iter()
                 .map(|v| {
-                    let firsts = v
+                    let mut firsts = v
                         .scenes
                         .iter()
                         .map(|(s, t)| {
@@ -468,6 +485,12 @@ impl Report {
                         })
                         .collect::<Vec<_>>()
                         .join("; ");
+                    if v.warmup_seconds_total > 0.0 {
+                        firsts += &format!(
+                            "; untimed per-spp warm-ups {} s in all",
+                            sig(v.warmup_seconds_total, 3)
+                        );
+                    }
                     vec![
                         v.variant.clone(),
                         if v.available {
@@ -531,6 +554,99 @@ impl Report {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::metrics::ImageError;
+
+    fn run(mode: &str, budget: Budget, seconds: f64, rmse: f64) -> BenchRun {
+        BenchRun {
+            shot: "s".into(),
+            frame: 1,
+            width: 4,
+            height: 2,
+            renderer: "fresco".into(),
+            mode: mode.into(),
+            variant: None,
+            sampler: None,
+            budget,
+            spp: None,
+            seconds,
+            seconds_repeats: vec![seconds],
+            seconds_total: None,
+            rays: Some(100),
+            error: ImageError {
+                rmse,
+                display_rmse: rmse / 2.0,
+                rel_mse: rmse * rmse,
+                ..Default::default()
+            },
+            image: None,
+            stats: None,
+        }
+    }
+
+    fn report(runs: Vec<BenchRun>) -> Report {
+        Report {
+            machine: "cpu, 2 cores".into(),
+            command: "fresco bench".into(),
+            code_version: "v".into(),
+            config: ConfigSummary {
+                quick: true,
+                shots: vec!["s".into()],
+                width: 4,
+                height: 2,
+                frames: vec![1],
+                threads: 2,
+                repeats: 1,
+                ladder: vec![16, 32, 64],
+                reference_spp: 512,
+                seed: 0,
+                reference_seed: 7919,
+                mitsuba: false,
+            },
+            wall_seconds: 1.0,
+            throughput: Vec::new(),
+            references: Vec::new(),
+            runs,
+            readouts: Vec::new(),
+            mitsuba: None,
+            plots: Vec::new(),
+            notes: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn readouts_against_mis_64() {
+        // a noisy mis curve that dips below its own 64-spp error at 32 spp,
+        // and a single-point mode 4x faster at half the error of mis 16
+        let mut r = report(vec![
+            run("mis", Budget::Spp(16), 1.0, 0.2),
+            run("mis", Budget::Spp(32), 2.0, 0.09),
+            run("mis", Budget::Spp(64), 4.0, 0.1),
+            run("cached", Budget::Default, 0.25, 0.1),
+        ]);
+        let dir = tempfile::tempdir().unwrap();
+        r.derive(dir.path()).unwrap();
+        let row = |metric: &str, curve: &str| {
+            r.readouts
+                .iter()
+                .find(|x| x.metric == metric && x.curve == curve)
+                .unwrap()
+                .clone()
+        };
+        let mis = row("RMSE", "mis");
+        assert_eq!(mis.target, "mis 64 spp");
+        assert_eq!(mis.time_to_target_error, Readout::Exact(4.0));
+        assert_eq!(mis.equal_error_speedup, Some(1.0));
+        let cached = row("RMSE", "cached");
+        assert_eq!(cached.time_to_target_error, Readout::Exact(0.25));
+        assert_eq!(cached.equal_error_speedup, Some(16.0));
+        // more time than its only point: at most its error
+        assert_eq!(cached.error_at_target_seconds, Readout::AtMost(0.1));
+        assert_eq!(r.readouts.len(), 6); // 2 curves x 3 metrics
+        assert_eq!(r.plots.len(), 1);
+        let md = r.markdown(dir.path());
+        assert!(md.contains("| s    | cached | mis 64 spp 0.1000 in 4.000 s |"), "{md}");
+        assert!(md.contains("### mis\n\n| spp | seconds |"), "{md}");
+    }
 
     #[test]
     fn markdown_table_pads_aligns_and_escapes() {

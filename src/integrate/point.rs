@@ -77,6 +77,11 @@ pub enum MotionModel {
 /// Everything a point needs besides its shading point.
 pub struct PointContext<'a> {
     pub world: &'a World<'a>,
+    pub camera: &'a crate::camera::Camera,
+    /// Each MIS pair starts from its own jittered camera ray in the point's
+    /// pixel (pairs whose ray leaves the point's group are skipped), so a
+    /// point is the pixel's area average rather than its centre's value.
+    pub area_sampling: bool,
     pub bandwidth: &'a crate::light::bandwidth::EnvBandwidth,
     pub seed: u32,
     pub frame: u32,
@@ -89,6 +94,9 @@ pub struct PointContext<'a> {
     pub animated: bool,
     /// t_min used where nothing occludes (Appendix A).
     pub t_min_unoccluded: f64,
+    /// Mean luminance of the environment (the scale below which a blocked
+    /// contribution is no visible shadow).
+    pub mean_radiance: f64,
 }
 
 /// Geometry of the pixel the point is shaded for, from the G-buffer.
@@ -149,8 +157,21 @@ pub fn shade_point(
     let mut sum = Vec3::ZERO;
     let (mut energy, mut energy_blocked) = (0.0f64, 0.0f64);
 
+    let (px, py) = ((pixel as usize % ctx.camera.width) as f32, (pixel as usize / ctx.camera.width) as f32);
+    let mut taken = 0u32;
+    // the shading point of pair i: the centre, or a jittered ray's hit in the same group
+    let subpoint = |i: u32, rays: &mut RayCounts| -> Option<ShadingPoint> {
+        if !ctx.area_sampling {
+            return Some(*sp);
+        }
+        let raster = glam::Vec2::new(px, py) + sampler.get_2d(i, 2);
+        let hit = crate::render::gbuffer::pixel(world, ctx.camera, raster, rays).shading;
+        hit.filter(|h| h.group() == sp.group())
+    };
+
     // first batch: closest-hit shadow rays that feed eq. 4-6 (and eq. 19)
     for i in 0..n_l {
+        let Some(sub) = subpoint(i, rays) else { continue };
         let (ul, ub) = (sampler.get_2d(i, 0), sampler.get_2d(i, 1));
         let mut observe = |ray: &Ray, pdf_bsdf: f32, contribution: f32| -> bool {
             let hit = world.tracer().intersect1(ray);
@@ -183,8 +204,12 @@ pub fn shade_point(
             }
             hit.is_some()
         };
-        sum += direct_pair_with(world, s, &frame, bsdf, sp.wo, ul, ub, rays, &mut observe);
+        let sub_frame = shading_frame(&sub.surface, sub.wo);
+        let sub_bsdf = &world.bsdfs[sub.surface.material];
+        sum += direct_pair_with(world, &sub.surface, &sub_frame, sub_bsdf, sub.wo, ul, ub, rays, &mut observe) * sub.throughput;
+        taken += 1;
     }
+    let first_pairs = taken.max(1);
     let occlusion = stats.finish();
     let coverage = occlusion
         .as_ref()
@@ -195,10 +220,19 @@ pub fn shade_point(
 
     // remaining samples: the same estimator with plain occlusion queries
     for i in n_l..n_omega {
+        let Some(sub) = subpoint(i, rays) else { continue };
         let (ul, ub) = (sampler.get_2d(i, 0), sampler.get_2d(i, 1));
-        sum += direct_pair(world, s, &frame, bsdf, sp.wo, ul, ub, rays);
+        let sub_frame = shading_frame(&sub.surface, sub.wo);
+        sum += direct_pair(world, &sub.surface, &sub_frame, &world.bsdfs[sub.surface.material], sub.wo, ul, ub, rays) * sub.throughput;
+        taken += 1;
     }
-    let radiance = sum / n_omega as f32 * sp.throughput;
+    if taken == 0 {
+        // every jittered ray left the group: fall back to the centre
+        let (ul, ub) = (sampler.get_2d(0, 0), sampler.get_2d(0, 1));
+        sum = direct_pair(world, s, &frame, bsdf, sp.wo, ul, ub, rays) * sp.throughput;
+        taken = 1;
+    }
+    let radiance = sum / taken as f32;
 
     let (mu_v, sigma_v, ratio, t_min, b_occ) = match &occlusion {
         Some(o) => {
@@ -250,11 +284,10 @@ pub fn shade_point(
         mu_v,
         sigma_v,
         occlusion_ratio: ratio,
-        blocked: if energy > 0.0 {
-            (energy_blocked / energy) as f32
-        } else {
-            0.0
-        },
+        // relative to the point's light, but never to less than the
+        // environment's mean radiance: blocking light that is dark anyway
+        // makes no visible shadow
+        blocked: (energy_blocked / energy.max(ctx.mean_radiance * first_pairs as f64).max(1e-30)) as f32,
         t_min: t_min as f32,
         b_x: bw.spatial as f32,
         b_theta: bw.angular as f32,

@@ -7,12 +7,14 @@
 //! distribution of normals visible from `wo` (Heitz & d'Eon 2014),
 //! `D_wo(h) = G1(wo) max(0, wo.h) D(h) / cos(theta_o)`, with Jakob's (2014)
 //! inversion for Beckmann (as pbrt-v3's `BeckmannSample`), then reflects
-//! `wo`: the sample weight is `F G / G1(wo) <= 1`. The pdf uses the same
-//! rational `G1 = 1 / (1 + Lambda)` as `eval`, while the sampled slopes
-//! follow the exact Smith-Beckmann visible distribution: the pdf's
-//! normalization is off by the rational approximation's error (at most
-//! 0.32% in G1, so a <= 0.32% scale of the BSDF-sampled estimates; Mitsuba
-//! does the same). Single scattering only: rough metals lose some energy.
+//! `wo`. The sampled slopes follow the exact Smith-Beckmann visible
+//! distribution, so the pdf's `G1(wo)` is the exact (erf) Smith masking,
+//! [`Beckmann::visible_g1`]: with Walter's rational `G1 = 1 / (1 + Lambda)`
+//! of `eval` the pdf would miss the samples' density by up to 0.32% (0.24%
+//! of the samples' mass at 85 degrees, alpha 0.2, which the chi-square test
+//! detects), a bias of the BSDF-sampled estimates. The sample weight is
+//! `F G / G1(wo)`, at most `F` to within that 0.32%. Single scattering only:
+//! rough metals lose some energy.
 
 use crate::material::{
     clamp_nan_low, finite_or_zero, sanitize_color, BsdfSample, MIN_BECKMANN_ALPHA,
@@ -79,9 +81,17 @@ impl Beckmann {
         (1.0 - 1.259 * a + 0.396 * a * a) / (3.535 * a + 2.181 * a * a)
     }
 
-    /// Smith masking of one direction, `1 / (1 + Lambda(w))`.
-    pub fn g1(&self, w: Vec3) -> f32 {
-        1.0 / (1.0 + self.lambda(w))
+    /// Exact Smith masking `1 / (1 + Lambda(w))` of one direction, with
+    /// Beckmann's `Lambda = (erf(a) - 1) / 2 + exp(-a^2) / (2 a sqrt(pi))`,
+    /// `a = 1 / (alpha tan(theta))`: the normalization of the visible
+    /// normals [`Self::sample`] draws (0 at and below the horizon).
+    pub fn visible_g1(&self, w: Vec3) -> f32 {
+        let (x, y, z) = (w.x as f64, w.y as f64, w.z as f64);
+        if z <= 0.0 {
+            return 0.0;
+        }
+        let tan = self.alpha as f64 * (x * x + y * y).sqrt() / z;
+        (1.0 / (1.0 + smith_lambda(tan))) as f32
     }
 
     /// Height-correlated masking-shadowing (symmetric, so reciprocal).
@@ -151,7 +161,8 @@ impl Beckmann {
     }
 
     /// `D_wo(h) / (4 wo.h) = D(h) G1(wo) / (4 cos_o)` with `h` the half
-    /// vector of (wo, wi), 0 below the horizon (where samples are rejected).
+    /// vector of (wo, wi) and the exact [`Self::visible_g1`], 0 below the
+    /// horizon (where samples are rejected).
     pub fn pdf(&self, wo: Vec3, wi: Vec3) -> f32 {
         if !same_upper_hemisphere(wo, wi) {
             return 0.0;
@@ -162,7 +173,7 @@ impl Beckmann {
         if wo.dot(h) <= 0.0 {
             return 0.0;
         }
-        let pdf = self.d(h) * self.g1(wo) / (4.0 * wo.z);
+        let pdf = self.d(h) * self.visible_g1(wo) / (4.0 * wo.z);
         if pdf.is_finite() {
             pdf
         } else {
@@ -174,19 +185,43 @@ impl Beckmann {
 /// Slopes beyond this carry less than 1e-15 of the Beckmann mass.
 const MAX_SLOPE: f64 = 6.0;
 
+/// Exact Smith Lambda of unit-roughness Beckmann normals seen at `tan`:
+/// with `a = 1 / tan`, `(erf(a) - 1) / 2 + exp(-a^2) / (2 a sqrt(pi))`,
+/// for large `a` as `exp(-a^2) / (2 sqrt(pi)) (1 / a - K(a))` with the
+/// continued fraction `K(a) = sqrt(pi) exp(a^2) erfc(a)` (no cancellation
+/// of `erf(a) - 1`). About 1e-14 relative.
+fn smith_lambda(tan: f64) -> f64 {
+    if !(tan > 0.0) {
+        return 0.0;
+    }
+    let a = 1.0 / tan;
+    let e = (-a * a).exp();
+    let lambda = if a < 2.5 {
+        0.5 * (erf(a) - 1.0) + e / (2.0 * a * PI64.sqrt())
+    } else {
+        let mut t = a;
+        for k in (1..=30).rev() {
+            t = a + 0.5 * k as f64 / t;
+        }
+        e / (2.0 * PI64.sqrt()) * (1.0 / a - 1.0 / t)
+    };
+    lambda.max(0.0)
+}
+
 /// Inverts, at `u` in [0, 1), the CDF of the slope `x` of unit-roughness
 /// Beckmann normals visible at `tan` (Jakob 2014):
-/// `F(x) = (1 + erf(x) + tan exp(-x^2) / sqrt(pi)) / (1 + erf(cot) + tan
-/// exp(-cot^2) / sqrt(pi))` on `x <= cot = 1 / tan`, whose density is
-/// `~ exp(-x^2) (1 - x tan)`; `tan = 0` gives the Gaussian of the
-/// orthogonal slope. Newton's method bracketed by bisection, in the slope
-/// domain, from the initial guess of Jakob's routine; `F` is solved to
-/// 1e-13, so the density is exact to f32 precision.
+/// `F(x) = (1 + erf(x) + tan exp(-x^2) / sqrt(pi)) / (2 (1 + Lambda))` on
+/// `x <= cot = 1 / tan`, whose density is `~ exp(-x^2) (1 - x tan)`;
+/// `tan = 0` gives the Gaussian of the orthogonal slope. Newton's method
+/// bracketed by bisection, in the slope domain, from the initial guess of
+/// Jakob's routine; `F` is solved to 1e-13, so the density is exact to f32
+/// precision.
 fn visible_slope(tan: f64, u: f64) -> f64 {
     let cot = if tan > 0.0 { 1.0 / tan } else { f64::INFINITY };
     let (mut lo, mut hi) = (-MAX_SLOPE, cot.min(MAX_SLOPE));
     let k = tan / PI64.sqrt();
-    let norm = 1.0 / (1.0 + erf(hi) + k * (-hi * hi).exp());
+    // The same normalization as visible_g1's.
+    let norm = 0.5 / (1.0 + smith_lambda(tan));
     // Jakob's fit of the inverse, in the erf domain.
     let theta = tan.atan();
     let fit = 1.0 + theta * (-0.876 + theta * (0.4265 - 0.0594 * theta));
@@ -373,9 +408,9 @@ mod tests {
                     .collect();
                 let ((m_new, v_new), (m_old, v_old)) = (stats(&new), stats(&old));
                 let se = ((v_new + v_old) / n as f64).sqrt();
-                // Same albedo, up to the rational G1's <= 0.32% in the pdf.
+                // Both unbiased: the same albedo.
                 assert!(
-                    (m_new - m_old).abs() < 0.004 * m_old + 4.0 * se,
+                    (m_new - m_old).abs() < 4.0 * se,
                     "alpha={alpha} wo={deg}: mean {m_new} vs {m_old}"
                 );
                 assert!(
@@ -385,6 +420,43 @@ mod tests {
                 eprintln!("alpha={alpha} wo={deg}: mean {m_new:.5} vs {m_old:.5}, variance {v_new:.3e} vs {v_old:.3e}");
             }
         }
+    }
+
+    #[test]
+    fn exact_masking_is_close_to_the_rational_one() {
+        for (x, e) in [
+            (0.5, 0.520_499_877_813_046_5),
+            (1.0, 0.842_700_792_949_714_9),
+            (2.0, 0.995_322_265_018_952_7),
+            (-3.0, -0.999_977_909_503_001_4),
+        ] {
+            assert!((erf(x) - e).abs() < 1e-14, "erf({x}) = {}", erf(x));
+        }
+        // Both branches of the exact Lambda (reference: Python's math.erfc).
+        for (a, e) in [
+            (0.3, 0.523_697_471_078_699_7),
+            (1.0, 0.025_127_270_830_006_126),
+            (2.4, 2.612_312_260_222_602_7e-5),
+            (2.6, 7.756_834_977_948_611e-6),
+            (4.0, 2.277_677_197_765_889_7e-10),
+        ] {
+            let l = smith_lambda(1.0 / a);
+            assert!((l - e).abs() < 1e-10 * e, "Lambda({a}) = {l} vs {e}");
+        }
+        assert_eq!(smith_lambda(0.0), 0.0);
+        // Walter's rational G1 is within 0.32% of the exact one.
+        let b = Beckmann::new(0.3, Vec3::ONE);
+        for k in 1..900 {
+            let w = wo_at(k as f32 * 0.1);
+            let (exact, rational) = (b.visible_g1(w), 1.0 / (1.0 + b.lambda(w)));
+            assert!(exact > 0.0 && exact <= 1.0, "{w}: {exact}");
+            assert!(
+                (rational / exact - 1.0).abs() < 3.2e-3,
+                "{w}: {exact} vs {rational}"
+            );
+        }
+        assert_eq!(b.visible_g1(Vec3::X), 0.0);
+        assert_eq!(b.visible_g1(Vec3::Z), 1.0);
     }
 
     #[test]

@@ -30,7 +30,7 @@ pub struct FilterSigmas {
 impl Default for FilterSigmas {
     fn default() -> Self {
         FilterSigmas {
-            position: 1.0,
+            position: 0.5,
             normal: 0.25,
             occluder_direction: 0.3,
             occluder_spread: 0.15,

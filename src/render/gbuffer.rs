@@ -132,7 +132,8 @@ fn environment_pixel(world: &World, camera: &Camera, x: usize, y: usize, n: u32,
     (count > 0).then(|| sum / count as f32)
 }
 
-fn pixel(world: &World, camera: &Camera, raster: Vec2, rays: &mut RayCounts) -> GPixel {
+/// The G-buffer entry of one camera ray through raster position `raster`.
+pub fn pixel(world: &World, camera: &Camera, raster: Vec2, rays: &mut RayCounts) -> GPixel {
     let cr = camera.ray(raster);
     rays.camera += 1;
     let mut out = GPixel {

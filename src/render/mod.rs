@@ -74,6 +74,8 @@ pub struct RenderParams {
     pub filter: FilterSigmas,
     /// Occluder velocities: rigid (v + omega x r) or the paper's linear.
     pub motion: MotionModel,
+    /// Radiance points average their pixel's area (jittered camera ray per MIS pair).
+    pub area_sampling: bool,
 }
 
 impl Default for RenderParams {
@@ -90,7 +92,26 @@ impl Default for RenderParams {
             init_stride: 4,
             filter: FilterSigmas::default(),
             motion: MotionModel::Rigid,
+            area_sampling: true,
         }
+    }
+}
+
+/// Mean luminance of an environment over the sphere (texels weighted by solid angle).
+fn environment_mean_luminance(env: &crate::light::EnvMap) -> f64 {
+    let (w, h) = (env.width(), env.height());
+    let (mut sum, mut weight) = (0.0f64, 0.0f64);
+    for y in 0..h {
+        let sin = (std::f64::consts::PI * (y as f64 + 0.5) / h as f64).sin();
+        for x in 0..w {
+            sum += crate::math::luminance(env.texel(x, y)) as f64 * sin;
+            weight += sin;
+        }
+    }
+    if weight > 0.0 {
+        sum / weight
+    } else {
+        0.0
     }
 }
 
@@ -158,6 +179,8 @@ pub struct Renderer<'s> {
     /// The environment's bandwidth hierarchy (section 4), built once.
     bandwidth: EnvBandwidth,
     animated: bool,
+    /// Mean luminance of the environment over the sphere.
+    mean_radiance: f64,
 }
 
 /// What one pixel produces.
@@ -193,13 +216,8 @@ impl<'s> Renderer<'s> {
         };
         let animated =
             !scene.prims.iter().all(|p| p.is_static()) || !scene.dome.xform.is_constant();
-        Ok(Renderer {
-            params,
-            world,
-            tracker: ChangeTracker::new(),
-            bandwidth,
-            animated,
-        })
+        let mean_radiance = environment_mean_luminance(&world.env);
+        Ok(Renderer { params, world, tracker: ChangeTracker::new(), bandwidth, animated, mean_radiance })
     }
 
     pub fn world(&self) -> &World<'s> {
@@ -328,10 +346,12 @@ impl<'s> Renderer<'s> {
         out
     }
 
-    fn point_context(&self, frame: i64) -> PointContext<'_> {
+    fn point_context<'a>(&'a self, camera: &'a Camera, frame: i64) -> PointContext<'a> {
         let (lo, hi) = self.world.tracer().bounds();
         PointContext {
             world: &self.world,
+            camera,
+            area_sampling: self.params.area_sampling,
             bandwidth: &self.bandwidth,
             seed: self.params.seed,
             frame: frame as u32,
@@ -340,6 +360,7 @@ impl<'s> Renderer<'s> {
             motion: self.params.motion,
             animated: self.animated,
             t_min_unoccluded: crate::frequency::t_min_unoccluded(((hi - lo).length() * 0.5) as f64),
+            mean_radiance: self.mean_radiance,
         }
     }
 
@@ -348,7 +369,7 @@ impl<'s> Renderer<'s> {
         camera: &Camera,
         frame: i64,
     ) -> (FrameImage, RayCounts, u64, SparseStats) {
-        let ctx = self.point_context(frame);
+        let ctx = self.point_context(camera, frame);
         let sparse = render_sparse(&self.world, camera, &self.params, &ctx, &[]);
         let (w, h) = (self.params.width, self.params.height);
         let mut image = FrameImage::new(w, h);
