@@ -360,8 +360,25 @@ pub fn render_sparse(
         params.f_max,
         &params.filter,
     );
-    if !rec.holes.is_empty() {
-        let (fill, r) = shade_pixels(ctx, &gb, &rec.holes, &density, &info);
+    // a hole with a point of its own (whose features matched nothing) keeps it
+    let mut own: Vec<Option<usize>> = vec![None; n];
+    for (k, p) in all.iter().enumerate() {
+        own[p.pixel as usize] = Some(k);
+    }
+    let empty: Vec<usize> = rec
+        .holes
+        .iter()
+        .copied()
+        .filter(|&i| match own[i] {
+            Some(k) => {
+                rec.rgb[i] = all[k].radiance * textures[i];
+                false
+            }
+            None => true,
+        })
+        .collect();
+    if !empty.is_empty() {
+        let (fill, r) = shade_pixels(ctx, &gb, &empty, &density, &info);
         rays.add(&r);
         for p in &fill {
             rec.rgb[p.pixel as usize] = p.radiance * textures[p.pixel as usize];

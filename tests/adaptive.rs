@@ -1,0 +1,219 @@
+//! The `adaptive` mode (sections 4-7, no cache) end to end: sparse shading,
+//! invariance of the frequency analysis to scene scale and to rotating the
+//! scene with its environment, and error against `mis` at an equal ray count.
+
+mod common;
+
+use common::*;
+use fresco::metrics::compare;
+use fresco::render::{Mode, RenderParams, RenderedFrame, Renderer};
+use fresco::scene::import::{load_json, usd};
+use fresco::scene::Scene;
+use glam::DMat4;
+use serde_json::Value;
+
+fn params(mode: Mode, width: usize, height: usize) -> RenderParams {
+    RenderParams {
+        mode,
+        width,
+        height,
+        spp: 8,
+        seed: 3,
+        ..RenderParams::default()
+    }
+}
+
+fn render(scene: &Scene, p: RenderParams, frame: i64) -> RenderedFrame {
+    Renderer::new(scene, p).unwrap().render(frame).unwrap()
+}
+
+fn aov<'a>(f: &'a RenderedFrame, name: &str) -> &'a [f32] {
+    &f.image.aovs.iter().find(|a| a.name == name).unwrap().data
+}
+
+/// The exported scene JSON of a fixture, to transform and reload.
+fn exported(name: &str) -> (tempfile::TempDir, Value) {
+    let dir = tempfile::tempdir().unwrap();
+    let json = usd::export(&shot(name), dir.path()).unwrap();
+    let value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+    (dir, value)
+}
+
+/// Right-multiplies every world matrix (USD row-vector order) by `m`:
+/// the whole shot, camera and dome included, is carried by `m`.
+fn transform_shot(v: &mut Value, m: DMat4, clip_scale: f64) {
+    // USD's 16 numbers read column-major are the column-vector matrix M; the
+    // carried matrix is m * M, whose USD numbers are (m * M) read back the same way
+    let apply = |xf: &mut Value| {
+        for mat in xf["matrices"].as_array_mut().unwrap() {
+            let a: Vec<f64> = mat
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let col = DMat4::from_cols_slice(&a);
+            *mat = serde_json::json!((m * col).to_cols_array().to_vec());
+        }
+    };
+    for prim in v["prims"].as_array_mut().unwrap() {
+        apply(&mut prim["xform"]);
+    }
+    apply(&mut v["camera"]["xform"]);
+    apply(&mut v["domeLight"]["xform"]);
+    let clip = v["camera"]["clippingRange"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap() * clip_scale)
+        .collect::<Vec<_>>();
+    v["camera"]["clippingRange"] = serde_json::json!(clip);
+}
+
+fn load_transformed(dir: &tempfile::TempDir, v: &Value, name: &str) -> Scene {
+    let path = dir.path().join(format!("{name}.json"));
+    std::fs::write(&path, serde_json::to_string(v).unwrap()).unwrap();
+    load_json(&path, &path).unwrap()
+}
+
+fn rgb(f: &RenderedFrame) -> &[[f32; 3]] {
+    &f.image.rgb
+}
+
+#[test]
+fn adaptive_shades_a_sparse_set_of_pixels() {
+    for name in ["helico.usda", "killeroo.usda"] {
+        let scene = Scene::load(shot(name)).unwrap();
+        let f = render(&scene, params(Mode::Adaptive, 320, 180), 1);
+        let s = f.stats.sparse.as_ref().unwrap();
+        assert!(
+            s.shaded_fraction < 0.25,
+            "{name}: shaded {} of the pixels",
+            s.shaded_fraction
+        );
+        assert!(s.points_new > 0 && s.points_initial > 0);
+        assert!(s.samples_per_point_max <= RenderParams::default().n_max);
+        assert_eq!(f.stats.nonfinite_pixels, 0);
+        let mask = aov(&f, "shaded");
+        let shaded = mask.iter().filter(|&&m| m == 1.0).count();
+        assert_eq!(
+            shaded,
+            s.points_initial + s.points_new + s.points_holes,
+            "{name}: mask and stats disagree"
+        );
+    }
+}
+
+#[test]
+fn scaling_the_whole_scene_changes_neither_density_nor_image() {
+    let (dir, base) = exported("helico.usda");
+    let reference = load_transformed(&dir, &base, "base");
+    let p = params(Mode::Adaptive, 96, 54);
+    let a = render(&reference, p.clone(), 1);
+    // noise level: the same scene with another seed
+    let other = render(
+        &reference,
+        RenderParams {
+            seed: 4,
+            ..p.clone()
+        },
+        1,
+    );
+    let noise = compare(rgb(&other), rgb(&a), None).rmse;
+    for k in [1e-3, 1e3] {
+        let mut v = base.clone();
+        transform_shot(&mut v, DMat4::from_scale(glam::DVec3::splat(k)), k);
+        let scaled = render(&load_transformed(&dir, &v, "scaled"), p.clone(), 1);
+        let (da, ds) = (aov(&a, "density"), aov(&scaled, "density"));
+        let mean = da.iter().sum::<f32>() / da.len() as f32;
+        let diff = da.iter().zip(ds).map(|(x, y)| (x - y).abs()).sum::<f32>() / da.len() as f32;
+        assert!(
+            diff <= 0.02 * mean,
+            "scale {k}: density differs by {diff} (mean {mean})"
+        );
+        let e = compare(rgb(&scaled), rgb(&a), None);
+        assert!(
+            e.rmse <= 1.5 * noise,
+            "scale {k}: image differs by {} (noise {noise})",
+            e.rmse
+        );
+    }
+}
+
+#[test]
+fn rotating_scene_and_environment_together_changes_nothing() {
+    let (dir, base) = exported("helico.usda");
+    let reference = load_transformed(&dir, &base, "base");
+    let p = params(Mode::Adaptive, 96, 54);
+    let a = render(&reference, p.clone(), 1);
+    let other = render(
+        &reference,
+        RenderParams {
+            seed: 4,
+            ..p.clone()
+        },
+        1,
+    );
+    let noise = compare(rgb(&other), rgb(&a), None).rmse;
+    let mut v = base.clone();
+    let r = DMat4::from_rotation_y(1.1) * DMat4::from_rotation_x(0.4);
+    transform_shot(&mut v, r, 1.0);
+    let rotated = render(&load_transformed(&dir, &v, "rotated"), p, 1);
+    let e = compare(rgb(&rotated), rgb(&a), None);
+    assert!(
+        e.rmse <= 1.5 * noise,
+        "rotated image differs by {} (noise {noise})",
+        e.rmse
+    );
+    assert!(e.mean_relative_difference.abs() < 0.01, "{e:?}");
+}
+
+#[test]
+fn adaptive_beats_mis_at_an_equal_ray_count_on_helico() {
+    let scene = Scene::load(shot("helico.usda")).unwrap();
+    let (w, h) = (240, 135);
+    let reference = render(
+        &scene,
+        RenderParams {
+            spp: 512,
+            seed: 11,
+            ..params(Mode::Mis, w, h)
+        },
+        1,
+    );
+    let adaptive = render(&scene, params(Mode::Adaptive, w, h), 1);
+    // the mis spp whose ray count first reaches adaptive's
+    let one = render(
+        &scene,
+        RenderParams {
+            spp: 1,
+            ..params(Mode::Mis, w, h)
+        },
+        1,
+    )
+    .stats
+    .rays_total;
+    let spp = adaptive.stats.rays_total.div_ceil(one) as u32;
+    let mis = render(
+        &scene,
+        RenderParams {
+            spp,
+            ..params(Mode::Mis, w, h)
+        },
+        1,
+    );
+    assert!(mis.stats.rays_total >= adaptive.stats.rays_total);
+    let ea = compare(rgb(&adaptive), rgb(&reference), None);
+    let em = compare(rgb(&mis), rgb(&reference), None);
+    eprintln!(
+        "helico {w}x{h}: adaptive {} rays {ea:?}; mis {spp} spp {} rays {em:?}",
+        adaptive.stats.rays_total, mis.stats.rays_total
+    );
+    assert!(
+        ea.rmse < em.rmse,
+        "adaptive rmse {} vs mis {} at {spp} spp",
+        ea.rmse,
+        em.rmse
+    );
+    assert!(ea.display_rmse < em.display_rmse, "{ea:?} vs {em:?}");
+}
