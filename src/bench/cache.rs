@@ -177,7 +177,7 @@ pub fn shot_files(scene: &Scene) -> Vec<PathBuf> {
     seen.into_iter().collect()
 }
 
-/// Name and content hash of each file, in the given (sorted) order.
+/// Name and content hash of each file, in the given order.
 pub fn digest_files(paths: &[PathBuf]) -> Result<Vec<FileDigest>, BenchError> {
     paths
         .iter()
@@ -201,6 +201,10 @@ pub fn reference_key(
     frame: i64,
     code_version: &str,
 ) -> String {
+    // by name and hash, not by where the files are: the same shot in
+    // another folder (or found in another order) has the same key
+    let mut files: Vec<&FileDigest> = files.iter().collect();
+    files.sort_by(|a, b| (&a.name, &a.hash).cmp(&(&b.name, &b.hash)));
     let mut h = Fnv64::default();
     h.field(b"fresco-bench-reference-v1");
     for f in files {
@@ -357,6 +361,16 @@ mod tests {
         assert_eq!(a, b);
         assert_eq!(a.len(), 16);
         assert!(a.chars().all(|c| c.is_ascii_hexdigit()));
+    }
+
+    #[test]
+    fn key_does_not_depend_on_file_order() {
+        let mut reversed = files();
+        reversed.reverse();
+        assert_eq!(
+            reference_key(&files(), &params(512), 1, "v1"),
+            reference_key(&reversed, &params(512), 1, "v1")
+        );
     }
 
     #[test]

@@ -43,12 +43,12 @@ const COLORS: [RGBColor; 8] = [
     RGBColor(23, 190, 207),
 ];
 
-/// RMSE against seconds, log-log, one series per curve (the paper's Figure 1).
-pub fn rmse_vs_seconds(title: &str, curves: &[Curve]) -> Plot {
+/// An error against seconds, log-log, one series per curve (the paper's Figure 1).
+pub fn error_vs_seconds(title: &str, metric: &str, curves: &[Curve]) -> Plot {
     Plot {
         title: title.to_string(),
         x_label: "seconds (render stage, median of repeats)".into(),
-        y_label: "RMSE to the reference".into(),
+        y_label: format!("{metric} to the reference"),
         log_x: true,
         log_y: true,
         series: curves
@@ -62,6 +62,11 @@ pub fn rmse_vs_seconds(title: &str, curves: &[Curve]) -> Plot {
     }
 }
 
+/// RMSE against seconds, log-log (the paper's Figure 1).
+pub fn rmse_vs_seconds(title: &str, curves: &[Curve]) -> Plot {
+    error_vs_seconds(title, "RMSE", curves)
+}
+
 /// Labels of a log axis: only 1, 2 and 5 times a power of ten (every
 /// tick of a decade would overlap), with one significant digit.
 pub fn log_label(v: f64) -> String {
@@ -69,7 +74,10 @@ pub fn log_label(v: f64) -> String {
         return String::new();
     }
     let mantissa = v / 10f64.powf(v.log10().floor());
-    if [1.0, 2.0, 5.0, 10.0].iter().any(|m| (mantissa - m).abs() < 1e-6 * m) {
+    if [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .any(|m| (mantissa - m).abs() < 1e-6 * m)
+    {
         sig(v, 1)
     } else {
         String::new()
@@ -109,7 +117,6 @@ where
     YS::CoordDescType: ValueFormatter<f64>,
 {
     let e = |e: &dyn std::fmt::Display| e.to_string();
-    root.fill(&WHITE).map_err(|x| e(&x))?;
     let mut chart = ChartBuilder::on(root)
         .caption(&plot.title, ("sans-serif", 18))
         .margin(12)
@@ -163,25 +170,35 @@ where
         .border_style(BLACK)
         .draw()
         .map_err(|x| e(&x))?;
-    root.present().map_err(|x| e(&x))?;
     Ok(())
 }
 
 /// Writes `plot` as an SVG of `size` pixels to `path` (atomically).
 pub fn write_svg(path: &Path, plot: &Plot, size: (u32, u32)) -> Result<(), BenchError> {
-    let all = || plot.series.iter().flat_map(|s| s.points.iter());
-    let (x0, x1) = axis_range(all().map(|p| p.0), plot.log_x);
-    let (y0, y1) = axis_range(all().map(|p| p.1), plot.log_y);
+    write_svg_panels(path, std::slice::from_ref(plot), size)
+}
+
+/// Writes `plots` side by side, as one SVG of `size` pixels in all.
+pub fn write_svg_panels(path: &Path, plots: &[Plot], size: (u32, u32)) -> Result<(), BenchError> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        let result = match (plot.log_x, plot.log_y) {
-            (true, true) => draw(&root, plot, (x0..x1).log_scale(), (y0..y1).log_scale()),
-            (true, false) => draw(&root, plot, (x0..x1).log_scale(), y0..y1),
-            (false, true) => draw(&root, plot, x0..x1, (y0..y1).log_scale()),
-            (false, false) => draw(&root, plot, x0..x1, y0..y1),
-        };
-        result.map_err(|e| BenchError(format!("{}: plot: {e}", path.display())))?;
+        let fail = |e: String| BenchError(format!("{}: plot: {e}", path.display()));
+        root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+        let panels = root.split_evenly((1, plots.len().max(1)));
+        for (plot, area) in plots.iter().zip(&panels) {
+            let all = || plot.series.iter().flat_map(|s| s.points.iter());
+            let (x0, x1) = axis_range(all().map(|p| p.0), plot.log_x);
+            let (y0, y1) = axis_range(all().map(|p| p.1), plot.log_y);
+            match (plot.log_x, plot.log_y) {
+                (true, true) => draw(area, plot, (x0..x1).log_scale(), (y0..y1).log_scale()),
+                (true, false) => draw(area, plot, (x0..x1).log_scale(), y0..y1),
+                (false, true) => draw(area, plot, x0..x1, (y0..y1).log_scale()),
+                (false, false) => draw(area, plot, x0..x1, y0..y1),
+            }
+            .map_err(fail)?;
+        }
+        root.present().map_err(|e| fail(e.to_string()))?;
     }
     crate::output::write_atomically(path, |tmp| {
         std::fs::write(tmp, svg).map_err(|e| e.to_string())
@@ -220,5 +237,12 @@ mod tests {
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(text.starts_with("<svg"), "{}", &text[..40.min(text.len())]);
         assert!(text.contains("mis") && text.contains("cached"));
+        let two = [
+            rmse_vs_seconds("a", &curves),
+            error_vs_seconds("b", "display RMSE", &curves),
+        ];
+        write_svg_panels(&path, &two, (1200, 420)).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains("display RMSE to the reference"));
     }
 }

@@ -249,11 +249,15 @@ impl Report {
                 format!("rmse_vs_seconds_{shot}.svg")
             };
             let path = dir.join(file);
-            let title = format!("{shot}, frame {frame}, {w}x{h}: RMSE vs time");
-            plot::write_svg(
+            let title = |metric: &str| format!("{shot}, frame {frame}, {w}x{h}: {metric} vs time");
+            let curves_display = curves(&runs, |r| r.error.display_rmse);
+            plot::write_svg_panels(
                 &path,
-                &plot::rmse_vs_seconds(&title, &curves_rmse),
-                (760, 500),
+                &[
+                    plot::rmse_vs_seconds(&title("RMSE"), &curves_rmse),
+                    plot::error_vs_seconds(&title("display RMSE"), "display RMSE", &curves_display),
+                ],
+                (1400, 520),
             )?;
             self.plots.push(path);
         }
@@ -439,9 +443,15 @@ impl Report {
                         vec![
                             r.shot.clone(),
                             r.curve.clone(),
-                            format!("{} {} in {} s", r.target, sig(r.target_error, 4), seconds(r.target_seconds)),
+                            format!(
+                                "{} {} in {} s",
+                                r.target,
+                                sig(r.target_error, 4),
+                                seconds(r.target_seconds)
+                            ),
                             r.time_to_target_error.display(seconds),
-                            r.equal_error_speedup.map_or("-".into(), |s| format!("{s:.2}x")),
+                            r.equal_error_speedup
+                                .map_or("-".into(), |s| format!("{s:.2}x")),
                             r.error_at_target_seconds.display(|v| sig(v, 4)),
                         ]
                     })
@@ -644,7 +654,10 @@ mod tests {
         assert_eq!(r.readouts.len(), 6); // 2 curves x 3 metrics
         assert_eq!(r.plots.len(), 1);
         let md = r.markdown(dir.path());
-        assert!(md.contains("| s    | cached | mis 64 spp 0.1000 in 4.000 s |"), "{md}");
+        assert!(
+            md.contains("| s    | cached | mis 64 spp 0.1000 in 4.000 s |"),
+            "{md}"
+        );
         assert!(md.contains("### mis\n\n| spp | seconds |"), "{md}");
     }
 
