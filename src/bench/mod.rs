@@ -7,8 +7,8 @@
 //! 2. tracer throughput on the first frame (`throughput`): coherent primary,
 //!    incoherent closest-hit and occlusion rays, one thread and all threads;
 //! 3. every mode that exists ([`Mode::value_variants`], so new modes join
-//!    without edits): `mis` over the spp ladder, any other mode once at its
-//!    defaults; each run timed over repeats (median), its rays counted and its
+//!    without edits): `mis` over the spp ladder, the sparse modes over their
+//!    spherical budget N_max; each run timed over repeats (median), its rays counted and its
 //!    errors to the reference measured (`metrics::compare`);
 //! 4. the Mitsuba 3 curve on helico's white-metal override (`mitsuba`);
 //! 5. read-outs (equal error, equal time: `readout`), plots (`plot`) and the
@@ -294,6 +294,7 @@ fn render_run(
         "{name}_f{frame}_{mode}_{}.exr",
         match budget {
             Budget::Spp(n) => format!("spp{n:04}"),
+            Budget::NMax(n) => format!("nmax{n:04}"),
             Budget::Default => "default".into(),
         }
     ));
@@ -342,15 +343,19 @@ pub fn mode_runs(
 ) -> Result<Vec<BenchRun>, BenchError> {
     let mut out = Vec::new();
     for &mode in modes {
+        // mis over samples per pixel; the sparse modes over their spherical
+        // budget N_max (N_min follows it below 8)
         let budgets: Vec<Budget> = if mode == Mode::Mis {
             cfg.ladder.iter().map(|&n| Budget::Spp(n)).collect()
         } else {
-            vec![Budget::Default]
+            cfg.ladder.iter().filter(|&&n| n >= 4).map(|&n| Budget::NMax(2 * n)).collect()
         };
         for budget in budgets {
-            let spp = match budget {
-                Budget::Spp(n) => n,
-                Budget::Default => RenderParams::default().spp,
+            let defaults = RenderParams::default();
+            let (spp, n_max) = match budget {
+                Budget::Spp(n) => (n, defaults.n_max),
+                Budget::NMax(n) => (defaults.spp, n),
+                Budget::Default => (defaults.spp, defaults.n_max),
             };
             let params = RenderParams {
                 mode,
@@ -358,7 +363,9 @@ pub fn mode_runs(
                 height: cfg.height,
                 spp,
                 seed: cfg.seed,
-                ..RenderParams::default()
+                n_max,
+                n_min: defaults.n_min.min(n_max),
+                ..defaults
             };
             out.push(render_run(
                 cfg, scene, name, frame, params, budget, reference, mask,
@@ -423,9 +430,8 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
     for &mode in modes {
         if mode != Mode::Mis {
             report.notes.push(format!(
-                "mode `{}` ran once at its defaults (RenderParams::default(), spp {}): it has no budget ladder in the bench yet",
-                mode_name(mode),
-                RenderParams::default().spp
+                "mode `{}` runs over its spherical budget N_max (twice each ladder spp from 4 up; every other parameter at its default)",
+                mode_name(mode)
             ));
         }
     }

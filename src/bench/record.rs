@@ -16,6 +16,8 @@ use crate::metrics::ImageError;
 pub enum Budget {
     /// Samples per pixel.
     Spp(u32),
+    /// The sparse modes' spherical budget N_max per radiance point.
+    NMax(u32),
     /// The mode's own defaults (a mode without a samples-per-pixel knob).
     Default,
 }
@@ -24,6 +26,7 @@ impl Budget {
     pub fn label(&self) -> String {
         match self {
             Budget::Spp(n) => n.to_string(),
+            Budget::NMax(n) => format!("nmax {n}"),
             Budget::Default => "default".into(),
         }
     }

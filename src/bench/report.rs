@@ -188,7 +188,7 @@ fn target_run<'a>(runs: &[&'a BenchRun]) -> Option<&'a BenchRun> {
         .filter(|r| r.renderer == "fresco" && r.mode == "mis")
         .collect();
     let spp = |r: &BenchRun| match r.budget {
-        Budget::Spp(n) => n,
+        Budget::Spp(n) | Budget::NMax(n) => n,
         Budget::Default => 0,
     };
     mis.iter()
