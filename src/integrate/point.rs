@@ -157,7 +157,10 @@ pub fn shade_point(
     let mut sum = Vec3::ZERO;
     let (mut energy, mut energy_blocked) = (0.0f64, 0.0f64);
 
-    let (px, py) = ((pixel as usize % ctx.camera.width) as f32, (pixel as usize / ctx.camera.width) as f32);
+    let (px, py) = (
+        (pixel as usize % ctx.camera.width) as f32,
+        (pixel as usize / ctx.camera.width) as f32,
+    );
     let mut taken = 0u32;
     // the shading point of pair i: the centre, or a jittered ray's hit in the same group
     let subpoint = |i: u32, rays: &mut RayCounts| -> Option<ShadingPoint> {
@@ -171,7 +174,9 @@ pub fn shade_point(
 
     // first batch: closest-hit shadow rays that feed eq. 4-6 (and eq. 19)
     for i in 0..n_l {
-        let Some(sub) = subpoint(i, rays) else { continue };
+        let Some(sub) = subpoint(i, rays) else {
+            continue;
+        };
         let (ul, ub) = (sampler.get_2d(i, 0), sampler.get_2d(i, 1));
         let mut observe = |ray: &Ray, pdf_bsdf: f32, contribution: f32| -> bool {
             let hit = world.tracer().intersect1(ray);
@@ -206,7 +211,17 @@ pub fn shade_point(
         };
         let sub_frame = shading_frame(&sub.surface, sub.wo);
         let sub_bsdf = &world.bsdfs[sub.surface.material];
-        sum += direct_pair_with(world, &sub.surface, &sub_frame, sub_bsdf, sub.wo, ul, ub, rays, &mut observe) * sub.throughput;
+        sum += direct_pair_with(
+            world,
+            &sub.surface,
+            &sub_frame,
+            sub_bsdf,
+            sub.wo,
+            ul,
+            ub,
+            rays,
+            &mut observe,
+        ) * sub.throughput;
         taken += 1;
     }
     let first_pairs = taken.max(1);
@@ -220,10 +235,21 @@ pub fn shade_point(
 
     // remaining samples: the same estimator with plain occlusion queries
     for i in n_l..n_omega {
-        let Some(sub) = subpoint(i, rays) else { continue };
+        let Some(sub) = subpoint(i, rays) else {
+            continue;
+        };
         let (ul, ub) = (sampler.get_2d(i, 0), sampler.get_2d(i, 1));
         let sub_frame = shading_frame(&sub.surface, sub.wo);
-        sum += direct_pair(world, &sub.surface, &sub_frame, &world.bsdfs[sub.surface.material], sub.wo, ul, ub, rays) * sub.throughput;
+        sum += direct_pair(
+            world,
+            &sub.surface,
+            &sub_frame,
+            &world.bsdfs[sub.surface.material],
+            sub.wo,
+            ul,
+            ub,
+            rays,
+        ) * sub.throughput;
         taken += 1;
     }
     if taken == 0 {
@@ -287,7 +313,10 @@ pub fn shade_point(
         // relative to the point's light, but never to less than the
         // environment's mean radiance: blocking light that is dark anyway
         // makes no visible shadow
-        blocked: (energy_blocked / energy.max(ctx.mean_radiance * first_pairs as f64).max(1e-30)) as f32,
+        blocked: (energy_blocked
+            / energy
+                .max(ctx.mean_radiance * first_pairs as f64)
+                .max(1e-30)) as f32,
         t_min: t_min as f32,
         b_x: bw.spatial as f32,
         b_theta: bw.angular as f32,

@@ -82,9 +82,16 @@ pub fn build(world: &World, camera: &Camera, env_spp: u32, seed: u32, frame: u32
             let mut out = Vec::with_capacity(TILE * TILE);
             for y in ty * TILE..((ty + 1) * TILE).min(h) {
                 for x in tx * TILE..((tx + 1) * TILE).min(w) {
-                    let mut px = pixel(world, camera, Vec2::new(x as f32 + 0.5, y as f32 + 0.5), &mut rays);
+                    let mut px = pixel(
+                        world,
+                        camera,
+                        Vec2::new(x as f32 + 0.5, y as f32 + 0.5),
+                        &mut rays,
+                    );
                     if px.shading.is_none() && env_spp > 1 {
-                        px.direct = environment_pixel(world, camera, x, y, env_spp, seed, frame, &mut rays).unwrap_or(px.direct);
+                        px.direct =
+                            environment_pixel(world, camera, x, y, env_spp, seed, frame, &mut rays)
+                                .unwrap_or(px.direct);
                     }
                     out.push((y * w + x, px));
                 }
@@ -118,7 +125,16 @@ pub fn build(world: &World, camera: &Camera, env_spp: u32, seed: u32, frame: u32
 /// Mean environment radiance over jittered rays of pixel (x, y); rays that
 /// end on a surface to shade are left out (`None` if all of them do).
 #[allow(clippy::too_many_arguments)]
-fn environment_pixel(world: &World, camera: &Camera, x: usize, y: usize, n: u32, seed: u32, frame: u32, rays: &mut RayCounts) -> Option<Vec3> {
+fn environment_pixel(
+    world: &World,
+    camera: &Camera,
+    x: usize,
+    y: usize,
+    n: u32,
+    seed: u32,
+    frame: u32,
+    rays: &mut RayCounts,
+) -> Option<Vec3> {
     let sampler = crate::math::sampler::Sampler::new(seed, frame, (y * camera.width + x) as u32);
     let (mut sum, mut count) = (Vec3::ZERO, 0u32);
     for i in 0..n {

@@ -217,7 +217,14 @@ impl<'s> Renderer<'s> {
         let animated =
             !scene.prims.iter().all(|p| p.is_static()) || !scene.dome.xform.is_constant();
         let mean_radiance = environment_mean_luminance(&world.env);
-        Ok(Renderer { params, world, tracker: ChangeTracker::new(), bandwidth, animated, mean_radiance })
+        Ok(Renderer {
+            params,
+            world,
+            tracker: ChangeTracker::new(),
+            bandwidth,
+            animated,
+            mean_radiance,
+        })
     }
 
     pub fn world(&self) -> &World<'s> {
