@@ -17,6 +17,7 @@ fn params(width: usize, height: usize, spp: u32) -> RenderParams {
         height,
         spp,
         seed: 7,
+        ..RenderParams::default()
     }
 }
 
