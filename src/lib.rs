@@ -7,6 +7,7 @@
 //! `material` and `light`, and hands images to `output`.
 
 pub mod bench;
+pub mod cache;
 pub mod camera;
 pub mod cli;
 pub mod frequency;

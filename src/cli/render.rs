@@ -57,6 +57,9 @@ pub struct RenderArgs {
     /// Occluder motion model for the temporal bandwidth: `rigid` (v + omega x r) or the paper's `linear`.
     #[arg(long, value_enum, default_value = "rigid")]
     pub motion: crate::integrate::point::MotionModel,
+    /// Disable the cache's lifespan test (B_t): the ghosting comparison of the paper's Figure 10.
+    #[arg(long)]
+    pub no_temporal: bool,
     /// Exposure (stops) of the PNG previews.
     #[arg(long, default_value_t = 0.0)]
     pub preview_exposure: f32,
@@ -139,6 +142,7 @@ pub fn run(args: RenderArgs) -> ExitCode {
         n_min: args.nmin,
         init_stride: args.init_stride,
         motion: args.motion,
+        temporal: !args.no_temporal,
         ..RenderParams::default()
     };
     let pool = match rayon::ThreadPoolBuilder::new()

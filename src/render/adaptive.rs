@@ -15,6 +15,7 @@ use serde::Serialize;
 use super::gbuffer::{self, GBuffer, ShadingPoint};
 use super::world::World;
 use super::RenderParams;
+use crate::cache::{Cache, CacheSettings, DiscardCounts};
 use crate::camera::Camera;
 use crate::frequency::{occluded_bandwidths, pixel_density, ChainInputs, ChainParams};
 use crate::integrate::point::{
@@ -47,6 +48,39 @@ pub struct SparseStats {
     pub seconds_density: f64,
     pub seconds_shade: f64,
     pub seconds_reconstruct: f64,
+    /// Reprojection, validation and insertion of the cache.
+    pub seconds_cache: f64,
+    /// The cache's frame (mode `cached` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cache: Option<CacheFrameStats>,
+}
+
+/// What the cache did in one frame.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct CacheFrameStats {
+    /// Points reused from the cache.
+    pub reused: usize,
+    /// reused / (reused + newly shaded).
+    pub reuse_ratio: f64,
+    pub discards: DiscardCounts,
+    pub merged: usize,
+    /// Entries after this frame's insertions.
+    pub entries: usize,
+    pub bytes: usize,
+    pub bytes_per_entry: usize,
+    /// (prim, entries, bytes).
+    pub per_prim: Vec<(u32, usize, usize)>,
+    /// Nothing moved since the last frame: initial points were skipped.
+    pub unchanged_frame: bool,
+}
+
+/// The cache's part of a frame: the cache, its validity settings, the time
+/// (seconds) and whether nothing changed since the previous frame.
+pub struct CacheStep<'c> {
+    pub cache: &'c mut Cache,
+    pub settings: CacheSettings,
+    pub time: f64,
+    pub unchanged: bool,
 }
 
 /// What a sparse frame produces.
@@ -59,6 +93,8 @@ pub struct SparseFrame {
     pub samples: Vec<f32>,
     /// 1 where a new point was shaded, 2 where a reused point sits, 0 elsewhere.
     pub mask: Vec<f32>,
+    /// Discard reason code (`DiscardReason::code`, 0 none) where a cached point landed and failed.
+    pub discard: Vec<f32>,
     /// Newly shaded points (the cache inserts them).
     pub new_points: Vec<RadiancePoint>,
     pub rays: RayCounts,
@@ -110,6 +146,8 @@ fn curvature(gb: &GBuffer, x: usize, y: usize) -> f32 {
 #[derive(Clone, Copy, Default)]
 struct Upsampled {
     features: PixelFeatures,
+    /// Occlusion ratio around the pixel (NaN: no point near).
+    occlusion: f32,
     inv_t_min: f32,
 }
 
@@ -120,11 +158,16 @@ fn upsample(
     i: usize,
     radius: usize,
 ) -> Upsampled {
+    let none = Upsampled {
+        occlusion: f32::NAN,
+        ..Upsampled::default()
+    };
     let Some(sp) = &gb.pixels[i].shading else {
-        return Upsampled::default();
+        return none;
     };
     let (x, y) = (i % gb.width, i / gb.width);
-    let (mut wsum, mut mu, mut sv, mut inv_t) = (0.0f32, Vec3::ZERO, 0.0f32, 0.0f32);
+    let (mut wsum, mut mu, mut sv, mut inv_t, mut ratio) =
+        (0.0f32, Vec3::ZERO, 0.0f32, 0.0f32, 0.0f32);
     let scale = sp.surface.p.length().max(1e-30);
     for id in grid.around(x, y, radius) {
         let p = &points[id as usize];
@@ -144,6 +187,7 @@ fn upsample(
         wsum += w;
         mu += p.mu_v * w;
         sv += p.sigma_v * w;
+        ratio += p.occlusion_ratio * w;
         // occluders that block little light barely change the radiance:
         // they count in proportion to the share of light they block
         inv_t += if p.t_min.is_finite() && p.t_min > 0.0 {
@@ -153,9 +197,10 @@ fn upsample(
         };
     }
     if wsum <= 0.0 {
-        return Upsampled::default();
+        return none;
     }
     Upsampled {
+        occlusion: ratio / wsum,
         features: PixelFeatures {
             mu_v: (mu / wsum).normalize_or_zero(),
             sigma_v: sv / wsum,
@@ -221,7 +266,7 @@ pub fn render_sparse(
     camera: &Camera,
     params: &RenderParams,
     ctx: &PointContext,
-    reused: &[RadiancePoint],
+    mut cache: Option<CacheStep>,
 ) -> SparseFrame {
     let (w, h) = (camera.width, camera.height);
     let n = w * h;
@@ -257,10 +302,57 @@ pub fn render_sparse(
         .into_iter()
         .map(|(x, y)| y * w + x)
         .collect();
+    // an unchanged frame (nothing moved, same camera) keeps every cached point:
+    // it needs no fresh statistics
+    let unchanged = cache
+        .as_ref()
+        .is_some_and(|c| c.unchanged && !c.cache.is_empty());
+    let init = if unchanged { Vec::new() } else { init };
     let (mut points, r) = shade_pixels(ctx, &gb, &init, &vec![init_density; n], &info);
     rays.add(&r);
     stats.points_initial = points.len();
     stats.seconds_initial = t1.elapsed().as_secs_f64();
+
+    // reproject and validate the cache (section 5.2); the occlusion-ratio test
+    // compares with the ratio the initial points measured around each pixel
+    let t_cache = Instant::now();
+    let mut discard_map = Vec::new();
+    let reused: Vec<RadiancePoint> = match cache.as_mut() {
+        Some(step) => {
+            let frame = world
+                .frame
+                .as_ref()
+                .expect("a frame is set before rendering");
+            let pixel_occlusion = if points.is_empty() {
+                Vec::new()
+            } else {
+                let grid = PointGrid::new(w, h, &points);
+                (0..n)
+                    .into_par_iter()
+                    .map(|i| upsample(&gb, &grid, &points, i, 2 * stride).occlusion)
+                    .collect()
+            };
+            let rep = step.cache.reproject(
+                frame,
+                camera,
+                &gb,
+                step.time,
+                &pixel_occlusion,
+                &step.settings,
+            );
+            stats.cache = Some(CacheFrameStats {
+                reused: rep.points.len(),
+                discards: rep.discards,
+                merged: rep.merged,
+                ..Default::default()
+            });
+            discard_map = rep.discard_map;
+            rep.points
+        }
+        None => Vec::new(),
+    };
+    let reused = &reused[..];
+    stats.seconds_cache = t_cache.elapsed().as_secs_f64();
 
     // statistics, bandwidth and density per pixel
     let t2 = Instant::now();
@@ -319,11 +411,15 @@ pub fn render_sparse(
     for p in &known {
         taken[p.pixel as usize] = true;
     }
-    let new_pixels: Vec<usize> =
+    // an unchanged frame asks for exactly what the previous one already placed
+    let new_pixels: Vec<usize> = if unchanged {
+        Vec::new()
+    } else {
         rejection_sample(&density, &covered, params.seed, ctx.frame as i64)
             .into_iter()
             .filter(|&i| !taken[i] && gb.pixels[i].shading.is_some())
-            .collect();
+            .collect()
+    };
     stats.seconds_density = t2.elapsed().as_secs_f64();
 
     // new points where the density is not covered yet
@@ -411,7 +507,30 @@ pub fn render_sparse(
         .collect();
     stats.mean_density =
         shadeable.iter().map(|&d| d as f64).sum::<f64>() / shadeable.len().max(1) as f64;
+    let mut discard = vec![0.0f32; n];
+    for (pixel, reason) in &discard_map {
+        discard[*pixel as usize] = reason.code() as f32;
+    }
+    if let Some(step) = cache.as_mut() {
+        let t = Instant::now();
+        let frame = world
+            .frame
+            .as_ref()
+            .expect("a frame is set before rendering");
+        step.cache.insert(&points, frame, step.time);
+        let c = step.cache.stats();
+        if let Some(cs) = stats.cache.as_mut() {
+            cs.reuse_ratio = reused.len() as f64 / (reused.len() + shaded).max(1) as f64;
+            cs.entries = c.entries;
+            cs.bytes = c.bytes;
+            cs.bytes_per_entry = crate::cache::ENTRY_BYTES;
+            cs.per_prim = c.per_prim;
+            cs.unchanged_frame = unchanged;
+        }
+        stats.seconds_cache += t.elapsed().as_secs_f64();
+    }
     SparseFrame {
+        discard,
         rgb: rec.rgb,
         gbuffer: gb,
         density,

@@ -13,6 +13,7 @@ use glam::Vec2;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::cache::{Cache, CacheSettings};
 use crate::camera::Camera;
 use crate::integrate::point::{MotionModel, PointContext};
 use crate::integrate::{shade, RayCounts, SampleStream};
@@ -22,7 +23,7 @@ use crate::output::{Aov, FrameImage};
 use crate::reconstruct::FilterSigmas;
 use crate::scene::{ChangeSet, ChangeTracker, Scene};
 use crate::trace::{CommitStats, Ray};
-use adaptive::{render_sparse, SparseStats};
+use adaptive::{render_sparse, CacheStep, SparseStats};
 use world::World;
 
 /// Anything that stops a render.
@@ -51,6 +52,8 @@ pub enum Mode {
     /// Frequency-driven sparse pixels, adaptive spherical sampling,
     /// cross-bilateral reconstruction; no cache (Durand et al. 2005-style).
     Adaptive,
+    /// `adaptive` plus the object-space radiance cache across frames (the paper's method).
+    Cached,
 }
 
 /// Every parameter of a render, shared by the CLI, the stats JSON and the docs.
@@ -76,6 +79,8 @@ pub struct RenderParams {
     pub motion: MotionModel,
     /// Radiance points average their pixel's area (jittered camera ray per MIS pair).
     pub area_sampling: bool,
+    /// The cache's lifespan test from the temporal bandwidth B_t (off: the ghosting comparison).
+    pub temporal: bool,
 }
 
 impl Default for RenderParams {
@@ -93,6 +98,7 @@ impl Default for RenderParams {
             filter: FilterSigmas::default(),
             motion: MotionModel::Rigid,
             area_sampling: true,
+            temporal: true,
         }
     }
 }
@@ -181,6 +187,8 @@ pub struct Renderer<'s> {
     animated: bool,
     /// Mean luminance of the environment over the sphere.
     mean_radiance: f64,
+    /// The radiance cache (mode `cached`).
+    cache: Cache,
 }
 
 /// What one pixel produces.
@@ -224,6 +232,7 @@ impl<'s> Renderer<'s> {
             bandwidth,
             animated,
             mean_radiance,
+            cache: Cache::new(),
         })
     }
 
@@ -247,8 +256,10 @@ impl<'s> Renderer<'s> {
                 let nonfinite = pixels.iter().filter(|p| p.nonfinite).count() as u64;
                 (self.assemble(&pixels), rays, nonfinite, None)
             }
-            Mode::Adaptive => {
-                let (image, rays, nonfinite, stats) = self.render_adaptive(&camera, frame);
+            Mode::Adaptive | Mode::Cached => {
+                let unchanged = !changes.initial && changes.is_empty();
+                let (image, rays, nonfinite, stats) =
+                    self.render_adaptive(&camera, frame, unchanged);
                 (image, rays, nonfinite, Some(stats))
             }
         };
@@ -372,12 +383,27 @@ impl<'s> Renderer<'s> {
     }
 
     fn render_adaptive(
-        &self,
+        &mut self,
         camera: &Camera,
         frame: i64,
+        unchanged: bool,
     ) -> (FrameImage, RayCounts, u64, SparseStats) {
+        let mut cache = std::mem::take(&mut self.cache);
+        let time = frame as f64 * self.world.scene.stage.seconds_per_code();
+        let settings = CacheSettings {
+            temporal: self.params.temporal,
+            ..CacheSettings::default()
+        };
         let ctx = self.point_context(camera, frame);
-        let sparse = render_sparse(&self.world, camera, &self.params, &ctx, &[]);
+        let step = (self.params.mode == Mode::Cached).then(|| CacheStep {
+            cache: &mut cache,
+            settings,
+            time,
+            unchanged,
+        });
+        let sparse = render_sparse(&self.world, camera, &self.params, &ctx, step);
+        drop(ctx);
+        self.cache = cache;
         let (w, h) = (self.params.width, self.params.height);
         let mut image = FrameImage::new(w, h);
         let mut nonfinite = 0;
@@ -412,6 +438,11 @@ impl<'s> Renderer<'s> {
         image.aovs.push(Aov::scalar("B_S", sparse.b_s.clone()));
         image.aovs.push(Aov::scalar("spp", sparse.samples.clone()));
         image.aovs.push(Aov::scalar("shaded", sparse.mask.clone()));
+        if self.params.mode == Mode::Cached {
+            image
+                .aovs
+                .push(Aov::scalar("discard", sparse.discard.clone()));
+        }
         (image, sparse.rays, nonfinite, sparse.stats)
     }
 

@@ -1,0 +1,870 @@
+//! The object-space radiance cache across frames (paper sections 5.2-5.3 and
+//! Algorithm 1): every prim owns a slot array of compact entries (96 bytes,
+//! see [`ENTRY_BYTES`]) holding radiance points in the prim's object space,
+//! so that a moving object carries its points with it. Each frame,
+//! [`Cache::reproject`] moves every entry with its object's current
+//! transform, projects it into the new camera and keeps it only if it passes,
+//! in order, the tests of section 5.2-5.3: on screen, z-buffer (the pixel it
+//! lands on shows the same group), spatial patch r_x, angular cone r_theta
+//! (skipped for view-independent points), lifespan dt = 2 pi eps_t / B_t and
+//! occlusion ratio within 0.125 of the pixel's. The first failing test is the
+//! discard's reason ([`DiscardReason`], with the paper's Figure 8 colours).
+//! Failed entries and entries merged away are freed in one batch per frame;
+//! [`Cache::insert`] reuses freed slots first and grows a full object cache
+//! by 1.5x (or to what the batch needs), one reallocation per object per call.
+//!
+//! # Choices where the paper is silent
+//!
+//! - **Static frames cost nothing.** When neither the object nor the camera
+//!   moved, an entry's world position equals the G-buffer hit it was shaded
+//!   at up to f32 roundoff (the object-space round trip, f32 storage, the
+//!   ray hit itself), so the spatial and angular tests compare with a slack:
+//!   `d <= r_x + POSITION_TOLERANCE * s` with `s` the largest coordinate
+//!   magnitude involved (entry, object-space entry, camera, eye distance),
+//!   and `angle <= r_theta + ANGLE_TOLERANCE + slack_x / eye_distance`.
+//!   Angles are computed as `2 atan2(|a - b|, |a + b|)`, exact near zero
+//!   where `acos(dot)` in f32 cannot go below 3.4e-4 rad.
+//! - **Mirror entries** (a point seen through a mirror, `group >> 32` the
+//!   mirror's prim id) live in the reflected object's cache (the low 32 bits)
+//!   like every other point. A [`RadiancePoint`] does not carry the mirror
+//!   hit, so a mirror entry is anchored at the pixel it was shaded at: it is
+//!   reused there while that pixel still shows the same reflected object
+//!   through the same mirror, within r_x of the entry (moved with the
+//!   reflected object) and, for the angular test, with the G-buffer pixel's
+//!   own view direction within r_theta of the stored one. A static shot
+//!   reuses mirror entries fully; under motion they fail B_x (or the z-test)
+//!   rather than follow their reflection, which is conservative.
+//! - **Lifespan** is symmetric in time (|age| < dt), so a chunk's warm-up
+//!   frames or a re-render of an earlier time never keep entries the
+//!   bandwidth says are stale.
+//! - **Merging** (Figure 9): valid entries of one group landing on one pixel
+//!   keep one survivor, the youngest (then the one with more samples). An
+//!   older entry is folded into it when both spatial radii cover their
+//!   distance and both angular radii cover the angle between their view
+//!   directions (or both are view-independent): radiance and visibility
+//!   statistics are averaged weighted by their spherical sample counts,
+//!   bandwidths take the maximum, t_min the minimum, the birth time the
+//!   older one (all conservative). Otherwise the older entry is dropped.
+//!   Either way the merged-away slot is freed and counted in `merged`.
+//! - **Bandwidths stay in world units.** B_x is stored as shaded; an object
+//!   whose scale is animated keeps its entries' r_x in world units.
+//! - Entries of a prim missing from the frame (or with a singular transform)
+//!   are discarded as off-screen; off-screen discards have no pixel, so
+//!   `discard_map` lists only discards that landed on the screen.
+
+mod entry;
+#[cfg(test)]
+mod tests;
+
+use std::cmp::Ordering;
+
+use glam::{DMat3, DMat4, Vec3};
+use rayon::prelude::*;
+
+use crate::camera::Camera;
+use crate::frequency::validity::{angular_radius, lifespan, spatial_radius};
+use crate::frequency::{OCCLUSION_RATIO_THRESHOLD, Q_EPS_T, Q_EPS_THETA, Q_EPS_X};
+use crate::integrate::point::RadiancePoint;
+use crate::render::gbuffer::GBuffer;
+use crate::scene::FrameScene;
+
+pub use entry::ENTRY_BYTES;
+use entry::{oct_encode, Entry, HAS_MU_V, LIVE, MIRROR, MOVING, VIEW_INDEPENDENT};
+
+/// Relative slack of the spatial test, times the largest coordinate
+/// magnitude involved: about 8 f32 ulps, above the one or two a static
+/// frame's round trip costs and far below any motion worth testing.
+pub const POSITION_TOLERANCE: f64 = 1e-6;
+
+/// Absolute slack of the angular test (radians): the f32 object-space round
+/// trip of a unit direction costs about 1e-7.
+pub const ANGLE_TOLERANCE: f64 = 1e-5;
+
+/// Group id of prim `prim` seen through `mirror` (u32::MAX: directly), as
+/// `ShadingPoint::group` builds it.
+pub fn group_of(prim: u32, mirror: u32) -> u64 {
+    ((mirror as u64) << 32) | prim as u64
+}
+
+/// Slots tested per parallel task.
+const CHUNK: usize = 4096;
+
+/// Why a reprojected entry was discarded, in test order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+pub enum DiscardReason {
+    /// Behind the camera or outside the raster.
+    #[serde(rename = "off_screen")]
+    OffScreen,
+    /// The pixel it lands on shows another group (or nothing).
+    #[serde(rename = "z_test")]
+    ZTest,
+    /// The surface seen at the pixel is farther than r_x.
+    #[serde(rename = "b_x")]
+    Bx,
+    /// The view direction left the cone r_theta.
+    #[serde(rename = "b_theta")]
+    Btheta,
+    /// Older than its lifespan 2 pi eps_t / B_t.
+    #[serde(rename = "b_t")]
+    Bt,
+    /// Occlusion ratio differs from the pixel's by more than the threshold.
+    #[serde(rename = "occlusion")]
+    Occlusion,
+}
+
+/// Colour of reused points in the discard AOV (the paper's Figure 8a: black).
+pub const REUSED_COLOR: [u8; 3] = [0, 0, 0];
+
+impl DiscardReason {
+    /// Every reason, in test order.
+    pub const ALL: [DiscardReason; 6] = [
+        DiscardReason::OffScreen,
+        DiscardReason::ZTest,
+        DiscardReason::Bx,
+        DiscardReason::Btheta,
+        DiscardReason::Bt,
+        DiscardReason::Occlusion,
+    ];
+
+    /// Stable name (stats JSON keys, AOV legends).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DiscardReason::OffScreen => "off_screen",
+            DiscardReason::ZTest => "z_test",
+            DiscardReason::Bx => "b_x",
+            DiscardReason::Btheta => "b_theta",
+            DiscardReason::Bt => "b_t",
+            DiscardReason::Occlusion => "occlusion",
+        }
+    }
+
+    /// Figure 8a colour: B_x blue, B_theta red, B_t orange, occlusion purple;
+    /// ours: z-test green, off-screen grey.
+    pub fn color(self) -> [u8; 3] {
+        match self {
+            DiscardReason::OffScreen => [128, 128, 128],
+            DiscardReason::ZTest => [0, 170, 0],
+            DiscardReason::Bx => [0, 64, 255],
+            DiscardReason::Btheta => [230, 0, 0],
+            DiscardReason::Bt => [255, 150, 0],
+            DiscardReason::Occlusion => [150, 0, 200],
+        }
+    }
+
+    /// Code for a float AOV layer: 1..=6 in test order (0: no discard).
+    pub fn code(self) -> u8 {
+        self as u8 + 1
+    }
+}
+
+/// Discards by reason.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct DiscardCounts {
+    pub off_screen: usize,
+    pub z_test: usize,
+    pub b_x: usize,
+    pub b_theta: usize,
+    pub b_t: usize,
+    pub occlusion: usize,
+}
+
+impl DiscardCounts {
+    pub fn get(&self, reason: DiscardReason) -> usize {
+        match reason {
+            DiscardReason::OffScreen => self.off_screen,
+            DiscardReason::ZTest => self.z_test,
+            DiscardReason::Bx => self.b_x,
+            DiscardReason::Btheta => self.b_theta,
+            DiscardReason::Bt => self.b_t,
+            DiscardReason::Occlusion => self.occlusion,
+        }
+    }
+
+    fn add(&mut self, reason: DiscardReason) {
+        *match reason {
+            DiscardReason::OffScreen => &mut self.off_screen,
+            DiscardReason::ZTest => &mut self.z_test,
+            DiscardReason::Bx => &mut self.b_x,
+            DiscardReason::Btheta => &mut self.b_theta,
+            DiscardReason::Bt => &mut self.b_t,
+            DiscardReason::Occlusion => &mut self.occlusion,
+        } += 1;
+    }
+
+    pub fn total(&self) -> usize {
+        DiscardReason::ALL.iter().map(|r| self.get(*r)).sum()
+    }
+}
+
+/// Validity parameters (section 5.2, 7); the defaults are the paper's.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct CacheSettings {
+    /// Quality threshold of the spatial patch, eps_x = acos(1 - q_x).
+    pub q_x: f64,
+    /// Quality threshold of the angular cone.
+    pub q_theta: f64,
+    /// Quality threshold of the lifespan.
+    pub q_t: f64,
+    /// Largest accepted |occlusion ratio - pixel's ratio|.
+    pub occlusion_threshold: f64,
+    /// The B_t (lifespan) test; `false` is the ghosting comparison (Figure 10).
+    pub temporal: bool,
+}
+
+impl Default for CacheSettings {
+    fn default() -> CacheSettings {
+        CacheSettings {
+            q_x: Q_EPS_X,
+            q_theta: Q_EPS_THETA,
+            q_t: Q_EPS_T,
+            occlusion_threshold: OCCLUSION_RATIO_THRESHOLD,
+            temporal: true,
+        }
+    }
+}
+
+/// What one frame's reprojection gives.
+#[derive(Clone, Debug, Default)]
+pub struct Reprojection {
+    /// Valid entries as world-space points, `pixel` the pixel they land on,
+    /// sorted by pixel then group; at most one per (pixel, group).
+    pub points: Vec<RadiancePoint>,
+    pub discards: DiscardCounts,
+    /// Entries folded into (or dropped for) another entry of their pixel.
+    pub merged: usize,
+    /// Pixel and reason of every discard that landed on the screen (all but
+    /// off-screen ones), for the Figure 8a AOV.
+    pub discard_map: Vec<(u32, DiscardReason)>,
+}
+
+/// Size of the cache.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct CacheStats {
+    /// Live entries.
+    pub entries: usize,
+    /// Slots (live + free).
+    pub capacity: usize,
+    /// Bytes allocated: slot arrays plus free lists.
+    pub bytes: usize,
+    /// Live entries flagged moving.
+    pub moving: usize,
+    /// Slot-array reallocations since the cache was created.
+    pub growths: usize,
+    /// (prim, live entries, bytes) of every prim with slots.
+    pub per_prim: Vec<(u32, usize, usize)>,
+}
+
+/// One object's slot array.
+#[derive(Clone, Debug, Default)]
+struct ObjectCache {
+    /// `len()` is the capacity; dead slots have no `LIVE` flag.
+    slots: Vec<Entry>,
+    /// Free slot indices, popped from the end.
+    free: Vec<u32>,
+    live: usize,
+    growths: usize,
+}
+
+impl ObjectCache {
+    /// Makes room for `incoming` entries with at most one reallocation: a
+    /// first allocation of exactly what is asked, later ones of 1.5x the
+    /// capacity or what is needed if more.
+    fn reserve(&mut self, incoming: usize) {
+        if incoming <= self.free.len() {
+            return;
+        }
+        let cap = self.slots.len();
+        let needed = self.live + incoming;
+        let new_cap = if cap == 0 {
+            needed
+        } else {
+            needed.max(cap + cap.div_ceil(2))
+        };
+        self.slots.reserve_exact(new_cap - cap);
+        self.slots.resize(new_cap, Entry::default());
+        // freed slots are popped before the new ones
+        let mut free: Vec<u32> = Vec::with_capacity(new_cap - self.live);
+        free.extend((cap as u32..new_cap as u32).rev());
+        free.append(&mut self.free);
+        self.free = free;
+        self.growths += 1;
+    }
+
+    fn put(&mut self, e: Entry) -> u32 {
+        let slot = self.free.pop().expect("reserve() made room");
+        self.slots[slot as usize] = e;
+        self.live += 1;
+        slot
+    }
+
+    fn remove(&mut self, slot: u32) {
+        let e = &mut self.slots[slot as usize];
+        debug_assert!(e.is(LIVE), "slot {slot} freed twice");
+        if e.is(LIVE) {
+            e.flags = 0;
+            self.free.push(slot);
+            self.live -= 1;
+        }
+    }
+
+    fn bytes(&self) -> usize {
+        self.slots.capacity() * ENTRY_BYTES + self.free.capacity() * std::mem::size_of::<u32>()
+    }
+}
+
+/// A prim's world transform with what points, directions and normals need.
+#[derive(Clone, Copy, Debug)]
+struct ObjectXf {
+    world_from_object: DMat4,
+    object_from_world: DMat4,
+    linear: DMat3,
+    inv_linear: DMat3,
+}
+
+impl ObjectXf {
+    /// `None` for a singular or non-finite transform.
+    fn new(world_from_object: DMat4) -> Option<ObjectXf> {
+        let det = world_from_object.determinant();
+        if !det.is_finite() || det == 0.0 {
+            return None;
+        }
+        let object_from_world = world_from_object.inverse();
+        if !object_from_world.is_finite() {
+            return None;
+        }
+        Some(ObjectXf {
+            world_from_object,
+            object_from_world,
+            linear: DMat3::from_mat4(world_from_object),
+            inv_linear: DMat3::from_mat4(object_from_world),
+        })
+    }
+
+    fn point_to_object(&self, p: Vec3) -> Vec3 {
+        self.object_from_world
+            .transform_point3(p.as_dvec3())
+            .as_vec3()
+    }
+
+    fn point_to_world(&self, p: Vec3) -> Vec3 {
+        self.world_from_object
+            .transform_point3(p.as_dvec3())
+            .as_vec3()
+    }
+
+    fn dir_to_object(&self, d: Vec3) -> Vec3 {
+        (self.inv_linear * d.as_dvec3())
+            .normalize_or_zero()
+            .as_vec3()
+    }
+
+    fn dir_to_world(&self, d: Vec3) -> Vec3 {
+        (self.linear * d.as_dvec3()).normalize_or_zero().as_vec3()
+    }
+
+    /// Normals transform by the inverse transpose: object <- world is M^T.
+    fn normal_to_object(&self, n: Vec3) -> Vec3 {
+        (self.linear.transpose() * n.as_dvec3())
+            .normalize_or_zero()
+            .as_vec3()
+    }
+
+    fn normal_to_world(&self, n: Vec3) -> Vec3 {
+        (self.inv_linear.transpose() * n.as_dvec3())
+            .normalize_or_zero()
+            .as_vec3()
+    }
+}
+
+/// Angle between two unit vectors, accurate near 0 and pi (radians).
+fn angle_between(a: Vec3, b: Vec3) -> f64 {
+    let (a, b) = (a.as_dvec3(), b.as_dvec3());
+    2.0 * (a - b).length().atan2((a + b).length())
+}
+
+fn max_abs(v: Vec3) -> f64 {
+    v.abs().max_element() as f64
+}
+
+/// A valid entry, before merging.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    pixel: u32,
+    prim: u32,
+    slot: u32,
+    group: u64,
+    birth: f64,
+    samples: u16,
+    view_independent: bool,
+    /// World position and stored view direction.
+    p: Vec3,
+    wo: Vec3,
+    r_x: f64,
+    r_theta: f64,
+    slack_x: f64,
+}
+
+/// A failed entry: its slot, the pixel it landed on (none off-screen), why.
+#[derive(Clone, Copy, Debug)]
+struct Discard {
+    prim: u32,
+    slot: u32,
+    pixel: Option<u32>,
+    reason: DiscardReason,
+}
+
+/// What the tests of one frame read.
+struct Validator<'a> {
+    camera: &'a Camera,
+    gbuffer: &'a GBuffer,
+    eye: Vec3,
+    time: f64,
+    pixel_occlusion: &'a [f32],
+    settings: &'a CacheSettings,
+}
+
+impl Validator<'_> {
+    /// The tests of section 5.2-5.3 in order; the first failure is the reason.
+    fn validate(
+        &self,
+        e: &Entry,
+        prim: u32,
+        slot: u32,
+        xf: &ObjectXf,
+    ) -> Result<Candidate, (Option<u32>, DiscardReason)> {
+        let s = self.settings;
+        let (w, h) = (self.gbuffer.width, self.gbuffer.height);
+        let p_obj = Vec3::from(e.p);
+        let p = xf.point_to_world(p_obj);
+        let mirror = e.is(MIRROR);
+
+        // (1) on screen
+        let pixel = if mirror {
+            if (e.pixel as usize) < w * h {
+                e.pixel
+            } else {
+                return Err((None, DiscardReason::OffScreen));
+            }
+        } else {
+            match self.camera.project(p) {
+                Some((r, _)) if r.x >= 0.0 && r.y >= 0.0 && r.x < w as f32 && r.y < h as f32 => {
+                    ((r.y as usize).min(h - 1) * w + (r.x as usize).min(w - 1)) as u32
+                }
+                _ => return Err((None, DiscardReason::OffScreen)),
+            }
+        };
+        let fail = |reason| Err((Some(pixel), reason));
+
+        // (2) z-buffer: the pixel shows the same object through the same mirror
+        let group = group_of(prim, e.mirror);
+        let sp = match self
+            .gbuffer
+            .pixels
+            .get(pixel as usize)
+            .and_then(|g| g.shading)
+        {
+            Some(sp) if sp.group() == group => sp,
+            _ => return fail(DiscardReason::ZTest),
+        };
+
+        // (3) spatial patch
+        let eye_distance = (self.eye - p).length() as f64;
+        let scale = max_abs(p)
+            .max(max_abs(p_obj))
+            .max(max_abs(self.eye))
+            .max(eye_distance);
+        let slack_x = POSITION_TOLERANCE * scale;
+        let r_x = spatial_radius(e.b_x as f64, s.q_x);
+        let d = (sp.surface.p - p).length() as f64;
+        let inside_patch = d <= r_x + slack_x; // false for NaN
+        if !inside_patch {
+            return fail(DiscardReason::Bx);
+        }
+
+        // (4) angular cone (not for view-independent radiance)
+        let view_independent = e.is(VIEW_INDEPENDENT);
+        let wo = xf.dir_to_world(Vec3::from(e.wo));
+        let r_theta = if view_independent {
+            f64::INFINITY
+        } else {
+            angular_radius(e.b_theta as f64, s.q_theta)
+        };
+        if !view_independent {
+            let (now, slack) = if mirror {
+                (sp.wo, ANGLE_TOLERANCE)
+            } else {
+                (
+                    (self.eye - p).normalize_or_zero(),
+                    ANGLE_TOLERANCE + slack_x / eye_distance.max(f64::MIN_POSITIVE),
+                )
+            };
+            let inside_cone = angle_between(now, wo) <= r_theta + slack;
+            if !inside_cone {
+                return fail(DiscardReason::Btheta);
+            }
+        }
+
+        // (5) lifespan
+        if s.temporal {
+            let age = (self.time - e.birth).abs();
+            let young = age < lifespan(e.b_t as f64, s.q_t);
+            if !young {
+                return fail(DiscardReason::Bt);
+            }
+        }
+
+        // (6) occlusion ratio (unknown at the pixel: NaN or negative, or no data)
+        if let Some(&ratio) = self.pixel_occlusion.get(pixel as usize) {
+            let known = ratio.is_finite() && ratio >= 0.0;
+            let close = ((e.occlusion_ratio - ratio).abs() as f64) <= s.occlusion_threshold;
+            if known && !close {
+                return fail(DiscardReason::Occlusion);
+            }
+        }
+
+        Ok(Candidate {
+            pixel,
+            prim,
+            slot,
+            group,
+            birth: e.birth,
+            samples: e.samples,
+            view_independent,
+            p,
+            wo,
+            r_x,
+            r_theta,
+            slack_x,
+        })
+    }
+}
+
+/// Whether two valid entries on one pixel agree (Figure 9): each one's
+/// spatial radius covers their distance and each one's angular radius the
+/// angle between their view directions (unless both are view-independent).
+fn overlap(a: &Candidate, b: &Candidate) -> bool {
+    let d = (a.p - b.p).length() as f64;
+    let slack = a.slack_x.max(b.slack_x);
+    let close = d <= a.r_x.min(b.r_x) + slack;
+    if !close {
+        return false;
+    }
+    if a.view_independent && b.view_independent {
+        return true;
+    }
+    angle_between(a.wo, b.wo) <= a.r_theta.min(b.r_theta) + ANGLE_TOLERANCE
+}
+
+/// Folds entry `b` into `a` (same object): sample-weighted means of the
+/// radiance and visibility statistics, conservative bandwidths and birth.
+fn fold(a: &mut Entry, b: &Entry) {
+    let (wa, wb) = (a.samples.max(1) as f32, b.samples.max(1) as f32);
+    let mean = |x: f32, y: f32| (x * wa + y * wb) / (wa + wb);
+    for k in 0..3 {
+        a.radiance[k] = mean(a.radiance[k], b.radiance[k]);
+    }
+    a.occlusion_ratio = mean(a.occlusion_ratio, b.occlusion_ratio);
+    a.blocked = mean(a.blocked, b.blocked);
+    a.sigma_v = mean(a.sigma_v, b.sigma_v);
+    let mu = a.mu_v() * wa + b.mu_v() * wb;
+    a.set_mu_v(mu);
+    a.t_min = a.t_min.min(b.t_min);
+    a.b_x = a.b_x.max(b.b_x);
+    a.b_theta = a.b_theta.max(b.b_theta);
+    a.b_t = a.b_t.max(b.b_t);
+    a.density = a.density.max(b.density);
+    a.birth = a.birth.min(b.birth);
+    a.samples = a.samples.saturating_add(b.samples);
+    a.flags |= b.flags & MOVING;
+    if !b.is(VIEW_INDEPENDENT) {
+        a.flags &= !VIEW_INDEPENDENT;
+    }
+}
+
+/// Merge order within one (pixel, group): youngest first, then more samples.
+fn survivor_order(a: &Candidate, b: &Candidate) -> Ordering {
+    (a.pixel, a.group)
+        .cmp(&(b.pixel, b.group))
+        .then(b.birth.total_cmp(&a.birth))
+        .then(b.samples.cmp(&a.samples))
+        .then((a.prim, a.slot).cmp(&(b.prim, b.slot)))
+}
+
+/// The object-space radiance caches of every prim.
+#[derive(Clone, Debug, Default)]
+pub struct Cache {
+    /// Indexed by prim id.
+    objects: Vec<ObjectCache>,
+}
+
+impl Cache {
+    pub fn new() -> Cache {
+        Cache::default()
+    }
+
+    /// Live entries over all prims.
+    pub fn len(&self) -> usize {
+        self.objects.iter().map(|o| o.live).sum()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Drops every entry and frees the memory.
+    pub fn clear(&mut self) {
+        self.objects.clear();
+    }
+
+    /// Stores `points` (world space, shaded at `time_seconds`) in their
+    /// prims' object spaces at `frame`'s transforms; the prim is the low 32
+    /// bits of the group (for a point seen through a mirror: the reflected
+    /// object). Points of prims missing from the frame, with a singular
+    /// transform or with a non-finite position or radiance are skipped.
+    /// Freed slots are reused first; an object whose free slots do not
+    /// suffice grows once for the whole batch, so inserting all of a frame's
+    /// new points in one call grows each object at most once per frame.
+    /// Returns how many were stored.
+    pub fn insert(
+        &mut self,
+        points: &[RadiancePoint],
+        frame: &FrameScene,
+        time_seconds: f64,
+    ) -> usize {
+        let n_prims = frame.prims.len();
+        let prim_of = |pt: &RadiancePoint| -> Option<usize> {
+            let prim = pt.group as u32 as usize;
+            (prim < n_prims && pt.p.is_finite() && pt.radiance.is_finite()).then_some(prim)
+        };
+        let mut counts = vec![0usize; n_prims];
+        for pt in points {
+            if let Some(prim) = prim_of(pt) {
+                counts[prim] += 1;
+            }
+        }
+        let mut xfs: Vec<Option<ObjectXf>> = vec![None; n_prims];
+        for (prim, &count) in counts.iter().enumerate() {
+            if count == 0 {
+                continue;
+            }
+            xfs[prim] = ObjectXf::new(frame.prims[prim].world_from_object);
+            if xfs[prim].is_some() {
+                if self.objects.len() <= prim {
+                    self.objects.resize_with(prim + 1, ObjectCache::default);
+                }
+                self.objects[prim].reserve(count);
+            }
+        }
+        let moving = |prim: usize| {
+            frame
+                .prims
+                .get(prim)
+                .is_some_and(|s| !s.motion.is_static() || s.point_velocities.is_some())
+        };
+        let mut stored = 0;
+        for pt in points {
+            let Some(prim) = prim_of(pt) else {
+                continue;
+            };
+            let Some(xf) = &xfs[prim] else {
+                continue;
+            };
+            let mirror = (pt.group >> 32) as u32;
+            let mut flags = LIVE;
+            if moving(prim) || (mirror != u32::MAX && moving(mirror as usize)) {
+                flags |= MOVING;
+            }
+            if pt.view_independent {
+                flags |= VIEW_INDEPENDENT;
+            }
+            if mirror != u32::MAX {
+                flags |= MIRROR;
+            }
+            let mut e = Entry {
+                birth: time_seconds,
+                p: xf.point_to_object(pt.p).into(),
+                wo: xf.dir_to_object(pt.wo).into(),
+                radiance: pt.radiance.into(),
+                b_x: pt.b_x,
+                b_theta: pt.b_theta,
+                b_t: pt.b_t,
+                occlusion_ratio: pt.occlusion_ratio,
+                blocked: pt.blocked,
+                sigma_v: pt.sigma_v,
+                t_min: pt.t_min,
+                density: pt.density,
+                mirror,
+                pixel: pt.pixel,
+                n: oct_encode(xf.normal_to_object(pt.n)),
+                mu_v: [0; 2],
+                samples: pt.samples.min(u16::MAX as u32) as u16,
+                flags,
+            };
+            e.set_mu_v(xf.dir_to_object(pt.mu_v));
+            self.objects[prim].put(e);
+            stored += 1;
+        }
+        stored
+    }
+
+    /// Moves every entry with its object's transform at `frame`, projects it
+    /// into `camera` and validates it against `gbuffer` (module doc: on
+    /// screen, z-test, r_x, r_theta, lifespan, occlusion ratio, in order).
+    /// `pixel_occlusion` is the occlusion ratio per pixel (empty, NaN or
+    /// negative: unknown, the test is skipped). Failed entries are freed
+    /// (one batch), entries of one group on one pixel merged, and the valid
+    /// ones returned as world-space points on the pixel they land on.
+    pub fn reproject(
+        &mut self,
+        frame: &FrameScene,
+        camera: &Camera,
+        gbuffer: &GBuffer,
+        time_seconds: f64,
+        pixel_occlusion: &[f32],
+        settings: &CacheSettings,
+    ) -> Reprojection {
+        let xfs: Vec<Option<ObjectXf>> = (0..self.objects.len())
+            .map(|prim| {
+                if self.objects[prim].live == 0 {
+                    return None;
+                }
+                frame
+                    .prims
+                    .get(prim)
+                    .and_then(|s| ObjectXf::new(s.world_from_object))
+            })
+            .collect();
+        let validator = Validator {
+            camera,
+            gbuffer,
+            eye: camera.position(),
+            time: time_seconds,
+            pixel_occlusion,
+            settings,
+        };
+        let tested: Vec<(Vec<Candidate>, Vec<Discard>)> = self
+            .objects
+            .par_iter()
+            .enumerate()
+            .filter(|(_, o)| o.live > 0)
+            .flat_map(|(prim, obj)| {
+                let xf = xfs[prim];
+                let validator = &validator;
+                obj.slots
+                    .par_chunks(CHUNK)
+                    .enumerate()
+                    .map(move |(c, chunk)| {
+                        let (mut ok, mut bad) = (Vec::new(), Vec::new());
+                        for (j, e) in chunk.iter().enumerate() {
+                            if !e.is(LIVE) {
+                                continue;
+                            }
+                            let (prim, slot) = (prim as u32, (c * CHUNK + j) as u32);
+                            let result = match &xf {
+                                Some(xf) => validator.validate(e, prim, slot, xf),
+                                None => Err((None, DiscardReason::OffScreen)),
+                            };
+                            match result {
+                                Ok(cand) => ok.push(cand),
+                                Err((pixel, reason)) => bad.push(Discard {
+                                    prim,
+                                    slot,
+                                    pixel,
+                                    reason,
+                                }),
+                            }
+                        }
+                        (ok, bad)
+                    })
+            })
+            .collect();
+
+        let mut out = Reprojection::default();
+        let mut candidates = Vec::with_capacity(tested.iter().map(|t| t.0.len()).sum());
+        for (ok, bad) in tested {
+            candidates.extend(ok);
+            for d in bad {
+                out.discards.add(d.reason);
+                if let Some(pixel) = d.pixel {
+                    out.discard_map.push((pixel, d.reason));
+                }
+                self.objects[d.prim as usize].remove(d.slot);
+            }
+        }
+        out.discard_map.sort_unstable();
+
+        // merge entries of one group on one pixel (candidates of a run share a prim)
+        candidates.sort_unstable_by(survivor_order);
+        let mut survivors: Vec<Candidate> = Vec::with_capacity(candidates.len());
+        for c in candidates {
+            match survivors.last_mut() {
+                Some(s) if s.pixel == c.pixel && s.group == c.group => {
+                    let obj = &mut self.objects[c.prim as usize];
+                    if overlap(s, &c) {
+                        let other = obj.slots[c.slot as usize];
+                        fold(&mut obj.slots[s.slot as usize], &other);
+                        s.r_x = s.r_x.min(c.r_x);
+                        s.r_theta = s.r_theta.min(c.r_theta);
+                        s.view_independent &= c.view_independent;
+                    }
+                    obj.remove(c.slot);
+                    out.merged += 1;
+                }
+                _ => survivors.push(c),
+            }
+        }
+
+        out.points = survivors
+            .iter()
+            .map(|c| {
+                let xf = xfs[c.prim as usize].expect("valid entries have a transform");
+                let e = &self.objects[c.prim as usize].slots[c.slot as usize];
+                RadiancePoint {
+                    pixel: c.pixel,
+                    group: c.group,
+                    p: c.p,
+                    n: xf.normal_to_world(e.normal()),
+                    wo: c.wo,
+                    radiance: Vec3::from(e.radiance),
+                    mu_v: if e.is(HAS_MU_V) {
+                        xf.dir_to_world(e.mu_v())
+                    } else {
+                        Vec3::ZERO
+                    },
+                    sigma_v: e.sigma_v,
+                    occlusion_ratio: e.occlusion_ratio,
+                    blocked: e.blocked,
+                    t_min: e.t_min,
+                    b_x: e.b_x,
+                    b_theta: e.b_theta,
+                    b_t: e.b_t,
+                    density: e.density,
+                    samples: e.samples as u32,
+                    view_independent: e.is(VIEW_INDEPENDENT),
+                }
+            })
+            .collect();
+        out
+    }
+
+    /// Entries, slots and bytes, in total and per prim.
+    pub fn stats(&self) -> CacheStats {
+        let mut s = CacheStats::default();
+        for (prim, o) in self.objects.iter().enumerate() {
+            if o.slots.is_empty() {
+                continue;
+            }
+            s.entries += o.live;
+            s.capacity += o.slots.len();
+            s.bytes += o.bytes();
+            s.growths += o.growths;
+            s.moving += o
+                .slots
+                .iter()
+                .filter(|e| e.is(LIVE) && e.is(MOVING))
+                .count();
+            s.per_prim.push((prim as u32, o.live, o.bytes()));
+        }
+        s
+    }
+}
