@@ -1,0 +1,143 @@
+//! The `cached` mode: reuse across frames, the reasons points are discarded,
+//! and the skips an unchanged frame allows. Thresholds were measured on these
+//! fixtures at 160x90 and are set with a margin (see each test).
+
+mod common;
+
+use common::*;
+use fresco::render::{Mode, RenderParams, RenderedFrame, Renderer};
+use fresco::scene::Scene;
+
+fn params(width: usize, height: usize) -> RenderParams {
+    RenderParams {
+        mode: Mode::Cached,
+        width,
+        height,
+        spp: 8,
+        seed: 5,
+        ..RenderParams::default()
+    }
+}
+
+fn frames(name: &str, p: RenderParams, range: std::ops::RangeInclusive<i64>) -> Vec<RenderedFrame> {
+    let scene = Scene::load(shot(name)).unwrap();
+    let mut r = Renderer::new(&scene, p).unwrap();
+    range.map(|f| r.render(f).unwrap()).collect()
+}
+
+fn cache(f: &RenderedFrame) -> &fresco::render::adaptive::CacheFrameStats {
+    f.stats.sparse.as_ref().unwrap().cache.as_ref().unwrap()
+}
+
+#[test]
+fn static_shot_reuses_everything_after_its_first_frame() {
+    let fs = frames("static.usda", params(160, 90), 1..=4);
+    assert_eq!(cache(&fs[0]).reused, 0);
+    for f in &fs[1..] {
+        let c = cache(f);
+        assert!(c.unchanged_frame);
+        assert!(
+            c.reuse_ratio >= 0.95,
+            "frame {}: reuse {}",
+            f.stats.frame,
+            c.reuse_ratio
+        );
+        assert_eq!(c.discards.b_t, 0, "a static shot has no temporal bandwidth");
+        assert_eq!(c.discards.total(), 0);
+        // deterministic ray counts: the G-buffer and environment pixels only
+        assert!(
+            f.stats.rays_total * 4 < fs[0].stats.rays_total,
+            "{} vs {}",
+            f.stats.rays_total,
+            fs[0].stats.rays_total
+        );
+        assert!(!f.stats.commit.top_level_committed);
+    }
+}
+
+#[test]
+fn helico_discards_by_lifespan_and_reuses_the_rest() {
+    // measured at 160x90: reuse 0.38 (frame 2) rising to 0.65 (frame 6); B_t
+    // discards 380-580 a frame, all where the rotor or its shadow is
+    let fs = frames("helico.usda", params(160, 90), 1..=6);
+    let scene = Scene::load(shot("helico.usda")).unwrap();
+    for f in &fs[1..] {
+        let c = cache(f);
+        assert!(
+            c.discards.b_t > 0,
+            "frame {}: the rotor's shadow must expire",
+            f.stats.frame
+        );
+        assert!(
+            c.reuse_ratio >= 0.25,
+            "frame {}: reuse {}",
+            f.stats.frame,
+            c.reuse_ratio
+        );
+    }
+    for f in &fs[3..] {
+        assert!(
+            cache(f).reuse_ratio >= 0.45,
+            "frame {}: reuse {}",
+            f.stats.frame,
+            cache(f).reuse_ratio
+        );
+    }
+    // lifespan discards sit on the rotor or on the ground (its shadow), never on the static body
+    let last = fs.last().unwrap();
+    let aov = |n: &str| &last.image.aovs.iter().find(|a| a.name == n).unwrap().data;
+    let (discard, ids) = (aov("discard"), aov("objectId"));
+    let body = Some(
+        scene
+            .prim_by_path("/World/Helico/Body")
+            .expect("the body prim") as f32,
+    );
+    let bt = fresco::cache::DiscardReason::Bt.code() as f32;
+    let on_body = discard
+        .iter()
+        .zip(ids.iter())
+        .filter(|(&d, &id)| d == bt && Some(id) == body)
+        .count();
+    let total = discard.iter().filter(|&&d| d == bt).count();
+    assert!(total > 0);
+    assert!(
+        on_body * 10 <= total,
+        "{on_body} of {total} B_t discards on the static body"
+    );
+}
+
+#[test]
+fn lambert_points_are_never_discarded_by_the_view_cone() {
+    // car: the camera orbits; glossy points fail B_theta, Lambert ones skip the test
+    let fs = frames("car.usda", params(160, 90), 1..=3);
+    let scene = Scene::load(shot("car.usda")).unwrap();
+    let lambert: Vec<f32> = (0..scene.prims.len())
+        .filter(|&i| {
+            let m = scene.material(scene.prims[i].material_of(0));
+            matches!(
+                fresco::render::world::bsdf_of(&m),
+                fresco::material::Bsdf::Lambert(_)
+            )
+        })
+        .map(|i| i as f32)
+        .collect();
+    assert!(!lambert.is_empty());
+    let btheta = fresco::cache::DiscardReason::Btheta.code() as f32;
+    let mut glossy_btheta = 0;
+    for f in &fs[1..] {
+        let aov = |n: &str| &f.image.aovs.iter().find(|a| a.name == n).unwrap().data;
+        for (&d, &id) in aov("discard").iter().zip(aov("objectId").iter()) {
+            if d == btheta {
+                assert!(
+                    !lambert.contains(&id),
+                    "a Lambert point (prim {id}) failed the view cone"
+                );
+                glossy_btheta += 1;
+            }
+        }
+    }
+    assert!(
+        glossy_btheta > 0,
+        "the orbit must invalidate some glossy points"
+    );
+}
