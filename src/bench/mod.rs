@@ -348,7 +348,11 @@ pub fn mode_runs(
         let budgets: Vec<Budget> = if mode == Mode::Mis {
             cfg.ladder.iter().map(|&n| Budget::Spp(n)).collect()
         } else {
-            cfg.ladder.iter().filter(|&&n| n >= 4).map(|&n| Budget::NMax(2 * n)).collect()
+            cfg.ladder
+                .iter()
+                .filter(|&&n| n >= 4)
+                .map(|&n| Budget::NMax(2 * n))
+                .collect()
         };
         for budget in budgets {
             let defaults = RenderParams::default();

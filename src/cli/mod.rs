@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod compare;
+pub mod expect;
 pub mod frames;
 pub mod inspect;
 pub mod mitsuba;

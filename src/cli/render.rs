@@ -57,6 +57,14 @@ pub struct RenderArgs {
     /// Occluder motion model for the temporal bandwidth: `rigid` (v + omega x r) or the paper's `linear`.
     #[arg(long, value_enum, default_value = "rigid")]
     pub motion: crate::integrate::point::MotionModel,
+    /// Per-frame bounds to assert (reuse ratio, shaded fraction, non-finite
+    /// pixels): exit 1 naming every frame that violates them. See `fresco::cli::expect`.
+    #[arg(long)]
+    pub expect: Option<PathBuf>,
+    /// Render (but do not write) this many frames before the first one, to
+    /// prime the cache so a chunk of a shot matches an uninterrupted render.
+    #[arg(long, default_value_t = 0)]
+    pub warmup: i64,
     /// Disable the cache's lifespan test (B_t): the ghosting comparison of the paper's Figure 10.
     #[arg(long)]
     pub no_temporal: bool,
@@ -163,10 +171,23 @@ fn render_frames(
     args: &RenderArgs,
 ) -> ExitCode {
     let start = Instant::now();
+    let expect = match args.expect.as_deref().map(super::expect::Expect::load) {
+        Some(Ok(e)) => Some(e),
+        Some(Err(e)) => return fail(format!("--expect: {e}")),
+        None => None,
+    };
     let mut renderer = match Renderer::new(scene, params) {
         Ok(r) => r,
         Err(e) => return fail(e),
     };
+    if let Some(&first) = frames.first() {
+        for f in first - args.warmup.max(0)..first {
+            if let Err(e) = renderer.render(f) {
+                return fail(format!("warm-up frame {f}: {e}"));
+            }
+        }
+    }
+    let mut violations = Vec::new();
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -219,6 +240,11 @@ fn render_frames(
             }
         }
         bar.inc(1);
+        if let Some(e) = &expect {
+            for v in e.check(&rendered.stats) {
+                violations.push(format!("frame {f}: {v}"));
+            }
+        }
         all_stats.push(rendered.stats);
     }
     bar.finish_and_clear();
@@ -234,6 +260,12 @@ fn render_frames(
     };
     if let Err(e) = write_json(&summary_path(pattern), &summary) {
         return fail(e);
+    }
+    if !violations.is_empty() {
+        for v in &violations {
+            eprintln!("fresco: expectation failed: {v}");
+        }
+        return ExitCode::from(1);
     }
     ExitCode::SUCCESS
 }

@@ -265,10 +265,11 @@ pub fn linear_pdf(x: f32, a: f32, b: f32) -> f32 {
         return 0.0;
     }
     let (a, b) = (a as f64, b as f64);
-    if !(a + b > 0.0) {
-        return 1.0;
+    if a + b > 0.0 {
+        (2.0 * (a + (b - a) * x as f64) / (a + b)) as f32
+    } else {
+        1.0
     }
-    (2.0 * (a + (b - a) * x as f64) / (a + b)) as f32
 }
 
 /// Inverts the CDF of [`linear_pdf`] at `u` in [0, 1): pbrt-v4's
@@ -277,13 +278,15 @@ pub fn linear_pdf(x: f32, a: f32, b: f32) -> f32 {
 /// uniform when `a + b == 0`. Returns a value in [0, 1).
 pub fn sample_linear(u: f32, a: f32, b: f32) -> f32 {
     let (u, a, b) = (u as f64, a as f64, b as f64);
-    if !(a + b > 0.0) {
-        return (u as f32).clamp(0.0, ONE_MINUS_EPSILON);
-    }
-    if u == 0.0 && a == 0.0 {
-        return 0.0;
-    }
-    let x = u * (a + b) / (a + (a * a + u * (b * b - a * a)).max(0.0).sqrt());
+    let x = if a + b > 0.0 {
+        if u == 0.0 && a == 0.0 {
+            0.0
+        } else {
+            u * (a + b) / (a + (a * a + u * (b * b - a * a)).max(0.0).sqrt())
+        }
+    } else {
+        u
+    };
     (x as f32).clamp(0.0, ONE_MINUS_EPSILON)
 }
 
@@ -297,13 +300,16 @@ pub fn bilinear_pdf(p: Vec2, w: [f32; 4]) -> f32 {
     }
     let w = w.map(|v| v as f64);
     let sum = w[0] + w[1] + w[2] + w[3];
-    if !(sum > 0.0) {
-        return 1.0;
+    if sum > 0.0 {
+        let (x, y) = (p.x as f64, p.y as f64);
+        let bilerp = (1.0 - x) * (1.0 - y) * w[0]
+            + x * (1.0 - y) * w[1]
+            + (1.0 - x) * y * w[2]
+            + x * y * w[3];
+        (4.0 * bilerp / sum) as f32
+    } else {
+        1.0
     }
-    let (x, y) = (p.x as f64, p.y as f64);
-    let bilerp =
-        (1.0 - x) * (1.0 - y) * w[0] + x * (1.0 - y) * w[1] + (1.0 - x) * y * w[2] + x * y * w[3];
-    (4.0 * bilerp / sum) as f32
 }
 
 /// Draws a point of [0, 1]^2 from [`bilinear_pdf`] (pbrt-v4's

@@ -28,7 +28,7 @@
 //!
 //! This module does not own visibility, MIS or the USD parsing of the dome.
 
-use crate::light::distribution::{bilinear_pdf, sample_bilinear, PiecewiseConstant2D};
+use crate::light::distribution::{sample_bilinear, PiecewiseConstant2D};
 use crate::light::LightError;
 use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
 use crate::math::ONE_MINUS_EPSILON;
@@ -73,6 +73,19 @@ struct LatLong {
     /// Cell choice: `(height + 1)` rows of `width` cells (see the module
     /// doc), weighted by their integral of the bilinear pdf.
     cells: PiecewiseConstant2D,
+    /// 1 / the integral of the bilinear weights over [0, 1]^2, the density
+    /// scale; 0 for a map without mass, whose cells are drawn uniformly.
+    inv_total: f64,
+}
+
+/// Where a lat-long position falls between texel centres: its cell (see
+/// the module doc), the texels at the cell's corners `[(0,0), (1,0), (0,1),
+/// (1,1)]` (columns wrapped, rows clamped) and the bilinear fractions.
+/// Shared by `eval` and `pdf`, so that they interpolate alike.
+struct Corners {
+    cell: [usize; 2],
+    texels: [usize; 4],
+    frac: Vec2,
 }
 
 /// Rec. 709 luminance.
@@ -322,6 +335,7 @@ impl LatLong {
             weights,
             // Replaced below, once the corner weights can be looked up.
             cells: PiecewiseConstant2D::new(&[1.0], 1, 1),
+            inv_total: 0.0,
         };
         let integrals: Vec<f32> = (0..width * (height + 1))
             .into_par_iter()
@@ -339,6 +353,9 @@ impl LatLong {
             })
             .collect();
         map.cells = PiecewiseConstant2D::new(&integrals, width, height + 1);
+        // The integrals are in units of a texel's area, 1 / (width height).
+        let total = integrals.iter().map(|&i| i as f64).sum::<f64>() / (width * height) as f64;
+        map.inv_total = if total > 0.0 { 1.0 / total } else { 0.0 };
         map
     }
 
@@ -346,31 +363,41 @@ impl LatLong {
         self.texels[y * self.width + x]
     }
 
-    /// Texel at signed coordinates, wrapping in x and clamping in y.
-    fn texel_wrapped(&self, x: i64, y: i64) -> Vec3 {
-        let x = x.rem_euclid(self.width as i64) as usize;
-        let y = y.clamp(0, self.height as i64 - 1) as usize;
-        self.texel(x, y)
+    /// Texel indices at the corners of cell `(iu, iv)`: columns `iu`,
+    /// `iu + 1` (wrapping) and rows `iv - 1`, `iv` (clamped, as `eval`
+    /// does; equal in the half rows).
+    fn cell_texels(&self, iu: usize, iv: usize) -> [usize; 4] {
+        let (w, h) = (self.width, self.height);
+        let c1 = if iu + 1 == w { 0 } else { iu + 1 };
+        let r0 = iv.saturating_sub(1).min(h - 1) * w;
+        let r1 = iv.min(h - 1) * w;
+        [r0 + iu, r0 + c1, r1 + iu, r1 + c1]
     }
 
-    /// Corner weight of texel (x, y), wrapping in x and clamping in y.
-    fn weight(&self, x: i64, y: i64) -> f32 {
-        let x = x.rem_euclid(self.width as i64) as usize;
-        let y = y.clamp(0, self.height as i64 - 1) as usize;
-        self.weights[y * self.width + x]
-    }
-
-    /// Corner weights `[w(0,0), w(1,0), w(0,1), w(1,1)]` of cell
-    /// `(iu, iv)`: texel columns `iu`, `iu + 1` (wrapping) and rows
-    /// `iv - 1`, `iv` (clamped, as `eval` does; equal in the half rows).
+    /// Corner weights `[w(0,0), w(1,0), w(0,1), w(1,1)]` of cell `(iu, iv)`.
     fn cell_corners(&self, iu: usize, iv: usize) -> [f32; 4] {
-        let (x, y) = (iu as i64, iv as i64 - 1);
-        [
-            self.weight(x, y),
-            self.weight(x + 1, y),
-            self.weight(x, y + 1),
-            self.weight(x + 1, y + 1),
-        ]
+        self.cell_texels(iu, iv).map(|i| self.weights[i])
+    }
+
+    /// The cell, corner texels and fractions of `uv` (see [`Corners`]).
+    fn corners(&self, uv: Vec2) -> Corners {
+        let (w, h) = (self.width as i64, self.height as i64);
+        let x = uv.x * self.width as f32 - 0.5;
+        let y = uv.y * self.height as f32 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        // x0 is in [-1, w - 1] for u in [0, 1]; anything else wraps too.
+        let xi = x0 as i64;
+        let iu = if (0..w).contains(&xi) {
+            xi
+        } else {
+            xi.rem_euclid(w)
+        } as usize;
+        let iv = (y0 as i64 + 1).clamp(0, h) as usize;
+        Corners {
+            cell: [iu, iv],
+            texels: self.cell_texels(iu, iv),
+            frac: Vec2::new(x - x0, y - y0),
+        }
     }
 
     /// The v interval of cell row `iv`: between the centres of texel rows
@@ -399,38 +426,30 @@ impl LatLong {
     }
 
     /// Density in uv of [`Self::sample_uv`]: the cell's probability times
-    /// the bilinear density inside it over the cell's area. The cell and
-    /// the fractions inside it are found exactly as `bilinear` does.
+    /// the bilinear density inside it over the cell's area, which is the
+    /// bilinear interpolation of the weights over their integral. The cell
+    /// and the fractions inside it are found exactly as `bilinear` does.
     fn pdf_uv(&self, uv: Vec2) -> f32 {
-        let x = uv.x * self.width as f32 - 0.5;
-        let y = uv.y.clamp(0.0, 1.0) * self.height as f32 - 0.5;
-        let (x0, y0) = (x.floor(), y.floor());
-        let (fx, fy) = (x - x0, y - y0);
-        let iu = (x0 as i64).rem_euclid(self.width as i64) as usize;
-        let iv = (y0 as i64 + 1).clamp(0, self.height as i64) as usize;
-        // In the half rows the two corner rows are equal: fy is irrelevant.
+        let c = self.corners(uv);
+        let w = c.texels.map(|i| self.weights[i]);
+        if self.inv_total > 0.0 {
+            let (fx, fy) = (c.frac.x, c.frac.y);
+            let top = w[0] + (w[1] - w[0]) * fx;
+            let bottom = w[2] + (w[3] - w[2]) * fx;
+            return ((top + (bottom - top) * fy).max(0.0) as f64 * self.inv_total) as f32;
+        }
+        // No mass: cells are drawn uniformly, uniform inside.
+        let [iu, iv] = c.cell;
         let (v0, v1) = self.cell_rows(iv);
-        let area = (v1 - v0) / self.width as f32;
-        let inside = bilinear_pdf(
-            Vec2::new(fx, fy).clamp(Vec2::ZERO, Vec2::ONE),
-            self.cell_corners(iu, iv),
-        );
-        self.cells.pmf(iu, iv) * inside / area
+        self.cells.pmf(iu, iv) * self.width as f32 / (v1 - v0)
     }
 
     fn bilinear(&self, uv: Vec2) -> Vec3 {
-        let x = uv.x * self.width as f32 - 0.5;
-        let y = uv.y * self.height as f32 - 0.5;
-        let (x0, y0) = (x.floor(), y.floor());
-        let (fx, fy) = (x - x0, y - y0);
-        let (xi, yi) = (x0 as i64, y0 as i64);
-        let top = self
-            .texel_wrapped(xi, yi)
-            .lerp(self.texel_wrapped(xi + 1, yi), fx);
-        let bottom = self
-            .texel_wrapped(xi, yi + 1)
-            .lerp(self.texel_wrapped(xi + 1, yi + 1), fx);
-        top.lerp(bottom, fy)
+        let c = self.corners(uv);
+        let t = c.texels.map(|i| self.texels[i]);
+        let top = t[0].lerp(t[1], c.frac.x);
+        let bottom = t[2].lerp(t[3], c.frac.x);
+        top.lerp(bottom, c.frac.y)
     }
 }
 
@@ -800,6 +819,21 @@ mod tests {
             }
         }
         assert!(lit > 100_000 && dark > 50_000, "{lit} {dark}");
+    }
+
+    #[test]
+    fn black_map_still_samples_a_normalized_pdf() {
+        let map = EnvMap::from_pixels(16, 8, vec![Vec3::ZERO; 128], Vec3::ONE, 1.0, 0.0).unwrap();
+        let mut rng = Rng::new(7, 7);
+        for _ in 0..10_000 {
+            let s = map.sample(rng.next_vec2()).unwrap();
+            assert_eq!(s.radiance, Vec3::ZERO);
+            assert!(s.pdf > 0.0 && s.pdf == map.pdf(s.wi), "{s:?}");
+        }
+        let total = integrate_sphere(Vec3::Z, ThetaSpacing::Cosine, (64, 128), 1e-7, |w| {
+            map.pdf(w) as f64
+        });
+        assert!((total - 1.0).abs() < 1e-3, "{total}");
     }
 
     #[test]

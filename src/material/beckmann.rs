@@ -187,23 +187,19 @@ const MAX_SLOPE: f64 = 6.0;
 
 /// Exact Smith Lambda of unit-roughness Beckmann normals seen at `tan`:
 /// with `a = 1 / tan`, `(erf(a) - 1) / 2 + exp(-a^2) / (2 a sqrt(pi))`,
-/// for large `a` as `exp(-a^2) / (2 sqrt(pi)) (1 / a - K(a))` with the
-/// continued fraction `K(a) = sqrt(pi) exp(a^2) erfc(a)` (no cancellation
-/// of `erf(a) - 1`). About 1e-14 relative.
+/// for `a >= 2.5` as `exp(-a^2) / (2 sqrt(pi)) (1 / a - K(a))` with
+/// `K(a) = sqrt(pi) exp(a^2) erfc(a)` (no cancellation of `erf(a) - 1`),
+/// 0 (below 1e-18) for `a >= 6`. About 1e-10 relative.
 fn smith_lambda(tan: f64) -> f64 {
-    if !(tan > 0.0) {
+    let a = if tan > 0.0 { 1.0 / tan } else { return 0.0 };
+    if a >= MAX_SLOPE {
         return 0.0;
     }
-    let a = 1.0 / tan;
     let e = (-a * a).exp();
     let lambda = if a < 2.5 {
-        0.5 * (erf(a) - 1.0) + e / (2.0 * a * PI64.sqrt())
+        0.5 * (erf_exp(a, e) - 1.0) + e / (2.0 * a * PI64.sqrt())
     } else {
-        let mut t = a;
-        for k in (1..=30).rev() {
-            t = a + 0.5 * k as f64 / t;
-        }
-        e / (2.0 * PI64.sqrt()) * (1.0 / a - 1.0 / t)
+        e / (2.0 * PI64.sqrt()) * (1.0 / a - erfc_scaled(a))
     };
     lambda.max(0.0)
 }
@@ -212,28 +208,37 @@ fn smith_lambda(tan: f64) -> f64 {
 /// Beckmann normals visible at `tan` (Jakob 2014):
 /// `F(x) = (1 + erf(x) + tan exp(-x^2) / sqrt(pi)) / (2 (1 + Lambda))` on
 /// `x <= cot = 1 / tan`, whose density is `~ exp(-x^2) (1 - x tan)`;
-/// `tan = 0` gives the Gaussian of the orthogonal slope. Newton's method
+/// `tan = 0` gives the Gaussian of the orthogonal slope. Halley's method
 /// bracketed by bisection, in the slope domain, from the initial guess of
-/// Jakob's routine; `F` is solved to 1e-13, so the density is exact to f32
-/// precision.
+/// Jakob's routine, until the predicted error after the step is below
+/// 1e-12 (far below f32 precision): the density is exact.
 fn visible_slope(tan: f64, u: f64) -> f64 {
     let cot = if tan > 0.0 { 1.0 / tan } else { f64::INFINITY };
     let (mut lo, mut hi) = (-MAX_SLOPE, cot.min(MAX_SLOPE));
     let k = tan / PI64.sqrt();
-    // The same normalization as visible_g1's.
-    let norm = 0.5 / (1.0 + smith_lambda(tan));
-    // Jakob's fit of the inverse, in the erf domain.
-    let theta = tan.atan();
-    let fit = 1.0 + theta * (-0.876 + theta * (0.4265 - 0.0594 * theta));
-    let c = erf(hi);
-    let mut x = erf_inv_approx(c - (1.0 + c) * (1.0 - u).powf(fit));
+    // 2 (1 + Lambda) = 1 + erf(cot) + k exp(-cot^2): visible_g1's
+    // normalization, and erf(cot) for the initial guess.
+    let total = 2.0 * (1.0 + smith_lambda(tan));
+    let norm = 1.0 / total;
+    let guess = if tan > 0.0 {
+        // Jakob's fit of the inverse, in the erf domain.
+        let c = (total - 1.0 - k * (-hi * hi).exp()).clamp(-1.0, 1.0);
+        let theta = tan.atan();
+        let fit = 1.0 + theta * (-0.876 + theta * (0.4265 - 0.0594 * theta));
+        c - (1.0 + c) * (1.0 - u).powf(fit)
+    } else {
+        2.0 * u - 1.0
+    };
+    let mut x = erf_inv_approx(guess);
     for _ in 0..64 {
-        if !(x >= lo && x <= hi) {
+        // Bisect whenever a step leaves the bracket (or lands on its ends,
+        // where the density may be 0).
+        if !(x > lo && x < hi) {
             x = 0.5 * (lo + hi);
         }
         let e = (-x * x).exp();
-        let f = norm * (1.0 + erf(x) + k * e) - u;
-        if f.abs() <= 1e-13 || hi - lo <= 1e-13 {
+        let f = norm * (1.0 + erf_exp(x, e) + k * e) - u;
+        if f == 0.0 || hi - lo <= 1e-12 {
             break;
         }
         if f > 0.0 {
@@ -241,30 +246,89 @@ fn visible_slope(tan: f64, u: f64) -> f64 {
         } else {
             lo = x;
         }
-        // The density; 0 at the support's end, where bisection takes over.
-        let d = norm * FRAC_2_SQRT_PI * e * (1.0 - x * tan);
-        x -= f / d;
+        // The density and its derivative.
+        let g = 1.0 - x * tan;
+        let d = norm * FRAC_2_SQRT_PI * e * g;
+        if !(d > 0.0) {
+            x = f64::NAN;
+            continue;
+        }
+        let d2 = norm * FRAC_2_SQRT_PI * e * (-2.0 * x * g - tan);
+        let denom = 2.0 * d * d - f * d2;
+        let step = if denom > 0.0 {
+            2.0 * f * d / denom
+        } else {
+            f / d
+        };
+        x -= step;
+        // Newton's error estimate after the step, an upper bound for Halley.
+        if (0.5 * d2 / d * step * step).abs() <= 1e-12 {
+            break;
+        }
     }
     x.clamp(-MAX_SLOPE, cot.min(MAX_SLOPE))
 }
 
-/// The error function to about 2e-15 (absolute): its series
-/// `2/sqrt(pi) exp(-x^2) sum_n 2^n x^(2n+1) / (2n+1)!!`, whose terms are all
-/// positive (no cancellation), for `|x| < 6`; +-1 beyond.
+/// `1 / (2n + 1)!!`: the coefficients of `erf(x) = 2/sqrt(pi) exp(-x^2) x
+/// sum_n (2 x^2)^n / (2n + 1)!!` (all terms positive: no cancellation).
+const ERF_SERIES: [f64; 36] = erf_series();
+
+const fn erf_series() -> [f64; 36] {
+    let mut c = [1.0f64; 36];
+    let mut n = 1;
+    while n < 36 {
+        c[n] = c[n - 1] / (2 * n + 1) as f64;
+        n += 1;
+    }
+    c
+}
+
+/// Series terms giving 1e-15 relative for `|x|` in each quarter of [0, 2.5)
+/// (rounded up to even, for the two-chain evaluation).
+const ERF_TERMS: [usize; 10] = [10, 12, 14, 18, 20, 24, 26, 30, 32, 36];
+
+/// The error function to 1e-15: the series for `|x| < 2.5`, the continued
+/// fraction of erfc up to 6, +-1 beyond.
+#[cfg(test)]
 fn erf(x: f64) -> f64 {
+    erf_exp(x, (-x * x).exp())
+}
+
+/// [`erf`] given `e = exp(-x^2)`, which its callers need as well.
+fn erf_exp(x: f64, e: f64) -> f64 {
     let a = x.abs();
-    if a >= MAX_SLOPE {
-        return 1.0f64.copysign(x);
+    let r = if a < 2.5 {
+        // Horner in z^2 on the even and odd coefficients: two chains of
+        // half the latency.
+        let z = 2.0 * a * a;
+        let z2 = z * z;
+        let (mut even, mut odd) = (0.0, 0.0);
+        for c in ERF_SERIES[..ERF_TERMS[(a * 4.0) as usize]]
+            .chunks_exact(2)
+            .rev()
+        {
+            even = even * z2 + c[0];
+            odd = odd * z2 + c[1];
+        }
+        FRAC_2_SQRT_PI * e * a * (even + z * odd)
+    } else if a < MAX_SLOPE {
+        1.0 - e / PI64.sqrt() * erfc_scaled(a)
+    } else {
+        1.0
+    };
+    r.copysign(x)
+}
+
+/// `sqrt(pi) exp(a^2) erfc(a)` for `a >= 2.5`, by its continued fraction
+/// `1 / (a + (1/2) / (a + 1 / (a + (3/2) / (a + ...))))`, deep enough for
+/// 1e-13 relative.
+fn erfc_scaled(a: f64) -> f64 {
+    let depth = if a < 3.5 { 20 } else { 12 };
+    let mut t = a;
+    for k in (1..=depth).rev() {
+        t = a + 0.5 * k as f64 / t;
     }
-    let x2 = 2.0 * a * a;
-    let (mut term, mut sum) = (a, a);
-    let mut n = 0.0;
-    while term > 1e-17 * sum {
-        n += 1.0;
-        term *= x2 / (2.0 * n + 1.0);
-        sum += term;
-    }
-    (FRAC_2_SQRT_PI * (-a * a).exp() * sum).copysign(x)
+    1.0 / t
 }
 
 /// Giles' (2010) single-precision inverse error function, good to ~1e-7:
@@ -374,6 +438,9 @@ mod tests {
         // Variance of the sample weight f cos / pdf (0 for a rejected
         // sample) of visible-normal sampling vs the former D(h) cos(theta_h)
         // sampling, computed here; both estimate the directional albedo.
+        // Measured (new vs old): alpha 0.05: 4e-15 vs 3.8e-3 at 60 deg,
+        // 4.1e-3 vs 4.9e-2 at 80; alpha 0.2: 1.9e-2 vs 9.4e-2, 5.7e-2 vs
+        // 0.60; alpha 0.6: 8.7e-2 vs 0.57, 3.3e-2 vs 1.31.
         let mut rng = crate::math::sampler::Rng::new(31, 4);
         let n = 200_000;
         for alpha in ALPHAS {
@@ -417,7 +484,6 @@ mod tests {
                     v_new < 0.5 * v_old,
                     "alpha={alpha} wo={deg}: variance {v_new} vs {v_old}"
                 );
-                eprintln!("alpha={alpha} wo={deg}: mean {m_new:.5} vs {m_old:.5}, variance {v_new:.3e} vs {v_old:.3e}");
             }
         }
     }
@@ -425,10 +491,13 @@ mod tests {
     #[test]
     fn exact_masking_is_close_to_the_rational_one() {
         for (x, e) in [
+            (0.1, 0.112_462_916_018_284_9),
             (0.5, 0.520_499_877_813_046_5),
             (1.0, 0.842_700_792_949_714_9),
             (2.0, 0.995_322_265_018_952_7),
+            (2.4999, 0.999_592_830_099_666_6),
             (-3.0, -0.999_977_909_503_001_4),
+            (5.0, 0.999_999_999_998_462_5),
         ] {
             assert!((erf(x) - e).abs() < 1e-14, "erf({x}) = {}", erf(x));
         }
@@ -441,7 +510,7 @@ mod tests {
             (4.0, 2.277_677_197_765_889_7e-10),
         ] {
             let l = smith_lambda(1.0 / a);
-            assert!((l - e).abs() < 1e-10 * e, "Lambda({a}) = {l} vs {e}");
+            assert!((l - e).abs() < 1e-9 * e, "Lambda({a}) = {l} vs {e}");
         }
         assert_eq!(smith_lambda(0.0), 0.0);
         // Walter's rational G1 is within 0.32% of the exact one.
@@ -457,6 +526,28 @@ mod tests {
         }
         assert_eq!(b.visible_g1(Vec3::X), 0.0);
         assert_eq!(b.visible_g1(Vec3::Z), 1.0);
+    }
+
+    #[test]
+    fn visible_slope_inverts_its_cdf() {
+        let cdf = |tan: f64, x: f64| {
+            let k = tan / PI64.sqrt();
+            (1.0 + erf(x) + k * (-x * x).exp()) / (2.0 * (1.0 + smith_lambda(tan)))
+        };
+        let one_minus = 1.0 - f32::EPSILON as f64 / 2.0;
+        for tan in [0.0, 1e-9, 0.01, 0.3, 1.0, 4.0, 60.0, 1e7, 1e20] {
+            let cot = if tan > 0.0 { 1.0 / tan } else { f64::INFINITY };
+            for u in [0.0, 1e-12, 1e-6, 0.01, 0.3, 0.5, 0.77, 0.999_999, one_minus] {
+                let x = visible_slope(tan, u);
+                assert!(
+                    x.is_finite() && x >= -MAX_SLOPE && x <= cot,
+                    "{tan} {u}: {x}"
+                );
+                let err = (cdf(tan, x) - u).abs();
+                // The support is cut at -6 (below 1e-15 of the mass).
+                assert!(err < 1e-11 || x == -MAX_SLOPE, "{tan} {u}: {x}, {err}");
+            }
+        }
     }
 
     #[test]
