@@ -141,3 +141,126 @@ fn lambert_points_are_never_discarded_by_the_view_cone() {
         "the orbit must invalidate some glossy points"
     );
 }
+
+fn fresco() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_fresco"))
+}
+
+#[test]
+fn expect_bounds_fail_the_render_and_name_the_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let expect = dir.path().join("expect.json");
+    // helico reuses under 0.6 on frame 2 (measured 0.38) and well over 0 later
+    std::fs::write(
+        &expect,
+        r#"{"rules": [{"frames": "2", "min_reuse_ratio": 0.6}, {"max_nonfinite_pixels": 0}]}"#,
+    )
+    .unwrap();
+    let run = |expect: &std::path::Path| {
+        fresco()
+            .args([
+                "render",
+                shot("helico.usda").to_str().unwrap(),
+                "--mode",
+                "cached",
+                "--frames",
+                "1-3",
+            ])
+            .args([
+                "--res",
+                "96x54",
+                "--quiet",
+                "--expect",
+                expect.to_str().unwrap(),
+            ])
+            .args(["-o", dir.path().join("h.####.exr").to_str().unwrap()])
+            .output()
+            .unwrap()
+    };
+    let out = run(&expect);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("frame 2: reuse ratio") && !err.contains("frame 3"),
+        "{err}"
+    );
+    std::fs::write(
+        &expect,
+        r#"{"rules": [{"frames": "2-3", "min_reuse_ratio": 0.05, "max_shaded_fraction": 0.5}]}"#,
+    )
+    .unwrap();
+    let out = run(&expect);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::fs::write(&expect, r#"{"rules": [{"min_reuse_ratio": "high"}]}"#).unwrap();
+    assert_eq!(
+        run(&expect).status.code(),
+        Some(2),
+        "a malformed expectation file is an error"
+    );
+}
+
+#[test]
+fn a_chunk_with_warmup_matches_the_uninterrupted_render() {
+    let dir = tempfile::tempdir().unwrap();
+    let render = |frames: &str, warmup: &str, name: &str| {
+        let out = fresco()
+            .args([
+                "render",
+                shot("helico.usda").to_str().unwrap(),
+                "--mode",
+                "cached",
+                "--frames",
+                frames,
+            ])
+            .args([
+                "--res",
+                "64x36",
+                "--quiet",
+                "--no-preview",
+                "--warmup",
+                warmup,
+            ])
+            .args([
+                "-o",
+                dir.path()
+                    .join(format!("{name}.####.exr"))
+                    .to_str()
+                    .unwrap(),
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    render("1-5", "0", "full");
+    render("4-5", "3", "chunk");
+    render("4-5", "0", "cold");
+    let read = |name: &str| {
+        let p = dir.path().join(name);
+        fresco::output::exr::read_channels(&p)
+            .unwrap()
+            .rgb(&p)
+            .unwrap()
+    };
+    assert!(
+        !dir.path().join("chunk.0003.exr").exists(),
+        "warm-up frames are not written"
+    );
+    assert_eq!(
+        read("full.0005.exr"),
+        read("chunk.0005.exr"),
+        "warmed-up chunk differs"
+    );
+    assert_ne!(
+        read("full.0005.exr"),
+        read("cold.0005.exr"),
+        "without warm-up the cache starts empty"
+    );
+}
