@@ -264,3 +264,46 @@ fn a_chunk_with_warmup_matches_the_uninterrupted_render() {
         "without warm-up the cache starts empty"
     );
 }
+
+#[test]
+fn stats_json_of_every_mode_follows_its_schema() {
+    let text = std::fs::read_to_string(repo().join("schemas/stats.schema.json")).unwrap();
+    let validator = jsonschema::validator_for(&serde_json::from_str(&text).unwrap()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    for mode in ["mis", "adaptive", "cached"] {
+        let out = fresco()
+            .args([
+                "render",
+                shot("helico.usda").to_str().unwrap(),
+                "--mode",
+                mode,
+                "--frames",
+                "1-2",
+            ])
+            .args(["--res", "48x27", "--spp", "2", "--quiet", "--no-preview"])
+            .args([
+                "-o",
+                dir.path()
+                    .join(format!("{mode}.####.exr"))
+                    .to_str()
+                    .unwrap(),
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        for f in [1, 2] {
+            let path = dir.path().join(format!("{mode}.000{f}.json"));
+            let value: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            let errors: Vec<String> = validator
+                .iter_errors(&value)
+                .map(|e| format!("{e} at {}", e.instance_path))
+                .collect();
+            assert!(errors.is_empty(), "{mode} frame {f}: {errors:#?}");
+        }
+    }
+}
