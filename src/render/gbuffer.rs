@@ -7,15 +7,14 @@
 //! ID describing the reflected object"), carried with the mirror's tint.
 
 use glam::{Vec2, Vec3};
-use rayon::prelude::*;
 
 use crate::camera::Camera;
 use crate::integrate::{shading_frame, RayCounts, MAX_MIRROR_DEPTH};
 use crate::material::Bsdf;
 use crate::trace::Ray;
 
+use super::tiles::map_pixels;
 use super::world::{Surface, World};
-use super::TILE;
 
 /// The surface a pixel shows, after mirror bounces.
 #[derive(Clone, Copy, Debug)]
@@ -59,6 +58,18 @@ pub struct GBuffer {
     pub rays: RayCounts,
 }
 
+impl Default for GPixel {
+    fn default() -> Self {
+        GPixel {
+            shading: None,
+            direct: Vec3::ZERO,
+            depth: f32::INFINITY,
+            normal: Vec3::ZERO,
+            object: -1.0,
+        }
+    }
+}
+
 impl GBuffer {
     pub fn at(&self, x: usize, y: usize) -> &GPixel {
         &self.pixels[y * self.width + x]
@@ -70,53 +81,22 @@ impl GBuffer {
 /// radiance is averaged over `env_spp` jittered rays so that tiny bright
 /// lamps, seen or mirrored, are not aliased.
 pub fn build(world: &World, camera: &Camera, env_spp: u32, seed: u32, frame: u32) -> GBuffer {
-    let (w, h) = (camera.width, camera.height);
-    let tiles_x = w.div_ceil(TILE);
-    let tiles: Vec<(usize, usize)> = (0..h.div_ceil(TILE))
-        .flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty)))
-        .collect();
-    let results: Vec<(Vec<(usize, GPixel)>, RayCounts)> = tiles
-        .par_iter()
-        .map(|&(tx, ty)| {
-            let mut rays = RayCounts::default();
-            let mut out = Vec::with_capacity(TILE * TILE);
-            for y in ty * TILE..((ty + 1) * TILE).min(h) {
-                for x in tx * TILE..((tx + 1) * TILE).min(w) {
-                    let mut px = pixel(
-                        world,
-                        camera,
-                        Vec2::new(x as f32 + 0.5, y as f32 + 0.5),
-                        &mut rays,
-                    );
-                    if px.shading.is_none() && env_spp > 1 {
-                        px.direct =
-                            environment_pixel(world, camera, x, y, env_spp, seed, frame, &mut rays)
-                                .unwrap_or(px.direct);
-                    }
-                    out.push((y * w + x, px));
-                }
-            }
-            (out, rays)
-        })
-        .collect();
-    let empty = GPixel {
-        shading: None,
-        direct: Vec3::ZERO,
-        depth: f32::INFINITY,
-        normal: Vec3::ZERO,
-        object: -1.0,
-    };
-    let mut pixels = vec![empty; w * h];
-    let mut rays = RayCounts::default();
-    for (tile, r) in results {
-        rays.add(&r);
-        for (i, p) in tile {
-            pixels[i] = p;
+    let (pixels, rays) = map_pixels(camera.width, camera.height, |x, y, rays| {
+        let mut px = pixel(
+            world,
+            camera,
+            Vec2::new(x as f32 + 0.5, y as f32 + 0.5),
+            rays,
+        );
+        if px.shading.is_none() && env_spp > 1 {
+            px.direct = environment_pixel(world, camera, x, y, env_spp, seed, frame, rays)
+                .unwrap_or(px.direct);
         }
-    }
+        px
+    });
     GBuffer {
-        width: w,
-        height: h,
+        width: camera.width,
+        height: camera.height,
         pixels,
         rays,
     }
@@ -152,13 +132,7 @@ fn environment_pixel(
 pub fn pixel(world: &World, camera: &Camera, raster: Vec2, rays: &mut RayCounts) -> GPixel {
     let cr = camera.ray(raster);
     rays.camera += 1;
-    let mut out = GPixel {
-        shading: None,
-        direct: Vec3::ZERO,
-        depth: f32::INFINITY,
-        normal: Vec3::ZERO,
-        object: -1.0,
-    };
+    let mut out = GPixel::default();
     let Some(first) = world.intersect(&Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar)) else {
         out.direct = world.env.eval(cr.dir);
         return out;

@@ -5,12 +5,12 @@
 
 pub mod adaptive;
 pub mod gbuffer;
+pub mod tiles;
 pub mod world;
 
 use std::time::Instant;
 
 use glam::Vec2;
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::cache::{Cache, CacheSettings};
@@ -174,7 +174,8 @@ pub struct RenderedFrame {
     pub stats: FrameStats,
 }
 
-pub const TILE: usize = 16;
+use tiles::map_pixels;
+pub use tiles::TILE;
 
 /// Renders frames of one shot in order, carrying state (change tracking,
 /// acceleration structures) from frame to frame.
@@ -290,34 +291,9 @@ impl<'s> Renderer<'s> {
 
     /// Every pixel, `spp` jittered camera samples, one MIS pair each.
     fn render_mis(&self, camera: &Camera, frame: i64) -> (Vec<PixelOut>, RayCounts) {
-        let (w, h) = (self.params.width, self.params.height);
-        let tiles_x = w.div_ceil(TILE);
-        let tiles: Vec<(usize, usize)> = (0..h.div_ceil(TILE))
-            .flat_map(|ty| (0..tiles_x).map(move |tx| (tx, ty)))
-            .collect();
-        let results: Vec<(Vec<(usize, PixelOut)>, RayCounts)> = tiles
-            .par_iter()
-            .map(|&(tx, ty)| {
-                let mut rays = RayCounts::default();
-                let mut out = Vec::with_capacity(TILE * TILE);
-                for y in ty * TILE..((ty + 1) * TILE).min(h) {
-                    for x in tx * TILE..((tx + 1) * TILE).min(w) {
-                        let px = self.pixel_mis(camera, frame, x, y, &mut rays);
-                        out.push((y * w + x, px));
-                    }
-                }
-                (out, rays)
-            })
-            .collect();
-        let mut pixels = vec![PixelOut::default(); w * h];
-        let mut rays = RayCounts::default();
-        for (tile, r) in results {
-            rays.add(&r);
-            for (i, p) in tile {
-                pixels[i] = p;
-            }
-        }
-        (pixels, rays)
+        map_pixels(self.params.width, self.params.height, |x, y, rays| {
+            self.pixel_mis(camera, frame, x, y, rays)
+        })
     }
 
     fn pixel_mis(
