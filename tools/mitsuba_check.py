@@ -45,6 +45,28 @@ def write_mask(path, mask):
         f.write(path)
 
 
+def resample_for_mitsuba(src, dst):
+    """Mitsuba's envmap puts texel column i at u = i/W and row j at v = j/(H-1);
+    fresco (USD) puts texel centres at ((i+0.5)/W, (j+0.5)/H). Resample the map
+    onto Mitsuba's grid with fresco's own bilinear lookup, so that both render
+    the same radiance in every direction (a half-texel shift of the tiny lamps
+    otherwise shows in every glossy highlight)."""
+    with OpenEXR.File(src) as f:
+        ch = f.channels()
+        img = np.array(ch["RGB"].pixels) if "RGB" in ch else np.stack([np.array(ch[c].pixels) for c in "RGB"], -1)
+    img = img.astype(np.float64)
+    h, w = img.shape[:2]
+    x = np.arange(w) / w * w - 0.5
+    y = np.arange(h) / (h - 1) * h - 0.5
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = (x - x0)[None, :, None], (y - y0)[:, None, None]
+    t = lambda xx, yy: img[np.clip(yy, 0, h - 1)[:, None], np.mod(xx, w)[None, :]]
+    out = (t(x0, y0) * (1 - fx) + t(x0 + 1, y0) * fx) * (1 - fy) + (t(x0, y0 + 1) * (1 - fx) + t(x0 + 1, y0 + 1) * fx) * fy
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with OpenEXR.File(header, {"RGB": out.astype(np.float32)}) as f:
+        f.write(dst)
+
+
 def compare(a, b, mask):
     out = run([FRESCO, "compare", a, b, "--mask", mask, "--json"], capture_output=True, text=True)
     return json.loads(out.stdout)
@@ -59,6 +81,8 @@ def main():
     ap.add_argument("--variants", default="scalar_rgb,llvm_ad_rgb")
     ap.add_argument("--sampler", default="multijitter")
     ap.add_argument("-o", "--output", default=None)
+    ap.add_argument("--no-resample-envmap", dest="resample_envmap", action="store_false",
+                    help="give Mitsuba the EXR as is (its texel grid is half a texel off ours)")
     args = ap.parse_args()
     name = os.path.splitext(os.path.basename(args.shot))[0]
     out = os.path.abspath(args.output or os.path.join(ROOT, "out", "xcheck", name))
@@ -80,6 +104,17 @@ def main():
     run([FRESCO, "mitsuba", shot, "--frame", str(args.frame), "--res", args.res, "--spp", str(args.spp),
          "--sampler", args.sampler, "-o", mts_dir], capture_output=True)
     export = json.load(open(os.path.join(mts_dir, "export.json")))
+    xml = open(export["xml"]).read()
+    marker = 'name="filename" value="'
+    if args.resample_envmap and marker + "/" in xml and ".exr" in xml:
+        start = xml.index(marker) + len(marker)
+        env = xml[start:xml.index('"', start)]
+        if env.endswith(".exr"):
+            local = os.path.join(mts_dir, "envmap_mitsuba_grid.exr")
+            resample_for_mitsuba(env, local)
+            xml = xml.replace(marker + env, marker + local)
+            open(export["xml"], "w").write(xml)
+            results["envmap_resampled"] = local
 
     # mask: pixels whose first camera hit is a mirror, dilated by one pixel
     ids = read_channel(ours[1], "objectId")
@@ -108,6 +143,7 @@ def main():
             if variant.startswith("llvm"):
                 import drjit as dr
                 dr.eval(img)
+                dr.sync_thread()
             seconds = time.time() - t
             path = os.path.join(out, f"mitsuba_{variant}_seed{seed}.exr")
             mi.Bitmap(img).write(path)
