@@ -58,6 +58,13 @@ motion.usda (48 tc/s, 24 fps, frames 1..48):
     /World/Cube  unit cube, translate = (0.25 * (t - 1), 0.5, 0)  -> (12, 0, 0) units/s
     /World/Rotor translate (3, 1.5, -3), rotateY = 2.5 * (t - 1) deg
                  -> 120 deg/s = (0, 2*pi/3, 0) rad/s
+sweep.usda (24 tc/s): /World/Bar (a 2.4 x 0.08 x 0.08 m bar) translate (0, 1, 0),
+    rotateY = 2.5 * (t - 1) deg -> (0, 60 deg/s = pi/3 rad/s, 0): it spins in place, so
+    its origin does not move (the paper's linear motion model sees no motion at all).
+    Its lamp60 shadow sweeps the Lambert ground; the bar is thin, so from the ground it
+    covers little of the hemisphere (the occlusion-ratio test cannot see its shadow
+    move) while it blocks the lamp fully: only the temporal bandwidth expires the
+    points its shadow leaves.
 constant_env.usda: static Lambert ground (albedo 0.5) and sphere (albedo 0.8, r = 1,
     centre (0, 1, 0)) under the constant (1, 1, 1) dome.
 
@@ -739,6 +746,20 @@ def shot_motion():
     return stage
 
 
+def shot_sweep():
+    stage = new_stage()
+    F = frames(stage)
+    ground_mat = add_material(stage, "Ground", (0.5, 0.5, 0.5), roughness=0.9)
+    bar_mat = add_material(stage, "Bar", (0.2, 0.2, 0.22), roughness=0.8)
+    g, _ = grid_xz(-4, 4, -4, 4, 8, 8)
+    add_mesh(stage, "/World/Ground", g, ground_mat, closed=False)
+    add_mesh(stage, "/World/Bar", box(1.2, 0.04, 0.04), bar_mat,
+             translate=(0.0, 1.0, 0.0), rotate_y={t: lin(t, 1, 2.5) for t in F})
+    add_camera(stage, eye=(0.0, 4.5, 3.5), target=(-0.2, 0.0, -0.4))
+    add_dome(stage, SKY_LAMPS)
+    return stage
+
+
 def shot_constant_env():
     stage = new_stage()
     ground_mat = add_material(stage, "Ground", (0.5, 0.5, 0.5), roughness=1.0)
@@ -760,6 +781,7 @@ SHOTS = [
     ("deform.usda", shot_deform),
     ("motion.usda", shot_motion),
     ("constant_env.usda", shot_constant_env),
+    ("sweep.usda", shot_sweep),
 ]
 
 

@@ -129,6 +129,24 @@ fn velocity(ctx: &PointContext, prim: u32, p: Vec3) -> DVec3 {
     }
 }
 
+/// Angular velocity of the lighting as seen from a receiver on `prim`, in
+/// the receiver's object space (where its cache entry lives): the dome's
+/// rotation minus the receiver's own (radians / second). A spinning object
+/// carries its entries with it while the distant light stays put, so its
+/// shading changes as if the dome turned the other way (Egan et al. 2009
+/// applied to the receiver; beyond the paper). The paper's linear motion
+/// model has no angular velocity, so there only the dome counts.
+fn lighting_rotation(ctx: &PointContext, prim: u32) -> DVec3 {
+    let Some(frame) = &ctx.world.frame else {
+        return DVec3::ZERO;
+    };
+    let receiver = match ctx.motion {
+        MotionModel::Rigid if ctx.animated => frame.prims[prim as usize].motion.angular,
+        _ => DVec3::ZERO,
+    };
+    frame.dome.angular_velocity - receiver
+}
+
 /// Shades one radiance point at `sp` for pixel `pixel`.
 pub fn shade_point(
     ctx: &PointContext,
@@ -275,12 +293,7 @@ pub fn shade_point(
         }
         None => (Vec3::ZERO, 0.0, 0.0, f64::INFINITY, 0.0),
     };
-    let b_dome = match &world.frame {
-        Some(f) if f.dome.angular_velocity != DVec3::ZERO => {
-            dome_rotation_bandwidth(f.dome.angular_velocity, b_l)
-        }
-        _ => 0.0,
-    };
+    let b_dome = dome_rotation_bandwidth(lighting_rotation(ctx, s.prim), b_l);
     let chain = ChainParams::new(ChainInputs {
         light_bandwidth: b_l,
         cos_theta_i: frame.n.dot(cone.mu).abs() as f64,

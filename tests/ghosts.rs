@@ -1,0 +1,181 @@
+//! Shadow ghosts (the paper's Figure 10): the temporal bandwidth B_t must
+//! expire the cached points a moving shadow leaves behind. `sweep.usda` is made
+//! for it: a thin bar spins in place above a Lambert ground, so its lamp
+//! shadow sweeps the ground while the bar covers too little of the
+//! hemisphere for the occlusion-ratio test to notice. The paper's linear
+//! motion model sees no motion at all there (the bar's origin is still), so
+//! it behaves like B_t off; `v + omega x r` does not.
+//!
+//! Ghost error is measured where ghosts can be: ground pixels that some
+//! earlier reference frame showed in shadow and that the current reference
+//! shows lit (the region the shadow has left). Everywhere else the three runs
+//! differ only by noise and the sparse reconstruction's own error, which
+//! would drown the comparison.
+
+mod common;
+
+use common::*;
+use fresco::integrate::point::MotionModel;
+use fresco::render::{Mode, RenderParams, RenderedFrame, Renderer};
+use fresco::scene::Scene;
+
+const WIDTH: usize = 128;
+const HEIGHT: usize = 72;
+const LAST: i64 = 10;
+
+fn render(p: RenderParams) -> Vec<RenderedFrame> {
+    let scene = Scene::load(shot("sweep.usda")).unwrap();
+    let mut r = Renderer::new(&scene, p).unwrap();
+    (1..=LAST).map(|f| r.render(f).unwrap()).collect()
+}
+
+fn params(mode: Mode) -> RenderParams {
+    RenderParams {
+        mode,
+        width: WIDTH,
+        height: HEIGHT,
+        seed: 3,
+        ..RenderParams::default()
+    }
+}
+
+fn luminance(c: &[f32; 3]) -> f32 {
+    (c[0] + c[1] + c[2]) / 3.0
+}
+
+fn object_ids(f: &RenderedFrame) -> &[f32] {
+    &f.image.aovs.iter().find(|a| a.name == "objectId").unwrap().data
+}
+
+/// Per frame, the pixels the shadow has left: ground (the object seen at the
+/// pixel in frame 1 and now), darker than 0.9x its current value in some
+/// earlier reference frame, and now within 3% of its brightest so far.
+fn left_by_the_shadow(refs: &[RenderedFrame]) -> Vec<Vec<bool>> {
+    let n = WIDTH * HEIGHT;
+    let ground = object_ids(&refs[0]);
+    (0..refs.len())
+        .map(|k| {
+            let ids = object_ids(&refs[k]);
+            (0..n)
+                .map(|i| {
+                    let now = luminance(&refs[k].image.rgb[i]);
+                    let past = refs[..k].iter().map(|r| luminance(&r.image.rgb[i]));
+                    let brightest = past.clone().fold(now, f32::max);
+                    let was_dark = past.clone().any(|l| l < 0.9 * now);
+                    ids[i] == ground[i] && was_dark && now >= 0.97 * brightest
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Squared error summed over frames 5..=LAST inside the masks, and the pixel count.
+fn masked_squared_error(
+    run: &[RenderedFrame],
+    refs: &[RenderedFrame],
+    masks: &[Vec<bool>],
+) -> (f64, usize) {
+    let (mut se, mut count) = (0.0f64, 0usize);
+    for k in 4..run.len() {
+        let e = fresco::metrics::compare(&run[k].image.rgb, &refs[k].image.rgb, Some(&masks[k]));
+        se += e.rmse * e.rmse * e.pixels as f64;
+        count += e.pixels;
+    }
+    (se, count)
+}
+
+fn rays(run: &[RenderedFrame]) -> u64 {
+    run.iter().map(|f| f.stats.rays_total).sum()
+}
+
+/// The variants compared, as (name, parameters).
+fn variants(seed: u32) -> [(&'static str, RenderParams); 4] {
+    let cached = RenderParams {
+        seed,
+        ..params(Mode::Cached)
+    };
+    [
+        ("B_t on", cached.clone()),
+        (
+            "B_t off",
+            RenderParams {
+                temporal: false,
+                ..cached.clone()
+            },
+        ),
+        (
+            "linear motion",
+            RenderParams {
+                motion: MotionModel::Linear,
+                ..cached
+            },
+        ),
+        (
+            "no cache",
+            RenderParams {
+                seed,
+                ..params(Mode::Adaptive)
+            },
+        ),
+    ]
+}
+
+#[test]
+fn temporal_bandwidth_removes_the_shadow_ghosts() {
+    let refs = render(RenderParams {
+        spp: 256,
+        seed: 7919,
+        ..params(Mode::Mis)
+    });
+    let masks = left_by_the_shadow(&refs);
+    // pooled over three seeds: one seed's ghosts are a few hundred pixels
+    let (mut se, mut count, mut ray_count) = ([0.0f64; 4], [0usize; 4], [0u64; 4]);
+    for seed in [0, 1, 3] {
+        for (v, (name, p)) in variants(seed).into_iter().enumerate() {
+            let run = render(p);
+            if name == "B_t off" {
+                for f in &run[1..] {
+                    let c = f.stats.sparse.as_ref().unwrap().cache.as_ref().unwrap();
+                    assert_eq!(c.discards.b_t, 0, "B_t off discards nothing by lifespan");
+                }
+            }
+            let (e, n) = masked_squared_error(&run, &refs, &masks);
+            se[v] += e;
+            count[v] += n;
+            ray_count[v] += rays(&run);
+        }
+    }
+    assert!(count[0] > 1000, "the shadow must leave a region ({} pixels)", count[0]);
+    let mse: Vec<f64> = (0..4).map(|v| se[v] / count[v] as f64).collect();
+    // ghost error: the squared error reuse adds over rendering every frame afresh
+    let ghost: Vec<f64> = mse.iter().map(|m| m - mse[3]).collect();
+    for (v, (name, _)) in variants(0).iter().enumerate() {
+        eprintln!(
+            "{name}: RMSE {:.4}, ghost MSE {:+.5}, rays {}",
+            mse[v].sqrt(),
+            ghost[v],
+            ray_count[v]
+        );
+    }
+    // measured at 128x72 (seeds 0, 1, 3 pooled): ghost MSE with B_t 0.00074
+    // (RMSE 0.079), without 0.0047 (RMSE 0.101): 6.4x; no cache RMSE 0.074.
+    // Linear motion sees the spinning bar as still and equals B_t off.
+    // Asserted with a 2x margin.
+    assert!(
+        ghost[1] >= 3.0 * ghost[0].max(0.0),
+        "B_t off ghost {} vs on {}",
+        ghost[1],
+        ghost[0]
+    );
+    assert!(
+        ghost[2] >= 3.0 * ghost[0].max(0.0),
+        "linear ghost {} vs rigid {}",
+        ghost[2],
+        ghost[0]
+    );
+    // B_t off ghosts are no rounding error: they add over a third of the
+    // no-cache squared error (measured: 0.0047 / 0.0055 = 0.85)
+    assert!(ghost[1] >= 0.33 * mse[3], "{} vs {}", ghost[1], mse[3]);
+    // and the cache still saves work over no cache
+    assert!(ray_count[0] < ray_count[3], "{ray_count:?}");
+}
