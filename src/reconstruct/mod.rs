@@ -2,7 +2,9 @@
 //! over the sparse radiance points.
 //!
 //! Owns: gathering, for every pixel, the points of its own group (same object,
-//! seen directly or through the same mirror) within `f_max` pixels, weighting
+//! seen directly or through the same mirror) and material within `f_max`
+//! pixels (an object whose faces carry two materials, a GeomSubset split,
+//! must not bleed one into the other across the seam), weighting
 //! them by their feature distances {p, n, mu_v, sigma_v}, and multiplying the
 //! texture after the filter. A pixel with no usable neighbour is reported as a
 //! hole so the caller can give it a point of its own. Does not own where
@@ -117,6 +119,14 @@ pub struct Reconstruction {
     pub holes: Vec<usize>,
 }
 
+/// Material of the surface at the pixel a point sits on: where it was shaded,
+/// or for a reused point where it landed, which the cache's z-test and
+/// spatial test tie to the same surface.
+fn material_at(gbuffer: &GBuffer, pixel: u32) -> Option<usize> {
+    let sp = gbuffer.pixels.get(pixel as usize)?.shading.as_ref()?;
+    Some(sp.surface.material)
+}
+
 /// Eq. 20: L_i = T_i sum_p W_{p->i} L_p / sum_p W_{p->i}, over the points of
 /// the pixel's group within `radius_px(i)` pixels (at most `f_max`).
 pub fn reconstruct(
@@ -138,13 +148,14 @@ pub fn reconstruct(
                 return (px.direct, false);
             };
             let group = sp.group();
+            let material = sp.surface.material;
             let (x, y) = (i % w, i / w);
             let radius = radius_px[i].clamp(1.0, f_max).ceil() as usize;
             let mut sum = Vec3::ZERO;
             let mut weight = 0.0f32;
             for id in grid.around(x, y, radius) {
                 let p = &points[id as usize];
-                if p.group != group {
+                if p.group != group || material_at(gbuffer, p.pixel) != Some(material) {
                     continue;
                 }
                 let wgt = bilateral_weight(sigmas, sp.surface.p, sp.surface.ns, &features[i], p);
