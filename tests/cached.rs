@@ -307,3 +307,60 @@ fn stats_json_of_every_mode_follows_its_schema() {
         }
     }
 }
+
+/// Per-frame error of `cached` against a converged reference, next to the
+/// error of `adaptive` (the same sparse renderer with no reuse) on the same
+/// frame: reuse must not cost more than a bounded share of accuracy.
+fn cached_and_fresh_display_rmse(name: &str, frames: std::ops::RangeInclusive<i64>) -> Vec<(f64, f64)> {
+    let (w, h) = (128, 72);
+    let refs = self::frames(
+        name,
+        RenderParams {
+            mode: Mode::Mis,
+            spp: 256,
+            seed: 7919,
+            ..params(w, h)
+        },
+        frames.clone(),
+    );
+    let cached = self::frames(name, params(w, h), frames.clone());
+    let fresh = self::frames(
+        name,
+        RenderParams {
+            mode: Mode::Adaptive,
+            ..params(w, h)
+        },
+        frames,
+    );
+    let rel = |a: &RenderedFrame, r: &RenderedFrame| {
+        fresco::metrics::compare(&a.image.rgb, &r.image.rgb, None).display_rmse
+    };
+    refs.iter()
+        .zip(cached.iter().zip(fresh.iter()))
+        .map(|(r, (c, f))| (rel(c, r), rel(f, r)))
+        .collect()
+}
+
+#[test]
+fn every_cached_frame_stays_within_its_error_bound() {
+    // display RMSE (both images clipped to [0, 1], what a viewer sees; linear
+    // RMSE and relative MSE are dominated by single lamp-highlight pixels, a
+    // firefly that a reused point keeps for a few frames) at 128x72, frames 1-5.
+    // Measured cached / adaptive: helico 0.92-1.00, car 1.000 (its orbit
+    // reuses little), static 0.98-1.005; worst cached frame 0.059 (static).
+    // Bounds: reuse may cost at most 15% over rendering the frame afresh, and
+    // no frame exceeds 0.075 (1.25x the worst measured).
+    for name in ["helico.usda", "car.usda", "static.usda"] {
+        let errors = cached_and_fresh_display_rmse(name, 1..=5);
+        for (k, (cached, fresh)) in errors.iter().enumerate() {
+            eprintln!("{name} frame {}: cached {cached:.5} adaptive {fresh:.5} ratio {:.3}", k + 1, cached / fresh);
+        }
+        for (k, (cached, fresh)) in errors.iter().enumerate() {
+            assert!(
+                *cached <= 1.15 * fresh && *cached <= 0.075,
+                "{name} frame {}: cached display RMSE {cached} vs adaptive {fresh}",
+                k + 1
+            );
+        }
+    }
+}

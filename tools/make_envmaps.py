@@ -111,30 +111,44 @@ def sky(y):
     return GROUND * (1.0 - w) + above * w
 
 
-def sky_image(width, height):
-    u = (np.arange(width) + 0.5) / width
-    v = (np.arange(height) + 0.5) / height
+# Texel grids: texel (i, j) covers u in [(i + shift) / W, (i + 1 + shift) / W]
+# and v in [(j + shift) / denom, (j + 1 + shift) / denom], (shift, denom(H)).
+# USD (fresco): centres at ((i + 0.5) / W, (j + 0.5) / H). Mitsuba 3's envmap:
+# column i at u = i / W, row j at v = j / (H - 1) (only for the cross-check,
+# which renders the same analytic map on each renderer's own grid).
+GRIDS = {
+    "usd": (0.0, 0.0, lambda h: h),
+    "mitsuba": (-0.5, -0.5, lambda h: h - 1),
+}
+
+
+def sky_image(width, height, grid="usd"):
+    su, sv, denom = GRIDS[grid]
+    u = (np.arange(width) + 0.5 + su) / width
+    v = (np.arange(height) + 0.5 + sv) / denom(height)
     uu, vv = np.meshgrid(u, v)
     _, y, _ = uv_to_dir(uu, vv)
     return sky(y)
 
 
-def add_lamp(img, d, radiance):
+def add_lamp(img, d, radiance, grid="usd"):
     """Replace the sky by the lamp inside the disc, with supersampled coverage."""
     height, width, _ = img.shape
+    su, sv, denom = GRIDS[grid]
+    rows_per_v = denom(height)
     d = d / np.linalg.norm(d)
     _, v0 = dir_to_uv(d)
     cos_r = math.cos(LAMP_RADIUS)
     # rows that can touch the disc (the lamps are far from the poles)
-    j0 = max(0, int(math.floor((v0 - LAMP_RADIUS / math.pi) * height)) - 1)
-    j1 = min(height, int(math.ceil((v0 + LAMP_RADIUS / math.pi) * height)) + 1)
+    j0 = max(0, int(math.floor((v0 - LAMP_RADIUS / math.pi) * rows_per_v - sv)) - 1)
+    j1 = min(height, int(math.ceil((v0 + LAMP_RADIUS / math.pi) * rows_per_v - sv)) + 1)
     n = SUPERSAMPLE
     sub = (np.arange(n) + 0.5) / n
     rows = np.arange(j0, j1)
     cols = np.arange(width)
     # sample positions: (rows, cols, n, n)
-    vs = (rows[:, None, None, None] + sub[None, None, :, None]) / height
-    us = (cols[None, :, None, None] + sub[None, None, None, :]) / width
+    vs = (rows[:, None, None, None] + sub[None, None, :, None] + sv) / rows_per_v
+    us = (cols[None, :, None, None] + sub[None, None, None, :] + su) / width
     vs, us = np.broadcast_arrays(vs, us)
     x, y, z = uv_to_dir(us, vs)
     inside = (x * d[0] + y * d[1] + z * d[2]) >= cos_r
@@ -188,18 +202,32 @@ def report(path):
     print(f"  {os.path.relpath(path, ROOT)}  {os.path.getsize(path)} bytes")
 
 
+def sky_lamps_image(grid="usd"):
+    """sky_lamps.exr's texels on `grid`, and what each lamp touched."""
+    img = sky_image(512, 256, grid)
+    lamp_info = []
+    for name, el, az, radiance in LAMPS:
+        d = lamp_direction(el, az)
+        texels = add_lamp(img, d, radiance, grid)
+        u, v = dir_to_uv(d)
+        lamp_info.append((name, el, az, radiance, d, u, v, texels))
+    return img, lamp_info
+
+
+# The analytic maps by file name, on a given grid (for tools/mitsuba_check.py).
+ANALYTIC = {
+    "sky_lamps.exr": lambda grid: sky_lamps_image(grid)[0],
+    "sky_soft.exr": lambda grid: sky_image(256, 128, grid),
+    "constant.exr": lambda grid: np.ones((32, 64, 3)),
+}
+
+
 def main():
     os.makedirs(ENV_DIR, exist_ok=True)
     os.makedirs(TEX_DIR, exist_ok=True)
     print("wrote:")
 
-    img = sky_image(512, 256)
-    lamp_info = []
-    for name, el, az, radiance in LAMPS:
-        d = lamp_direction(el, az)
-        texels = add_lamp(img, d, radiance)
-        u, v = dir_to_uv(d)
-        lamp_info.append((name, el, az, radiance, d, u, v, texels))
+    img, lamp_info = sky_lamps_image()
     path = os.path.join(ENV_DIR, "sky_lamps.exr")
     write_exr(path, img)
     report(path)

@@ -10,8 +10,10 @@ same frame as a Mitsuba scene, which Mitsuba's `direct` integrator renders
 twice per variant; pixels whose camera ray hits a mirror (which `direct`
 does not follow) are masked out, with a one-pixel border; `fresco compare`
 measures every pair. Agreement means: mean relative difference <= 1% and
-RMSE(fresco, Mitsuba) no larger than RMSE between two seeds of either
-renderer (the difference between renderers is within their noise).
+RMSE(fresco, Mitsuba) (pooled over both seed pairs) no larger than the RMSE
+between two seeds of either renderer (the difference between renderers is
+within their noise). Two unbiased renderers are expected to differ by the RMS
+of their two seed-pair RMSEs, printed beside it.
 Writes results.json in the output folder and prints a table.
 """
 import argparse
@@ -67,6 +69,25 @@ def resample_for_mitsuba(src, dst):
         f.write(dst)
 
 
+def envmap_for_mitsuba(src, dst):
+    """The environment on Mitsuba's texel grid. A fixture map is regenerated
+    from its analytic definition (tools/make_envmaps.py) on that grid, so both
+    renderers interpolate the same function sampled on their own grids;
+    resampling the texels instead would blur the 2.5-texel lamps twice (our
+    bilinear resample, then Mitsuba's bilinear lookup) and widen every
+    penumbra. Any other map is resampled."""
+    sys.path.insert(0, os.path.join(ROOT, "tools"))
+    import make_envmaps
+
+    fixture = os.path.join(make_envmaps.ENV_DIR, os.path.basename(src))
+    analytic = make_envmaps.ANALYTIC.get(os.path.basename(src))
+    if analytic is not None and os.path.isfile(fixture) and open(fixture, "rb").read() == open(src, "rb").read():
+        make_envmaps.write_exr(dst, analytic("mitsuba"))
+        return "analytic"
+    resample_for_mitsuba(src, dst)
+    return "resampled"
+
+
 def compare(a, b, mask):
     out = run([FRESCO, "compare", a, b, "--mask", mask, "--json"], capture_output=True, text=True)
     return json.loads(out.stdout)
@@ -111,10 +132,9 @@ def main():
         env = xml[start:xml.index('"', start)]
         if env.endswith(".exr"):
             local = os.path.join(mts_dir, "envmap_mitsuba_grid.exr")
-            resample_for_mitsuba(env, local)
+            results["envmap_mitsuba_grid"] = {"file": local, "how": envmap_for_mitsuba(env, local)}
             xml = xml.replace(marker + env, marker + local)
             open(export["xml"], "w").write(xml)
-            results["envmap_resampled"] = local
 
     # mask: pixels whose first camera hit is a mirror, dilated by one pixel
     ids = read_channel(ours[1], "objectId")
@@ -161,13 +181,19 @@ def main():
         rows += [(f"mitsuba {variant} seed1 vs seed2", noise_theirs), (f"fresco vs mitsuba {variant} (seed1)", cross),
                  (f"fresco vs mitsuba {variant} (seed2)", cross2)]
         noise = min(noise_ours["rmse"], noise_theirs["rmse"])
+        # both seed pairs pooled: one pair's RMSE is dominated by a handful of
+        # lamp-lit pixels and swings by 20% from seed to seed
+        pooled = ((cross["rmse"] ** 2 + cross2["rmse"] ** 2) / 2) ** 0.5
+        mean_rel = (cross["mean_relative_difference"] + cross2["mean_relative_difference"]) / 2
         verdicts[variant] = {
-            "mean_relative_difference": cross["mean_relative_difference"],
-            "rmse_cross": cross["rmse"],
+            "mean_relative_difference": mean_rel,
+            "rmse_cross": pooled,
             "rmse_noise_fresco": noise_ours["rmse"],
             "rmse_noise_mitsuba": noise_theirs["rmse"],
-            "agree": abs(cross["mean_relative_difference"]) <= 0.01 and cross["rmse"] <= max(noise_ours["rmse"], noise_theirs["rmse"]),
-            "within_smaller_noise": cross["rmse"] <= noise,
+            # two unbiased renderers differ by the RMS of their seed-pair noises
+            "rmse_cross_if_unbiased": ((noise_ours["rmse"] ** 2 + noise_theirs["rmse"] ** 2) / 2) ** 0.5,
+            "agree": abs(mean_rel) <= 0.01 and pooled <= max(noise_ours["rmse"], noise_theirs["rmse"]),
+            "within_smaller_noise": pooled <= noise,
         }
     results["comparisons"] = {name: r for name, r in rows}
     results["verdicts"] = verdicts
