@@ -65,6 +65,11 @@ pub struct RenderArgs {
     /// prime the cache so a chunk of a shot matches an uninterrupted render.
     #[arg(long, default_value_t = 0)]
     pub warmup: i64,
+    /// Skip frames whose EXR and stats JSON both exist (picking up an
+    /// interrupted render). In `cached` mode they are still rendered, not
+    /// written, so the cache is warm for the frames that are missing.
+    #[arg(long)]
+    pub resume: bool,
     /// Disable the cache's lifespan test (B_t): the ghosting comparison of the paper's Figure 10.
     #[arg(long)]
     pub no_temporal: bool,
@@ -107,6 +112,9 @@ struct Summary<'a> {
     seconds_total: f64,
     seconds_per_frame: f64,
     rays_total: u64,
+    /// Frames `--resume` found already written and did not write again
+    /// (absent from `per_frame`).
+    frames_skipped: &'a [i64],
     per_frame: &'a [FrameStats],
 }
 
@@ -180,7 +188,25 @@ fn render_frames(
         Ok(r) => r,
         Err(e) => return fail(e),
     };
-    if let Some(&first) = frames.first() {
+    // --resume: a frame is finished when its EXR and its stats JSON (written
+    // last) both exist. The cache carries state from frame to frame, so in
+    // `cached` mode a finished frame is rendered again, not written, while a
+    // later frame still has to be written: those then see the cache an
+    // uninterrupted render gives them. The other modes skip it outright.
+    let finished: Vec<bool> = frames
+        .iter()
+        .map(|&f| {
+            let exr_path = PathBuf::from(frame_path(pattern, f));
+            args.resume && exr_path.is_file() && exr_path.with_extension("json").is_file()
+        })
+        .collect();
+    let last_missing = finished.iter().rposition(|done| !done);
+    let cached = renderer.params.mode == Mode::Cached;
+    let warms_cache = |k: usize| cached && last_missing.is_some_and(|last| k < last);
+    let rerendered = (0..frames.len())
+        .filter(|&k| finished[k] && warms_cache(k))
+        .count();
+    if let (Some(&first), Some(_)) = (frames.first(), last_missing) {
         for f in first - args.warmup.max(0)..first {
             if let Err(e) = renderer.render(f) {
                 return fail(format!("warm-up frame {f}: {e}"));
@@ -200,11 +226,22 @@ fn render_frames(
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let mut all_stats = Vec::with_capacity(frames.len());
-    for &f in frames {
+    let mut skipped = Vec::new();
+    for (k, &f) in frames.iter().enumerate() {
+        if finished[k] && !warms_cache(k) {
+            skipped.push(f);
+            bar.inc(1);
+            continue;
+        }
         let rendered = match renderer.render(f) {
             Ok(r) => r,
             Err(e) => return fail(format!("frame {f}: {e}")),
         };
+        if finished[k] {
+            skipped.push(f);
+            bar.inc(1);
+            continue;
+        }
         let exr_path = PathBuf::from(frame_path(pattern, f));
         if let Err(e) = exr::write_frame(&exr_path, &rendered.image) {
             return fail(e);
@@ -248,6 +285,18 @@ fn render_frames(
         all_stats.push(rendered.stats);
     }
     bar.finish_and_clear();
+    if args.resume {
+        let how = if rerendered > 0 {
+            format!(" ({rerendered} rendered again to warm the cache, not written)")
+        } else {
+            String::new()
+        };
+        println!(
+            "resume: {} of {} frames already written, skipped{how}",
+            skipped.len(),
+            frames.len()
+        );
+    }
     let total = start.elapsed().as_secs_f64();
     let summary = Summary {
         shot: scene.source.display().to_string(),
@@ -256,6 +305,7 @@ fn render_frames(
         seconds_total: total,
         seconds_per_frame: total / all_stats.len().max(1) as f64,
         rays_total: all_stats.iter().map(|s| s.rays_total).sum(),
+        frames_skipped: &skipped,
         per_frame: &all_stats,
     };
     if let Err(e) = write_json(&summary_path(pattern), &summary) {
