@@ -217,3 +217,39 @@ fn adaptive_beats_mis_at_an_equal_ray_count_on_helico() {
     );
     assert!(ea.display_rmse < em.display_rmse, "{ea:?} vs {em:?}");
 }
+
+/// The adaptive mode's parallel stages (G-buffer, density, rejection
+/// sampling, shading, reconstruction) must not depend on the thread count:
+/// each point draws from its own sampler and every reduction has a fixed order.
+#[test]
+fn adaptive_one_and_two_threads_give_identical_images() {
+    let scene = Scene::load(shot("helico.usda")).unwrap();
+    let render_with = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut r = Renderer::new(&scene, params(Mode::Adaptive, 64, 36)).unwrap();
+            let a = r.render(1).unwrap();
+            let b = r.render(2).unwrap();
+            (a, b)
+        })
+    };
+    let (one, two) = (render_with(1), render_with(2));
+    for (a, b) in [(&one.0, &two.0), (&one.1, &two.1)] {
+        assert!(
+            rgb(a) == rgb(b),
+            "frame {}: images differ between 1 and 2 threads",
+            a.stats.frame
+        );
+        for name in ["density", "shaded", "spp"] {
+            assert!(
+                aov(a, name) == aov(b, name),
+                "frame {}: AOV {name} differs",
+                a.stats.frame
+            );
+        }
+    }
+    assert!(rgb(&one.0) != rgb(&one.1), "the rotor moves between frames");
+}

@@ -307,3 +307,46 @@ fn stats_json_of_every_mode_follows_its_schema() {
         }
     }
 }
+
+/// The cache carries state across frames (insertion, merging, reprojection
+/// and the discards): over three frames of helico its images and discard
+/// AOVs must not depend on the thread count, and neither must its counters.
+#[test]
+fn cached_one_and_two_threads_give_identical_images() {
+    let scene = Scene::load(shot("helico.usda")).unwrap();
+    let render_with = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut r = Renderer::new(&scene, params(64, 36)).unwrap();
+            (1..=3).map(|f| r.render(f).unwrap()).collect::<Vec<_>>()
+        })
+    };
+    let (one, two) = (render_with(1), render_with(2));
+    for (a, b) in one.iter().zip(&two) {
+        let frame = a.stats.frame;
+        assert!(
+            a.image.rgb == b.image.rgb,
+            "frame {frame}: images differ between 1 and 2 threads"
+        );
+        let aov = |f: &RenderedFrame| {
+            f.image
+                .aovs
+                .iter()
+                .find(|x| x.name == "discard")
+                .unwrap()
+                .data
+                .clone()
+        };
+        assert!(aov(a) == aov(b), "frame {frame}: discard AOV differs");
+        let (ca, cb) = (cache(a), cache(b));
+        assert_eq!(
+            (ca.reused, ca.entries, ca.merged),
+            (cb.reused, cb.entries, cb.merged),
+            "frame {frame}: cache counters differ"
+        );
+    }
+    assert!(cache(&one[2]).reused > 0, "frame 3 reuses cached points");
+}
