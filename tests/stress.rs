@@ -292,12 +292,19 @@ fn load(path: PathBuf) -> Scene {
 }
 
 /// No NaN or infinity in the beauty or any AOV (`Z` may be `+inf`: the
-/// background's depth by contract), and none counted in the stats.
+/// background's depth by contract), and none counted in the stats (pixels
+/// zeroed, and in the sparse modes radiance points zeroed).
 fn assert_finite(f: &RenderedFrame, label: &str) {
     assert_eq!(
         f.stats.nonfinite_pixels, 0,
         "{label}: non-finite pixels zeroed"
     );
+    if let Some(sparse) = &f.stats.sparse {
+        assert_eq!(
+            sparse.points_clamped, 0,
+            "{label}: non-finite points zeroed"
+        );
+    }
     for (i, p) in f.image.rgb.iter().enumerate() {
         assert!(
             p.iter().all(|c| c.is_finite() && *c >= 0.0),

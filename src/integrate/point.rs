@@ -129,14 +129,15 @@ fn velocity(ctx: &PointContext, prim: u32, p: Vec3) -> DVec3 {
     }
 }
 
-/// Shades one radiance point at `sp` for pixel `pixel`.
+/// Shades one radiance point at `sp` for pixel `pixel`; the flag says its
+/// radiance came out non-finite and was zeroed (a clamp the stats count).
 pub fn shade_point(
     ctx: &PointContext,
     sp: &ShadingPoint,
     pixel: u32,
     geom: PixelGeometry,
     rays: &mut RayCounts,
-) -> RadiancePoint {
+) -> (RadiancePoint, bool) {
     let world = ctx.world;
     let s = &sp.surface;
     let bsdf = &world.bsdfs[s.material];
@@ -296,17 +297,14 @@ pub fn shade_point(
     })
     .value;
     let bw = occluded_bandwidths(&chain);
-    RadiancePoint {
+    let clamped = !radiance.is_finite();
+    let point = RadiancePoint {
         pixel,
         group: sp.group(),
         p: s.p,
         n: s.ns,
         wo: sp.wo,
-        radiance: if radiance.is_finite() {
-            radiance
-        } else {
-            Vec3::ZERO
-        },
+        radiance: if clamped { Vec3::ZERO } else { radiance },
         mu_v,
         sigma_v,
         occlusion_ratio: ratio,
@@ -324,5 +322,6 @@ pub fn shade_point(
         density: geom.density,
         samples: n_omega,
         view_independent: cone.is_hemisphere(),
-    }
+    };
+    (point, clamped)
 }

@@ -37,6 +37,9 @@ pub struct SparseStats {
     pub points_reused: usize,
     /// Points given to pixels the filter left without neighbours.
     pub points_holes: usize,
+    /// Newly shaded points whose radiance came out non-finite and was
+    /// zeroed (0 expected; the pixel-level count is `nonfinite_pixels`).
+    pub points_clamped: usize,
     /// Newly shaded points (initial + new + holes) over all pixels.
     pub shaded_fraction: f64,
     /// Spherical MIS pairs per newly shaded point.
@@ -235,8 +238,8 @@ fn shade_pixels(
     pixels: &[usize],
     densities: &[f32],
     info: &[PixelInfo],
-) -> (Vec<RadiancePoint>, RayCounts) {
-    let results: Vec<(RadiancePoint, RayCounts)> = pixels
+) -> (Vec<RadiancePoint>, RayCounts, usize) {
+    let results: Vec<((RadiancePoint, bool), RayCounts)> = pixels
         .par_iter()
         .filter_map(|&i| {
             let sp = gb.pixels[i].shading.as_ref()?;
@@ -249,14 +252,16 @@ fn shade_pixels(
         })
         .collect();
     let mut rays = RayCounts::default();
+    let mut clamped = 0;
     let points = results
         .into_iter()
-        .map(|(p, r)| {
+        .map(|((p, zeroed), r)| {
             rays.add(&r);
+            clamped += zeroed as usize;
             p
         })
         .collect();
-    (points, rays)
+    (points, rays, clamped)
 }
 
 /// Renders one sparse frame. `reused` are cache points already reprojected
@@ -308,8 +313,9 @@ pub fn render_sparse(
         .as_ref()
         .is_some_and(|c| c.unchanged && !c.cache.is_empty());
     let init = if unchanged { Vec::new() } else { init };
-    let (mut points, r) = shade_pixels(ctx, &gb, &init, &vec![init_density; n], &info);
+    let (mut points, r, clamped) = shade_pixels(ctx, &gb, &init, &vec![init_density; n], &info);
     rays.add(&r);
+    stats.points_clamped += clamped;
     stats.points_initial = points.len();
     stats.seconds_initial = t1.elapsed().as_secs_f64();
 
@@ -424,8 +430,9 @@ pub fn render_sparse(
 
     // new points where the density is not covered yet
     let t3 = Instant::now();
-    let (new, r) = shade_pixels(ctx, &gb, &new_pixels, &density, &info);
+    let (new, r, clamped) = shade_pixels(ctx, &gb, &new_pixels, &density, &info);
     rays.add(&r);
+    stats.points_clamped += clamped;
     stats.points_new = new.len();
     points.extend(new);
     stats.seconds_shade = t3.elapsed().as_secs_f64();
@@ -474,8 +481,9 @@ pub fn render_sparse(
         })
         .collect();
     if !empty.is_empty() {
-        let (fill, r) = shade_pixels(ctx, &gb, &empty, &density, &info);
+        let (fill, r, clamped) = shade_pixels(ctx, &gb, &empty, &density, &info);
         rays.add(&r);
+        stats.points_clamped += clamped;
         for p in &fill {
             rec.rgb[p.pixel as usize] = p.radiance * textures[p.pixel as usize];
         }
