@@ -147,14 +147,15 @@ fn lighting_rotation(ctx: &PointContext, prim: u32) -> DVec3 {
     frame.dome.angular_velocity - receiver
 }
 
-/// Shades one radiance point at `sp` for pixel `pixel`.
+/// Shades one radiance point at `sp` for pixel `pixel`; the flag says its
+/// radiance came out non-finite and was zeroed (a clamp the stats count).
 pub fn shade_point(
     ctx: &PointContext,
     sp: &ShadingPoint,
     pixel: u32,
     geom: PixelGeometry,
     rays: &mut RayCounts,
-) -> RadiancePoint {
+) -> (RadiancePoint, bool) {
     let world = ctx.world;
     let s = &sp.surface;
     let bsdf = &world.bsdfs[s.material];
@@ -309,17 +310,14 @@ pub fn shade_point(
     })
     .value;
     let bw = occluded_bandwidths(&chain);
-    RadiancePoint {
+    let clamped = !radiance.is_finite();
+    let point = RadiancePoint {
         pixel,
         group: sp.group(),
         p: s.p,
         n: s.ns,
         wo: sp.wo,
-        radiance: if radiance.is_finite() {
-            radiance
-        } else {
-            Vec3::ZERO
-        },
+        radiance: if clamped { Vec3::ZERO } else { radiance },
         mu_v,
         sigma_v,
         occlusion_ratio: ratio,
@@ -337,5 +335,6 @@ pub fn shade_point(
         density: geom.density,
         samples: n_omega,
         view_independent: cone.is_hemisphere(),
-    }
+    };
+    (point, clamped)
 }
