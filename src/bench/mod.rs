@@ -10,8 +10,11 @@
 //!    without edits): `mis` over the spp ladder, the sparse modes over their
 //!    spherical budget N_max; each run timed over repeats (median), its rays counted and its
 //!    errors to the reference measured (`metrics::compare`);
-//! 4. the Mitsuba 3 curve on helico's white-metal override (`mitsuba`);
-//! 5. read-outs (equal error, equal time: `readout`), plots (`plot`) and the
+//! 4. frame sequences (`sequence`): every mode over frames 1-24 (quick:
+//!    1-8) with one renderer per run, so `cached` carries its cache; cumulative
+//!    time at near-equal error, equal-error speed-ups, per-frame reuse and flicker;
+//! 5. the Mitsuba 3 curve on helico's white-metal override (`mitsuba`);
+//! 6. read-outs (equal error, equal time: `readout`), plots (`plot`) and the
 //!    report (`report`: `bench.json`, `bench.md`).
 //!
 //! Reproducibility: ladders use seed 0, references seed 7919, so a ladder
@@ -26,6 +29,7 @@ pub mod plot;
 pub mod readout;
 pub mod record;
 pub mod report;
+pub mod sequence;
 pub mod throughput;
 
 use std::path::{Path, PathBuf};
@@ -89,6 +93,8 @@ pub struct BenchConfig {
     pub seed: u32,
     pub reference_seed: u32,
     pub mitsuba: bool,
+    /// The frame-sequence stage (`None`: skipped).
+    pub sequence: Option<sequence::SequenceConfig>,
     /// Time floor of each throughput measurement.
     pub throughput_seconds: f64,
     /// Repository root (where `tools/` and the venvs are).
@@ -161,9 +167,12 @@ pub fn shot_spec(root: &Path, s: &str) -> ShotSpec {
 }
 
 impl BenchConfig {
-    /// The quick (a few minutes on 2 cores) or full (up to an hour) preset.
+    /// The quick (a few minutes on 2 cores) or full preset (an hour for
+    /// the stills; the 24-frame sequences' references add more than an hour
+    /// on 2 cores the first time, then come from the cache).
     pub fn preset(quick: bool) -> BenchConfig {
         let root = find_root();
+        let reference_spp = if quick { 512 } else { 4096 };
         let shots = ["helico", "car", "killeroo"]
             .iter()
             .map(|s| shot_spec(&root, s))
@@ -178,10 +187,11 @@ impl BenchConfig {
             threads: rayon::current_num_threads(),
             repeats: if quick { 1 } else { 3 },
             ladder: spp_ladder(if quick { 64 } else { 256 }),
-            reference_spp: if quick { 512 } else { 4096 },
+            reference_spp,
             seed: 0,
             reference_seed: 7919,
             mitsuba: true,
+            sequence: Some(sequence::SequenceConfig::preset(quick, reference_spp)),
             throughput_seconds: if quick { 0.25 } else { 1.0 },
             root,
             command: String::new(),
@@ -238,11 +248,23 @@ pub fn reference_for(
     name: &str,
     frame: i64,
 ) -> Result<cache::Reference, BenchError> {
+    reference_at(cfg, scene, name, frame, cfg.reference_spp)
+}
+
+/// The cached reference of (shot, frame) at the bench's resolution and
+/// `spp` samples per pixel (the sequence stage may use fewer than the stills).
+pub fn reference_at(
+    cfg: &BenchConfig,
+    scene: &Scene,
+    name: &str,
+    frame: i64,
+    spp: u32,
+) -> Result<cache::Reference, BenchError> {
     let params = RenderParams {
         mode: Mode::Mis,
         width: cfg.width,
         height: cfg.height,
-        spp: cfg.reference_spp,
+        spp,
         seed: cfg.reference_seed,
         ..RenderParams::default()
     };
@@ -290,14 +312,10 @@ fn render_run(
     }
     let rendered = first.expect("at least one repeat");
     let error = compare(&rendered.image.rgb, &reference.rgb, mask);
-    let image = cfg.out_dir.join("images").join(format!(
-        "{name}_f{frame}_{mode}_{}.exr",
-        match budget {
-            Budget::Spp(n) => format!("spp{n:04}"),
-            Budget::NMax(n) => format!("nmax{n:04}"),
-            Budget::Default => "default".into(),
-        }
-    ));
+    let image = cfg
+        .out_dir
+        .join("images")
+        .join(format!("{name}_f{frame}_{mode}_{}.exr", budget.tag()));
     exr::write_frame(&image, &rendered.image)?;
     let run = BenchRun {
         shot: name.to_string(),
@@ -330,6 +348,27 @@ fn render_run(
     Ok(run)
 }
 
+/// The parameters of a `mode` run at `budget`: the bench's resolution and
+/// ladder seed, every other parameter at its default (N_min follows N_max below 8).
+pub fn run_params(cfg: &BenchConfig, mode: Mode, budget: Budget) -> RenderParams {
+    let defaults = RenderParams::default();
+    let (spp, n_max) = match budget {
+        Budget::Spp(n) => (n, defaults.n_max),
+        Budget::NMax(n) => (defaults.spp, n),
+        Budget::Default => (defaults.spp, defaults.n_max),
+    };
+    RenderParams {
+        mode,
+        width: cfg.width,
+        height: cfg.height,
+        spp,
+        seed: cfg.seed,
+        n_max,
+        n_min: defaults.n_min.min(n_max),
+        ..defaults
+    }
+}
+
 /// The runs of every mode in `modes` on one frame: `mis` over the spp
 /// ladder, any other mode once at its defaults.
 pub fn mode_runs(
@@ -355,22 +394,7 @@ pub fn mode_runs(
                 .collect()
         };
         for budget in budgets {
-            let defaults = RenderParams::default();
-            let (spp, n_max) = match budget {
-                Budget::Spp(n) => (n, defaults.n_max),
-                Budget::NMax(n) => (defaults.spp, n),
-                Budget::Default => (defaults.spp, defaults.n_max),
-            };
-            let params = RenderParams {
-                mode,
-                width: cfg.width,
-                height: cfg.height,
-                spp,
-                seed: cfg.seed,
-                n_max,
-                n_min: defaults.n_min.min(n_max),
-                ..defaults
-            };
+            let params = run_params(cfg, mode, budget);
             out.push(render_run(
                 cfg, scene, name, frame, params, budget, reference, mask,
             )?);
@@ -407,6 +431,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         runs: Vec::new(),
         readouts: Vec::new(),
         mitsuba: None,
+        sequence: None,
         plots: Vec::new(),
         notes: Vec::new(),
     };
@@ -439,6 +464,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
             ));
         }
     }
+    sequence::stage(cfg, &mut report)?;
     if cfg.mitsuba {
         mitsuba::stage(cfg, &mut report)?;
     } else {

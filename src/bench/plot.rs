@@ -67,6 +67,41 @@ pub fn rmse_vs_seconds(title: &str, curves: &[Curve]) -> Plot {
     error_vs_seconds(title, "RMSE", curves)
 }
 
+/// Cumulative seconds against frame, linear axes (the paper's Figure 14).
+pub fn cumulative_seconds(title: &str, series: Vec<Series>) -> Plot {
+    Plot {
+        title: title.to_string(),
+        x_label: "frame".into(),
+        y_label: "cumulative seconds (render stage)".into(),
+        log_x: false,
+        log_y: false,
+        series,
+    }
+}
+
+/// A per-frame quantity against frame, linear axes (the paper's Figure 8b).
+pub fn per_frame(title: &str, y_label: &str, series: Vec<Series>) -> Plot {
+    Plot {
+        title: title.to_string(),
+        x_label: "frame".into(),
+        y_label: y_label.to_string(),
+        log_x: false,
+        log_y: false,
+        series,
+    }
+}
+
+/// Labels of a linear axis: three significant digits without trailing
+/// zeros (`2`, `0.25`, not `2.00`, `0.250`).
+pub fn linear_label(v: f64) -> String {
+    let s = sig(v, 3);
+    if s.contains('.') && !s.contains('e') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
 /// Labels of a log axis: only 1, 2 and 5 times a power of ten (every
 /// tick of a decade would overlap), with one significant digit.
 pub fn log_label(v: f64) -> String {
@@ -125,8 +160,20 @@ where
         .build_cartesian_2d(xs, ys)
         .map_err(|x| e(&x))?;
     let (log_x, log_y) = (plot.log_x, plot.log_y);
-    let fx = move |v: &f64| if log_x { log_label(*v) } else { sig(*v, 3) };
-    let fy = move |v: &f64| if log_y { log_label(*v) } else { sig(*v, 3) };
+    let fx = move |v: &f64| {
+        if log_x {
+            log_label(*v)
+        } else {
+            linear_label(*v)
+        }
+    };
+    let fy = move |v: &f64| {
+        if log_y {
+            log_label(*v)
+        } else {
+            linear_label(*v)
+        }
+    };
     chart
         .configure_mesh()
         .x_desc(plot.x_label.as_str())
@@ -217,6 +264,15 @@ mod tests {
         assert_eq!(log_label(50.0), "50");
         assert_eq!(log_label(0.03), "");
         assert_eq!(log_label(0.0), "");
+    }
+
+    #[test]
+    fn linear_axis_labels_drop_trailing_zeros() {
+        assert_eq!(linear_label(2.0), "2");
+        assert_eq!(linear_label(0.25), "0.25");
+        assert_eq!(linear_label(12.5), "12.5");
+        assert_eq!(linear_label(0.0), "0");
+        assert_eq!(linear_label(1500.0), "1500");
     }
 
     #[test]

@@ -30,6 +30,15 @@ impl Budget {
             Budget::Default => "default".into(),
         }
     }
+
+    /// For file names: `spp0016`, `nmax0064`, `default`.
+    pub fn tag(&self) -> String {
+        match self {
+            Budget::Spp(n) => format!("spp{n:04}"),
+            Budget::NMax(n) => format!("nmax{n:04}"),
+            Budget::Default => "default".into(),
+        }
+    }
 }
 
 /// One render of one frame, timed over repeats, compared to the reference.

@@ -1,8 +1,7 @@
 //! The bench's report: everything measured ([`Report`]), the read-outs and
 //! plots derived from it, and the writers of `bench.json` and `bench.md`.
-//! New figures and tables (issue 6: cumulative time over frames, per-frame
-//! reuse) are added as one more derived section here and one more plot in
-//! `plot.rs`; the records they need are already in [`BenchRun`].
+//! The frame sequences (cumulative time over frames, per-frame reuse,
+//! flicker) derive and print their own section (`sequence`).
 
 use std::path::{Path, PathBuf};
 
@@ -12,6 +11,7 @@ use super::mitsuba::MitsubaSummary;
 use super::plot;
 use super::readout::{error_at_time, time_to_reach, Readout};
 use super::record::{curves, BenchRun, Budget, ReferenceInfo, ThroughputRun};
+use super::sequence::SequenceReport;
 use super::BenchError;
 
 /// The parameters of a bench run, as reported.
@@ -66,6 +66,8 @@ pub struct Report {
     pub runs: Vec<BenchRun>,
     pub readouts: Vec<ReadoutRow>,
     pub mitsuba: Option<MitsubaSummary>,
+    /// The frame sequences (`None`: stage skipped).
+    pub sequence: Option<SequenceReport>,
     pub plots: Vec<PathBuf>,
     pub notes: Vec<String>,
 }
@@ -260,6 +262,9 @@ impl Report {
                 (1400, 520),
             )?;
             self.plots.push(path);
+        }
+        if let Some(seq) = &mut self.sequence {
+            self.plots.extend(seq.derive(dir)?);
         }
         Ok(())
     }
@@ -468,6 +473,10 @@ impl Report {
             }
         }
 
+        if let Some(seq) = &self.sequence {
+            md += &seq.markdown(&rel);
+        }
+
         if let Some(m) = &self.mitsuba {
             md += "## Mitsuba 3\n\n";
             md += &format!(
@@ -618,6 +627,7 @@ mod tests {
             runs,
             readouts: Vec::new(),
             mitsuba: None,
+            sequence: None,
             plots: Vec::new(),
             notes: Vec::new(),
         }

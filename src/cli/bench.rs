@@ -1,6 +1,6 @@
 //! `fresco bench [--quick] [-o DIR]`: run time against error over the fixture
-//! shots (references, tracer throughput, each mode's ladder, Mitsuba 3's
-//! curve); writes `DIR/bench.json`, `DIR/bench.md` and SVG plots. See
+//! shots (references, tracer throughput, each mode's ladder, frame
+//! sequences, Mitsuba 3's curve); writes `DIR/bench.json`, `DIR/bench.md` and SVG plots. See
 //! `crate::bench`.
 
 use std::path::PathBuf;
@@ -9,11 +9,13 @@ use std::process::ExitCode;
 use super::fail;
 use super::frames::parse_frames;
 use super::render::parse_resolution;
+use crate::bench::sequence::SequenceConfig;
 use crate::bench::{self, BenchConfig};
 
 #[derive(clap::Args)]
 pub struct BenchArgs {
-    /// The few-minutes preset: 160x90, ladder to 64 spp, references at 512 spp, 1 repeat.
+    /// The few-minutes preset: 160x90, ladder to 64 spp, references at 512 spp, 1 repeat,
+    /// sequences of frames 1-8.
     #[arg(long)]
     pub quick: bool,
     /// Output folder (references are cached under DIR/refs/).
@@ -43,6 +45,17 @@ pub struct BenchArgs {
     /// Leave out the Mitsuba 3 curve.
     #[arg(long)]
     pub no_mitsuba: bool,
+    /// Frames of the sequence stage, rendered in order by one renderer per
+    /// run, e.g. `1-24` (default 1-24; --quick 1-8).
+    #[arg(long)]
+    pub seq_frames: Option<String>,
+    /// Reference spp of the sequence frames (default: the smaller of the
+    /// reference spp and 1024; --quick: the reference spp).
+    #[arg(long)]
+    pub seq_ref_spp: Option<u32>,
+    /// Leave out the frame-sequence stage.
+    #[arg(long)]
+    pub no_sequence: bool,
 }
 
 fn config(args: &BenchArgs) -> Result<BenchConfig, String> {
@@ -86,8 +99,37 @@ fn config(args: &BenchArgs) -> Result<BenchConfig, String> {
         cfg.reference_spp = r;
     }
     cfg.mitsuba = !args.no_mitsuba;
+    cfg.sequence = if args.no_sequence {
+        None
+    } else {
+        Some(sequence_config(args, &cfg)?)
+    };
     cfg.command = std::env::args().collect::<Vec<_>>().join(" ");
     Ok(cfg)
+}
+
+/// The sequence stage's preset for the (already parsed) stills' settings,
+/// with the `--seq-*` overrides; its `mis` budgets stop at `--max-spp`.
+fn sequence_config(args: &BenchArgs, cfg: &BenchConfig) -> Result<SequenceConfig, String> {
+    let mut seq = SequenceConfig::preset(args.quick, cfg.reference_spp);
+    if let Some(f) = &args.seq_frames {
+        seq.frames = parse_frames(f).map_err(|e| format!("--seq-frames: {e}"))?;
+        if seq.frames.len() < 2 {
+            return Err("--seq-frames: a sequence needs at least 2 frames".into());
+        }
+    }
+    if let Some(r) = args.seq_ref_spp {
+        if r == 0 {
+            return Err("--seq-ref-spp must be at least 1".into());
+        }
+        seq.reference_spp = r;
+    }
+    let max = cfg.ladder.last().copied().unwrap_or(1);
+    seq.mis_spp.retain(|&n| n <= max);
+    if seq.mis_spp.is_empty() {
+        seq.mis_spp.push(max);
+    }
+    Ok(seq)
 }
 
 pub fn run(args: BenchArgs) -> ExitCode {
