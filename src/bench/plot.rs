@@ -29,6 +29,8 @@ pub struct Plot {
     pub y_label: String,
     pub log_x: bool,
     pub log_y: bool,
+    /// Label only whole numbers on x (frames).
+    pub integer_x: bool,
     pub series: Vec<Series>,
 }
 
@@ -51,6 +53,7 @@ pub fn error_vs_seconds(title: &str, metric: &str, curves: &[Curve]) -> Plot {
         y_label: format!("{metric} to the reference"),
         log_x: true,
         log_y: true,
+        integer_x: false,
         series: curves
             .iter()
             .map(|c| Series {
@@ -75,6 +78,7 @@ pub fn cumulative_seconds(title: &str, series: Vec<Series>) -> Plot {
         y_label: "cumulative seconds (render stage)".into(),
         log_x: false,
         log_y: false,
+        integer_x: true,
         series,
     }
 }
@@ -87,6 +91,7 @@ pub fn per_frame(title: &str, y_label: &str, series: Vec<Series>) -> Plot {
         y_label: y_label.to_string(),
         log_x: false,
         log_y: false,
+        integer_x: true,
         series,
     }
 }
@@ -160,12 +165,11 @@ where
         .build_cartesian_2d(xs, ys)
         .map_err(|x| e(&x))?;
     let (log_x, log_y) = (plot.log_x, plot.log_y);
-    let fx = move |v: &f64| {
-        if log_x {
-            log_label(*v)
-        } else {
-            linear_label(*v)
-        }
+    let integer_x = plot.integer_x;
+    let fx = move |v: &f64| match (log_x, integer_x) {
+        (_, true) if v.fract().abs() > 1e-9 => String::new(),
+        (true, _) => log_label(*v),
+        (false, _) => linear_label(*v),
     };
     let fy = move |v: &f64| {
         if log_y {

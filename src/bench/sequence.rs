@@ -30,7 +30,9 @@
 //!   value and then drops it, scores its size. The display variant clamps
 //!   every image to [0, 1] first (like display RMSE), so a few lamp
 //!   highlights do not dominate. Both include the references' own noise
-//!   (two independent references per pair).
+//!   (two independent references per pair). Error independent from frame
+//!   to frame (`mis`, whose sampler is seeded by the frame) scores about
+//!   sqrt(2) times its RMSE; error that persists (reuse) scores less.
 //!
 //! Each run is one pass over the sequence (no repeats: a repeat would need a
 //! fresh renderer and the whole sequence again); its per-frame seconds are
@@ -612,6 +614,7 @@ impl SequenceReport {
                     y_label: "mean RMSE over frames".into(),
                     log_x: true,
                     log_y: true,
+                    integer_x: false,
                     series,
                 }
             })
@@ -691,7 +694,7 @@ impl SequenceReport {
         let c = &self.config;
         let mut md = String::from("## Frame sequences\n\n");
         md += &format!(
-            "{}, in order, one renderer per run (`cached` carries its cache across frames), one pass per run; references `mis` at {} spp per frame. Seconds: render stage summed over the frames. Mean RMSE: mean over frames of each frame's RMSE to its reference. Flicker: mean over consecutive frames k-1, k of RMSE((I_k - I_(k-1)) - (R_k - R_(k-1))), the error of the rendered frame-to-frame change against the references' change (a constant bias scores 0, error that changes from frame to frame scores its size; includes the two references' own noise); display flicker clamps every image to [0, 1] first. Reuse: mean over frames after the first; bytes/entry and entries: the last frame's cache.\n\n",
+            "{}, in order, one renderer per run (`cached` carries its cache across frames), one pass per run; references `mis` at {} spp per frame. Seconds: render stage summed over the frames. Mean RMSE: mean over frames of each frame's RMSE to its reference. Flicker: mean over consecutive frames k-1, k of RMSE((I_k - I_(k-1)) - (R_k - R_(k-1))), the error of the rendered frame-to-frame change against the references' change (a constant bias scores 0, error that changes from frame to frame scores its size; includes the two references' own noise); display flicker clamps every image to [0, 1] first. Error that is independent from frame to frame (`mis`: its sampler is seeded by the frame) gives a flicker of about 1.4 (the square root of 2) times its RMSE; less than that means error that persists between frames (reuse, reconstruction bias). Reuse: mean over frames after the first; bytes/entry and entries: the last frame's cache.\n\n",
             self.frames_label(),
             c.reference_spp
         );
