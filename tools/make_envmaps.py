@@ -113,12 +113,14 @@ def sky(y):
 
 # Texel grids: texel (i, j) covers u in [(i + shift) / W, (i + 1 + shift) / W]
 # and v in [(j + shift) / denom, (j + 1 + shift) / denom], (shift, denom(H)).
-# USD (fresco): centres at ((i + 0.5) / W, (j + 0.5) / H). Mitsuba 3's envmap:
-# column i at u = i / W, row j at v = j / (H - 1) (only for the cross-check,
-# which renders the same analytic map on each renderer's own grid).
+# USD (fresco): centres at ((i + 0.5) / W, (j + 0.5) / H). Mitsuba 3's envmap
+# (src/emitters/envmap.cpp, eval: uv.x -= 0.5 / W, then uv * (W, H - 1) over
+# the map plus one wrap-around column): columns alike, at u = (i + 0.5) / W,
+# but row j at v = j / (H - 1), poles on the first and last rows (only for the
+# cross-check, which renders the same analytic map on each renderer's grid).
 GRIDS = {
     "usd": (0.0, 0.0, lambda h: h),
-    "mitsuba": (-0.5, -0.5, lambda h: h - 1),
+    "mitsuba": (0.0, -0.5, lambda h: h - 1),
 }
 
 

@@ -48,17 +48,17 @@ def write_mask(path, mask):
 
 
 def resample_for_mitsuba(src, dst):
-    """Mitsuba's envmap puts texel column i at u = i/W and row j at v = j/(H-1);
-    fresco (USD) puts texel centres at ((i+0.5)/W, (j+0.5)/H). Resample the map
+    """Mitsuba's envmap puts texel column i at u = (i+0.5)/W like fresco (USD)
+    but row j at v = j/(H-1) where fresco has (j+0.5)/H. Resample the rows
     onto Mitsuba's grid with fresco's own bilinear lookup, so that both render
-    the same radiance in every direction (a half-texel shift of the tiny lamps
-    otherwise shows in every glossy highlight)."""
+    the same radiance in every direction (a fraction-of-a-texel shift of the
+    tiny lamps otherwise shows in every glossy highlight and penumbra)."""
     with OpenEXR.File(src) as f:
         ch = f.channels()
         img = np.array(ch["RGB"].pixels) if "RGB" in ch else np.stack([np.array(ch[c].pixels) for c in "RGB"], -1)
     img = img.astype(np.float64)
     h, w = img.shape[:2]
-    x = np.arange(w) / w * w - 0.5
+    x = np.arange(w).astype(np.float64)
     y = np.arange(h) / (h - 1) * h - 0.5
     x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
     fx, fy = (x - x0)[None, :, None], (y - y0)[:, None, None]
