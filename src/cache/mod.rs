@@ -46,6 +46,13 @@
 //!   bandwidths take the maximum, t_min the minimum, the birth time the
 //!   older one (all conservative). Otherwise the older entry is dropped.
 //!   Either way the merged-away slot is freed and counted in `merged`.
+//! - **Sub-pixel landing.** The G-buffer knows the surface at pixel centres
+//!   only; an entry that lands off-centre after the camera or its object
+//!   moved is compared with the centre's hit, up to `offset x pixel
+//!   footprint` away from where it really lands. The spatial test adds that
+//!   distance to r_x (else a moving camera fails every entry whose r_x is
+//!   below half a pixel: the car orbit lost 90% of its entries to B_x). A
+//!   static frame lands exactly on the centres and gets no allowance.
 //! - **Bandwidths stay in world units.** B_x is stored as shaded; an object
 //!   whose scale is animated keeps its entries' r_x in world units.
 //! - Entries of a prim missing from the frame (or with a singular transform)
@@ -424,6 +431,16 @@ struct Validator<'a> {
 }
 
 impl Validator<'_> {
+    /// World size of one pixel on the surface seen at `sp`, foreshortened
+    /// (capped at 5x, about 78 degrees): the G-buffer only knows the surface
+    /// at pixel centres, so an entry landing off-centre is compared with a
+    /// point up to this far (times the offset) from where it really lands.
+    fn pixel_footprint(&self, sp: &crate::render::gbuffer::ShadingPoint) -> f64 {
+        let angle = self.camera.fov().0 / self.gbuffer.width as f64;
+        let cos = sp.surface.ns.dot(sp.wo).abs().max(0.2) as f64;
+        angle * sp.distance as f64 / cos
+    }
+
     /// The tests of section 5.2-5.3 in order; the first failure is the reason.
     fn validate(
         &self,
@@ -438,17 +455,20 @@ impl Validator<'_> {
         let p = xf.point_to_world(p_obj);
         let mirror = e.is(MIRROR);
 
-        // (1) on screen
-        let pixel = if mirror {
+        // (1) on screen; `sub_pixel`: how far (pixels) from the centre of its
+        // pixel the entry lands
+        let (pixel, sub_pixel) = if mirror {
             if (e.pixel as usize) < w * h {
-                e.pixel
+                (e.pixel, 0.0)
             } else {
                 return Err((None, DiscardReason::OffScreen));
             }
         } else {
             match self.camera.project(p) {
                 Some((r, _)) if r.x >= 0.0 && r.y >= 0.0 && r.x < w as f32 && r.y < h as f32 => {
-                    ((r.y as usize).min(h - 1) * w + (r.x as usize).min(w - 1)) as u32
+                    let (x, y) = ((r.x as usize).min(w - 1), (r.y as usize).min(h - 1));
+                    let centre = glam::Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                    ((y * w + x) as u32, (r - centre).length() as f64)
                 }
                 _ => return Err((None, DiscardReason::OffScreen)),
             }
@@ -476,7 +496,7 @@ impl Validator<'_> {
         let slack_x = POSITION_TOLERANCE * scale;
         let r_x = spatial_radius(e.b_x as f64, s.q_x);
         let d = (sp.surface.p - p).length() as f64;
-        let inside_patch = d <= r_x + slack_x; // false for NaN
+        let inside_patch = d <= r_x + slack_x + sub_pixel * self.pixel_footprint(&sp); // false for NaN
         if !inside_patch {
             return fail(DiscardReason::Bx);
         }
