@@ -5,7 +5,7 @@
 mod common;
 
 use common::*;
-use fresco::metrics::compare;
+use fresco::metrics::{compare, ImageError};
 use fresco::render::{Mode, RenderParams, RenderedFrame, Renderer};
 use fresco::scene::import::{load_json, usd};
 use fresco::scene::Scene;
@@ -168,9 +168,10 @@ fn rotating_scene_and_environment_together_changes_nothing() {
     assert!(e.mean_relative_difference.abs() < 0.01, "{e:?}");
 }
 
-#[test]
-fn adaptive_beats_mis_at_an_equal_ray_count_on_helico() {
-    let scene = Scene::load(shot("helico.usda")).unwrap();
+/// Frame 1 of `name` at 240x135: errors of `adaptive` and of `mis` at the
+/// first spp whose ray count reaches adaptive's, against a 512-spp reference.
+fn equal_ray_errors(name: &str) -> (ImageError, ImageError) {
+    let scene = Scene::load(shot(name)).unwrap();
     let (w, h) = (240, 135);
     let reference = render(
         &scene,
@@ -182,7 +183,6 @@ fn adaptive_beats_mis_at_an_equal_ray_count_on_helico() {
         1,
     );
     let adaptive = render(&scene, params(Mode::Adaptive, w, h), 1);
-    // the mis spp whose ray count first reaches adaptive's
     let one = render(
         &scene,
         RenderParams {
@@ -206,15 +206,30 @@ fn adaptive_beats_mis_at_an_equal_ray_count_on_helico() {
     let ea = compare(rgb(&adaptive), rgb(&reference), None);
     let em = compare(rgb(&mis), rgb(&reference), None);
     eprintln!(
-        "helico {w}x{h}: adaptive {} rays {ea:?}; mis {spp} spp {} rays {em:?}",
+        "{name} {w}x{h}: adaptive {} rays {ea:?}; mis {spp} spp {} rays {em:?}",
         adaptive.stats.rays_total, mis.stats.rays_total
     );
-    assert!(
-        ea.rmse < em.rmse,
-        "adaptive rmse {} vs mis {} at {spp} spp",
-        ea.rmse,
-        em.rmse
-    );
+    (ea, em)
+}
+
+#[test]
+fn adaptive_beats_mis_at_an_equal_ray_count_on_helico() {
+    let (ea, em) = equal_ray_errors("helico.usda");
+    assert!(ea.rmse < em.rmse, "adaptive {ea:?} vs mis {em:?}");
+    assert!(ea.display_rmse < em.display_rmse, "{ea:?} vs {em:?}");
+}
+
+#[test]
+fn adaptive_beats_mis_at_an_equal_ray_count_on_car() {
+    // Display RMSE only: car's linear RMSE is a handful of lamp highlights on
+    // the glossy body, and fireflies there (in the reference as much as in
+    // either image) make it a coin toss: 0.74 adaptive vs 0.38 mis here,
+    // 0.21-0.41 vs 0.26-0.43 over CLI seeds 0-2. Display RMSE, measured here:
+    // adaptive 0.0347 vs mis at 25 spp 0.0379 (seeds 0-2: 0.034 vs 0.036,
+    // consistently). Relative MSE goes the other way (0.0090 vs 0.0044): the
+    // sparse reconstruction blurs shadow edges and silhouettes, which dark
+    // pixels weigh heavily; the README says so.
+    let (ea, em) = equal_ray_errors("car.usda");
     assert!(ea.display_rmse < em.display_rmse, "{ea:?} vs {em:?}");
 }
 
