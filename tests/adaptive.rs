@@ -240,11 +240,7 @@ fn adaptive_beats_mis_at_an_equal_ray_count_on_car() {
 fn adaptive_one_and_two_threads_give_identical_images() {
     let scene = Scene::load(shot("helico.usda")).unwrap();
     let render_with = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let mut r = Renderer::new(&scene, params(Mode::Adaptive, 64, 36)).unwrap();
             let a = r.render(1).unwrap();
             let b = r.render(2).unwrap();

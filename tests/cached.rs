@@ -311,7 +311,10 @@ fn stats_json_of_every_mode_follows_its_schema() {
 /// Per-frame error of `cached` against a converged reference, next to the
 /// error of `adaptive` (the same sparse renderer with no reuse) on the same
 /// frame: reuse must not cost more than a bounded share of accuracy.
-fn cached_and_fresh_display_rmse(name: &str, frames: std::ops::RangeInclusive<i64>) -> Vec<(f64, f64)> {
+fn cached_and_fresh_display_rmse(
+    name: &str,
+    frames: std::ops::RangeInclusive<i64>,
+) -> Vec<(f64, f64)> {
     let (w, h) = (128, 72);
     let refs = self::frames(
         name,
@@ -353,7 +356,11 @@ fn every_cached_frame_stays_within_its_error_bound() {
     for name in ["helico.usda", "car.usda", "static.usda"] {
         let errors = cached_and_fresh_display_rmse(name, 1..=5);
         for (k, (cached, fresh)) in errors.iter().enumerate() {
-            eprintln!("{name} frame {}: cached {cached:.5} adaptive {fresh:.5} ratio {:.3}", k + 1, cached / fresh);
+            eprintln!(
+                "{name} frame {}: cached {cached:.5} adaptive {fresh:.5} ratio {:.3}",
+                k + 1,
+                cached / fresh
+            );
         }
         for (k, (cached, fresh)) in errors.iter().enumerate() {
             assert!(
@@ -372,11 +379,7 @@ fn every_cached_frame_stays_within_its_error_bound() {
 fn cached_one_and_two_threads_give_identical_images() {
     let scene = Scene::load(shot("helico.usda")).unwrap();
     let render_with = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let mut r = Renderer::new(&scene, params(64, 36)).unwrap();
             (1..=3).map(|f| r.render(f).unwrap()).collect::<Vec<_>>()
         })

@@ -44,7 +44,12 @@ fn luminance(c: &[f32; 3]) -> f32 {
 }
 
 fn object_ids(f: &RenderedFrame) -> &[f32] {
-    &f.image.aovs.iter().find(|a| a.name == "objectId").unwrap().data
+    &f.image
+        .aovs
+        .iter()
+        .find(|a| a.name == "objectId")
+        .unwrap()
+        .data
 }
 
 /// Per frame, the pixels the shadow has left: ground (the object seen at the
@@ -145,7 +150,11 @@ fn temporal_bandwidth_removes_the_shadow_ghosts() {
             ray_count[v] += rays(&run);
         }
     }
-    assert!(count[0] > 1000, "the shadow must leave a region ({} pixels)", count[0]);
+    assert!(
+        count[0] > 1000,
+        "the shadow must leave a region ({} pixels)",
+        count[0]
+    );
     let mse: Vec<f64> = (0..4).map(|v| se[v] / count[v] as f64).collect();
     // ghost error: the squared error reuse adds over rendering every frame afresh
     let ghost: Vec<f64> = mse.iter().map(|m| m - mse[3]).collect();

@@ -60,11 +60,7 @@ fn constant_environment_over_a_lambert_plane_is_analytic() {
 fn one_and_two_threads_give_identical_images() {
     let scene = Scene::load(shot("helico.usda")).unwrap();
     let render = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let mut r = Renderer::new(&scene, params(48, 27, 4)).unwrap();
             let a = r.render(1).unwrap().image.rgb;
             let b = r.render(2).unwrap().image.rgb;
@@ -150,13 +146,7 @@ fn scene_with_dome_texture(
 }
 
 fn write_exr(path: &std::path::Path, w: usize, h: usize, value: impl Fn(usize, usize) -> f32) {
-    let mut img = fresco::output::FrameImage::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            img.rgb[y * w + x] = [value(x, y); 3];
-        }
-    }
-    fresco::output::exr::write_frame(path, &img).unwrap();
+    write_grey_exr(path, w, h, value);
 }
 
 #[test]

@@ -342,14 +342,7 @@ fn max_value(f: &RenderedFrame) -> f32 {
 
 /// Writes a `2h x h` lat-long EXR with texel radiance `value(x, y)` (grey).
 fn write_envmap(path: &Path, h: usize, value: impl Fn(usize, usize) -> f32) {
-    let w = 2 * h;
-    let mut img = fresco::output::FrameImage::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            img.rgb[y * w + x] = [value(x, y); 3];
-        }
-    }
-    fresco::output::exr::write_frame(path, &img).unwrap();
+    write_grey_exr(path, 2 * h, h, value);
 }
 
 // ---------------------------------------------------------------------------

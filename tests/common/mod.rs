@@ -76,3 +76,24 @@ pub fn write_scene(dir: &Path, scene: &Value, bin: &[u8]) -> PathBuf {
     std::fs::write(dir.join("scene.bin"), bin).unwrap();
     path
 }
+
+/// Writes a grey `w x h` EXR with texel value `value(x, y)` (an environment
+/// map or texture for a test).
+pub fn write_grey_exr(path: &Path, w: usize, h: usize, value: impl Fn(usize, usize) -> f32) {
+    let mut img = fresco::output::FrameImage::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            img.rgb[y * w + x] = [value(x, y); 3];
+        }
+    }
+    fresco::output::exr::write_frame(path, &img).unwrap();
+}
+
+/// Runs `f` on a rayon pool of `threads` threads (determinism tests).
+pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
