@@ -242,6 +242,9 @@ pub struct Reprojection {
     /// Pixel and reason of every discard that landed on the screen (all but
     /// off-screen ones), for the Figure 8a AOV.
     pub discard_map: Vec<(u32, DiscardReason)>,
+    /// Entries that reached the view-cone test (4) and skipped it because
+    /// their radiance is view independent (Lambert), kept or not.
+    pub angular_tests_skipped: usize,
 }
 
 /// Size of the cache.
@@ -441,13 +444,16 @@ impl Validator<'_> {
         angle * sp.distance as f64 / cos
     }
 
-    /// The tests of section 5.2-5.3 in order; the first failure is the reason.
+    /// The tests of section 5.2-5.3 in order; the first failure is the
+    /// reason. `angular_skipped` counts the entries that reach the view-cone
+    /// test and skip it (view-independent radiance).
     fn validate(
         &self,
         e: &Entry,
         prim: u32,
         slot: u32,
         xf: &ObjectXf,
+        angular_skipped: &mut usize,
     ) -> Result<Candidate, (Option<u32>, DiscardReason)> {
         let s = self.settings;
         let (w, h) = (self.gbuffer.width, self.gbuffer.height);
@@ -509,7 +515,9 @@ impl Validator<'_> {
         } else {
             angular_radius(e.b_theta as f64, s.q_theta)
         };
-        if !view_independent {
+        if view_independent {
+            *angular_skipped += 1;
+        } else {
             let (now, slack) = if mirror {
                 (sp.wo, ANGLE_TOLERANCE)
             } else {
@@ -762,7 +770,7 @@ impl Cache {
             pixel_occlusion,
             settings,
         };
-        let tested: Vec<(Vec<Candidate>, Vec<Discard>)> = self
+        let tested: Vec<(Vec<Candidate>, Vec<Discard>, usize)> = self
             .objects
             .par_iter()
             .enumerate()
@@ -774,14 +782,16 @@ impl Cache {
                     .par_chunks(CHUNK)
                     .enumerate()
                     .map(move |(c, chunk)| {
-                        let (mut ok, mut bad) = (Vec::new(), Vec::new());
+                        let (mut ok, mut bad, mut angular_skipped) = (Vec::new(), Vec::new(), 0);
                         for (j, e) in chunk.iter().enumerate() {
                             if !e.is(LIVE) {
                                 continue;
                             }
                             let (prim, slot) = (prim as u32, (c * CHUNK + j) as u32);
                             let result = match &xf {
-                                Some(xf) => validator.validate(e, prim, slot, xf),
+                                Some(xf) => {
+                                    validator.validate(e, prim, slot, xf, &mut angular_skipped)
+                                }
                                 None => Err((None, DiscardReason::OffScreen)),
                             };
                             match result {
@@ -794,15 +804,16 @@ impl Cache {
                                 }),
                             }
                         }
-                        (ok, bad)
+                        (ok, bad, angular_skipped)
                     })
             })
             .collect();
 
         let mut out = Reprojection::default();
         let mut candidates = Vec::with_capacity(tested.iter().map(|t| t.0.len()).sum());
-        for (ok, bad) in tested {
+        for (ok, bad, angular_skipped) in tested {
             candidates.extend(ok);
+            out.angular_tests_skipped += angular_skipped;
             for d in bad {
                 out.discards.add(d.reason);
                 if let Some(pixel) = d.pixel {
@@ -865,6 +876,20 @@ impl Cache {
             })
             .collect();
         out
+    }
+
+    /// Whether every live entry passes the lifespan test at `time_seconds`
+    /// (always with the temporal test off): then validation does not depend
+    /// on the time, and an unchanged frame validates exactly as the one
+    /// before it did.
+    pub fn all_alive_at(&self, time_seconds: f64, settings: &CacheSettings) -> bool {
+        !settings.temporal
+            || self.objects.iter().all(|o| {
+                o.slots
+                    .iter()
+                    .filter(|e| e.is(LIVE))
+                    .all(|e| (time_seconds - e.birth).abs() < lifespan(e.b_t as f64, settings.q_t))
+            })
     }
 
     /// Entries, slots and bytes, in total and per prim.

@@ -106,6 +106,67 @@ pub struct PixelGeometry {
     pub curvature: f32,
     /// Density the pixel asked for.
     pub density: f32,
+    /// The frame's points around the pixel (same group) saw no occluder at
+    /// all (their upsampled occlusion ratio is 0); false where unknown.
+    pub unoccluded_neighbourhood: bool,
+}
+
+/// What a point's shading skipped, for the frame's `skips` counters.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PointReport {
+    /// The radiance came out non-finite and was zeroed.
+    pub clamped: bool,
+    /// Receiver and occluder velocities were evaluated (the shot moves).
+    pub velocity_work: bool,
+    /// The BRDF cone is Lambert's fixed hemisphere: no lobe fit, no view
+    /// dependence (the environment bandwidth is still looked up once, over
+    /// the hemisphere).
+    pub hemisphere_cone: bool,
+    /// One cosine-weighted sample under a constant environment
+    /// ([`constant_environment_sample`]) instead of `n_min` MIS pairs.
+    pub single_sample: bool,
+}
+
+/// The skip of a constant environment: the radiance of an unoccluded
+/// Lambert surface under a constant dome L is kd L, and one cosine-weighted
+/// sample returns exactly that (f cos / pdf = kd); MIS pairs (a uniform
+/// sphere sample besides the cosine one) and the `n_min` floor only add
+/// variance there. It is exact only without occlusion, which one ray cannot
+/// prove, so it is taken where (1) the environment is constant, (2) the
+/// BSDF is Lambert (a glossy lobe's f cos / pdf varies with the sample:
+/// one sample is not exact), (3) the shading normal is the geometric one
+/// (else part of the cosine lobe falls below the surface), (4) the frame's
+/// points around the pixel saw no occluder and (5) the sample's own shadow
+/// ray is unoccluded. Anything else returns `None` and the point takes its
+/// usual samples. Where a small occluder hides between the neighbours, the
+/// error is bounded by the share of the hemisphere it covers.
+pub fn constant_environment_sample(
+    ctx: &PointContext,
+    sp: &ShadingPoint,
+    unoccluded_neighbourhood: bool,
+    u: glam::Vec2,
+    rays: &mut RayCounts,
+) -> Option<Vec3> {
+    let s = &sp.surface;
+    let bsdf = &ctx.world.bsdfs[s.material];
+    if !(ctx.world.env.is_constant()
+        && unoccluded_neighbourhood
+        && matches!(bsdf, crate::material::Bsdf::Lambert(_))
+        && s.ns.dot(s.ng).abs() >= 1.0 - 1e-5)
+    {
+        return None;
+    }
+    let frame = shading_frame(s, sp.wo);
+    let bs = bsdf.sample(frame.to_local(sp.wo), u)?;
+    let wi = frame.to_world(bs.wi);
+    if bs.pdf <= 0.0 || wi.dot(s.ng) <= 0.0 {
+        return None;
+    }
+    rays.shadow += 1;
+    if ctx.world.occluded(&s.spawn(wi, f32::INFINITY)) {
+        return None;
+    }
+    Some(bs.f * ctx.world.env.eval(wi) * (bs.wi.z / bs.pdf) * sp.throughput)
 }
 
 /// Environment bandwidth B_L (cycles/radian) over a cone.
@@ -147,15 +208,16 @@ fn lighting_rotation(ctx: &PointContext, prim: u32) -> DVec3 {
     frame.dome.angular_velocity - receiver
 }
 
-/// Shades one radiance point at `sp` for pixel `pixel`; the flag says its
-/// radiance came out non-finite and was zeroed (a clamp the stats count).
+/// Shades one radiance point at `sp` for pixel `pixel`; the report says
+/// whether its radiance came out non-finite and was zeroed (a clamp the
+/// stats count) and which work it skipped.
 pub fn shade_point(
     ctx: &PointContext,
     sp: &ShadingPoint,
     pixel: u32,
     geom: PixelGeometry,
     rays: &mut RayCounts,
-) -> (RadiancePoint, bool) {
+) -> (RadiancePoint, PointReport) {
     let world = ctx.world;
     let s = &sp.surface;
     let bsdf = &world.bsdfs[s.material];
@@ -180,7 +242,19 @@ pub fn shade_point(
         (pixel as usize % ctx.camera.width) as f32,
         (pixel as usize / ctx.camera.width) as f32,
     );
+    let single = constant_environment_sample(
+        ctx,
+        sp,
+        geom.unoccluded_neighbourhood,
+        sampler.get_2d(0, 1),
+        rays,
+    );
     let mut taken = 0u32;
+    if let Some(l) = single {
+        sum = l;
+        energy = crate::math::luminance(l) as f64;
+        taken = 1;
+    }
     // the shading point of pair i: the centre, or a jittered ray's hit in the same group
     let subpoint = |i: u32, rays: &mut RayCounts| -> Option<ShadingPoint> {
         if !ctx.area_sampling {
@@ -192,7 +266,8 @@ pub fn shade_point(
     };
 
     // first batch: closest-hit shadow rays that feed eq. 4-6 (and eq. 19)
-    for i in 0..n_l {
+    let first_batch = if single.is_some() { 0 } else { n_l };
+    for i in 0..first_batch {
         let Some(sub) = subpoint(i, rays) else {
             continue;
         };
@@ -248,12 +323,17 @@ pub fn shade_point(
     let coverage = occlusion
         .as_ref()
         .map(|o| coverage_ratio(o.angular_spread, sigma));
-    let n_omega = spherical_sample_count(n_l, coverage, ctx.n_max)
-        .max(n_l)
-        .max(ctx.n_min);
+    let n_omega = if single.is_some() {
+        1
+    } else {
+        spherical_sample_count(n_l, coverage, ctx.n_max)
+            .max(n_l)
+            .max(ctx.n_min)
+    };
 
     // remaining samples: the same estimator with plain occlusion queries
-    for i in n_l..n_omega {
+    let rest = if single.is_some() { 0..0 } else { n_l..n_omega };
+    for i in rest {
         let Some(sub) = subpoint(i, rays) else {
             continue;
         };
@@ -336,5 +416,11 @@ pub fn shade_point(
         samples: n_omega,
         view_independent: cone.is_hemisphere(),
     };
-    (point, clamped)
+    let report = PointReport {
+        clamped,
+        velocity_work: ctx.animated,
+        hemisphere_cone: matches!(bsdf, crate::material::Bsdf::Lambert(_)),
+        single_sample: single.is_some(),
+    };
+    (point, report)
 }

@@ -14,12 +14,12 @@ use serde::Serialize;
 
 use super::gbuffer::{self, GBuffer, ShadingPoint};
 use super::world::World;
-use super::RenderParams;
+use super::{RenderParams, SkipStats};
 use crate::cache::{Cache, CacheSettings, DiscardCounts};
 use crate::camera::Camera;
 use crate::frequency::{occluded_bandwidths, pixel_density, ChainInputs, ChainParams};
 use crate::integrate::point::{
-    light_bandwidth, shade_point, PixelGeometry, PointContext, RadiancePoint,
+    light_bandwidth, shade_point, PixelGeometry, PointContext, PointReport, RadiancePoint,
 };
 use crate::integrate::{shading_frame, RayCounts};
 use crate::material::cone::brdf_cone;
@@ -87,6 +87,7 @@ pub struct CacheStep<'c> {
 }
 
 /// What a sparse frame produces.
+#[derive(Clone)]
 pub struct SparseFrame {
     pub rgb: Vec<Vec3>,
     pub gbuffer: GBuffer,
@@ -102,6 +103,54 @@ pub struct SparseFrame {
     pub new_points: Vec<RadiancePoint>,
     pub rays: RayCounts,
     pub stats: SparseStats,
+    /// The per-point and per-pixel counters of the frame's `skips`.
+    pub skips: SkipStats,
+}
+
+impl SparseFrame {
+    /// An unchanged `cached` frame that shaded nothing and left the cache
+    /// as it found it (no discard, no merge, no insertion): the next
+    /// unchanged frame would compute everything it did again, bit for bit,
+    /// except the environment pixels' jitter (see [`reuse_unchanged`]).
+    pub fn is_quiet(&self) -> bool {
+        let s = &self.stats;
+        s.points_initial + s.points_new + s.points_holes == 0
+            && s.cache
+                .as_ref()
+                .is_some_and(|c| c.unchanged_frame && c.discards.total() == 0 && c.merged == 0)
+    }
+}
+
+/// Counts what a newly shaded point skipped.
+fn count_point(
+    skips: &mut SkipStats,
+    world: &World,
+    sp: &ShadingPoint,
+    report: &PointReport,
+    samples: u32,
+) {
+    if report.velocity_work {
+        skips.points_with_velocity_work += 1;
+    } else {
+        skips.points_without_velocity_work += 1;
+    }
+    skips.cone_fits_skipped += report.hemisphere_cone as usize;
+    skips.constant_environment_single_sample += report.single_sample as usize;
+    skips.mirror_points += sp.via_mirror.is_some() as usize;
+    if matches!(
+        world.bsdfs[sp.surface.material],
+        crate::material::Bsdf::Mirror(_)
+    ) {
+        skips.mirror_surface_samples += samples as u64;
+    }
+}
+
+/// Newly shaded points, their rays, how many were clamped and what they skipped.
+struct Shaded {
+    points: Vec<RadiancePoint>,
+    rays: RayCounts,
+    clamped: usize,
+    skips: SkipStats,
 }
 
 /// Per-pixel frequency inputs computed once from the G-buffer.
@@ -232,14 +281,18 @@ fn screen_bandwidth(ctx: &PointContext, sp: &ShadingPoint, curvature: f32, t_min
     occluded_bandwidths(&chain).screen
 }
 
+/// Shades a point at each of `pixels` (those with a shading point).
+/// `up`: the frame's upsampled statistics, where known (not for the
+/// initial points, which measure them).
 fn shade_pixels(
     ctx: &PointContext,
     gb: &GBuffer,
     pixels: &[usize],
     densities: &[f32],
     info: &[PixelInfo],
-) -> (Vec<RadiancePoint>, RayCounts, usize) {
-    let results: Vec<((RadiancePoint, bool), RayCounts)> = pixels
+    up: Option<&[Upsampled]>,
+) -> Shaded {
+    let results: Vec<((RadiancePoint, PointReport), RayCounts)> = pixels
         .par_iter()
         .filter_map(|&i| {
             let sp = gb.pixels[i].shading.as_ref()?;
@@ -247,30 +300,68 @@ fn shade_pixels(
             let geom = PixelGeometry {
                 curvature: info[i].curvature,
                 density: densities[i],
+                unoccluded_neighbourhood: up.is_some_and(|u| u[i].occlusion == 0.0),
             };
             Some((shade_point(ctx, sp, i as u32, geom, &mut rays), rays))
         })
         .collect();
-    let mut rays = RayCounts::default();
-    let mut clamped = 0;
-    let points = results
-        .into_iter()
-        .map(|((p, zeroed), r)| {
-            rays.add(&r);
-            clamped += zeroed as usize;
-            p
-        })
-        .collect();
-    (points, rays, clamped)
+    let mut out = Shaded {
+        points: Vec::with_capacity(results.len()),
+        rays: RayCounts::default(),
+        clamped: 0,
+        skips: SkipStats::default(),
+    };
+    for ((p, report), r) in results {
+        out.rays.add(&r);
+        out.clamped += report.clamped as usize;
+        if let Some(sp) = &gb.pixels[p.pixel as usize].shading {
+            count_point(&mut out.skips, ctx.world, sp, &report, p.samples);
+        }
+        out.points.push(p);
+    }
+    out
 }
 
-/// Renders one sparse frame. `reused` are cache points already reprojected
-/// and validated for this frame (empty in `adaptive` mode).
+/// An unchanged `cached` frame after a quiet one ([`SparseFrame::is_quiet`]),
+/// with every cache entry still alive: the G-buffer (same scene, same
+/// camera, environment jitter seeded by the last frame that changed),
+/// validation, density and reconstruction would repeat the previous
+/// frame's bit for bit, so the frame is the previous one, traced and
+/// shaded nothing (a test checks it against the full path).
+pub fn reuse_unchanged(prev: &SparseFrame) -> SparseFrame {
+    let mut out = prev.clone();
+    out.rays = RayCounts::default();
+    out.gbuffer.rays = RayCounts::default();
+    out.new_points.clear();
+    let s = &mut out.stats;
+    s.seconds_gbuffer = 0.0;
+    s.seconds_initial = 0.0;
+    s.seconds_density = 0.0;
+    s.seconds_shade = 0.0;
+    s.seconds_reconstruct = 0.0;
+    s.seconds_cache = 0.0;
+    out.skips = SkipStats {
+        mirror_pixels: prev.skips.mirror_pixels,
+        frame_reused: true,
+        ..SkipStats::default()
+    };
+    out
+}
+
+/// Renders one sparse frame (with the cache's step in `cached` mode).
+/// `env_frame` seeds the environment pixels' jitter: the frame, or in
+/// `cached` the last frame whose scene or camera changed, so that a held
+/// frame's sky does not flicker (and an unchanged frame can be reused
+/// whole, [`reuse_unchanged`]).
+/// `same_gbuffer`: the previous frame's G-buffer when nothing changed
+/// since (it is this frame's, bit for bit), so it is not traced again.
 pub fn render_sparse(
     world: &World,
     camera: &Camera,
     params: &RenderParams,
     ctx: &PointContext,
+    env_frame: u32,
+    same_gbuffer: Option<&GBuffer>,
     mut cache: Option<CacheStep>,
 ) -> SparseFrame {
     let (w, h) = (camera.width, camera.height);
@@ -280,8 +371,14 @@ pub fn render_sparse(
         ..Default::default()
     };
     let t0 = Instant::now();
-    let gb = gbuffer::build(world, camera, params.spp, params.seed, ctx.frame);
-    let mut rays = gb.rays;
+    let (gb, mut rays) = match same_gbuffer {
+        Some(gb) => (gb.clone(), RayCounts::default()),
+        None => {
+            let gb = gbuffer::build(world, camera, params.spp, params.seed, env_frame);
+            let rays = gb.rays;
+            (gb, rays)
+        }
+    };
     let info: Vec<PixelInfo> = (0..n)
         .into_par_iter()
         .map(|i| {
@@ -313,9 +410,15 @@ pub fn render_sparse(
         .as_ref()
         .is_some_and(|c| c.unchanged && !c.cache.is_empty());
     let init = if unchanged { Vec::new() } else { init };
-    let (mut points, r, clamped) = shade_pixels(ctx, &gb, &init, &vec![init_density; n], &info);
-    rays.add(&r);
-    stats.points_clamped += clamped;
+    let mut skips = SkipStats {
+        mirror_pixels: gb.pixels.iter().filter(|p| p.through_mirror).count(),
+        ..SkipStats::default()
+    };
+    let shaded = shade_pixels(ctx, &gb, &init, &vec![init_density; n], &info, None);
+    rays.add(&shaded.rays);
+    stats.points_clamped += shaded.clamped;
+    skips.add_points(&shaded.skips);
+    let mut points = shaded.points;
     stats.points_initial = points.len();
     stats.seconds_initial = t1.elapsed().as_secs_f64();
 
@@ -346,6 +449,7 @@ pub fn render_sparse(
                 &pixel_occlusion,
                 &step.settings,
             );
+            skips.angular_tests_skipped = rep.angular_tests_skipped;
             stats.cache = Some(CacheFrameStats {
                 reused: rep.points.len(),
                 discards: rep.discards,
@@ -430,11 +534,12 @@ pub fn render_sparse(
 
     // new points where the density is not covered yet
     let t3 = Instant::now();
-    let (new, r, clamped) = shade_pixels(ctx, &gb, &new_pixels, &density, &info);
-    rays.add(&r);
-    stats.points_clamped += clamped;
-    stats.points_new = new.len();
-    points.extend(new);
+    let shaded = shade_pixels(ctx, &gb, &new_pixels, &density, &info, Some(&up));
+    rays.add(&shaded.rays);
+    stats.points_clamped += shaded.clamped;
+    skips.add_points(&shaded.skips);
+    stats.points_new = shaded.points.len();
+    points.extend(shaded.points);
     stats.seconds_shade = t3.elapsed().as_secs_f64();
 
     // reconstruction (eq. 20-21); pixels left without neighbours get a point
@@ -481,9 +586,11 @@ pub fn render_sparse(
         })
         .collect();
     if !empty.is_empty() {
-        let (fill, r, clamped) = shade_pixels(ctx, &gb, &empty, &density, &info);
-        rays.add(&r);
-        stats.points_clamped += clamped;
+        let shaded = shade_pixels(ctx, &gb, &empty, &density, &info, Some(&up));
+        rays.add(&shaded.rays);
+        stats.points_clamped += shaded.clamped;
+        skips.add_points(&shaded.skips);
+        let fill = shaded.points;
         for p in &fill {
             rec.rgb[p.pixel as usize] = p.radiance * textures[p.pixel as usize];
         }
@@ -548,5 +655,6 @@ pub fn render_sparse(
         new_points: points,
         rays,
         stats,
+        skips,
     }
 }

@@ -49,8 +49,12 @@ pub struct GPixel {
     pub depth: f32,
     pub normal: Vec3,
     pub object: f32,
+    /// The camera ray reflected off a mirror (the pixel shows the reflected
+    /// surface or the environment, never the mirror's own shading).
+    pub through_mirror: bool,
 }
 
+#[derive(Clone)]
 pub struct GBuffer {
     pub width: usize,
     pub height: usize,
@@ -66,6 +70,7 @@ impl Default for GPixel {
             depth: f32::INFINITY,
             normal: Vec3::ZERO,
             object: -1.0,
+            through_mirror: false,
         }
     }
 }
@@ -158,6 +163,7 @@ pub fn pixel(world: &World, camera: &Camera, raster: Vec2, rays: &mut RayCounts)
             return out;
         }
         via_mirror.get_or_insert(surface.prim);
+        out.through_mirror = true;
         let frame = shading_frame(&surface, -dir);
         let Some(bs) = bsdf.sample(frame.to_local(-dir), Vec2::ZERO) else {
             return out;

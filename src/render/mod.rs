@@ -23,7 +23,7 @@ use crate::output::{Aov, FrameImage};
 use crate::reconstruct::FilterSigmas;
 use crate::scene::{ChangeSet, ChangeTracker, Scene};
 use crate::trace::{CommitStats, Ray};
-use adaptive::{render_sparse, CacheStep, SparseStats};
+use adaptive::{render_sparse, reuse_unchanged, CacheStep, SparseFrame, SparseStats};
 use world::World;
 
 /// Anything that stops a render.
@@ -81,6 +81,11 @@ pub struct RenderParams {
     pub area_sampling: bool,
     /// The cache's lifespan test from the temporal bandwidth B_t (off: the ghosting comparison).
     pub temporal: bool,
+    /// `cached`: an unchanged frame after a quiet one takes the previous
+    /// frame's validation, density and reconstruction and traces only its
+    /// environment pixels (same image; off: the full path, for the test
+    /// that says so).
+    pub reuse_unchanged: bool,
 }
 
 impl Default for RenderParams {
@@ -99,6 +104,7 @@ impl Default for RenderParams {
             motion: MotionModel::Rigid,
             area_sampling: true,
             temporal: true,
+            reuse_unchanged: true,
         }
     }
 }
@@ -149,6 +155,64 @@ pub struct FrameStats {
     /// The sparse modes' points, densities and stage times.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sparse: Option<SparseStats>,
+    /// Work the frame skipped because the scene did not need it.
+    pub skips: SkipStats,
+}
+
+/// What a frame skipped because the scene did not need it (the stats'
+/// `skips`). Point and pixel counters are the sparse modes' (0 in `mis`,
+/// which has no radiance points); cache counters are `cached`'s.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct SkipStats {
+    /// Velocities (receivers', occluders') and the occluders' part of B_t
+    /// are evaluated: something in the shot moves (prims or the dome).
+    /// False on a static shot, and in `mis`, which never needs them.
+    pub velocity_work: bool,
+    /// Newly shaded points that evaluated no velocity (all of them on a
+    /// static shot, none on an animated one).
+    pub points_without_velocity_work: usize,
+    pub points_with_velocity_work: usize,
+    /// Newly shaded points whose BRDF cone is Lambert's fixed hemisphere:
+    /// no lobe fit (the environment bandwidth is looked up once over the
+    /// hemisphere), and their cache entries skip the view-cone test.
+    pub cone_fits_skipped: usize,
+    /// Cache entries that reached the view-cone test and skipped it
+    /// (view-independent radiance).
+    pub angular_tests_skipped: usize,
+    /// Pixels whose camera ray reflected off a mirror: the G-buffer follows
+    /// it to the reflected surface (or the environment) instead of
+    /// integrating the mirror's hemisphere.
+    pub mirror_pixels: usize,
+    /// Newly shaded points on a surface seen through a mirror.
+    pub mirror_points: usize,
+    /// Hemispherical MIS pairs spent on mirror surfaces themselves (0:
+    /// mirrors are traced, never integrated).
+    pub mirror_surface_samples: u64,
+    /// Newly shaded points that took one cosine-weighted sample because the
+    /// environment is constant and nothing occludes them
+    /// (`integrate::point::constant_environment_sample`).
+    pub constant_environment_single_sample: usize,
+    /// Nothing to rebuild, update or commit in the acceleration structures.
+    pub acceleration_commit_skipped: bool,
+    /// The change set is empty (not the first frame): in `cached` no
+    /// initial and no new points are shaded, every valid entry is reused.
+    pub unchanged_frame: bool,
+    /// `cached`: validation, density and reconstruction were the previous
+    /// frame's (`RenderParams::reuse_unchanged`); only environment pixels
+    /// were traced.
+    pub frame_reused: bool,
+}
+
+impl SkipStats {
+    /// Adds the per-point counters of `o`.
+    pub fn add_points(&mut self, o: &SkipStats) {
+        self.points_without_velocity_work += o.points_without_velocity_work;
+        self.points_with_velocity_work += o.points_with_velocity_work;
+        self.cone_fits_skipped += o.cone_fits_skipped;
+        self.mirror_points += o.mirror_points;
+        self.mirror_surface_samples += o.mirror_surface_samples;
+        self.constant_environment_single_sample += o.constant_environment_single_sample;
+    }
 }
 
 #[derive(Clone, Copy, Debug, Default, Serialize)]
@@ -190,6 +254,11 @@ pub struct Renderer<'s> {
     mean_radiance: f64,
     /// The radiance cache (mode `cached`).
     cache: Cache,
+    /// The previous `cached` frame, for an unchanged frame to reuse.
+    last: Option<SparseFrame>,
+    /// The last frame whose change set was not empty (seeds `cached`'s
+    /// environment pixels).
+    epoch: i64,
 }
 
 /// What one pixel produces.
@@ -234,6 +303,8 @@ impl<'s> Renderer<'s> {
             animated,
             mean_radiance,
             cache: Cache::new(),
+            last: None,
+            epoch: 0,
         })
     }
 
@@ -251,19 +322,33 @@ impl<'s> Renderer<'s> {
         let t_scene = start.elapsed().as_secs_f64();
         let commit = self.world.set_frame(state, &changes)?;
         let t_commit = start.elapsed().as_secs_f64() - t_scene;
-        let (image, rays, nonfinite, sparse) = match self.params.mode {
+        let unchanged = !changes.initial && changes.is_empty();
+        if !unchanged {
+            self.epoch = frame;
+        }
+        let (image, rays, nonfinite, sparse, mut skips) = match self.params.mode {
             Mode::Mis => {
                 let (pixels, rays) = self.render_mis(&camera, frame);
                 let nonfinite = pixels.iter().filter(|p| p.nonfinite).count() as u64;
-                (self.assemble(&pixels), rays, nonfinite, None)
+                (
+                    self.assemble(&pixels),
+                    rays,
+                    nonfinite,
+                    None,
+                    SkipStats::default(),
+                )
             }
             Mode::Adaptive | Mode::Cached => {
-                let unchanged = !changes.initial && changes.is_empty();
-                let (image, rays, nonfinite, stats) =
+                let (image, rays, nonfinite, stats, skips) =
                     self.render_adaptive(&camera, frame, unchanged);
-                (image, rays, nonfinite, Some(stats))
+                (image, rays, nonfinite, Some(stats), skips)
             }
         };
+        skips.velocity_work = self.animated && self.params.mode != Mode::Mis;
+        skips.acceleration_commit_skipped = !commit.top_level_committed
+            && commit.meshes_rebuilt == 0
+            && commit.instances_updated == 0;
+        skips.unchanged_frame = unchanged;
         let t_render = start.elapsed().as_secs_f64() - t_scene - t_commit;
         let total = start.elapsed().as_secs_f64();
         let stats = FrameStats {
@@ -285,6 +370,7 @@ impl<'s> Renderer<'s> {
             commit: commit.into(),
             nonfinite_pixels: nonfinite,
             sparse,
+            skips,
         };
         Ok(RenderedFrame { image, stats })
     }
@@ -363,22 +449,52 @@ impl<'s> Renderer<'s> {
         camera: &Camera,
         frame: i64,
         unchanged: bool,
-    ) -> (FrameImage, RayCounts, u64, SparseStats) {
+    ) -> (FrameImage, RayCounts, u64, SparseStats, SkipStats) {
         let mut cache = std::mem::take(&mut self.cache);
         let time = frame as f64 * self.world.scene.stage.seconds_per_code();
         let settings = CacheSettings {
             temporal: self.params.temporal,
             ..CacheSettings::default()
         };
-        let ctx = self.point_context(camera, frame);
-        let step = (self.params.mode == Mode::Cached).then(|| CacheStep {
-            cache: &mut cache,
-            settings,
-            time,
-            unchanged,
+        let cached = self.params.mode == Mode::Cached;
+        let last = self.last.take();
+        let reusable = last.as_ref().filter(|l| {
+            cached
+                && unchanged
+                && self.params.reuse_unchanged
+                && l.is_quiet()
+                && cache.all_alive_at(time, &settings)
         });
-        let sparse = render_sparse(&self.world, camera, &self.params, &ctx, step);
-        drop(ctx);
+        let sparse = match reusable {
+            Some(prev) => reuse_unchanged(prev),
+            None => {
+                let ctx = self.point_context(camera, frame);
+                let step = cached.then(|| CacheStep {
+                    cache: &mut cache,
+                    settings,
+                    time,
+                    unchanged,
+                });
+                // `cached` is stateful anyway: its held frames keep the
+                // environment jitter (and so the G-buffer) of the last
+                // change; `adaptive` stays a function of the frame alone
+                let env_frame = if cached { self.epoch } else { frame };
+                let same_gbuffer = last
+                    .as_ref()
+                    .filter(|_| cached && unchanged && self.params.reuse_unchanged)
+                    .map(|l| &l.gbuffer);
+                render_sparse(
+                    &self.world,
+                    camera,
+                    &self.params,
+                    &ctx,
+                    env_frame as u32,
+                    same_gbuffer,
+                    step,
+                )
+            }
+        };
+        drop(last);
         self.cache = cache;
         let (w, h) = (self.params.width, self.params.height);
         let mut image = FrameImage::new(w, h);
@@ -419,7 +535,17 @@ impl<'s> Renderer<'s> {
                 .aovs
                 .push(Aov::scalar("discard", sparse.discard.clone()));
         }
-        (image, sparse.rays, nonfinite, sparse.stats)
+        let out = (
+            image,
+            sparse.rays,
+            nonfinite,
+            sparse.stats.clone(),
+            sparse.skips,
+        );
+        if cached {
+            self.last = Some(sparse);
+        }
+        out
     }
 
     fn assemble(&self, pixels: &[PixelOut]) -> FrameImage {
