@@ -149,7 +149,8 @@ pub fn constant_environment_sample(
 ) -> Option<Vec3> {
     let s = &sp.surface;
     let bsdf = &ctx.world.bsdfs[s.material];
-    if !(ctx.world.env.is_constant()
+    // a constant map, or an image whose texels are all equal (zero bandwidth)
+    if !(ctx.bandwidth.is_zero()
         && unoccluded_neighbourhood
         && matches!(bsdf, crate::material::Bsdf::Lambert(_))
         && s.ns.dot(s.ng).abs() >= 1.0 - 1e-5)

@@ -469,7 +469,7 @@ impl<'s> Renderer<'s> {
             Some(prev) => reuse_unchanged(prev),
             None => {
                 let ctx = self.point_context(camera, frame);
-                let step = cached.then(|| CacheStep {
+                let step = cached.then_some(CacheStep {
                     cache: &mut cache,
                     settings,
                     time,

@@ -1,0 +1,177 @@
+//! "Skip what a scene does not need" (issue 6, part 3): every skip shows in
+//! the per-frame stats' `skips` block, fires where the scene allows it and
+//! not elsewhere, and the reuse of unchanged frames changes no pixel.
+
+mod common;
+
+use common::*;
+use fresco::render::{FrameStats, Mode, RenderParams, RenderedFrame, Renderer};
+use fresco::scene::Scene;
+
+fn params(mode: Mode, width: usize, height: usize) -> RenderParams {
+    RenderParams {
+        mode,
+        width,
+        height,
+        spp: 4,
+        seed: 5,
+        ..RenderParams::default()
+    }
+}
+
+fn frames(
+    scene: &Scene,
+    p: RenderParams,
+    range: std::ops::RangeInclusive<i64>,
+) -> Vec<RenderedFrame> {
+    let mut r = Renderer::new(scene, p).unwrap();
+    range.map(|f| r.render(f).unwrap()).collect()
+}
+
+fn shaded(s: &FrameStats) -> usize {
+    let sp = s.sparse.as_ref().unwrap();
+    sp.points_initial + sp.points_new + sp.points_holes
+}
+
+#[test]
+fn static_shot_skips_velocity_angular_tests_commits_and_whole_frames() {
+    let scene = Scene::load(shot("static.usda")).unwrap();
+    let run = frames(&scene, params(Mode::Cached, 96, 54), 1..=5);
+    let first = &run[0].stats;
+    let k = &first.skips;
+    assert!(!k.velocity_work, "static shot evaluated velocities");
+    assert!(shaded(first) > 0);
+    assert_eq!(k.points_without_velocity_work, shaded(first));
+    assert_eq!(k.points_with_velocity_work, 0);
+    assert!(k.cone_fits_skipped > 0, "static has Lambert surfaces");
+    assert!(k.cone_fits_skipped < shaded(first), "and a glossy sphere");
+    assert!(first.commit.top_level_committed && !k.acceleration_commit_skipped);
+    assert!(!k.unchanged_frame && !k.frame_reused);
+    // static has a mirror sphere: traced, never integrated
+    assert!(k.mirror_pixels > 0);
+    assert_eq!(k.mirror_surface_samples, 0);
+    // frame 2 validates frame 1's entries: every Lambert entry skips the view-cone test
+    let second = &run[1].stats.skips;
+    assert_eq!(second.angular_tests_skipped, k.cone_fits_skipped);
+    for f in &run[1..] {
+        let k = &f.stats.skips;
+        assert!(
+            k.acceleration_commit_skipped && !f.stats.commit.top_level_committed,
+            "frame {}: committed",
+            f.stats.frame
+        );
+        assert!(k.unchanged_frame, "frame {}", f.stats.frame);
+        let sp = f.stats.sparse.as_ref().unwrap();
+        assert_eq!(sp.points_initial + sp.points_new, 0);
+        assert!(sp.cache.as_ref().unwrap().unchanged_frame);
+        assert_eq!(k.points_with_velocity_work, 0);
+    }
+    // once a frame shades nothing, the next ones are reused whole: no ray at all
+    let reused: Vec<_> = run.iter().filter(|f| f.stats.skips.frame_reused).collect();
+    assert!(!reused.is_empty(), "no frame was reused");
+    assert!(run[4].stats.skips.frame_reused);
+    for f in reused {
+        assert_eq!(f.stats.rays_total, 0, "frame {}", f.stats.frame);
+        assert_eq!(f.stats.skips.mirror_pixels, k.mirror_pixels);
+    }
+}
+
+#[test]
+fn reusing_unchanged_frames_gives_identical_images() {
+    let scene = Scene::load(shot("static.usda")).unwrap();
+    let on = frames(&scene, params(Mode::Cached, 96, 54), 1..=5);
+    let off = frames(
+        &scene,
+        RenderParams {
+            reuse_unchanged: false,
+            ..params(Mode::Cached, 96, 54)
+        },
+        1..=5,
+    );
+    assert!(off.iter().all(|f| !f.stats.skips.frame_reused));
+    for (a, b) in on.iter().zip(&off) {
+        let f = a.stats.frame;
+        assert!(a.image.rgb == b.image.rgb, "frame {f}: images differ");
+        assert_eq!(a.image.aovs.len(), b.image.aovs.len());
+        for (x, y) in a.image.aovs.iter().zip(&b.image.aovs) {
+            assert_eq!(x.name, y.name);
+            let same = x
+                .data
+                .iter()
+                .zip(&y.data)
+                .all(|(u, v)| u.to_bits() == v.to_bits());
+            assert!(same, "frame {f}: AOV {} differs", x.name);
+        }
+    }
+}
+
+#[test]
+fn constant_environment_takes_one_sample_where_nothing_occludes() {
+    let scene = Scene::load(shot("constant_env.usda")).unwrap();
+    let f = &frames(&scene, params(Mode::Adaptive, 96, 54), 1..=1)[0];
+    let k = &f.stats.skips;
+    assert!(
+        k.constant_environment_single_sample > 0,
+        "the constant-environment skip did not fire"
+    );
+    assert!(
+        k.constant_environment_single_sample
+            <= f.stats.sparse.as_ref().unwrap().points_new
+                + f.stats.sparse.as_ref().unwrap().points_holes
+    );
+    // the ground's single-sample pixels reflect its albedo 0.5 (up to the
+    // reconstruction's blend with neighbours shaded the usual way)
+    let (w, h) = (f.image.width, f.image.height);
+    let aov = |name: &str| &f.image.aovs.iter().find(|a| a.name == name).unwrap().data;
+    let (ids, shaded, spp) = (aov("objectId"), aov("shaded"), aov("spp"));
+    let ground = scene
+        .prims
+        .iter()
+        .position(|p| p.path.ends_with("Ground"))
+        .unwrap() as f32;
+    let (mut singles, mut sum) = (0usize, 0.0f64);
+    for i in 0..w * h {
+        if shaded[i] == 1.0 && spp[i] == 1.0 && ids[i] == ground {
+            singles += 1;
+            for c in f.image.rgb[i] {
+                assert!((c - 0.5).abs() < 0.05, "pixel {i}: {c}, analytic 0.5");
+                sum += c as f64 / 3.0;
+            }
+        }
+    }
+    assert!(singles > 0);
+    let mean = sum / singles as f64;
+    assert!((mean - 0.5).abs() < 0.005, "mean {mean}, analytic 0.5");
+    // a textured environment never takes the skip
+    let textured = Scene::load(shot("static.usda")).unwrap();
+    let g = &frames(&textured, params(Mode::Adaptive, 96, 54), 1..=1)[0];
+    assert_eq!(g.stats.skips.constant_environment_single_sample, 0);
+}
+
+#[test]
+fn mirror_pixels_are_traced_not_integrated() {
+    let scene = Scene::load(shot("car.usda")).unwrap();
+    let f = &frames(&scene, params(Mode::Adaptive, 96, 54), 1..=1)[0];
+    let k = &f.stats.skips;
+    assert!(k.mirror_pixels > 0, "car has a mirror ball");
+    assert!(k.mirror_points > 0, "points on surfaces seen in the ball");
+    assert!(k.mirror_points <= k.mirror_pixels);
+    assert_eq!(k.mirror_surface_samples, 0);
+}
+
+#[test]
+fn animated_shot_does_velocity_work() {
+    let scene = Scene::load(shot("helico.usda")).unwrap();
+    let run = frames(&scene, params(Mode::Cached, 96, 54), 1..=2);
+    for f in &run {
+        let k = &f.stats.skips;
+        assert!(k.velocity_work, "frame {}", f.stats.frame);
+        assert_eq!(k.points_with_velocity_work, shaded(&f.stats));
+        assert_eq!(k.points_without_velocity_work, 0);
+        assert!(!k.unchanged_frame && !k.frame_reused);
+    }
+    assert!(
+        !run[1].stats.skips.acceleration_commit_skipped,
+        "the rotor moved"
+    );
+}
