@@ -66,6 +66,14 @@ impl Camera {
         self.origin.as_vec3()
     }
 
+    /// Film distance between neighbouring pixel centres per unit of focal
+    /// length: a pixel's world size at distance d from the eye, seen head-on
+    /// on the optical axis, is `d * pixel_pitch()` (off the axis it is
+    /// smaller, by up to the cosine squared of the angle to the axis).
+    pub fn pixel_pitch(&self) -> f64 {
+        self.aperture.0 / self.focal / self.width as f64
+    }
+
     /// Horizontal and vertical fields of view, radians (section 7's f_x, f_y).
     pub fn fov(&self) -> (f64, f64) {
         (

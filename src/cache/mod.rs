@@ -435,13 +435,13 @@ struct Validator<'a> {
 
 impl Validator<'_> {
     /// World size of one pixel on the surface seen at `sp`, foreshortened
-    /// (capped at 5x, about 78 degrees): the G-buffer only knows the surface
-    /// at pixel centres, so an entry landing off-centre is compared with a
+    /// (capped at 5x, about 78 degrees), an upper bound off the optical axis
+    /// (see [`Camera::pixel_pitch`]): the G-buffer only knows the surface at
+    /// pixel centres, so an entry landing off-centre is compared with a
     /// point up to this far (times the offset) from where it really lands.
     fn pixel_footprint(&self, sp: &crate::render::gbuffer::ShadingPoint) -> f64 {
-        let angle = self.camera.fov().0 / self.gbuffer.width as f64;
         let cos = sp.surface.ns.dot(sp.wo).abs().max(0.2) as f64;
-        angle * sp.distance as f64 / cos
+        self.camera.pixel_pitch() * sp.distance as f64 / cos
     }
 
     /// The tests of section 5.2-5.3 in order; the first failure is the

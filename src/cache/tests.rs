@@ -108,6 +108,7 @@ fn gbuffer(frame: &FrameScene, cam: &Camera, rects: &[Rect]) -> GBuffer {
         depth: f32::INFINITY,
         normal: Vec3::ZERO,
         object: -1.0,
+        through_mirror: false,
     };
     let mut pixels = vec![empty; W * H];
     for y in 0..H {
@@ -157,6 +158,7 @@ fn gbuffer(frame: &FrameScene, cam: &Camera, rects: &[Rect]) -> GBuffer {
                     depth: t,
                     normal: n,
                     object: r.prim as f32,
+                    through_mirror: false,
                 };
             }
         }
@@ -534,9 +536,20 @@ fn a_camera_move_discards_glossy_entries_by_b_theta_and_keeps_lambert_ones() {
 
 #[test]
 fn the_first_failing_test_is_the_reason() {
-    // tiny r_x and tiny r_theta after a camera move: B_x comes first
+    // tiny r_x and tiny r_theta after a camera move. Where the pixel now shows
+    // another part of the same object (the ground behind a step of the same
+    // prim comes into view, or hides), the spatial test fails first (B_x);
+    // elsewhere the entry lands within its sub-pixel allowance of the surface
+    // it was shaded on, passes B_x, and the view cone fails (B_theta); no
+    // later test is ever the reason
+    const STEP: Rect = Rect {
+        prim: 0,
+        z: 2.5,
+        min: (0.0, -100.0),
+        max: (100.0, 100.0),
+    };
     let frame0 = base_frame();
-    let gb0 = gbuffer(&frame0, &camera(&frame0), &[GROUND]);
+    let gb0 = gbuffer(&frame0, &camera(&frame0), &[GROUND, STEP]);
     let sharp = Bw {
         b_x: 1e3,
         b_theta: 1e3,
@@ -549,10 +562,19 @@ fn the_first_failing_test_is_the_reason() {
     // a move of 3.1 pixels: landing points miss the pixel centres by 0.1 pixel
     far.camera.world_from_camera =
         DMat4::from_translation(DVec3::new(3.1 * footprint(5.0), 0.0, 5.0));
-    let gb = gbuffer(&far, &camera(&far), &[GROUND]);
+    let gb = gbuffer(&far, &camera(&far), &[GROUND, STEP]);
     let r = reproject(&mut cache, &far, &gb, 10.0, &CacheSettings::default());
-    assert!(r.discards.b_x > 0);
-    assert_eq!(r.discards.total(), r.discards.b_x + r.discards.off_screen);
+    assert!(
+        r.discards.b_x > 0 && r.discards.b_theta > 0,
+        "{:?}",
+        r.discards
+    );
+    assert_eq!(
+        r.discards.total(),
+        r.discards.b_x + r.discards.b_theta + r.discards.off_screen,
+        "{:?}",
+        r.discards
+    );
     assert!(r.points.is_empty());
 }
 
@@ -852,4 +874,36 @@ fn points_of_unknown_prims_or_non_finite_values_are_not_stored() {
     let r = reproject(&mut cache, &fewer, &gb, FRAME, &CacheSettings::default());
     assert_eq!(r.discards.off_screen, 1);
     assert!(cache.is_empty());
+}
+
+#[test]
+fn an_entry_landing_off_a_pixel_centre_keeps_its_patch() {
+    // the camera moves 3.1 pixels over a flat ground: every entry lands 0.1
+    // pixel off a centre, whose hit is 0.1 pixel footprints away. With r_x
+    // far below that (B_x = 1e3), only the sub-pixel allowance keeps them
+    let frame0 = base_frame();
+    let gb0 = gbuffer(&frame0, &camera(&frame0), &[GROUND]);
+    let lambert_sharp_in_space = Bw {
+        b_x: 1e3,
+        b_theta: 0.0,
+        b_t: 0.0,
+        view_independent: true,
+    };
+    let points = all_points(&gb0, lambert_sharp_in_space);
+    let mut cache = Cache::new();
+    cache.insert(&points, &frame0, 0.0);
+    let mut moved = frame0.clone();
+    moved.camera.world_from_camera =
+        DMat4::from_translation(DVec3::new(3.1 * footprint(5.0), 0.0, 5.0));
+    let gb = gbuffer(&moved, &camera(&moved), &[GROUND]);
+    let r = reproject(&mut cache, &moved, &gb, FRAME, &CacheSettings::default());
+    assert_eq!(r.discards.b_x, 0, "{:?}", r.discards);
+    assert_eq!(
+        r.discards.total(),
+        r.discards.off_screen,
+        "{:?}",
+        r.discards
+    );
+    assert!(r.points.len() + r.merged + r.discards.off_screen == points.len());
+    assert!(r.points.len() > points.len() / 2);
 }
