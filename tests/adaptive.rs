@@ -264,3 +264,27 @@ fn adaptive_one_and_two_threads_give_identical_images() {
     }
     assert!(rgb(&one.0) != rgb(&one.1), "the rotor moves between frames");
 }
+
+/// Textures multiply the reconstructed radiance per pixel (section 6), so a
+/// pixel's texture factor must be its area average, as `mis` averages it
+/// per camera sample: the centre's value alone aliases every edge of
+/// killeroo's checker floor.
+#[test]
+fn textures_are_averaged_over_the_pixel() {
+    let scene = Scene::load(shot("killeroo.usda")).unwrap();
+    let (w, h) = (160, 90);
+    let reference = render(
+        &scene,
+        RenderParams {
+            spp: 256,
+            seed: 7919,
+            ..params(Mode::Mis, w, h)
+        },
+        2,
+    );
+    let adaptive = render(&scene, params(Mode::Adaptive, w, h), 2);
+    let e = compare(rgb(&adaptive), rgb(&reference), None);
+    // measured: display RMSE 0.056 (0.101 with the centre's texture value,
+    // whatever the sample budget); bound 1.25x the measured value
+    assert!(e.display_rmse < 0.07, "{e:?}");
+}

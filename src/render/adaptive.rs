@@ -23,6 +23,7 @@ use crate::integrate::point::{
 };
 use crate::integrate::{shading_frame, RayCounts};
 use crate::material::cone::brdf_cone;
+use crate::math::sampler::Sampler;
 use crate::reconstruct::{reconstruct, PixelFeatures, PointGrid};
 use crate::sampling::{covered_density, initial_pixels, rejection_sample};
 
@@ -192,6 +193,46 @@ fn curvature(gb: &GBuffer, x: usize, y: usize) -> f32 {
         }
     }
     best
+}
+
+/// Sampler dimension of the texture's sub-pixel positions: the one radiance
+/// points draw their area samples from, so both average the same positions.
+const TEXTURE_JITTER_DIMENSION: u32 = 2;
+
+/// The texture factor of a pixel (section 6: multiplied after the filter),
+/// averaged over `samples` jittered camera rays that hit the pixel's group,
+/// as `mis` averages texture x radiance per camera sample. The centre's
+/// value alone aliases every texture edge (killeroo's checker: display RMSE
+/// 0.10 at any budget). Untextured materials cost nothing.
+fn pixel_texture(
+    world: &World,
+    camera: &Camera,
+    sp: &ShadingPoint,
+    pixel: usize,
+    samples: u32,
+    sampler: Sampler,
+    rays: &mut RayCounts,
+) -> Vec3 {
+    if world.textures[sp.surface.material].is_none() || samples <= 1 {
+        return world.texture(&sp.surface);
+    }
+    let w = camera.width;
+    let corner = Vec2::new((pixel % w) as f32, (pixel / w) as f32);
+    let (mut sum, mut count) = (Vec3::ZERO, 0u32);
+    for k in 0..samples {
+        let raster = corner + sampler.get_2d(k, TEXTURE_JITTER_DIMENSION);
+        if let Some(hit) = gbuffer::pixel(world, camera, raster, rays).shading {
+            if hit.group() == sp.group() && hit.surface.material == sp.surface.material {
+                sum += world.texture(&hit.surface);
+                count += 1;
+            }
+        }
+    }
+    if count == 0 {
+        world.texture(&sp.surface)
+    } else {
+        sum / count as f32
+    }
 }
 
 /// Visibility statistics at a pixel, bilaterally upsampled from points.
@@ -379,18 +420,36 @@ pub fn render_sparse(
             (gb, rays)
         }
     };
-    let info: Vec<PixelInfo> = (0..n)
+    let info_rays: Vec<(PixelInfo, RayCounts)> = (0..n)
         .into_par_iter()
         .map(|i| {
             let Some(sp) = &gb.pixels[i].shading else {
-                return PixelInfo::default();
+                return (PixelInfo::default(), RayCounts::default());
             };
             let footprint = camera.fov().0 as f32 / w as f32 * sp.distance;
-            PixelInfo {
+            let mut texture_rays = RayCounts::default();
+            let texture = pixel_texture(
+                world,
+                camera,
+                sp,
+                i,
+                params.spp,
+                Sampler::new(params.seed, env_frame, i as u32),
+                &mut texture_rays,
+            );
+            let info = PixelInfo {
                 curvature: curvature(&gb, i % w, i / w),
-                texture: world.texture(&sp.surface) * 1.0,
+                texture,
                 footprint,
-            }
+            };
+            (info, texture_rays)
+        })
+        .collect();
+    let info: Vec<PixelInfo> = info_rays
+        .iter()
+        .map(|(info, r)| {
+            rays.add(r);
+            *info
         })
         .collect();
     stats.pixels_shadeable = gb.pixels.iter().filter(|p| p.shading.is_some()).count();
