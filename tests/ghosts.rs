@@ -94,7 +94,7 @@ fn rays(run: &[RenderedFrame]) -> u64 {
 }
 
 /// The variants compared, as (name, parameters).
-fn variants(seed: u32) -> [(&'static str, RenderParams); 4] {
+fn variants(seed: u32) -> [(&'static str, RenderParams); 5] {
     let cached = RenderParams {
         seed,
         ..params(Mode::Cached)
@@ -112,7 +112,7 @@ fn variants(seed: u32) -> [(&'static str, RenderParams); 4] {
             "linear motion",
             RenderParams {
                 motion: MotionModel::Linear,
-                ..cached
+                ..cached.clone()
             },
         ),
         (
@@ -120,6 +120,16 @@ fn variants(seed: u32) -> [(&'static str, RenderParams); 4] {
             RenderParams {
                 seed,
                 ..params(Mode::Adaptive)
+            },
+        ),
+        // the paper's motion given more samples, to spend at least the rays
+        // `v + omega x r` spends
+        (
+            "linear motion, N_max 128",
+            RenderParams {
+                motion: MotionModel::Linear,
+                n_max: 128,
+                ..cached
             },
         ),
     ]
@@ -134,7 +144,7 @@ fn temporal_bandwidth_removes_the_shadow_ghosts() {
     });
     let masks = left_by_the_shadow(&refs);
     // pooled over three seeds: one seed's ghosts are a few hundred pixels
-    let (mut se, mut count, mut ray_count) = ([0.0f64; 4], [0usize; 4], [0u64; 4]);
+    let (mut se, mut count, mut ray_count) = ([0.0f64; 5], [0usize; 5], [0u64; 5]);
     for seed in [0, 1, 3] {
         for (v, (name, p)) in variants(seed).into_iter().enumerate() {
             let run = render(p);
@@ -155,7 +165,7 @@ fn temporal_bandwidth_removes_the_shadow_ghosts() {
         "the shadow must leave a region ({} pixels)",
         count[0]
     );
-    let mse: Vec<f64> = (0..4).map(|v| se[v] / count[v] as f64).collect();
+    let mse: Vec<f64> = (0..5).map(|v| se[v] / count[v] as f64).collect();
     // ghost error: the squared error reuse adds over rendering every frame afresh
     let ghost: Vec<f64> = mse.iter().map(|m| m - mse[3]).collect();
     for (v, (name, _)) in variants(0).iter().enumerate() {
@@ -167,9 +177,10 @@ fn temporal_bandwidth_removes_the_shadow_ghosts() {
         );
     }
     // measured at 128x72 (seeds 0, 1, 3 pooled): ghost MSE with B_t 0.00074
-    // (RMSE 0.079), without 0.0047 (RMSE 0.101): 6.4x; no cache RMSE 0.074.
-    // Linear motion sees the spinning bar as still and equals B_t off.
-    // Asserted with a 2x margin.
+    // (RMSE 0.079), without 0.0049 (RMSE 0.102): 6.6x; no cache RMSE 0.074.
+    // Linear motion sees the spinning bar as still and equals B_t off; at
+    // N_max 128 it spends 1.64x the rays and keeps 5.3x the ghost error.
+    // Asserted with a margin of about 2x.
     assert!(
         ghost[1] >= 3.0 * ghost[0].max(0.0),
         "B_t off ghost {} vs on {}",
@@ -182,8 +193,18 @@ fn temporal_bandwidth_removes_the_shadow_ghosts() {
         ghost[2],
         ghost[0]
     );
+    // at equal cost too: the paper's motion given N_max 128 spends at least
+    // the rays `v + omega x r` spends and keeps its ghosts (they are stale
+    // points, which more samples per point do not refresh)
+    assert!(ray_count[4] >= ray_count[0], "{ray_count:?}");
+    assert!(
+        ghost[4] >= 3.0 * ghost[0].max(0.0),
+        "linear at N_max 128 ghost {} vs rigid {}",
+        ghost[4],
+        ghost[0]
+    );
     // B_t off ghosts are no rounding error: they add over a third of the
-    // no-cache squared error (measured: 0.0047 / 0.0055 = 0.85)
+    // no-cache squared error (measured: 0.0049 / 0.0055 = 0.89)
     assert!(ghost[1] >= 0.33 * mse[3], "{} vs {}", ghost[1], mse[3]);
     // and the cache still saves work over no cache
     assert!(ray_count[0] < ray_count[3], "{ray_count:?}");
