@@ -155,6 +155,8 @@ fn dome_texture_that_is_not_lat_long_is_refused() {
     let json = scene_with_dome_texture(dir.path(), |p| write_exr(p, 30, 10, |_, _| 1.0));
     let err = run_fails(&[
         "render",
+        "--mode",
+        "mis",
         json.to_str().unwrap(),
         "--res",
         "8x8",
@@ -187,6 +189,8 @@ fn dome_texture_with_nan_texels_is_refused() {
     });
     let err = run_fails(&[
         "render",
+        "--mode",
+        "mis",
         json.to_str().unwrap(),
         "--res",
         "8x8",
@@ -209,6 +213,8 @@ fn dome_texture_that_is_not_an_exr_is_refused() {
     let json = scene_with_dome_texture(dir.path(), |p| std::fs::write(p, b"not an exr").unwrap());
     let err = run_fails(&[
         "render",
+        "--mode",
+        "mis",
         json.to_str().unwrap(),
         "--res",
         "8x8",
@@ -233,6 +239,8 @@ fn unsupported_material_value_is_refused() {
     let json = write_scene(dir.path(), &scene, &bin);
     let err = run_fails(&[
         "render",
+        "--mode",
+        "mis",
         json.to_str().unwrap(),
         "--res",
         "8x8",
@@ -260,6 +268,8 @@ fn unwritable_output_path_fails_cleanly_and_leaves_nothing() {
     let out = blocker.join("frame.####.exr");
     let err = run_fails(&[
         "render",
+        "--mode",
+        "mis",
         json.to_str().unwrap(),
         "--res",
         "8x8",
@@ -285,6 +295,8 @@ fn render_writes_exr_preview_stats_and_summary() {
     let out = fresco()
         .args([
             "render",
+            "--mode",
+            "mis",
             shot("static.usda").to_str().unwrap(),
             "--frames",
             "1-2",

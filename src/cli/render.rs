@@ -17,7 +17,7 @@ use crate::scene::Scene;
 pub struct RenderArgs {
     /// A `.usd/.usda/.usdc/.usdz` stage or a scene JSON.
     pub shot: PathBuf,
-    #[arg(long, value_enum, default_value = "mis")]
+    #[arg(long, value_enum, default_value = "cached")]
     pub mode: Mode,
     /// Samples per pixel (`mis`).
     #[arg(long, default_value_t = RenderParams::default().spp)]
