@@ -349,10 +349,10 @@ fn every_cached_frame_stays_within_its_error_bound() {
     // display RMSE (both images clipped to [0, 1], what a viewer sees; linear
     // RMSE and relative MSE are dominated by single lamp-highlight pixels, a
     // firefly that a reused point keeps for a few frames) at 128x72, frames 1-5.
-    // Measured cached / adaptive: helico 0.92-1.00, car 1.000 (its orbit
-    // reuses little), static 0.98-1.005; worst cached frame 0.059 (static).
-    // Bounds: reuse may cost at most 15% over rendering the frame afresh, and
-    // no frame exceeds 0.075 (1.25x the worst measured).
+    // Measured cached / adaptive: helico 0.92-1.00, car 0.99-1.00, static
+    // 0.97-1.005; worst cached frame 0.050 (helico frame 2). Bounds: reuse
+    // may cost at most 15% over rendering the frame afresh, and no frame
+    // exceeds 0.075 (1.5x the worst measured).
     for name in ["helico.usda", "car.usda", "static.usda"] {
         let errors = cached_and_fresh_display_rmse(name, 1..=5);
         for (k, (cached, fresh)) in errors.iter().enumerate() {

@@ -266,6 +266,38 @@ pub fn shade_point(
         hit.filter(|h| h.group() == sp.group())
     };
 
+    // the occluder a closest-hit shadow ray found, for the statistics (in
+    // the BRDF cone only), with its angular speed seen from the point
+    let occluder_of = |ray: &Ray, hit: &Option<crate::trace::Hit>| -> Option<Option<OccluderHit>> {
+        let in_cone =
+            ray.dir.dot(cone.mu) >= cos_cone - 1e-6 || cone.sigma as f64 >= MAX_CONE_SIGMA;
+        in_cone.then(|| {
+            hit.map(|h| {
+                let offset = ray.dir * h.t;
+                let speed = if ctx.animated {
+                    let q = ray.org + offset;
+                    relative_angular_speed(
+                        q.as_dvec3(),
+                        velocity(ctx, h.instance, q),
+                        s.p.as_dvec3(),
+                        receiver_velocity,
+                    )
+                } else {
+                    0.0
+                };
+                OccluderHit {
+                    point: offset.as_dvec3(),
+                    angular_speed_times_bl: speed * b_l,
+                }
+            })
+        })
+    };
+    // eq. 19 over every sample, both batches: a thin moving occluder that the
+    // first N_L samples miss but the remaining ones hit darkens the point, so
+    // its lifespan must know it (else it stays, a dark dot, after the
+    // occluder has moved on: helico's blades reflected in the glossy body)
+    let mut motion = VisibilityStats::new(cone_frame);
+
     // first batch: closest-hit shadow rays that feed eq. 4-6 (and eq. 19)
     let first_batch = if single.is_some() { 0 } else { n_l };
     for i in 0..first_batch {
@@ -279,28 +311,9 @@ pub fn shade_point(
             if hit.is_some() {
                 energy_blocked += contribution as f64;
             }
-            let in_cone =
-                ray.dir.dot(cone.mu) >= cos_cone - 1e-6 || cone.sigma as f64 >= MAX_CONE_SIGMA;
-            if in_cone {
-                let occluder = hit.map(|h| {
-                    let offset = ray.dir * h.t;
-                    let speed = if ctx.animated {
-                        let q = ray.org + offset;
-                        relative_angular_speed(
-                            q.as_dvec3(),
-                            velocity(ctx, h.instance, q),
-                            s.p.as_dvec3(),
-                            receiver_velocity,
-                        )
-                    } else {
-                        0.0
-                    };
-                    OccluderHit {
-                        point: offset.as_dvec3(),
-                        angular_speed_times_bl: speed * b_l,
-                    }
-                });
+            if let Some(occluder) = occluder_of(ray, &hit) {
                 stats.add(pdf_bsdf as f64, occluder);
+                motion.add(pdf_bsdf as f64, occluder);
             }
             hit.is_some()
         };
@@ -332,7 +345,8 @@ pub fn shade_point(
             .max(ctx.n_min)
     };
 
-    // remaining samples: the same estimator with plain occlusion queries
+    // remaining samples: the same estimator, with plain occlusion queries on
+    // a static shot and closest hits feeding eq. 19 on an animated one
     let rest = if single.is_some() { 0..0 } else { n_l..n_omega };
     for i in rest {
         let Some(sub) = subpoint(i, rays) else {
@@ -340,16 +354,39 @@ pub fn shade_point(
         };
         let (ul, ub) = (sampler.get_2d(i, 0), sampler.get_2d(i, 1));
         let sub_frame = shading_frame(&sub.surface, sub.wo);
-        sum += direct_pair(
-            world,
-            &sub.surface,
-            &sub_frame,
-            &world.bsdfs[sub.surface.material],
-            sub.wo,
-            ul,
-            ub,
-            rays,
-        ) * sub.throughput;
+        let sub_bsdf = &world.bsdfs[sub.surface.material];
+        let l = if ctx.animated {
+            let mut observe = |ray: &Ray, pdf_bsdf: f32, _contribution: f32| -> bool {
+                let hit = world.tracer().intersect1(ray);
+                if let Some(occluder) = occluder_of(ray, &hit) {
+                    motion.add(pdf_bsdf as f64, occluder);
+                }
+                hit.is_some()
+            };
+            direct_pair_with(
+                world,
+                &sub.surface,
+                &sub_frame,
+                sub_bsdf,
+                sub.wo,
+                ul,
+                ub,
+                rays,
+                &mut observe,
+            )
+        } else {
+            direct_pair(
+                world,
+                &sub.surface,
+                &sub_frame,
+                sub_bsdf,
+                sub.wo,
+                ul,
+                ub,
+                rays,
+            )
+        };
+        sum += l * sub.throughput;
         taken += 1;
     }
     if taken == 0 {
@@ -360,7 +397,7 @@ pub fn shade_point(
     }
     let radiance = sum / taken as f32;
 
-    let (mu_v, sigma_v, ratio, t_min, b_occ) = match &occlusion {
+    let (mu_v, sigma_v, ratio, t_min) = match &occlusion {
         Some(o) => {
             let m = cone_frame.tangent * o.mu_o.x
                 + cone_frame.binormal * o.mu_o.y
@@ -370,11 +407,11 @@ pub fn shade_point(
                 o.angular_spread as f32,
                 o.occlusion_ratio as f32,
                 o.t_min.value,
-                o.temporal_bandwidth(),
             )
         }
-        None => (Vec3::ZERO, 0.0, 0.0, f64::INFINITY, 0.0),
+        None => (Vec3::ZERO, 0.0, 0.0, f64::INFINITY),
     };
+    let b_occ = motion.finish().map_or(0.0, |o| o.temporal_bandwidth());
     let b_dome = dome_rotation_bandwidth(lighting_rotation(ctx, s.prim), b_l);
     let chain = ChainParams::new(ChainInputs {
         light_bandwidth: b_l,
