@@ -298,13 +298,34 @@ pub fn shade_point(
     // occluder has moved on: helico's blades reflected in the glossy body)
     let mut motion = VisibilityStats::new(cone_frame);
 
+    // MIS pair i at sub-point `sub`, every shadow ray through `observe`
+    let pair = |sub: &ShadingPoint,
+                i: u32,
+                rays: &mut RayCounts,
+                observe: &mut dyn FnMut(&Ray, f32, f32) -> bool|
+     -> Vec3 {
+        let (ul, ub) = (sampler.get_2d(i, 0), sampler.get_2d(i, 1));
+        let sub_frame = shading_frame(&sub.surface, sub.wo);
+        let sub_bsdf = &world.bsdfs[sub.surface.material];
+        direct_pair_with(
+            world,
+            &sub.surface,
+            &sub_frame,
+            sub_bsdf,
+            sub.wo,
+            ul,
+            ub,
+            rays,
+            observe,
+        ) * sub.throughput
+    };
+
     // first batch: closest-hit shadow rays that feed eq. 4-6 (and eq. 19)
     let first_batch = if single.is_some() { 0 } else { n_l };
     for i in 0..first_batch {
         let Some(sub) = subpoint(i, rays) else {
             continue;
         };
-        let (ul, ub) = (sampler.get_2d(i, 0), sampler.get_2d(i, 1));
         let mut observe = |ray: &Ray, pdf_bsdf: f32, contribution: f32| -> bool {
             let hit = world.tracer().intersect1(ray);
             energy += contribution as f64;
@@ -317,19 +338,7 @@ pub fn shade_point(
             }
             hit.is_some()
         };
-        let sub_frame = shading_frame(&sub.surface, sub.wo);
-        let sub_bsdf = &world.bsdfs[sub.surface.material];
-        sum += direct_pair_with(
-            world,
-            &sub.surface,
-            &sub_frame,
-            sub_bsdf,
-            sub.wo,
-            ul,
-            ub,
-            rays,
-            &mut observe,
-        ) * sub.throughput;
+        sum += pair(&sub, i, rays, &mut observe);
         taken += 1;
     }
     let first_pairs = taken.max(1);
@@ -352,41 +361,17 @@ pub fn shade_point(
         let Some(sub) = subpoint(i, rays) else {
             continue;
         };
-        let (ul, ub) = (sampler.get_2d(i, 0), sampler.get_2d(i, 1));
-        let sub_frame = shading_frame(&sub.surface, sub.wo);
-        let sub_bsdf = &world.bsdfs[sub.surface.material];
-        let l = if ctx.animated {
-            let mut observe = |ray: &Ray, pdf_bsdf: f32, _contribution: f32| -> bool {
+        sum += if ctx.animated {
+            pair(&sub, i, rays, &mut |ray, pdf_bsdf, _| {
                 let hit = world.tracer().intersect1(ray);
                 if let Some(occluder) = occluder_of(ray, &hit) {
                     motion.add(pdf_bsdf as f64, occluder);
                 }
                 hit.is_some()
-            };
-            direct_pair_with(
-                world,
-                &sub.surface,
-                &sub_frame,
-                sub_bsdf,
-                sub.wo,
-                ul,
-                ub,
-                rays,
-                &mut observe,
-            )
+            })
         } else {
-            direct_pair(
-                world,
-                &sub.surface,
-                &sub_frame,
-                sub_bsdf,
-                sub.wo,
-                ul,
-                ub,
-                rays,
-            )
+            pair(&sub, i, rays, &mut |ray, _, _| world.occluded(ray))
         };
-        sum += l * sub.throughput;
         taken += 1;
     }
     if taken == 0 {
