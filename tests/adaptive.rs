@@ -168,20 +168,23 @@ fn rotating_scene_and_environment_together_changes_nothing() {
     assert!(e.mean_relative_difference.abs() < 0.01, "{e:?}");
 }
 
+/// A converged `mis` frame (its own seed, so that no image under test shares
+/// its samples).
+fn reference(scene: &Scene, w: usize, h: usize, frame: i64, spp: u32, seed: u32) -> RenderedFrame {
+    let p = RenderParams {
+        spp,
+        seed,
+        ..params(Mode::Mis, w, h)
+    };
+    render(scene, p, frame)
+}
+
 /// Frame 1 of `name` at 240x135: errors of `adaptive` and of `mis` at the
 /// first spp whose ray count reaches adaptive's, against a 512-spp reference.
 fn equal_ray_errors(name: &str) -> (ImageError, ImageError) {
     let scene = Scene::load(shot(name)).unwrap();
     let (w, h) = (240, 135);
-    let reference = render(
-        &scene,
-        RenderParams {
-            spp: 512,
-            seed: 11,
-            ..params(Mode::Mis, w, h)
-        },
-        1,
-    );
+    let reference = reference(&scene, w, h, 1, 512, 11);
     let adaptive = render(&scene, params(Mode::Adaptive, w, h), 1);
     let one = render(
         &scene,
@@ -273,15 +276,7 @@ fn adaptive_one_and_two_threads_give_identical_images() {
 fn textures_are_averaged_over_the_pixel() {
     let scene = Scene::load(shot("killeroo.usda")).unwrap();
     let (w, h) = (160, 90);
-    let reference = render(
-        &scene,
-        RenderParams {
-            spp: 256,
-            seed: 7919,
-            ..params(Mode::Mis, w, h)
-        },
-        2,
-    );
+    let reference = reference(&scene, w, h, 2, 256, 7919);
     let adaptive = render(&scene, params(Mode::Adaptive, w, h), 2);
     let e = compare(rgb(&adaptive), rgb(&reference), None);
     // measured: display RMSE 0.056 (0.101 with the centre's texture value,
