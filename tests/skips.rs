@@ -66,10 +66,12 @@ fn static_shot_skips_velocity_angular_tests_commits_and_whole_frames() {
         assert!(sp.cache.as_ref().unwrap().unchanged_frame);
         assert_eq!(k.points_with_velocity_work, 0);
     }
-    // once a frame shades nothing, the next ones are reused whole: no ray at all
+    // frame 2 keeps frame 1's statistics, so it opens no hole and shades
+    // nothing; from frame 3 on every frame is reused whole: no ray at all
+    assert_eq!(run[1].stats.sparse.as_ref().unwrap().points_holes, 0);
     let reused: Vec<_> = run.iter().filter(|f| f.stats.skips.frame_reused).collect();
     assert!(!reused.is_empty(), "no frame was reused");
-    assert!(run[4].stats.skips.frame_reused);
+    assert!(run[2..].iter().all(|f| f.stats.skips.frame_reused));
     for f in reused {
         assert_eq!(f.stats.rays_total, 0, "frame {}", f.stats.frame);
         assert_eq!(f.stats.skips.mirror_pixels, k.mirror_pixels);

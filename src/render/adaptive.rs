@@ -106,6 +106,9 @@ pub struct SparseFrame {
     pub stats: SparseStats,
     /// The per-point and per-pixel counters of the frame's `skips`.
     pub skips: SkipStats,
+    /// The visibility statistics upsampled to every pixel (an unchanged
+    /// frame keeps them, with the density, from the frame before).
+    upsampled: Vec<Upsampled>,
 }
 
 impl SparseFrame {
@@ -389,6 +392,58 @@ pub fn reuse_unchanged(prev: &SparseFrame) -> SparseFrame {
     out
 }
 
+/// Per pixel: the visibility statistics upsampled from `known` points, the
+/// screen bandwidth B_S (eq. 7-8) and its density (section 7).
+fn pixel_statistics(
+    gb: &GBuffer,
+    ctx: &PointContext,
+    params: &RenderParams,
+    camera: &Camera,
+    info: &[PixelInfo],
+    known: &[RadiancePoint],
+    stride: usize,
+) -> (Vec<Upsampled>, Vec<f32>, Vec<f32>) {
+    let (w, h) = (camera.width, camera.height);
+    let n = w * h;
+    let grid = PointGrid::new(w, h, known);
+    let up: Vec<Upsampled> = (0..n)
+        .into_par_iter()
+        .map(|i| upsample(gb, &grid, known, i, 2 * stride))
+        .collect();
+    let (fov_x, fov_y) = camera.fov();
+    let b_s: Vec<f32> = (0..n)
+        .into_par_iter()
+        .map(|i| match &gb.pixels[i].shading {
+            Some(sp) => {
+                let t_min = if up[i].inv_t_min > 0.0 {
+                    1.0 / up[i].inv_t_min as f64
+                } else {
+                    ctx.t_min_unoccluded
+                };
+                screen_bandwidth(ctx, sp, info[i].curvature, t_min) as f32
+            }
+            None => 0.0,
+        })
+        .collect();
+    let density: Vec<f32> = (0..n)
+        .map(|i| match gb.pixels[i].shading {
+            Some(_) => {
+                pixel_density(
+                    b_s[i] as f64,
+                    fov_x,
+                    fov_y,
+                    w as u32,
+                    h as u32,
+                    params.f_max as f64,
+                )
+                .value as f32
+            }
+            None => 0.0,
+        })
+        .collect();
+    (up, b_s, density)
+}
+
 /// Renders one sparse frame (with the cache's step in `cached` mode).
 /// `env_frame` seeds the environment pixels' jitter: the frame, or in
 /// `cached` the last frame whose scene or camera changed, so that a held
@@ -403,6 +458,7 @@ pub fn render_sparse(
     ctx: &PointContext,
     env_frame: u32,
     same_gbuffer: Option<&GBuffer>,
+    previous: Option<&SparseFrame>,
     mut cache: Option<CacheStep>,
 ) -> SparseFrame {
     let (w, h) = (camera.width, camera.height);
@@ -527,55 +583,19 @@ pub fn render_sparse(
     let t2 = Instant::now();
     let mut known: Vec<RadiancePoint> = points.clone();
     known.extend_from_slice(reused);
-    let grid = PointGrid::new(w, h, &known);
-    let up: Vec<Upsampled> = (0..n)
-        .into_par_iter()
-        .map(|i| upsample(&gb, &grid, &known, i, 2 * stride))
-        .collect();
-    let (fov_x, fov_y) = camera.fov();
-    let b_s: Vec<f32> = (0..n)
-        .into_par_iter()
-        .map(|i| match &gb.pixels[i].shading {
-            Some(sp) => {
-                let t_min = if up[i].inv_t_min > 0.0 {
-                    1.0 / up[i].inv_t_min as f64
-                } else {
-                    ctx.t_min_unoccluded
-                };
-                screen_bandwidth(ctx, sp, info[i].curvature, t_min) as f32
-            }
-            None => 0.0,
-        })
-        .collect();
-    let density: Vec<f32> = (0..n)
-        .map(|i| match gb.pixels[i].shading {
-            Some(_) => {
-                pixel_density(
-                    b_s[i] as f64,
-                    fov_x,
-                    fov_y,
-                    w as u32,
-                    h as u32,
-                    params.f_max as f64,
-                )
-                .value as f32
-            }
-            None => 0.0,
-        })
-        .collect();
-    let covered = covered_density(
-        w,
-        h,
-        known.iter().map(|p| {
-            (
-                Vec2::new(
-                    (p.pixel as usize % w) as f32 + 0.5,
-                    (p.pixel as usize / w) as f32 + 0.5,
-                ),
-                p.density,
-            )
-        }),
-    );
+    // an unchanged frame keeps the previous frame's statistics: nothing they
+    // depend on moved, and recomputing them from the reused points alone
+    // (the previous frame had its initial points) would shift the filter's
+    // features and open holes in a frame that has nothing new to say
+    let held = previous.filter(|_| unchanged);
+    let (up, b_s, density) = match held {
+        Some(prev) => (
+            prev.upsampled.clone(),
+            prev.b_s.clone(),
+            prev.density.clone(),
+        ),
+        None => pixel_statistics(&gb, ctx, params, camera, &info, &known, stride),
+    };
     let mut taken = vec![false; n];
     for p in &known {
         taken[p.pixel as usize] = true;
@@ -584,6 +604,19 @@ pub fn render_sparse(
     let new_pixels: Vec<usize> = if unchanged {
         Vec::new()
     } else {
+        let covered = covered_density(
+            w,
+            h,
+            known.iter().map(|p| {
+                (
+                    Vec2::new(
+                        (p.pixel as usize % w) as f32 + 0.5,
+                        (p.pixel as usize / w) as f32 + 0.5,
+                    ),
+                    p.density,
+                )
+            }),
+        );
         rejection_sample(&density, &covered, params.seed, ctx.frame as i64)
             .into_iter()
             .filter(|&i| !taken[i] && gb.pixels[i].shading.is_some())
@@ -715,5 +748,6 @@ pub fn render_sparse(
         rays,
         stats,
         skips,
+        upsampled: up,
     }
 }

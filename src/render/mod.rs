@@ -490,6 +490,7 @@ impl<'s> Renderer<'s> {
                     &ctx,
                     env_frame as u32,
                     same_gbuffer,
+                    last.as_ref().filter(|_| cached && unchanged),
                     step,
                 )
             }
