@@ -350,7 +350,7 @@ fn every_cached_frame_stays_within_its_error_bound() {
     // RMSE and relative MSE are dominated by single lamp-highlight pixels, a
     // firefly that a reused point keeps for a few frames) at 128x72, frames 1-5.
     // Measured cached / adaptive: helico 0.92-1.00, car 0.99-1.00, static
-    // 0.97-1.005; worst cached frame 0.050 (helico frame 2). Bounds: reuse
+    // 0.97-1.006; worst cached frame 0.050 (helico frame 2). Bounds: reuse
     // may cost at most 15% over rendering the frame afresh, and no frame
     // exceeds 0.075 (1.5x the worst measured).
     for name in ["helico.usda", "car.usda", "static.usda"] {
