@@ -304,6 +304,9 @@ fn assert_finite(f: &RenderedFrame, label: &str) {
             sparse.points_clamped, 0,
             "{label}: non-finite points zeroed"
         );
+        if let Some(cache) = &sparse.cache {
+            assert_eq!(cache.not_stored, 0, "{label}: points the cache refused");
+        }
     }
     for (i, p) in f.image.rgb.iter().enumerate() {
         assert!(

@@ -68,6 +68,9 @@ pub struct CacheFrameStats {
     pub reuse_ratio: f64,
     pub discards: DiscardCounts,
     pub merged: usize,
+    /// Newly shaded points the cache refused (non-finite position or
+    /// radiance, or a singular object transform): a clamp, 0 expected.
+    pub not_stored: usize,
     /// Entries after this frame's insertions.
     pub entries: usize,
     pub bytes: usize,
@@ -724,10 +727,11 @@ pub fn render_sparse(
             .frame
             .as_ref()
             .expect("a frame is set before rendering");
-        step.cache.insert(&points, frame, step.time);
+        let stored = step.cache.insert(&points, frame, step.time);
         let c = step.cache.stats();
         if let Some(cs) = stats.cache.as_mut() {
             cs.reuse_ratio = reused.len() as f64 / (reused.len() + shaded).max(1) as f64;
+            cs.not_stored = points.len() - stored;
             cs.entries = c.entries;
             cs.bytes = c.bytes;
             cs.bytes_per_entry = crate::cache::ENTRY_BYTES;
