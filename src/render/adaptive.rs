@@ -447,23 +447,34 @@ fn pixel_statistics(
     (up, b_s, density)
 }
 
+/// The frame before an unchanged `cached` frame: its per-pixel statistics
+/// are kept, and its G-buffer too when `same_gbuffer` (it is this frame's,
+/// bit for bit, so it is not traced again).
+#[derive(Clone, Copy)]
+pub struct Unchanged<'a> {
+    pub frame: &'a SparseFrame,
+    pub same_gbuffer: bool,
+}
+
 /// Renders one sparse frame (with the cache's step in `cached` mode).
 /// `env_frame` seeds the environment pixels' jitter: the frame, or in
 /// `cached` the last frame whose scene or camera changed, so that a held
 /// frame's sky does not flicker (and an unchanged frame can be reused
 /// whole, [`reuse_unchanged`]).
-/// `same_gbuffer`: the previous frame's G-buffer when nothing changed
-/// since (it is this frame's, bit for bit), so it is not traced again.
+/// `previous`: the frame before, when nothing changed since (`cached`).
 pub fn render_sparse(
     world: &World,
     camera: &Camera,
     params: &RenderParams,
     ctx: &PointContext,
     env_frame: u32,
-    same_gbuffer: Option<&GBuffer>,
-    previous: Option<&SparseFrame>,
+    previous: Option<Unchanged>,
     mut cache: Option<CacheStep>,
 ) -> SparseFrame {
+    let same_gbuffer = previous
+        .filter(|p| p.same_gbuffer)
+        .map(|p| &p.frame.gbuffer);
+    let previous = previous.map(|p| p.frame);
     let (w, h) = (camera.width, camera.height);
     let n = w * h;
     let mut stats = SparseStats {

@@ -23,7 +23,7 @@ use crate::output::{Aov, FrameImage};
 use crate::reconstruct::FilterSigmas;
 use crate::scene::{ChangeSet, ChangeTracker, Scene};
 use crate::trace::{CommitStats, Ray};
-use adaptive::{render_sparse, reuse_unchanged, CacheStep, SparseFrame, SparseStats};
+use adaptive::{render_sparse, reuse_unchanged, CacheStep, SparseFrame, SparseStats, Unchanged};
 use world::World;
 
 /// Anything that stops a render.
@@ -479,18 +479,20 @@ impl<'s> Renderer<'s> {
                 // environment jitter (and so the G-buffer) of the last
                 // change; `adaptive` stays a function of the frame alone
                 let env_frame = if cached { self.epoch } else { frame };
-                let same_gbuffer = last
-                    .as_ref()
-                    .filter(|_| cached && unchanged && self.params.reuse_unchanged)
-                    .map(|l| &l.gbuffer);
+                let previous =
+                    last.as_ref()
+                        .filter(|_| cached && unchanged)
+                        .map(|frame| Unchanged {
+                            frame,
+                            same_gbuffer: self.params.reuse_unchanged,
+                        });
                 render_sparse(
                     &self.world,
                     camera,
                     &self.params,
                     &ctx,
                     env_frame as u32,
-                    same_gbuffer,
-                    last.as_ref().filter(|_| cached && unchanged),
+                    previous,
                     step,
                 )
             }
