@@ -112,6 +112,8 @@ pub struct SparseFrame {
     /// The visibility statistics upsampled to every pixel (an unchanged
     /// frame keeps them, with the density, from the frame before).
     upsampled: Vec<Upsampled>,
+    /// The per-pixel inputs read off the G-buffer (kept with it).
+    info: Vec<PixelInfo>,
 }
 
 impl SparseFrame {
@@ -395,6 +397,52 @@ pub fn reuse_unchanged(prev: &SparseFrame) -> SparseFrame {
     out
 }
 
+/// Per pixel, from the G-buffer: curvature, the area-averaged texture
+/// factor (its camera rays added to `rays`) and the world footprint.
+fn pixel_inputs(
+    world: &World,
+    camera: &Camera,
+    params: &RenderParams,
+    env_frame: u32,
+    gb: &GBuffer,
+    rays: &mut RayCounts,
+) -> Vec<PixelInfo> {
+    let w = camera.width;
+    let n = w * camera.height;
+    let info_rays: Vec<(PixelInfo, RayCounts)> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let Some(sp) = &gb.pixels[i].shading else {
+                return (PixelInfo::default(), RayCounts::default());
+            };
+            let footprint = camera.fov().0 as f32 / w as f32 * sp.distance;
+            let mut texture_rays = RayCounts::default();
+            let texture = pixel_texture(
+                world,
+                camera,
+                sp,
+                i,
+                params.spp,
+                Sampler::new(params.seed, env_frame, i as u32),
+                &mut texture_rays,
+            );
+            let info = PixelInfo {
+                curvature: curvature(gb, i % w, i / w),
+                texture,
+                footprint,
+            };
+            (info, texture_rays)
+        })
+        .collect();
+    info_rays
+        .iter()
+        .map(|(info, r)| {
+            rays.add(r);
+            *info
+        })
+        .collect()
+}
+
 /// Per pixel: the visibility statistics upsampled from `known` points, the
 /// screen bandwidth B_S (eq. 7-8) and its density (section 7).
 fn pixel_statistics(
@@ -490,38 +538,11 @@ pub fn render_sparse(
             (gb, rays)
         }
     };
-    let info_rays: Vec<(PixelInfo, RayCounts)> = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let Some(sp) = &gb.pixels[i].shading else {
-                return (PixelInfo::default(), RayCounts::default());
-            };
-            let footprint = camera.fov().0 as f32 / w as f32 * sp.distance;
-            let mut texture_rays = RayCounts::default();
-            let texture = pixel_texture(
-                world,
-                camera,
-                sp,
-                i,
-                params.spp,
-                Sampler::new(params.seed, env_frame, i as u32),
-                &mut texture_rays,
-            );
-            let info = PixelInfo {
-                curvature: curvature(&gb, i % w, i / w),
-                texture,
-                footprint,
-            };
-            (info, texture_rays)
-        })
-        .collect();
-    let info: Vec<PixelInfo> = info_rays
-        .iter()
-        .map(|(info, r)| {
-            rays.add(r);
-            *info
-        })
-        .collect();
+    let info = match previous.filter(|_| same_gbuffer.is_some()) {
+        // the same G-buffer gives the same inputs: no texture rays again
+        Some(prev) => prev.info.clone(),
+        None => pixel_inputs(world, camera, params, env_frame, &gb, &mut rays),
+    };
     stats.pixels_shadeable = gb.pixels.iter().filter(|p| p.shading.is_some()).count();
     stats.seconds_gbuffer = t0.elapsed().as_secs_f64();
 
@@ -764,5 +785,6 @@ pub fn render_sparse(
         stats,
         skips,
         upsampled: up,
+        info,
     }
 }
