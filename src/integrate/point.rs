@@ -295,7 +295,8 @@ pub fn shade_point(
     // eq. 19 over every sample, both batches: a thin moving occluder that the
     // first N_L samples miss but the remaining ones hit darkens the point, so
     // its lifespan must know it (else it stays, a dark dot, after the
-    // occluder has moved on: helico's blades reflected in the glossy body)
+    // occluder has moved on: helico's blades reflected in the glossy body);
+    // empty on a static shot, whose B_t is 0
     let mut motion = VisibilityStats::new(cone_frame);
 
     // MIS pair i at sub-point `sub`, every shadow ray through `observe`
@@ -334,7 +335,9 @@ pub fn shade_point(
             }
             if let Some(occluder) = occluder_of(ray, &hit) {
                 stats.add(pdf_bsdf as f64, occluder);
-                motion.add(pdf_bsdf as f64, occluder);
+                if ctx.animated {
+                    motion.add(pdf_bsdf as f64, occluder);
+                }
             }
             hit.is_some()
         };
