@@ -337,3 +337,42 @@ fn render_writes_exr_preview_stats_and_summary() {
         assert!(exr.get(ch).is_some(), "channel {ch} missing");
     }
 }
+
+/// Sparse-mode parameters out of range are refused before anything renders,
+/// naming the flag (`--fmax 0.5` used to reach a clamp with min > max inside
+/// the reconstruction and panic).
+#[test]
+fn out_of_range_sparse_parameters_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, bin) = minimal_scene();
+    let json = write_scene(dir.path(), &scene, &bin);
+    let out = dir.path().join("frame.####.exr");
+    for (flags, named) in [
+        (&["--fmax", "0.5"][..], "--fmax"),
+        (&["--fmax", "NaN"][..], "--fmax"),
+        (&["--fmax", "1e9"][..], "--fmax"),
+        (&["--nmax", "0"][..], "--nmax"),
+        (&["--nmin", "0"][..], "--nmin"),
+        (&["--nmax", "8", "--nmin", "9"][..], "--nmin"),
+        (&["--init-stride", "0"][..], "--init-stride"),
+    ] {
+        let mut args = vec![
+            "render",
+            json.to_str().unwrap(),
+            "--mode",
+            "adaptive",
+            "--res",
+            "8x8",
+            "--frames",
+            "1",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(flags);
+        let err = run_fails(&args);
+        assert!(err.contains(named), "{flags:?}: {err}");
+        assert!(!err.contains("panicked"), "{flags:?}: {err}");
+    }
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(left.len(), 2, "nothing written besides the scene");
+}

@@ -109,6 +109,46 @@ impl Default for RenderParams {
     }
 }
 
+impl RenderParams {
+    /// Checks the parameters a user sets, naming the flag of the first one
+    /// out of range (a render never starts from values that would trip a
+    /// clamp or an assertion deep inside a stage).
+    pub fn validate(&self) -> Result<(), String> {
+        if self.spp == 0 {
+            return Err("--spp must be at least 1".into());
+        }
+        // The filter radius lies in [1, f_max] pixels and B_min = 1/(2 f_max)
+        // must stay a density below one point per pixel.
+        if !(self.f_max.is_finite() && (1.0..=MAX_F_MAX).contains(&self.f_max)) {
+            return Err(format!(
+                "--fmax {} must be a number of pixels in [1, {MAX_F_MAX}]",
+                self.f_max
+            ));
+        }
+        if self.n_max == 0 {
+            return Err("--nmax must be at least 1".into());
+        }
+        if self.n_min == 0 || self.n_min > self.n_max {
+            return Err(format!(
+                "--nmin {} must be in [1, --nmax {}]",
+                self.n_min, self.n_max
+            ));
+        }
+        if !(1..=MAX_INIT_STRIDE).contains(&self.init_stride) {
+            return Err(format!(
+                "--init-stride {} must be in [1, {MAX_INIT_STRIDE}]",
+                self.init_stride
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Largest `--fmax` accepted (pixels): the filter visits ~(2 f_max)^2 pixels.
+pub const MAX_F_MAX: f32 = 64.0;
+/// Largest `--init-stride` accepted (pixels).
+pub const MAX_INIT_STRIDE: usize = 64;
+
 /// Mean luminance of an environment over the sphere (texels weighted by solid angle).
 fn environment_mean_luminance(env: &crate::light::EnvMap) -> f64 {
     let (w, h) = (env.width(), env.height());
@@ -278,9 +318,7 @@ impl<'s> Renderer<'s> {
                 "resolution must be at least 1x1".into(),
             ));
         }
-        if params.spp == 0 {
-            return Err(RenderError::Invalid("--spp must be at least 1".into()));
-        }
+        params.validate().map_err(RenderError::Invalid)?;
         let world = World::new(scene)?;
         let bandwidth = if params.mode == Mode::Mis || world.env.is_constant() {
             EnvBandwidth::zero()
