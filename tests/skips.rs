@@ -30,7 +30,7 @@ fn frames(
 
 fn shaded(s: &FrameStats) -> usize {
     let sp = s.sparse.as_ref().unwrap();
-    sp.points_initial + sp.points_new + sp.points_holes
+    sp.points_initial + sp.points_new + sp.points_holes + sp.points_edge
 }
 
 #[test]
@@ -50,9 +50,13 @@ fn static_shot_skips_velocity_angular_tests_commits_and_whole_frames() {
     // static has a mirror sphere: traced, never integrated
     assert!(k.mirror_pixels > 0);
     assert_eq!(k.mirror_surface_samples, 0);
-    // frame 2 validates frame 1's entries: every Lambert entry skips the view-cone test
+    // frame 2 validates frame 1's entries: every Lambert entry skips the
+    // view-cone test (frame 1's Lambert cone-fit skips less those of its
+    // boundary pixels' own points, which are not cached)
     let second = &run[1].stats.skips;
-    assert_eq!(second.angular_tests_skipped, k.cone_fits_skipped);
+    let edge = first.sparse.as_ref().unwrap().points_edge;
+    assert!(second.angular_tests_skipped <= k.cone_fits_skipped);
+    assert!(second.angular_tests_skipped + edge >= k.cone_fits_skipped);
     for f in &run[1..] {
         let k = &f.stats.skips;
         assert!(
@@ -120,6 +124,7 @@ fn constant_environment_takes_one_sample_where_nothing_occludes() {
         k.constant_environment_single_sample
             <= f.stats.sparse.as_ref().unwrap().points_new
                 + f.stats.sparse.as_ref().unwrap().points_holes
+                + f.stats.sparse.as_ref().unwrap().points_edge
     );
     // the ground's single-sample pixels reflect its albedo 0.5 (up to the
     // reconstruction's blend with neighbours shaded the usual way)
@@ -133,7 +138,18 @@ fn constant_environment_takes_one_sample_where_nothing_occludes() {
         .unwrap() as f32;
     let (mut singles, mut sum) = (0usize, 0.0f64);
     for i in 0..w * h {
-        if shaded[i] == 1.0 && spp[i] == 1.0 && ids[i] == ground {
+        // a boundary pixel is the mean of what it covers (render::coverage)
+        let (x, y) = ((i % w) as i64, (i / w) as i64);
+        let interior = (-1..=1i64).all(|dy| {
+            (-1..=1i64).all(|dx| {
+                let (xx, yy) = (
+                    (x + dx).clamp(0, w as i64 - 1),
+                    (y + dy).clamp(0, h as i64 - 1),
+                );
+                ids[yy as usize * w + xx as usize] == ground
+            })
+        });
+        if interior && shaded[i] == 1.0 && spp[i] == 1.0 && ids[i] == ground {
             singles += 1;
             for c in f.image.rgb[i] {
                 assert!((c - 0.5).abs() < 0.05, "pixel {i}: {c}, analytic 0.5");

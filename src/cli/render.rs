@@ -73,6 +73,10 @@ pub struct RenderArgs {
     /// Disable the cache's lifespan test (B_t): the ghosting comparison of the paper's Figure 10.
     #[arg(long)]
     pub no_temporal: bool,
+    /// Sparse modes: boundary pixels show their centre's surface only
+    /// instead of the mean of their sub-pixel rays (for comparisons).
+    #[arg(long)]
+    pub no_coverage: bool,
     /// Exposure (stops) of the PNG previews.
     #[arg(long, default_value_t = 0.0)]
     pub preview_exposure: f32,
@@ -159,6 +163,7 @@ pub fn run(args: RenderArgs) -> ExitCode {
         init_stride: args.init_stride,
         motion: args.motion,
         temporal: !args.no_temporal,
+        coverage: !args.no_coverage,
         ..RenderParams::default()
     };
     let pool = match rayon::ThreadPoolBuilder::new()

@@ -112,10 +112,12 @@ pub fn bilateral_weight(
     (-0.5 * (dp + dn + dmu + ds)).exp()
 }
 
-/// Reconstructed radiance per pixel (texture applied) and the pixels left
-/// without any usable point.
+/// Reconstructed radiance per pixel (texture applied), the same before the
+/// texture (what a sub-pixel ray of the pixel's surface reads, see
+/// `render::coverage`), and the pixels left without any usable point.
 pub struct Reconstruction {
     pub rgb: Vec<Vec3>,
+    pub radiance: Vec<Vec3>,
     pub holes: Vec<usize>,
 }
 
@@ -129,6 +131,7 @@ fn material_at(gbuffer: &GBuffer, pixel: u32) -> Option<usize> {
 
 /// Eq. 20: L_i = T_i sum_p W_{p->i} L_p / sum_p W_{p->i}, over the points of
 /// the pixel's group within `radius_px(i)` pixels (at most `f_max`).
+#[allow(clippy::too_many_arguments)]
 pub fn reconstruct(
     gbuffer: &GBuffer,
     features: &[PixelFeatures],
@@ -140,12 +143,12 @@ pub fn reconstruct(
     sigmas: &FilterSigmas,
 ) -> Reconstruction {
     let w = gbuffer.width;
-    let results: Vec<(Vec3, bool)> = (0..gbuffer.pixels.len())
+    let results: Vec<(Vec3, Option<Vec3>)> = (0..gbuffer.pixels.len())
         .into_par_iter()
         .map(|i| {
             let px = &gbuffer.pixels[i];
             let Some(sp) = &px.shading else {
-                return (px.direct, false);
+                return (px.direct, Some(Vec3::ZERO));
             };
             let group = sp.group();
             let material = sp.surface.material;
@@ -163,20 +166,22 @@ pub fn reconstruct(
                 weight += wgt;
             }
             if weight > 1e-6 && sum.is_finite() {
-                (sum / weight * textures[i], false)
+                let l = sum / weight;
+                (l * textures[i], Some(l))
             } else {
-                (Vec3::ZERO, true)
+                (Vec3::ZERO, None)
             }
         })
         .collect();
     let holes = results
         .iter()
         .enumerate()
-        .filter(|(_, r)| r.1)
+        .filter(|(_, r)| r.1.is_none())
         .map(|(i, _)| i)
         .collect();
     Reconstruction {
-        rgb: results.into_iter().map(|r| r.0).collect(),
+        rgb: results.iter().map(|r| r.0).collect(),
+        radiance: results.iter().map(|r| r.1.unwrap_or(Vec3::ZERO)).collect(),
         holes,
     }
 }

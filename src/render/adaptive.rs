@@ -27,6 +27,8 @@ use crate::math::sampler::Sampler;
 use crate::reconstruct::{reconstruct, PixelFeatures, PointGrid};
 use crate::sampling::{covered_density, initial_pixels, rejection_sample};
 
+use super::coverage::{self, Coverage};
+
 /// Per-frame statistics of the sparse modes.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct SparseStats {
@@ -41,6 +43,12 @@ pub struct SparseStats {
     /// Newly shaded points whose radiance came out non-finite and was
     /// zeroed (0 expected; the pixel-level count is `nonfinite_pixels`).
     pub points_clamped: usize,
+    /// Boundary pixels resolved from sub-pixel rays (`render::coverage`).
+    pub edge_pixels: usize,
+    /// Points shaded for surfaces of boundary pixels that no reconstruction
+    /// stands for (glossy surfaces beside their centre's; counted in
+    /// `shaded_fraction`, not stored in the cache).
+    pub points_edge: usize,
     /// Newly shaded points (initial + new + holes) over all pixels.
     pub shaded_fraction: f64,
     /// Spherical MIS pairs per newly shaded point.
@@ -114,6 +122,8 @@ pub struct SparseFrame {
     upsampled: Vec<Upsampled>,
     /// The per-pixel inputs read off the G-buffer (kept with it).
     info: Vec<PixelInfo>,
+    /// Boundary pixels' sub-pixel rays (kept with the G-buffer too).
+    coverage: Coverage,
 }
 
 impl SparseFrame {
@@ -205,7 +215,7 @@ fn curvature(gb: &GBuffer, x: usize, y: usize) -> f32 {
 
 /// Sampler dimension of the texture's sub-pixel positions: the one radiance
 /// points draw their area samples from, so both average the same positions.
-const TEXTURE_JITTER_DIMENSION: u32 = 2;
+pub(super) const TEXTURE_JITTER_DIMENSION: u32 = 2;
 
 /// The texture factor of a pixel (section 6: multiplied after the filter),
 /// averaged over `samples` jittered camera rays that hit the pixel's group,
@@ -366,6 +376,52 @@ fn shade_pixels(
         if let Some(sp) = &gb.pixels[p.pixel as usize].shading {
             count_point(&mut out.skips, ctx.world, sp, &report, p.samples);
         }
+        out.points.push(p);
+    }
+    out
+}
+
+/// Shades the points of their own that boundary pixels need (each on its
+/// pixel, with the frequency inputs of the nearest pixel showing its
+/// surface, or a density of 1 and no curvature where none does). They are
+/// not cached, so their samples are seeded by `env_frame` (the last frame
+/// whose scene or camera changed in `cached`): a held frame's silhouettes
+/// do not flicker, and an unchanged frame computes them bit for bit again.
+fn shade_edge_points(
+    ctx: &PointContext,
+    env_frame: u32,
+    plan: &coverage::Plan,
+    info: &[PixelInfo],
+    density: &[f32],
+) -> Shaded {
+    let held = PointContext {
+        frame: env_frame,
+        ..*ctx
+    };
+    let results: Vec<((RadiancePoint, PointReport), RayCounts)> = plan
+        .points
+        .par_iter()
+        .map(|e| {
+            let mut rays = RayCounts::default();
+            let geom = PixelGeometry {
+                curvature: e.near.map_or(0.0, |j| info[j].curvature),
+                density: e.near.map_or(1.0, |j| density[j]),
+                unoccluded_neighbourhood: false,
+            };
+            let point = shade_point(&held, &e.shading, e.pixel as u32, geom, &mut rays);
+            (point, rays)
+        })
+        .collect();
+    let mut out = Shaded {
+        points: Vec::with_capacity(results.len()),
+        rays: RayCounts::default(),
+        clamped: 0,
+        skips: SkipStats::default(),
+    };
+    for (((p, report), r), e) in results.into_iter().zip(&plan.points) {
+        out.rays.add(&r);
+        out.clamped += report.clamped as usize;
+        count_point(&mut out.skips, ctx.world, &e.shading, &report, p.samples);
         out.points.push(p);
     }
     out
@@ -538,10 +594,27 @@ pub fn render_sparse(
             (gb, rays)
         }
     };
-    let info = match previous.filter(|_| same_gbuffer.is_some()) {
+    let (info, coverage) = match previous.filter(|_| same_gbuffer.is_some()) {
         // the same G-buffer gives the same inputs: no texture rays again
-        Some(prev) => prev.info.clone(),
-        None => pixel_inputs(world, camera, params, env_frame, &gb, &mut rays),
+        Some(prev) => (prev.info.clone(), prev.coverage.clone()),
+        None => {
+            let info = pixel_inputs(world, camera, params, env_frame, &gb, &mut rays);
+            let edges = if params.coverage {
+                coverage::boundary_pixels(&gb)
+            } else {
+                Vec::new()
+            };
+            let cov = coverage::trace(
+                world,
+                camera,
+                &edges,
+                params.spp,
+                params.seed,
+                env_frame,
+                &mut rays,
+            );
+            (info, cov)
+        }
     };
     stats.pixels_shadeable = gb.pixels.iter().filter(|p| p.shading.is_some()).count();
     stats.seconds_gbuffer = t0.elapsed().as_secs_f64();
@@ -707,6 +780,7 @@ pub fn render_sparse(
         .filter(|&i| match own[i] {
             Some(k) => {
                 rec.rgb[i] = all[k].radiance * textures[i];
+                rec.radiance[i] = all[k].radiance;
                 false
             }
             None => true,
@@ -720,10 +794,22 @@ pub fn render_sparse(
         let fill = shaded.points;
         for p in &fill {
             rec.rgb[p.pixel as usize] = p.radiance * textures[p.pixel as usize];
+            rec.radiance[p.pixel as usize] = p.radiance;
         }
         stats.points_holes = fill.len();
         points.extend(fill);
     }
+    // boundary pixels: the mean of their sub-pixel rays (after the holes,
+    // whose radiance the rays may read)
+    let plan = coverage::plan(&coverage, &gb);
+    let edge = shade_edge_points(ctx, env_frame, &plan, &info, &density);
+    rays.add(&edge.rays);
+    stats.points_clamped += edge.clamped;
+    skips.add_points(&edge.skips);
+    let own: Vec<Vec3> = edge.points.iter().map(|p| p.radiance).collect();
+    coverage::resolve(&coverage, &gb, &plan, &rec.radiance, &own, &mut rec.rgb);
+    stats.edge_pixels = coverage.pixel_count();
+    stats.points_edge = own.len();
     stats.seconds_reconstruct = t4.elapsed().as_secs_f64();
 
     let mut samples = vec![0.0f32; n];
@@ -737,7 +823,7 @@ pub fn render_sparse(
     }
     let shaded = points.len();
     stats.points_reused = reused.len();
-    stats.shaded_fraction = shaded as f64 / n.max(1) as f64;
+    stats.shaded_fraction = (shaded + stats.points_edge) as f64 / n.max(1) as f64;
     stats.samples_per_point_mean =
         points.iter().map(|p| p.samples as f64).sum::<f64>() / shaded.max(1) as f64;
     stats.samples_per_point_max = points.iter().map(|p| p.samples).max().unwrap_or(0);
@@ -786,5 +872,6 @@ pub fn render_sparse(
         skips,
         upsampled: up,
         info,
+        coverage,
     }
 }

@@ -107,8 +107,20 @@ pub fn build(world: &World, camera: &Camera, env_spp: u32, seed: u32, frame: u32
     }
 }
 
+/// Environment pixels take more jittered rays, doubling up to this many
+/// times `env_spp`, while their mean is uncertain (see [`environment_pixel`]).
+pub const ENV_SPP_GROWTH: u32 = 16;
+/// Relative standard error of an environment pixel's mean luminance below
+/// which it takes no more rays.
+pub const ENV_RELATIVE_ERROR: f32 = 0.02;
+
 /// Mean environment radiance over jittered rays of pixel (x, y); rays that
 /// end on a surface to shade are left out (`None` if all of them do).
+/// Adaptive: `n` rays first, then doubling (Sobol prefixes stay stratified)
+/// up to `n` x [`ENV_SPP_GROWTH`] while the standard error of the mean
+/// luminance exceeds [`ENV_RELATIVE_ERROR`] of it. A smooth sky stops at
+/// `n`; a lamp a mirror ball shrinks below a pixel does not (car's linear
+/// RMSE was most of all 3-5 such pixels at 16 rays).
 #[allow(clippy::too_many_arguments)]
 fn environment_pixel(
     world: &World,
@@ -122,13 +134,33 @@ fn environment_pixel(
 ) -> Option<Vec3> {
     let sampler = crate::math::sampler::Sampler::new(seed, frame, (y * camera.width + x) as u32);
     let (mut sum, mut count) = (Vec3::ZERO, 0u32);
-    for i in 0..n {
-        let raster = Vec2::new(x as f32, y as f32) + sampler.get_2d(i, 0);
-        let p = pixel(world, camera, raster, rays);
-        if p.shading.is_none() {
-            sum += p.direct;
-            count += 1;
+    let (mut lum_sum, mut lum_sq) = (0.0f64, 0.0f64);
+    let mut taken = 0u32;
+    let mut target = n;
+    loop {
+        for i in taken..target {
+            let raster = Vec2::new(x as f32, y as f32) + sampler.get_2d(i, 0);
+            let p = pixel(world, camera, raster, rays);
+            if p.shading.is_none() {
+                sum += p.direct;
+                count += 1;
+                let l = crate::math::luminance(p.direct) as f64;
+                lum_sum += l;
+                lum_sq += l * l;
+            }
         }
+        taken = target;
+        if count < 2 || target >= n * ENV_SPP_GROWTH {
+            break;
+        }
+        let c = count as f64;
+        let mean = lum_sum / c;
+        let variance = (lum_sq / c - mean * mean).max(0.0);
+        let standard_error = (variance / c).sqrt();
+        if !(standard_error > ENV_RELATIVE_ERROR as f64 * mean) {
+            break;
+        }
+        target *= 2;
     }
     (count > 0).then(|| sum / count as f32)
 }

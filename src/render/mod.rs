@@ -4,6 +4,7 @@
 //! the paper's Algorithm 1).
 
 pub mod adaptive;
+pub mod coverage;
 pub mod gbuffer;
 pub mod tiles;
 pub mod world;
@@ -79,6 +80,9 @@ pub struct RenderParams {
     pub motion: MotionModel,
     /// Radiance points average their pixel's area (jittered camera ray per MIS pair).
     pub area_sampling: bool,
+    /// Boundary pixels (silhouettes, seams, horizon) are the mean of `spp`
+    /// sub-pixel rays (`render::coverage`; off: each shows its centre's surface).
+    pub coverage: bool,
     /// The cache's lifespan test from the temporal bandwidth B_t (off: the ghosting comparison).
     pub temporal: bool,
     /// `cached`: an unchanged frame after a quiet one takes the previous
@@ -103,6 +107,7 @@ impl Default for RenderParams {
             filter: FilterSigmas::default(),
             motion: MotionModel::Rigid,
             area_sampling: true,
+            coverage: true,
             temporal: true,
             reuse_unchanged: true,
         }

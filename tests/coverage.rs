@@ -1,0 +1,132 @@
+//! Pixels that straddle several surfaces (`render::coverage`) and pixels
+//! that see the environment (`gbuffer::environment_pixel`) in the sparse
+//! modes: both must average what the pixel covers, as `mis` does.
+
+mod common;
+
+use common::*;
+use fresco::metrics::{compare, ImageError};
+use fresco::render::{Mode, RenderParams, RenderedFrame, Renderer};
+use fresco::scene::Scene;
+
+fn params(mode: Mode, width: usize, height: usize) -> RenderParams {
+    RenderParams {
+        mode,
+        width,
+        height,
+        spp: 8,
+        seed: 3,
+        ..RenderParams::default()
+    }
+}
+
+fn render(scene: &Scene, p: RenderParams, frame: i64) -> RenderedFrame {
+    Renderer::new(scene, p).unwrap().render(frame).unwrap()
+}
+
+fn aov<'a>(f: &'a RenderedFrame, name: &str) -> &'a [f32] {
+    &f.image.aovs.iter().find(|a| a.name == name).unwrap().data
+}
+
+fn reference(scene: &Scene, w: usize, h: usize, spp: u32) -> RenderedFrame {
+    let p = RenderParams {
+        spp,
+        seed: 11,
+        ..params(Mode::Mis, w, h)
+    };
+    render(scene, p, 1)
+}
+
+/// Pixels whose 3x3 neighbourhood holds another object id (or the sky).
+fn silhouettes(f: &RenderedFrame) -> Vec<bool> {
+    let (w, h) = (f.image.width, f.image.height);
+    let id = aov(f, "objectId");
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            (-1..=1).any(|dy| {
+                (-1..=1).any(|dx| {
+                    let (xx, yy) = (x + dx, y + dy);
+                    xx >= 0
+                        && yy >= 0
+                        && xx < w as i64
+                        && yy < h as i64
+                        && id[yy as usize * w + xx as usize] != id[i]
+                })
+            })
+        })
+        .collect()
+}
+
+/// Errors on the silhouette pixels and on the whole image of `adaptive`
+/// frame 1, with and without the boundary resolve.
+fn silhouette_errors(name: &str) -> [(ImageError, ImageError); 2] {
+    let scene = Scene::load(shot(name)).unwrap();
+    let (w, h) = (240, 135);
+    let reference = reference(&scene, w, h, 256);
+    let mask = silhouettes(&reference);
+    [true, false].map(|coverage| {
+        let f = render(
+            &scene,
+            RenderParams {
+                coverage,
+                ..params(Mode::Adaptive, w, h)
+            },
+            1,
+        );
+        if coverage {
+            let s = f.stats.sparse.as_ref().unwrap();
+            assert!(s.edge_pixels > 0 && s.points_edge > 0, "{s:?}");
+        }
+        let edges = compare(&f.image.rgb, &reference.image.rgb, Some(&mask));
+        let all = compare(&f.image.rgb, &reference.image.rgb, None);
+        eprintln!("{name} coverage {coverage}: silhouettes {edges:?}\n  whole {all:?}");
+        (edges, all)
+    })
+}
+
+/// Measured here (`--nocapture`; silhouette display RMSE, on vs off): car
+/// 0.035 vs 0.098, helico 0.032 vs 0.096, killeroo 0.070 vs 0.106; whole
+/// image relative MSE 0.0058 vs 0.0097, 0.0113 vs 0.0155, 0.349 vs 0.360 (a
+/// first version that read a glossy neighbour's radiance for the rays beside
+/// it doubled killeroo's: highlights leaked into the sky around the knot).
+#[test]
+fn boundary_pixels_average_the_surfaces_they_cover() {
+    for name in ["car.usda", "helico.usda", "killeroo.usda"] {
+        let [(edges_on, all_on), (edges_off, all_off)] = silhouette_errors(name);
+        assert!(
+            edges_on.display_rmse < 0.8 * edges_off.display_rmse,
+            "{name}: {edges_on:?} vs {edges_off:?}"
+        );
+        assert!(all_on.display_rmse < all_off.display_rmse, "{name}");
+        assert!(
+            all_on.rel_mse < all_off.rel_mse,
+            "{name}: {all_on:?} vs {all_off:?}"
+        );
+    }
+}
+
+/// Environment pixels take more rays where their mean is uncertain: the
+/// lamps car's mirror ball shrinks below a pixel. On the pixels that see the
+/// environment (directly or in the mirror), `adaptive` must beat `mis` at
+/// the same base rate (8 rays a pixel), which spends those 8 everywhere.
+/// Measured here: RMSE 0.173 against 1.289.
+#[test]
+fn environment_pixels_sample_until_their_mean_is_known() {
+    let scene = Scene::load(shot("car.usda")).unwrap();
+    let (w, h) = (240, 135);
+    let reference = reference(&scene, w, h, 512);
+    let adaptive = render(&scene, params(Mode::Adaptive, w, h), 1);
+    let mis = render(&scene, params(Mode::Mis, w, h), 1);
+    // the pixels with no surface to shade (the density AOV is 0 there only):
+    // the sky, and the mirror ball where it reflects the sky
+    let mask: Vec<bool> = aov(&adaptive, "density")
+        .iter()
+        .map(|&d| d == 0.0)
+        .collect();
+    assert!(mask.iter().filter(|&&m| m).count() > w * h / 10);
+    let ea = compare(&adaptive.image.rgb, &reference.image.rgb, Some(&mask));
+    let em = compare(&mis.image.rgb, &reference.image.rgb, Some(&mask));
+    eprintln!("environment pixels: adaptive {ea:?}\n  mis 8 spp {em:?}");
+    assert!(ea.rmse < 0.5 * em.rmse, "{ea:?} vs {em:?}");
+}
