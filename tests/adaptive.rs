@@ -104,6 +104,22 @@ fn adaptive_shades_a_sparse_set_of_pixels() {
     }
 }
 
+/// Car at the paper's resolution (1280x720, section 8). The density is B_S
+/// times the radians a pixel spans (section 7), so the same shot at a
+/// quarter of the resolution asks for more of its (fewer) pixels: car
+/// shades 0.34 at 320x180, 0.29 at 640x360 and 0.22 at 1280x720 (measured
+/// here). Its rounded glossy body (curvature 4 per unit, eye distance ~8)
+/// has B_S ~ 600 cycles per radian, 1.5-2.5 cycles a pixel at 320x180:
+/// density 1 by the paper's own analysis.
+#[test]
+fn car_shades_under_a_quarter_at_the_papers_resolution() {
+    let scene = Scene::load(shot("car.usda")).unwrap();
+    let f = render(&scene, params(Mode::Adaptive, 1280, 720), 1);
+    let s = f.stats.sparse.as_ref().unwrap();
+    assert!(s.shaded_fraction < 0.25, "shaded {}", s.shaded_fraction);
+    assert_eq!(f.stats.nonfinite_pixels, 0);
+}
+
 #[test]
 fn scaling_the_whole_scene_changes_neither_density_nor_image() {
     let (dir, base) = exported("helico.usda");
