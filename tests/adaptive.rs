@@ -231,6 +231,15 @@ fn equal_ray_errors(name: &str) -> (ImageError, ImageError) {
     (ea, em)
 }
 
+/// Measured here (frame 1, 240x135, 512-spp reference): helico adaptive
+/// 618 k rays RMSE 0.100, display 0.027, relative MSE 0.0143 against `mis`
+/// 9 spp 631 k rays 0.126, 0.061, 0.0118; car adaptive 1.89 M rays 0.141,
+/// 0.024, 0.0047 against `mis` 27 spp 1.95 M rays 0.269, 0.035, 0.0039.
+/// Relative MSE still favours `mis` on both (a few glossy-highlight points
+/// that caught a lamp with a lucky sample weigh heavily in dark pixels), so
+/// it is reported, not asserted. Car's linear RMSE used to be a coin toss
+/// (0.74 against 0.38): its mirror ball's sub-pixel lamps, sampled at a fixed
+/// rate, until environment pixels sampled to a known mean.
 #[test]
 fn adaptive_beats_mis_at_an_equal_ray_count_on_helico() {
     let (ea, em) = equal_ray_errors("helico.usda");
@@ -240,15 +249,8 @@ fn adaptive_beats_mis_at_an_equal_ray_count_on_helico() {
 
 #[test]
 fn adaptive_beats_mis_at_an_equal_ray_count_on_car() {
-    // Display RMSE only: car's linear RMSE is a handful of lamp highlights on
-    // the glossy body, and fireflies there (in the reference as much as in
-    // either image) make it a coin toss: 0.74 adaptive vs 0.38 mis here,
-    // 0.21-0.41 vs 0.26-0.43 over CLI seeds 0-2. Display RMSE, measured here:
-    // adaptive 0.0347 vs mis at 25 spp 0.0379 (seeds 0-2: 0.034 vs 0.036,
-    // consistently). Relative MSE goes the other way (0.0090 vs 0.0044): the
-    // sparse reconstruction blurs shadow edges and silhouettes, which dark
-    // pixels weigh heavily; the README says so.
     let (ea, em) = equal_ray_errors("car.usda");
+    assert!(ea.rmse < em.rmse, "adaptive {ea:?} vs mis {em:?}");
     assert!(ea.display_rmse < em.display_rmse, "{ea:?} vs {em:?}");
 }
 

@@ -172,13 +172,43 @@ pub fn constant_environment_sample(
 
 /// Environment bandwidth B_L (cycles/radian) over a cone.
 pub fn light_bandwidth(ctx: &PointContext, cone: &BrdfCone) -> f64 {
+    light_bandwidth_widened(ctx, cone, 0.0)
+}
+
+/// B_L over the BRDF cone widened by `extra` radians of half angle.
+fn light_bandwidth_widened(ctx: &PointContext, cone: &BrdfCone, extra: f32) -> f64 {
     if ctx.bandwidth.is_zero() {
         return 0.0;
     }
     let local = ctx.world.env.light_from_world() * cone.mu;
-    let half_angle = (3.0 * cone.sigma).min(std::f32::consts::FRAC_PI_2);
+    let half_angle = (3.0 * cone.sigma + extra.max(0.0)).min(std::f32::consts::FRAC_PI_2);
     ctx.bandwidth.query(local, half_angle) as f64
 }
+
+/// How far the BRDF cone's axis swings over the pixel an area-sampled point
+/// averages (radians, half the pixel each way): its MIS pairs start from
+/// hits all over the pixel, whose normals turn by the curvature times the
+/// surface distance the pixel spans (foreshortened), and a reflection turns
+/// twice as far. Without it B_L is read at the centre's cone only: on
+/// killeroo's knot at 160x90 a point whose centre cone saw constant sky
+/// (B_L 0, so 8 pairs) caught a lamp from a sub-pixel hit and read 21.7
+/// where the reference is 0.23.
+fn footprint_swing(ctx: &PointContext, sp: &ShadingPoint, cos_v: f32, curvature: f32) -> f32 {
+    if !ctx.area_sampling || curvature == 0.0 {
+        return 0.0;
+    }
+    let span = ctx.camera.pixel_pitch() as f32 * sp.distance / cos_v.max(MIN_FORESHORTENING);
+    let swing = curvature.abs() * span; // 2 x (normal turn over half the pixel)
+    if swing.is_finite() {
+        swing
+    } else {
+        std::f32::consts::FRAC_PI_2
+    }
+}
+
+/// Smallest |n . wo| used to foreshorten a pixel's footprint (about 78
+/// degrees): the footprint of a grazing pixel is long, not infinite.
+const MIN_FORESHORTENING: f32 = 0.2;
 
 fn velocity(ctx: &PointContext, prim: u32, p: Vec3) -> DVec3 {
     let Some(frame) = &ctx.world.frame else {
@@ -226,7 +256,11 @@ pub fn shade_point(
     let cone = brdf_cone(bsdf, frame.n, sp.wo);
     let b_l = light_bandwidth(ctx, &cone);
     let sigma = cone.sigma as f64;
-    let n_l = n_light_samples(cone_light_bandwidth(b_l, sigma), ctx.n_max).value;
+    // the sample count follows the light over the whole pixel the point
+    // averages; the frequency chain (and so the cache) keeps the centre's
+    let swing = footprint_swing(ctx, sp, frame.n.dot(sp.wo).abs(), geom.curvature);
+    let b_l_pixel = light_bandwidth_widened(ctx, &cone, swing).max(b_l);
+    let n_l = n_light_samples(cone_light_bandwidth(b_l_pixel, sigma), ctx.n_max).value;
     let sampler = Sampler::new(ctx.seed, ctx.frame, pixel);
     let cone_frame = ConeFrame::from_axis(cone.mu.as_dvec3());
     let mut stats = VisibilityStats::new(cone_frame);
