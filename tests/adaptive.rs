@@ -13,22 +13,11 @@ use glam::DMat4;
 use serde_json::Value;
 
 fn params(mode: Mode, width: usize, height: usize) -> RenderParams {
-    RenderParams {
-        mode,
-        width,
-        height,
-        spp: 8,
-        seed: 3,
-        ..RenderParams::default()
-    }
+    test_params(mode, width, height)
 }
 
 fn render(scene: &Scene, p: RenderParams, frame: i64) -> RenderedFrame {
-    Renderer::new(scene, p).unwrap().render(frame).unwrap()
-}
-
-fn aov<'a>(f: &'a RenderedFrame, name: &str) -> &'a [f32] {
-    &f.image.aovs.iter().find(|a| a.name == name).unwrap().data
+    render_frame(scene, p, frame)
 }
 
 /// The exported scene JSON of a fixture, to transform and reload.

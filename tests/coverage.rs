@@ -6,26 +6,15 @@ mod common;
 
 use common::*;
 use fresco::metrics::{compare, ImageError};
-use fresco::render::{Mode, RenderParams, RenderedFrame, Renderer};
+use fresco::render::{Mode, RenderParams, RenderedFrame};
 use fresco::scene::Scene;
 
 fn params(mode: Mode, width: usize, height: usize) -> RenderParams {
-    RenderParams {
-        mode,
-        width,
-        height,
-        spp: 8,
-        seed: 3,
-        ..RenderParams::default()
-    }
+    test_params(mode, width, height)
 }
 
 fn render(scene: &Scene, p: RenderParams, frame: i64) -> RenderedFrame {
-    Renderer::new(scene, p).unwrap().render(frame).unwrap()
-}
-
-fn aov<'a>(f: &'a RenderedFrame, name: &str) -> &'a [f32] {
-    &f.image.aovs.iter().find(|a| a.name == name).unwrap().data
+    render_frame(scene, p, frame)
 }
 
 fn reference(scene: &Scene, w: usize, h: usize, spp: u32) -> RenderedFrame {

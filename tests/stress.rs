@@ -270,10 +270,6 @@ fn other_seed(mode: Mode) -> RenderParams {
     }
 }
 
-fn aov<'a>(f: &'a RenderedFrame, name: &str) -> &'a [f32] {
-    &f.image.aovs.iter().find(|a| a.name == name).unwrap().data
-}
-
 /// The median of the first channel over the pixels showing prim `id`.
 fn median_on(f: &RenderedFrame, id: usize) -> f32 {
     let mut v: Vec<f32> = aov(f, "objectId")

@@ -351,31 +351,38 @@ fn shade_pixels(
     info: &[PixelInfo],
     up: Option<&[Upsampled]>,
 ) -> Shaded {
-    let results: Vec<((RadiancePoint, PointReport), RayCounts)> = pixels
+    let results: Vec<ShadedPoint> = pixels
         .par_iter()
         .filter_map(|&i| {
-            let sp = gb.pixels[i].shading.as_ref()?;
+            let sp = gb.pixels[i].shading?;
             let mut rays = RayCounts::default();
             let geom = PixelGeometry {
                 curvature: info[i].curvature,
                 density: densities[i],
                 unoccluded_neighbourhood: up.is_some_and(|u| u[i].occlusion == 0.0),
             };
-            Some((shade_point(ctx, sp, i as u32, geom, &mut rays), rays))
+            let (point, report) = shade_point(ctx, &sp, i as u32, geom, &mut rays);
+            Some((sp, point, report, rays))
         })
         .collect();
+    gather(ctx, results)
+}
+
+/// A shaded point with the shading point it was shaded at, its report and rays.
+type ShadedPoint = (ShadingPoint, RadiancePoint, PointReport, RayCounts);
+
+/// The points in order, with their rays, clamps and skips summed.
+fn gather(ctx: &PointContext, results: Vec<ShadedPoint>) -> Shaded {
     let mut out = Shaded {
         points: Vec::with_capacity(results.len()),
         rays: RayCounts::default(),
         clamped: 0,
         skips: SkipStats::default(),
     };
-    for ((p, report), r) in results {
+    for (sp, p, report, r) in results {
         out.rays.add(&r);
         out.clamped += report.clamped as usize;
-        if let Some(sp) = &gb.pixels[p.pixel as usize].shading {
-            count_point(&mut out.skips, ctx.world, sp, &report, p.samples);
-        }
+        count_point(&mut out.skips, ctx.world, &sp, &report, p.samples);
         out.points.push(p);
     }
     out
@@ -398,7 +405,7 @@ fn shade_edge_points(
         frame: env_frame,
         ..*ctx
     };
-    let results: Vec<((RadiancePoint, PointReport), RayCounts)> = plan
+    let results: Vec<ShadedPoint> = plan
         .points
         .par_iter()
         .map(|e| {
@@ -408,23 +415,11 @@ fn shade_edge_points(
                 density: e.near.map_or(1.0, |j| density[j]),
                 unoccluded_neighbourhood: false,
             };
-            let point = shade_point(&held, &e.shading, e.pixel as u32, geom, &mut rays);
-            (point, rays)
+            let (point, report) = shade_point(&held, &e.shading, e.pixel as u32, geom, &mut rays);
+            (e.shading, point, report, rays)
         })
         .collect();
-    let mut out = Shaded {
-        points: Vec::with_capacity(results.len()),
-        rays: RayCounts::default(),
-        clamped: 0,
-        skips: SkipStats::default(),
-    };
-    for (((p, report), r), e) in results.into_iter().zip(&plan.points) {
-        out.rays.add(&r);
-        out.clamped += report.clamped as usize;
-        count_point(&mut out.skips, ctx.world, &e.shading, &report, p.samples);
-        out.points.push(p);
-    }
-    out
+    gather(ctx, results)
 }
 
 /// An unchanged `cached` frame after a quiet one ([`SparseFrame::is_quiet`]),

@@ -157,7 +157,8 @@ fn environment_pixel(
         let mean = lum_sum / c;
         let variance = (lum_sq / c - mean * mean).max(0.0);
         let standard_error = (variance / c).sqrt();
-        if !(standard_error > ENV_RELATIVE_ERROR as f64 * mean) {
+        let known = standard_error <= ENV_RELATIVE_ERROR as f64 * mean;
+        if known || standard_error.is_nan() {
             break;
         }
         target *= 2;

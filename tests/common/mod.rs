@@ -97,3 +97,36 @@ pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
         .unwrap()
         .install(f)
 }
+
+/// Test render parameters: `mode` at `width` x `height`, 8 spp, seed 3.
+pub fn test_params(
+    mode: fresco::render::Mode,
+    width: usize,
+    height: usize,
+) -> fresco::render::RenderParams {
+    fresco::render::RenderParams {
+        mode,
+        width,
+        height,
+        spp: 8,
+        seed: 3,
+        ..fresco::render::RenderParams::default()
+    }
+}
+
+/// One frame of `scene` rendered by a fresh renderer.
+pub fn render_frame(
+    scene: &fresco::scene::Scene,
+    p: fresco::render::RenderParams,
+    frame: i64,
+) -> fresco::render::RenderedFrame {
+    fresco::render::Renderer::new(scene, p)
+        .unwrap()
+        .render(frame)
+        .unwrap()
+}
+
+/// The AOV called `name` of a rendered frame.
+pub fn aov<'a>(f: &'a fresco::render::RenderedFrame, name: &str) -> &'a [f32] {
+    &f.image.aovs.iter().find(|a| a.name == name).unwrap().data
+}
