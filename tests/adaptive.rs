@@ -96,7 +96,7 @@ fn adaptive_shades_a_sparse_set_of_pixels() {
 /// Car at the paper's resolution (1280x720, section 8). The density is B_S
 /// times the radians a pixel spans (section 7), so the same shot at a
 /// quarter of the resolution asks for more of its (fewer) pixels: car
-/// shades 0.34 at 320x180, 0.29 at 640x360 and 0.22 at 1280x720 (measured
+/// shades 0.35 at 320x180, 0.30 at 640x360 and 0.23 at 1280x720 (measured
 /// here). Its rounded glossy body (curvature 4 per unit, eye distance ~8)
 /// has B_S ~ 600 cycles per radian, 1.5-2.5 cycles a pixel at 320x180:
 /// density 1 by the paper's own analysis.
@@ -220,20 +220,21 @@ fn equal_ray_errors(name: &str) -> (ImageError, ImageError) {
     (ea, em)
 }
 
-/// Measured here (frame 1, 240x135, 512-spp reference): helico adaptive
-/// 618 k rays RMSE 0.100, display 0.027, relative MSE 0.0143 against `mis`
-/// 9 spp 631 k rays 0.126, 0.061, 0.0118; car adaptive 1.89 M rays 0.141,
-/// 0.024, 0.0047 against `mis` 27 spp 1.95 M rays 0.269, 0.035, 0.0039.
-/// Relative MSE still favours `mis` on both (a few glossy-highlight points
-/// that caught a lamp with a lucky sample weigh heavily in dark pixels), so
-/// it is reported, not asserted. Car's linear RMSE used to be a coin toss
-/// (0.74 against 0.38): its mirror ball's sub-pixel lamps, sampled at a fixed
+/// Measured here (frame 1, 240x135, 512-spp reference; RMSE, display RMSE,
+/// relative MSE): helico adaptive 619 k rays 0.082, 0.024, 0.0092 against
+/// `mis` 9 spp 631 k rays 0.126, 0.061, 0.0117; car adaptive 1.97 M rays
+/// 0.136, 0.022, 0.0033 against `mis` 28 spp 2.02 M rays 0.256, 0.033,
+/// 0.0035. Car's relative MSE margin is thin (a few glossy points that
+/// caught a lamp with a lucky sample weigh heavily in dark pixels), so it is
+/// reported, not asserted. Car's linear RMSE used to be a coin toss (0.74
+/// against 0.38): its mirror ball's sub-pixel lamps, sampled at a fixed
 /// rate, until environment pixels sampled to a known mean.
 #[test]
 fn adaptive_beats_mis_at_an_equal_ray_count_on_helico() {
     let (ea, em) = equal_ray_errors("helico.usda");
     assert!(ea.rmse < em.rmse, "adaptive {ea:?} vs mis {em:?}");
     assert!(ea.display_rmse < em.display_rmse, "{ea:?} vs {em:?}");
+    assert!(ea.rel_mse < em.rel_mse, "{ea:?} vs {em:?}");
 }
 
 #[test]

@@ -75,10 +75,11 @@ fn silhouette_errors(name: &str) -> [(ImageError, ImageError); 2] {
 }
 
 /// Measured here (`--nocapture`; silhouette display RMSE, on vs off): car
-/// 0.035 vs 0.098, helico 0.032 vs 0.096, killeroo 0.070 vs 0.106; whole
-/// image relative MSE 0.0058 vs 0.0097, 0.0113 vs 0.0155, 0.349 vs 0.360 (a
-/// first version that read a glossy neighbour's radiance for the rays beside
-/// it doubled killeroo's: highlights leaked into the sky around the knot).
+/// 0.035 vs 0.097, helico 0.031 vs 0.096, killeroo 0.054 vs 0.096; whole
+/// image relative MSE 0.0042 vs 0.0081, 0.0121 vs 0.0162, 0.0108 vs 0.0153
+/// (a first version that read a glossy neighbour's radiance for the rays
+/// beside it doubled killeroo's: highlights leaked into the sky around the
+/// knot).
 #[test]
 fn boundary_pixels_average_the_surfaces_they_cover() {
     for name in ["car.usda", "helico.usda", "killeroo.usda"] {
@@ -99,7 +100,7 @@ fn boundary_pixels_average_the_surfaces_they_cover() {
 /// lamps car's mirror ball shrinks below a pixel. On the pixels that see the
 /// environment (directly or in the mirror), `adaptive` must beat `mis` at
 /// the same base rate (8 rays a pixel), which spends those 8 everywhere.
-/// Measured here: RMSE 0.173 against 1.289.
+/// Measured here: RMSE 0.172 against 1.289.
 #[test]
 fn environment_pixels_sample_until_their_mean_is_known() {
     let scene = Scene::load(shot("car.usda")).unwrap();

@@ -32,7 +32,13 @@ pub struct FilterSigmas {
 impl Default for FilterSigmas {
     fn default() -> Self {
         FilterSigmas {
-            position: 0.5,
+            // 0.35 rather than 0.5 of the spacing: at density 1 a 0.5 kernel
+            // gives the 8 neighbours 0.6 of the pixel's own weight and halves
+            // lamp highlights (helico: a pixel converged to 12 against the
+            // reference's 32 at any N_max). Frame 1, 240x135, seeds 0-2:
+            // display RMSE lower in 9/9, relative MSE in 8/9; rays +0-4%
+            // (narrower kernels open more holes, which get points).
+            position: 0.35,
             normal: 0.25,
             occluder_direction: 0.3,
             occluder_spread: 0.15,
