@@ -26,34 +26,13 @@ fn reference(scene: &Scene, w: usize, h: usize, spp: u32) -> RenderedFrame {
     render(scene, p, 1)
 }
 
-/// Pixels whose 3x3 neighbourhood holds another object id (or the sky).
-fn silhouettes(f: &RenderedFrame) -> Vec<bool> {
-    let (w, h) = (f.image.width, f.image.height);
-    let id = aov(f, "objectId");
-    (0..w * h)
-        .map(|i| {
-            let (x, y) = ((i % w) as i64, (i / w) as i64);
-            (-1..=1).any(|dy| {
-                (-1..=1).any(|dx| {
-                    let (xx, yy) = (x + dx, y + dy);
-                    xx >= 0
-                        && yy >= 0
-                        && xx < w as i64
-                        && yy < h as i64
-                        && id[yy as usize * w + xx as usize] != id[i]
-                })
-            })
-        })
-        .collect()
-}
-
 /// Errors on the silhouette pixels and on the whole image of `adaptive`
 /// frame 1, with and without the boundary resolve.
 fn silhouette_errors(name: &str) -> [(ImageError, ImageError); 2] {
     let scene = Scene::load(shot(name)).unwrap();
     let (w, h) = (240, 135);
     let reference = reference(&scene, w, h, 256);
-    let mask = silhouettes(&reference);
+    let mask = object_boundaries(&reference);
     [true, false].map(|coverage| {
         let f = render(
             &scene,

@@ -131,6 +131,7 @@ fn constant_environment_takes_one_sample_where_nothing_occludes() {
     let (w, h) = (f.image.width, f.image.height);
     let aov = |name: &str| &f.image.aovs.iter().find(|a| a.name == name).unwrap().data;
     let (ids, shaded, spp) = (aov("objectId"), aov("shaded"), aov("spp"));
+    let edges = object_boundaries(f);
     let ground = scene
         .prims
         .iter()
@@ -139,17 +140,7 @@ fn constant_environment_takes_one_sample_where_nothing_occludes() {
     let (mut singles, mut sum) = (0usize, 0.0f64);
     for i in 0..w * h {
         // a boundary pixel is the mean of what it covers (render::coverage)
-        let (x, y) = ((i % w) as i64, (i / w) as i64);
-        let interior = (-1..=1i64).all(|dy| {
-            (-1..=1i64).all(|dx| {
-                let (xx, yy) = (
-                    (x + dx).clamp(0, w as i64 - 1),
-                    (y + dy).clamp(0, h as i64 - 1),
-                );
-                ids[yy as usize * w + xx as usize] == ground
-            })
-        });
-        if interior && shaded[i] == 1.0 && spp[i] == 1.0 && ids[i] == ground {
+        if !edges[i] && shaded[i] == 1.0 && spp[i] == 1.0 && ids[i] == ground {
             singles += 1;
             for c in f.image.rgb[i] {
                 assert!((c - 0.5).abs() < 0.05, "pixel {i}: {c}, analytic 0.5");

@@ -122,8 +122,11 @@ pub struct SparseFrame {
     upsampled: Vec<Upsampled>,
     /// The per-pixel inputs read off the G-buffer (kept with it).
     info: Vec<PixelInfo>,
-    /// Boundary pixels' sub-pixel rays (kept with the G-buffer too).
+    /// Boundary pixels' sub-pixel rays, and the radiance of their points
+    /// of their own (kept with the G-buffer too: an unchanged frame would
+    /// shade them again bit for bit).
     coverage: Coverage,
+    edge_radiance: Vec<Vec3>,
 }
 
 impl SparseFrame {
@@ -397,7 +400,7 @@ fn gather(ctx: &PointContext, results: Vec<ShadedPoint>) -> Shaded {
 fn shade_edge_points(
     ctx: &PointContext,
     env_frame: u32,
-    plan: &coverage::Plan,
+    points: &[coverage::EdgePoint],
     info: &[PixelInfo],
     density: &[f32],
 ) -> Shaded {
@@ -405,8 +408,7 @@ fn shade_edge_points(
         frame: env_frame,
         ..*ctx
     };
-    let results: Vec<ShadedPoint> = plan
-        .points
+    let results: Vec<ShadedPoint> = points
         .par_iter()
         .map(|e| {
             let mut rays = RayCounts::default();
@@ -589,7 +591,9 @@ pub fn render_sparse(
             (gb, rays)
         }
     };
-    let (info, coverage) = match previous.filter(|_| same_gbuffer.is_some()) {
+    // the frame before, when this frame's G-buffer is its own
+    let same_view = previous.filter(|_| same_gbuffer.is_some());
+    let (info, coverage) = match same_view {
         // the same G-buffer gives the same inputs: no texture rays again
         Some(prev) => (prev.info.clone(), prev.coverage.clone()),
         None => {
@@ -602,6 +606,7 @@ pub fn render_sparse(
             let cov = coverage::trace(
                 world,
                 camera,
+                &gb,
                 &edges,
                 params.spp,
                 params.seed,
@@ -796,15 +801,19 @@ pub fn render_sparse(
     }
     // boundary pixels: the mean of their sub-pixel rays (after the holes,
     // whose radiance the rays may read)
-    let plan = coverage::plan(&coverage, &gb);
-    let edge = shade_edge_points(ctx, env_frame, &plan, &info, &density);
-    rays.add(&edge.rays);
-    stats.points_clamped += edge.clamped;
-    skips.add_points(&edge.skips);
-    let own: Vec<Vec3> = edge.points.iter().map(|p| p.radiance).collect();
-    coverage::resolve(&coverage, &gb, &plan, &rec.radiance, &own, &mut rec.rgb);
+    let edge_radiance = match same_view {
+        Some(prev) => prev.edge_radiance.clone(),
+        None => {
+            let edge = shade_edge_points(ctx, env_frame, &coverage.points, &info, &density);
+            rays.add(&edge.rays);
+            stats.points_clamped += edge.clamped;
+            skips.add_points(&edge.skips);
+            stats.points_edge = edge.points.len();
+            edge.points.iter().map(|p| p.radiance).collect()
+        }
+    };
+    coverage::resolve(&coverage, &rec.radiance, &edge_radiance, &mut rec.rgb);
     stats.edge_pixels = coverage.pixel_count();
-    stats.points_edge = own.len();
     stats.seconds_reconstruct = t4.elapsed().as_secs_f64();
 
     let mut samples = vec![0.0f32; n];
@@ -868,5 +877,6 @@ pub fn render_sparse(
         upsampled: up,
         info,
         coverage,
+        edge_radiance,
     }
 }

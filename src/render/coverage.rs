@@ -13,19 +13,18 @@
 //!   centre: that neighbour's reconstruction (one pixel away, the same
 //!   approximation the filter makes);
 //! - any other surface: a radiance point of its own, shaded on the pixel
-//!   with the rays of that surface ([`plan`]). Glossy radiance can change
-//!   completely within a pixel near a silhouette (killeroo's knot: a
-//!   neighbour's highlight read by the rays beside it put 1-5 into pixels
-//!   whose reference is 0.15-0.25), so it is never carried over.
+//!   with the rays of that surface ([`Coverage::points`]). Glossy radiance
+//!   can change completely within a pixel near a silhouette (killeroo's
+//!   knot: a neighbour's highlight read by the rays beside it put 1-5 into
+//!   pixels whose reference is 0.15-0.25), so it is never carried over.
 //!
-//! Measured on frame 1 of the fixtures at 240x135 before this existed:
-//! boundary pixels were 6-7% of the image and carried 44-57% of the squared
-//! display error against the reference.
+//! `tests/coverage.rs` measures what it buys on the silhouettes (display
+//! RMSE about a third of the centre-only image's on car and helico).
 //!
 //! Owns: finding boundary pixels in the G-buffer, tracing their sub-pixel
-//! rays (once per G-buffer), which surfaces need a point of their own, and
+//! rays and deciding where each reads its radiance (once per G-buffer), and
 //! the resolve after reconstruction. Does not own shading (the caller shades
-//! the planned points) nor the reconstruction.
+//! the points of their own) nor the reconstruction.
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -47,25 +46,49 @@ pub fn key(px: &GPixel) -> Key {
     px.shading.map(|sp| (sp.group(), sp.surface.material))
 }
 
-/// One sub-pixel camera ray of a boundary pixel.
+/// One sub-pixel camera ray of a boundary pixel, and where its radiance
+/// comes from (decided once, when it is traced: the G-buffer fixes it).
 #[derive(Clone, Copy, Debug)]
 struct SubSample {
-    key: Key,
-    /// The environment radiance it sees (key None), or the texture factor
-    /// of the surface it hits.
+    /// The environment radiance it sees, or the texture factor of the
+    /// surface it hits.
     value: Vec3,
-    /// The surface it hits and whether its radiance is view-independent.
-    shading: Option<ShadingPoint>,
-    view_independent: bool,
+    read: Read,
+}
+
+/// Where a sub-pixel ray reads its radiance.
+#[derive(Clone, Copy, Debug)]
+enum Read {
+    /// The environment (already in `value`).
+    Environment,
+    /// The reconstruction at this pixel (the ray's pixel for its own
+    /// surface, a neighbour for a view-independent one).
+    Pixel(u32),
+    /// A radiance point of its own: index into [`Coverage::points`].
+    Own(u32),
+}
+
+/// A surface of a boundary pixel that needs a radiance point of its own.
+#[derive(Clone, Copy, Debug)]
+pub struct EdgePoint {
+    /// The boundary pixel (y * width + x).
+    pub pixel: usize,
+    /// Its shading point: the first sub-pixel ray that hit the surface.
+    pub shading: ShadingPoint,
+    /// The nearest pixel whose centre shows the same surface, if any in the
+    /// 3x3 neighbourhood (for the frequency inputs of the point).
+    pub near: Option<usize>,
 }
 
 /// Sub-pixel rays of every boundary pixel (compressed rows: the samples of
-/// `pixels[k]` are `samples[start[k]..start[k + 1]]`).
+/// `pixels[k]` are `samples[start[k]..start[k + 1]]`) and the points of
+/// their own the pixels need, one per surface and pixel.
 #[derive(Clone, Debug, Default)]
 pub struct Coverage {
     pixels: Vec<u32>,
     start: Vec<u32>,
     samples: Vec<SubSample>,
+    pub points: Vec<EdgePoint>,
 }
 
 impl Coverage {
@@ -105,10 +128,15 @@ fn view_independent(world: &World, sp: &ShadingPoint) -> bool {
 
 /// Traces `count` jittered camera rays through each of `pixels` (sorted), at
 /// the sub-pixel positions the pixel's texture average and its radiance
-/// point's area samples use.
+/// point's area samples use, and decides where each reads its radiance:
+/// the sky; the pixel's own reconstruction; a neighbour's for a
+/// view-independent surface a neighbouring centre shows; else a point of
+/// its own, one per surface of the pixel (see the module doc).
+#[allow(clippy::too_many_arguments)]
 pub fn trace(
     world: &World,
     camera: &Camera,
+    gb: &GBuffer,
     pixels: &[usize],
     count: u32,
     seed: u32,
@@ -116,156 +144,100 @@ pub fn trace(
     rays: &mut RayCounts,
 ) -> Coverage {
     let w = camera.width;
-    let traced: Vec<(Vec<SubSample>, RayCounts)> = pixels
+    let traced: Vec<(Vec<SubSample>, Vec<EdgePoint>, RayCounts)> = pixels
         .par_iter()
         .map(|&i| {
             let mut r = RayCounts::default();
             let sampler = Sampler::new(seed, frame, i as u32);
             let corner = Vec2::new((i % w) as f32, (i / w) as f32);
+            let (x, y) = (i % w, i / w);
+            let centre = key(&gb.pixels[i]);
+            let mut own: Vec<(Key, EdgePoint)> = Vec::new();
             let subs = (0..count.max(1))
                 .map(|k| {
                     let dimension = super::adaptive::TEXTURE_JITTER_DIMENSION;
                     let raster = corner + sampler.get_2d(k, dimension);
                     let px = gbuffer::pixel(world, camera, raster, &mut r);
-                    SubSample {
-                        key: key(&px),
-                        value: px
-                            .shading
-                            .map_or(px.direct, |sp| world.texture(&sp.surface)),
-                        shading: px.shading,
-                        view_independent: px.shading.is_none_or(|sp| view_independent(world, &sp)),
+                    let Some(sp) = px.shading else {
+                        return SubSample {
+                            value: px.direct,
+                            read: Read::Environment,
+                        };
+                    };
+                    let value = world.texture(&sp.surface);
+                    let surface = key(&px);
+                    if surface == centre {
+                        return SubSample {
+                            value,
+                            read: Read::Pixel(i as u32),
+                        };
                     }
+                    let near = nearest_showing(gb, x, y, surface);
+                    let read = match near {
+                        Some(j) if view_independent(world, &sp) => Read::Pixel(j as u32),
+                        _ => {
+                            let slot =
+                                own.iter()
+                                    .position(|(k, _)| *k == surface)
+                                    .unwrap_or_else(|| {
+                                        own.push((
+                                            surface,
+                                            EdgePoint {
+                                                pixel: i,
+                                                shading: sp,
+                                                near,
+                                            },
+                                        ));
+                                        own.len() - 1
+                                    });
+                            Read::Own(slot as u32)
+                        }
+                    };
+                    SubSample { value, read }
                 })
                 .collect();
-            (subs, r)
+            (subs, own.into_iter().map(|(_, e)| e).collect(), r)
         })
         .collect();
     let mut cov = Coverage {
         pixels: pixels.iter().map(|&i| i as u32).collect(),
         start: vec![0],
-        samples: Vec::new(),
+        ..Coverage::default()
     };
-    for (subs, r) in traced {
+    for (subs, own, r) in traced {
         rays.add(&r);
-        cov.samples.extend(subs);
+        // the pixel's own-point slots become indices into `points`
+        let base = cov.points.len() as u32;
+        cov.samples.extend(subs.into_iter().map(|s| match s.read {
+            Read::Own(slot) => SubSample {
+                read: Read::Own(base + slot),
+                ..s
+            },
+            _ => s,
+        }));
+        cov.points.extend(own);
         cov.start.push(cov.samples.len() as u32);
     }
     cov
 }
 
-/// A surface of a boundary pixel that needs a radiance point of its own.
-#[derive(Clone, Copy, Debug)]
-pub struct EdgePoint {
-    /// The boundary pixel (y * width + x).
-    pub pixel: usize,
-    /// Its shading point: the first sub-pixel ray that hit the surface.
-    pub shading: ShadingPoint,
-    /// The nearest pixel whose centre shows the same surface, if any in the
-    /// 3x3 neighbourhood (for the frequency inputs of the point).
-    pub near: Option<usize>,
-}
-
-/// Which surface a sub-pixel ray of pixel (x, y) reads its radiance from.
-enum Source {
-    Environment,
-    /// The reconstruction at this pixel (the pixel's own surface, or a
-    /// neighbour's view-independent one).
-    Pixel(usize),
-    /// A radiance point of its own, shaded on the pixel ([`plan`]).
-    Own,
-}
-
-fn source(gb: &GBuffer, i: usize, s: &SubSample) -> Source {
-    let (x, y) = (i % gb.width, i / gb.width);
-    if s.key.is_none() {
-        return Source::Environment;
-    }
-    if s.key == key(&gb.pixels[i]) {
-        return Source::Pixel(i);
-    }
-    match nearest_showing(gb, x, y, s.key) {
-        Some(j) if s.view_independent => Source::Pixel(j),
-        _ => Source::Own,
-    }
-}
-
-/// The surfaces of boundary pixels that need a point of their own: for
-/// boundary pixel k, `points[first[k]..first[k + 1]]`, one per surface in
-/// the order its first sub-pixel ray appears.
-#[derive(Clone, Debug, Default)]
-pub struct Plan {
-    pub points: Vec<EdgePoint>,
-    first: Vec<usize>,
-}
-
-/// The surfaces of each boundary pixel that read no reconstruction, each
-/// the first time one of its sub-pixel rays appears.
-fn own_surfaces<'a>(cov: &'a Coverage, gb: &'a GBuffer, k: usize) -> Vec<&'a SubSample> {
-    let i = cov.pixels[k] as usize;
-    let mut out: Vec<&SubSample> = Vec::new();
-    for s in cov.samples_of(k) {
-        if matches!(source(gb, i, s), Source::Own) && out.iter().all(|o| o.key != s.key) {
-            out.push(s);
-        }
-    }
-    out
-}
-
-/// Plans the points of their own that boundary pixels need.
-pub fn plan(cov: &Coverage, gb: &GBuffer) -> Plan {
-    let mut plan = Plan::default();
-    for k in 0..cov.pixels.len() {
-        plan.first.push(plan.points.len());
-        let i = cov.pixels[k] as usize;
-        let (x, y) = (i % gb.width, i / gb.width);
-        for s in own_surfaces(cov, gb, k) {
-            plan.points.push(EdgePoint {
-                pixel: i,
-                shading: s
-                    .shading
-                    .expect("a sub-pixel ray with a key has a shading point"),
-                near: nearest_showing(gb, x, y, s.key),
-            });
-        }
-    }
-    plan.first.push(plan.points.len());
-    plan
-}
-
 /// Replaces each boundary pixel of `rgb` by the mean of its sub-pixel rays:
-/// the environment a ray sees, or its surface's radiance (see the module
-/// doc; `radiance` is the untextured reconstruction per pixel, `own` the
-/// radiance of the plan's points, in its order) times its texture.
-pub fn resolve(
-    cov: &Coverage,
-    gb: &GBuffer,
-    plan: &Plan,
-    radiance: &[Vec3],
-    own: &[Vec3],
-    rgb: &mut [Vec3],
-) {
+/// the environment a ray sees, or its surface's radiance times its texture
+/// (`radiance`: the untextured reconstruction per pixel; `own`: the radiance
+/// of [`Coverage::points`], in order).
+pub fn resolve(cov: &Coverage, radiance: &[Vec3], own: &[Vec3], rgb: &mut [Vec3]) {
     let resolved: Vec<Vec3> = (0..cov.pixels.len())
         .into_par_iter()
         .map(|k| {
-            let i = cov.pixels[k] as usize;
-            let mine = &plan.points[plan.first[k]..plan.first[k + 1]];
             let subs = cov.samples_of(k);
-            let mut sum = Vec3::ZERO;
-            for s in subs {
-                sum += match source(gb, i, s) {
-                    Source::Environment => s.value,
-                    Source::Pixel(j) => radiance[j] * s.value,
-                    Source::Own => {
-                        let slot = mine
-                            .iter()
-                            .position(|e| {
-                                Some((e.shading.group(), e.shading.surface.material)) == s.key
-                            })
-                            .expect("the plan holds every surface of its own");
-                        own[plan.first[k] + slot] * s.value
-                    }
-                };
-            }
+            let sum: Vec3 = subs
+                .iter()
+                .map(|s| match s.read {
+                    Read::Environment => s.value,
+                    Read::Pixel(j) => radiance[j as usize] * s.value,
+                    Read::Own(e) => own[e as usize] * s.value,
+                })
+                .sum();
             sum / subs.len().max(1) as f32
         })
         .collect();

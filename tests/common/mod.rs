@@ -130,3 +130,24 @@ pub fn render_frame(
 pub fn aov<'a>(f: &'a fresco::render::RenderedFrame, name: &str) -> &'a [f32] {
     &f.image.aovs.iter().find(|a| a.name == name).unwrap().data
 }
+
+/// Pixels whose 3x3 neighbourhood holds another object id (or the sky).
+pub fn object_boundaries(f: &fresco::render::RenderedFrame) -> Vec<bool> {
+    let (w, h) = (f.image.width, f.image.height);
+    let id = aov(f, "objectId");
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            (-1..=1).any(|dy| {
+                (-1..=1).any(|dx| {
+                    let (xx, yy) = (x + dx, y + dy);
+                    xx >= 0
+                        && yy >= 0
+                        && xx < w as i64
+                        && yy < h as i64
+                        && id[yy as usize * w + xx as usize] != id[i]
+                })
+            })
+        })
+        .collect()
+}
