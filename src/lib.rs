@@ -21,5 +21,6 @@ pub mod reconstruct;
 pub mod render;
 pub mod sampling;
 pub mod scene;
+pub mod shading;
 pub mod texture;
 pub mod trace;

@@ -115,7 +115,7 @@ fn lambert_points_are_never_discarded_by_the_view_cone() {
         .filter(|&i| {
             let m = scene.material(scene.prims[i].material_of(0));
             matches!(
-                fresco::render::world::bsdf_of(&m),
+                fresco::shading::bsdf_of(&m),
                 fresco::material::Bsdf::Lambert(_)
             )
         })

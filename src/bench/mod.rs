@@ -62,6 +62,12 @@ impl From<crate::scene::SceneError> for BenchError {
     }
 }
 
+impl From<crate::shading::WorldError> for BenchError {
+    fn from(e: crate::shading::WorldError) -> Self {
+        BenchError(e.to_string())
+    }
+}
+
 impl From<crate::output::OutputError> for BenchError {
     fn from(e: crate::output::OutputError) -> Self {
         BenchError(e.to_string())

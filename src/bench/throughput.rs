@@ -22,9 +22,9 @@ use super::record::ThroughputRun;
 use super::BenchError;
 use crate::camera::Camera;
 use crate::math::sampler::Rng;
-use crate::render::world::World;
-use crate::render::TILE;
 use crate::scene::{ChangeTracker, Scene};
+use crate::shading::tiles::TILE;
+use crate::shading::World;
 use crate::trace::{Hit, Ray, Tracer};
 
 const BATCH: usize = TILE * TILE;

@@ -72,8 +72,8 @@ use crate::camera::Camera;
 use crate::frequency::validity::{angular_radius, lifespan, spatial_radius};
 use crate::frequency::{OCCLUSION_RATIO_THRESHOLD, Q_EPS_T, Q_EPS_THETA, Q_EPS_X};
 use crate::integrate::point::RadiancePoint;
-use crate::render::gbuffer::GBuffer;
 use crate::scene::FrameScene;
+use crate::shading::{GBuffer, ShadingPoint};
 
 pub use entry::ENTRY_BYTES;
 use entry::{oct_encode, Entry, HAS_MU_V, LIVE, MIRROR, MOVING, VIEW_INDEPENDENT};
@@ -439,7 +439,7 @@ impl Validator<'_> {
     /// (see [`Camera::pixel_pitch`]): the G-buffer only knows the surface at
     /// pixel centres, so an entry landing off-centre is compared with a
     /// point up to this far (times the offset) from where it really lands.
-    fn pixel_footprint(&self, sp: &crate::render::gbuffer::ShadingPoint) -> f64 {
+    fn pixel_footprint(&self, sp: &ShadingPoint) -> f64 {
         let cos = sp.surface.ns.dot(sp.wo).abs().max(0.2) as f64;
         self.camera.pixel_pitch() * sp.distance as f64 / cos
     }

@@ -8,10 +8,8 @@ use glam::{DMat3, DMat4, DQuat, DVec3, Vec2, Vec3};
 
 use super::entry::{oct_decode, oct_encode};
 use super::*;
-use crate::integrate::RayCounts;
-use crate::render::gbuffer::{GPixel, ShadingPoint};
-use crate::render::world::Surface;
 use crate::scene::{self, DomeLight, Prim, Scene, StageInfo, TimeSamples, UpAxis, Xform};
+use crate::shading::{GPixel, RayCounts, ShadingPoint, Surface};
 
 const W: usize = 32;
 const H: usize = 24;

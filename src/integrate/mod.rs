@@ -1,7 +1,6 @@
 //! Radiance at a shading point: the direct-lighting estimator of eq. 1 with
 //! multiple importance sampling (one environment sample and one BSDF sample
-//! per pair, power heuristic), Whitted-style mirror recursion, and the ray
-//! counters every mode reports.
+//! per pair, power heuristic) and Whitted-style mirror recursion.
 //!
 //! Textures are not applied here: like the paper (eq. 20) a diffuse texture
 //! multiplies the reflected radiance after shading, in every mode, so that
@@ -13,30 +12,14 @@ use glam::{Vec2, Vec3};
 
 use crate::material::Bsdf;
 use crate::math::frame::Frame;
+use crate::math::luminance;
 use crate::math::sampler::Sampler;
-use crate::render::world::{Surface, World};
+use crate::shading::{shading_frame, RayCounts, Surface, World, MAX_MIRROR_DEPTH};
+use crate::trace::Ray;
 
-/// Rays traced, by kind.
-#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
-pub struct RayCounts {
-    pub camera: u64,
-    pub shadow: u64,
-    pub mirror: u64,
-}
-
-impl RayCounts {
-    pub fn total(&self) -> u64 {
-        self.camera + self.shadow + self.mirror
-    }
-
-    pub fn add(&mut self, o: &RayCounts) {
-        self.camera += o.camera;
-        self.shadow += o.shadow;
-        self.mirror += o.mirror;
-    }
-}
-
-/// Successive 2D sample dimensions of one pixel sample.
+/// Successive 2D sample dimensions of one `mis` pixel sample: the camera
+/// jitter, then one (light, BSDF) pair per surface along the mirror path
+/// (see `shading::dimension` for the sparse modes' fixed dimensions).
 pub struct SampleStream<'a> {
     sampler: &'a Sampler,
     index: u32,
@@ -68,17 +51,6 @@ pub fn power_heuristic(a: f32, b: f32) -> f32 {
         0.0
     } else {
         1.0
-    }
-}
-
-/// The shading frame of a surface seen from `wo`: the shading normal where
-/// `wo` is above it, else the geometric normal (shading normals can tilt
-/// past the viewer at silhouettes).
-pub fn shading_frame(s: &Surface, wo: Vec3) -> Frame {
-    if s.ns.dot(wo) > 0.0 {
-        Frame::from_normal(s.ns)
-    } else {
-        Frame::from_normal(s.ng)
     }
 }
 
@@ -122,7 +94,7 @@ pub fn direct_pair_with(
     u_light: Vec2,
     u_bsdf: Vec2,
     rays: &mut RayCounts,
-    occluded: &mut dyn FnMut(&crate::trace::Ray, f32, f32) -> bool,
+    occluded: &mut dyn FnMut(&Ray, f32, f32) -> bool,
 ) -> Vec3 {
     let wo_l = frame.to_local(wo);
     let mut l = Vec3::ZERO;
@@ -135,11 +107,7 @@ pub fn direct_pair_with(
                 rays.shadow += 1;
                 let pdf_bsdf = bsdf.pdf(wo_l, wi_l);
                 let c = f * ls.radiance * (wi_l.z * power_heuristic(ls.pdf, pdf_bsdf) / ls.pdf);
-                if !occluded(
-                    &s.spawn(ls.wi, f32::INFINITY),
-                    pdf_bsdf,
-                    crate::math::luminance(c),
-                ) {
+                if !occluded(&s.spawn(ls.wi, f32::INFINITY), pdf_bsdf, luminance(c)) {
                     l += c;
                 }
             }
@@ -156,11 +124,7 @@ pub fn direct_pair_with(
                     let c = bs.f
                         * radiance
                         * (bs.wi.z * power_heuristic(bs.pdf, world.env.pdf(wi)) / bs.pdf);
-                    if !occluded(
-                        &s.spawn(wi, f32::INFINITY),
-                        bs.pdf,
-                        crate::math::luminance(c),
-                    ) {
+                    if !occluded(&s.spawn(wi, f32::INFINITY), bs.pdf, luminance(c)) {
                         l += c;
                     }
                 }
@@ -169,9 +133,6 @@ pub fn direct_pair_with(
     }
     l
 }
-
-/// Maximum mirror bounces before a path is cut (black).
-pub const MAX_MIRROR_DEPTH: u32 = 8;
 
 /// Radiance leaving surface `s` towards `wo` (unit, pointing away from the
 /// surface), with one MIS pair per call and mirrors followed, textures applied.

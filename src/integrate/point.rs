@@ -10,7 +10,7 @@
 
 use glam::{DVec3, Vec3};
 
-use super::{direct_pair, direct_pair_with, shading_frame, RayCounts};
+use super::{direct_pair, direct_pair_with};
 use crate::frequency::brdf_cone::MAX_CONE_SIGMA;
 use crate::frequency::sample_count::{
     cone_light_bandwidth, coverage_ratio, n_light_samples, spherical_sample_count,
@@ -23,8 +23,8 @@ use crate::frequency::{
 };
 use crate::material::cone::{brdf_cone, BrdfCone};
 use crate::math::sampler::Sampler;
-use crate::render::gbuffer::ShadingPoint;
-use crate::render::world::World;
+use crate::shading::dimension::{AREA_JITTER, PAIR_BSDF, PAIR_LIGHT};
+use crate::shading::{gbuffer, shading_frame, RayCounts, ShadingPoint, World};
 use crate::trace::Ray;
 
 /// One shaded radiance point.
@@ -189,10 +189,9 @@ fn light_bandwidth_widened(ctx: &PointContext, cone: &BrdfCone, extra: f32) -> f
 /// averages (radians, half the pixel each way): its MIS pairs start from
 /// hits all over the pixel, whose normals turn by the curvature times the
 /// surface distance the pixel spans (foreshortened), and a reflection turns
-/// twice as far. Without it B_L is read at the centre's cone only: on
-/// killeroo's knot at 160x90 a point whose centre cone saw constant sky
-/// (B_L 0, so 8 pairs) caught a lamp from a sub-pixel hit and read 21.7
-/// where the reference is 0.23.
+/// twice as far. Without it B_L is read at the centre's cone only, and a
+/// point whose centre cone sees a smooth sky (few pairs) can catch a lamp
+/// from a sub-pixel hit with too few pairs to average it.
 fn footprint_swing(ctx: &PointContext, sp: &ShadingPoint, cos_v: f32, curvature: f32) -> f32 {
     if !ctx.area_sampling || curvature == 0.0 {
         return 0.0;
@@ -281,7 +280,7 @@ pub fn shade_point(
         ctx,
         sp,
         geom.unoccluded_neighbourhood,
-        sampler.get_2d(0, 1),
+        sampler.get_2d(0, PAIR_BSDF),
         rays,
     );
     let mut taken = 0u32;
@@ -295,8 +294,8 @@ pub fn shade_point(
         if !ctx.area_sampling {
             return Some(*sp);
         }
-        let raster = glam::Vec2::new(px, py) + sampler.get_2d(i, 2);
-        let hit = crate::render::gbuffer::pixel(world, ctx.camera, raster, rays).shading;
+        let raster = glam::Vec2::new(px, py) + sampler.get_2d(i, AREA_JITTER);
+        let hit = gbuffer::pixel(world, ctx.camera, raster, rays).shading;
         hit.filter(|h| h.group() == sp.group())
     };
 
@@ -329,7 +328,7 @@ pub fn shade_point(
     // eq. 19 over every sample, both batches: a thin moving occluder that the
     // first N_L samples miss but the remaining ones hit darkens the point, so
     // its lifespan must know it (else it stays, a dark dot, after the
-    // occluder has moved on: helico's blades reflected in the glossy body);
+    // occluder has moved on);
     // empty on a static shot, whose B_t is 0
     let mut motion = VisibilityStats::new(cone_frame);
 
@@ -339,7 +338,7 @@ pub fn shade_point(
                 rays: &mut RayCounts,
                 observe: &mut dyn FnMut(&Ray, f32, f32) -> bool|
      -> Vec3 {
-        let (ul, ub) = (sampler.get_2d(i, 0), sampler.get_2d(i, 1));
+        let (ul, ub) = (sampler.get_2d(i, PAIR_LIGHT), sampler.get_2d(i, PAIR_BSDF));
         let sub_frame = shading_frame(&sub.surface, sub.wo);
         let sub_bsdf = &world.bsdfs[sub.surface.material];
         direct_pair_with(
@@ -413,7 +412,7 @@ pub fn shade_point(
     }
     if taken == 0 {
         // every jittered ray left the group: fall back to the centre
-        let (ul, ub) = (sampler.get_2d(0, 0), sampler.get_2d(0, 1));
+        let (ul, ub) = (sampler.get_2d(0, PAIR_LIGHT), sampler.get_2d(0, PAIR_BSDF));
         sum = direct_pair(world, s, &frame, bsdf, sp.wo, ul, ub, rays) * sp.throughput;
         taken = 1;
     }

@@ -18,8 +18,8 @@ use quick_xml::Writer;
 
 use super::{write_atomically, OutputError};
 use crate::material::Bsdf;
-use crate::render::world::bsdf_of;
 use crate::scene::Scene;
+use crate::shading::bsdf_of;
 
 /// What the Mitsuba scene should render.
 #[derive(Clone, Debug)]

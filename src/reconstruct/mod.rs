@@ -14,7 +14,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::integrate::point::RadiancePoint;
-use crate::render::gbuffer::GBuffer;
+use crate::shading::GBuffer;
 
 /// User standard deviations of eq. 21's feature distances.
 #[derive(Clone, Copy, Debug, serde::Serialize)]

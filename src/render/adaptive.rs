@@ -12,8 +12,6 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::gbuffer::{self, GBuffer, ShadingPoint};
-use super::world::World;
 use super::{RenderParams, SkipStats};
 use crate::cache::{Cache, CacheSettings, DiscardCounts};
 use crate::camera::Camera;
@@ -21,11 +19,12 @@ use crate::frequency::{occluded_bandwidths, pixel_density, ChainInputs, ChainPar
 use crate::integrate::point::{
     light_bandwidth, shade_point, PixelGeometry, PointContext, PointReport, RadiancePoint,
 };
-use crate::integrate::{shading_frame, RayCounts};
 use crate::material::cone::brdf_cone;
 use crate::math::sampler::Sampler;
 use crate::reconstruct::{reconstruct, PixelFeatures, PointGrid};
 use crate::sampling::{covered_density, initial_pixels, rejection_sample};
+use crate::shading::dimension::AREA_JITTER;
+use crate::shading::{gbuffer, shading_frame, GBuffer, RayCounts, ShadingPoint, World};
 
 use super::coverage::{self, Coverage};
 
@@ -216,10 +215,6 @@ fn curvature(gb: &GBuffer, x: usize, y: usize) -> f32 {
     best
 }
 
-/// Sampler dimension of the texture's sub-pixel positions: the one radiance
-/// points draw their area samples from, so both average the same positions.
-pub(super) const TEXTURE_JITTER_DIMENSION: u32 = 2;
-
 /// The texture factor of a pixel (section 6: multiplied after the filter),
 /// averaged over `samples` jittered camera rays that hit the pixel's group,
 /// as `mis` averages texture x radiance per camera sample. The centre's
@@ -241,7 +236,7 @@ fn pixel_texture(
     let corner = Vec2::new((pixel % w) as f32, (pixel / w) as f32);
     let (mut sum, mut count) = (Vec3::ZERO, 0u32);
     for k in 0..samples {
-        let raster = corner + sampler.get_2d(k, TEXTURE_JITTER_DIMENSION);
+        let raster = corner + sampler.get_2d(k, AREA_JITTER);
         if let Some(hit) = gbuffer::pixel(world, camera, raster, rays).shading {
             if hit.group() == sp.group() && hit.surface.material == sp.surface.material {
                 sum += world.texture(&hit.surface);

@@ -30,12 +30,10 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::camera::Camera;
-use crate::integrate::{shading_frame, RayCounts};
 use crate::material::cone::brdf_cone;
 use crate::math::sampler::Sampler;
-
-use super::gbuffer::{self, GBuffer, GPixel, ShadingPoint};
-use super::world::World;
+use crate::shading::dimension::AREA_JITTER;
+use crate::shading::{gbuffer, shading_frame, GBuffer, GPixel, RayCounts, ShadingPoint, World};
 
 /// What a camera ray ends on, for telling surfaces apart: the filter's
 /// (group, material) of its shading point, or None for the environment.
@@ -155,8 +153,7 @@ pub fn trace(
             let mut own: Vec<(Key, EdgePoint)> = Vec::new();
             let subs = (0..count.max(1))
                 .map(|k| {
-                    let dimension = super::adaptive::TEXTURE_JITTER_DIMENSION;
-                    let raster = corner + sampler.get_2d(k, dimension);
+                    let raster = corner + sampler.get_2d(k, AREA_JITTER);
                     let px = gbuffer::pixel(world, camera, raster, &mut r);
                     let Some(sp) = px.shading else {
                         return SubSample {

@@ -5,9 +5,6 @@
 
 pub mod adaptive;
 pub mod coverage;
-pub mod gbuffer;
-pub mod tiles;
-pub mod world;
 
 use std::time::Instant;
 
@@ -17,29 +14,26 @@ use serde::Serialize;
 use crate::cache::{Cache, CacheSettings};
 use crate::camera::Camera;
 use crate::integrate::point::{MotionModel, PointContext};
-use crate::integrate::{shade, RayCounts, SampleStream};
+use crate::integrate::{shade, SampleStream};
 use crate::light::bandwidth::EnvBandwidth;
 use crate::math::sampler::Sampler;
 use crate::output::{Aov, FrameImage};
 use crate::reconstruct::FilterSigmas;
 use crate::scene::{ChangeSet, ChangeTracker, Scene};
+use crate::shading::tiles::map_pixels;
+use crate::shading::{RayCounts, World, WorldError};
 use crate::trace::{CommitStats, Ray};
 use adaptive::{render_sparse, reuse_unchanged, CacheStep, SparseFrame, SparseStats, Unchanged};
-use world::World;
 
 /// Anything that stops a render.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
     #[error(transparent)]
     Scene(#[from] crate::scene::SceneError),
-    #[error("tracer: {0}")]
-    Trace(#[from] crate::trace::TraceError),
-    #[error(transparent)]
-    Light(#[from] crate::light::LightError),
-    #[error(transparent)]
-    Texture(#[from] crate::texture::TextureError),
     #[error(transparent)]
     Output(#[from] crate::output::OutputError),
+    #[error(transparent)]
+    World(#[from] WorldError),
     #[error("{0}")]
     Invalid(String),
 }
@@ -282,9 +276,6 @@ pub struct RenderedFrame {
     pub image: FrameImage,
     pub stats: FrameStats,
 }
-
-use tiles::map_pixels;
-pub use tiles::TILE;
 
 /// Renders frames of one shot in order, carrying state (change tracking,
 /// acceleration structures) from frame to frame.

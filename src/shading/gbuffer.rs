@@ -9,12 +9,13 @@
 use glam::{Vec2, Vec3};
 
 use crate::camera::Camera;
-use crate::integrate::{shading_frame, RayCounts, MAX_MIRROR_DEPTH};
 use crate::material::Bsdf;
+use crate::math::sampler::Sampler;
 use crate::trace::Ray;
 
+use super::dimension::ENVIRONMENT_JITTER;
 use super::tiles::map_pixels;
-use super::world::{Surface, World};
+use super::{shading_frame, RayCounts, Surface, World, MAX_MIRROR_DEPTH};
 
 /// The surface a pixel shows, after mirror bounces.
 #[derive(Clone, Copy, Debug)]
@@ -119,8 +120,8 @@ pub const ENV_RELATIVE_ERROR: f32 = 0.02;
 /// Adaptive: `n` rays first, then doubling (Sobol prefixes stay stratified)
 /// up to `n` x [`ENV_SPP_GROWTH`] while the standard error of the mean
 /// luminance exceeds [`ENV_RELATIVE_ERROR`] of it. A smooth sky stops at
-/// `n`; a lamp a mirror ball shrinks below a pixel does not (car's linear
-/// RMSE was most of all 3-5 such pixels at 16 rays).
+/// `n`; a lamp a mirror ball shrinks below a pixel does not, and such
+/// pixels would otherwise dominate the image's linear error.
 #[allow(clippy::too_many_arguments)]
 fn environment_pixel(
     world: &World,
@@ -132,14 +133,14 @@ fn environment_pixel(
     frame: u32,
     rays: &mut RayCounts,
 ) -> Option<Vec3> {
-    let sampler = crate::math::sampler::Sampler::new(seed, frame, (y * camera.width + x) as u32);
+    let sampler = Sampler::new(seed, frame, (y * camera.width + x) as u32);
     let (mut sum, mut count) = (Vec3::ZERO, 0u32);
     let (mut lum_sum, mut lum_sq) = (0.0f64, 0.0f64);
     let mut taken = 0u32;
     let mut target = n;
     loop {
         for i in taken..target {
-            let raster = Vec2::new(x as f32, y as f32) + sampler.get_2d(i, 0);
+            let raster = Vec2::new(x as f32, y as f32) + sampler.get_2d(i, ENVIRONMENT_JITTER);
             let p = pixel(world, camera, raster, rays);
             if p.shading.is_none() {
                 sum += p.direct;

@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-use crate::integrate::RayCounts;
+use super::RayCounts;
 
 /// Tile side in pixels (section 7).
 pub const TILE: usize = 16;

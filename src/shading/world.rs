@@ -11,40 +11,19 @@ use crate::light::EnvMap;
 use crate::material::{Bsdf, Phong};
 use crate::scene::{ChangeSet, FrameScene, Material, Scene};
 use crate::texture::Texture;
-use crate::trace::{CommitStats, Hit, InstanceId, MeshId, Ray, Tracer};
+use crate::trace::{CommitStats, Hit, InstanceId, MeshId, Ray, TraceError, Tracer};
 
-use super::RenderError;
+use super::Surface;
 
-/// A shading point on a surface, in world space.
-#[derive(Clone, Copy, Debug)]
-pub struct Surface {
-    pub p: Vec3,
-    /// Geometric normal, flipped to face the incoming ray's origin.
-    pub ng: Vec3,
-    /// Shading normal (interpolated), on the same side as `ng`.
-    pub ns: Vec3,
-    pub uv: Option<Vec2>,
-    pub prim: u32,
-    pub triangle: u32,
-    /// Index into [`World::bsdfs`] (the last entry is the fallback material).
-    pub material: usize,
-    /// Distance along the ray.
-    pub t: f32,
-    /// Offset scale for rays leaving the surface (relative float error).
-    pub eps: f32,
-}
-
-impl Surface {
-    /// A ray leaving the surface towards `dir`, offset off the surface on the
-    /// side `dir` points to.
-    pub fn spawn(&self, dir: Vec3, tfar: f32) -> Ray {
-        let side = if dir.dot(self.ng) >= 0.0 {
-            self.ng
-        } else {
-            -self.ng
-        };
-        Ray::segment(self.p + side * self.eps, dir, 0.0, tfar)
-    }
+/// What stops a world from being built or brought to a frame.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    #[error("tracer: {0}")]
+    Trace(#[from] TraceError),
+    /// A file a prim refers to could not be used (the message names the
+    /// shot, the prim and the field).
+    #[error("{0}")]
+    Input(String),
 }
 
 /// Per-prim state at the current frame, in f32 for shading.
@@ -87,13 +66,13 @@ pub fn bsdf_of(m: &Material) -> Bsdf {
 }
 
 /// A file a prim refers to could not be used: name the shot, the prim and the field.
-fn input_error(scene: &Scene, prim: &str, field: &str, e: impl std::fmt::Display) -> RenderError {
-    RenderError::Invalid(format!("{}: {prim}: {field}: {e}", scene.source.display()))
+fn input_error(scene: &Scene, prim: &str, field: &str, e: impl std::fmt::Display) -> WorldError {
+    WorldError::Input(format!("{}: {prim}: {field}: {e}", scene.source.display()))
 }
 
 impl<'s> World<'s> {
     /// Builds every BLAS and the environment; nothing is committed until the first frame.
-    pub fn new(scene: &'s Scene) -> Result<World<'s>, RenderError> {
+    pub fn new(scene: &'s Scene) -> Result<World<'s>, WorldError> {
         let mut tracer = Tracer::new()?;
         let mut mesh_ids: Vec<Option<MeshId>> = vec![None; scene.meshes.len()];
         let mut prim_mesh = Vec::with_capacity(scene.prims.len());
@@ -183,7 +162,7 @@ impl<'s> World<'s> {
         &mut self,
         frame: FrameScene,
         changes: &ChangeSet,
-    ) -> Result<CommitStats, RenderError> {
+    ) -> Result<CommitStats, WorldError> {
         let all: Vec<usize>;
         let (moved, deformed): (&[usize], &[usize]) = if changes.initial {
             all = (0..self.scene.prims.len()).collect();
