@@ -22,6 +22,8 @@ fn main() {
     };
     println!("cargo:rustc-link-search=native={}", lib_dir.display());
     println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib_dir.display());
+    // read by dependents' build scripts as DEP_FRESCO_EMBREE_LIB_DIR
+    println!("cargo:lib_dir={}", lib_dir.display());
     println!(
         "cargo:rerun-if-changed={}",
         lib_dir.join("libembree4.so").display()

@@ -6,7 +6,6 @@
 //! syncs `trace` (Embree) with what changed, shades with `integrate` over
 //! `material` and `light`, and hands images to `output`.
 
-pub mod bench;
 pub mod cache;
 pub mod camera;
 pub mod cli;

@@ -60,7 +60,10 @@ fn digest_outputs(dir: &Path, prefix: &str, out: &mut BTreeMap<String, String>) 
         match path.extension().and_then(|e| e.to_str()) {
             Some("exr") => {
                 let exr = fresco::output::exr::read_channels(&path).unwrap();
-                out.insert(format!("{key}:size"), format!("{}x{}", exr.width, exr.height));
+                out.insert(
+                    format!("{key}:size"),
+                    format!("{}x{}", exr.width, exr.height),
+                );
                 for (channel, data) in &exr.channels {
                     let bits = data.iter().flat_map(|v| v.to_bits().to_le_bytes());
                     out.insert(format!("{key}:{channel}"), fnv1a(bits));

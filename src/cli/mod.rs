@@ -3,12 +3,11 @@
 //! Exit codes: 0 success; 1 the work ran but failed a check (e.g. `--expect`);
 //! 2 bad input or an error (the message names the file, prim and field).
 
-pub mod bench;
 pub mod compare;
 pub mod expect;
 pub mod frames;
+pub mod handover;
 pub mod inspect;
-pub mod mitsuba;
 pub mod render;
 
 use std::path::PathBuf;
@@ -46,10 +45,20 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Compare an EXR against a reference: RMSE, display RMSE, relative MSE, mean difference.
     Compare(compare::CompareArgs),
-    /// Write one frame as a Mitsuba 3 scene (XML + PLY) for cross-checking.
-    Mitsuba(mitsuba::MitsubaArgs),
-    /// Run time against error: references, tracer throughput, each mode's ladder, Mitsuba 3.
-    Bench(bench::BenchArgs),
+    /// Write one frame as a Mitsuba 3 scene (XML + PLY) for cross-checking
+    /// (runs `fresco-bench mitsuba`; `fresco mitsuba --help` for its flags).
+    #[command(disable_help_flag = true)]
+    Mitsuba {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<std::ffi::OsString>,
+    },
+    /// Run time against error: references, tracer throughput, each mode's
+    /// ladder, Mitsuba 3 (runs `fresco-bench run`; `fresco bench --help` for its flags).
+    #[command(disable_help_flag = true)]
+    Bench {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<std::ffi::OsString>,
+    },
 }
 
 /// An error for the exit code 2 path.
@@ -63,8 +72,8 @@ pub fn main() -> ExitCode {
     match cli.command {
         Command::Render(args) => render::run(args),
         Command::Compare(args) => compare::run(args),
-        Command::Mitsuba(args) => mitsuba::run(args),
-        Command::Bench(args) => bench::run(args),
+        Command::Mitsuba { args } => handover::bench_crate("mitsuba", &args),
+        Command::Bench { args } => handover::bench_crate("run", &args),
         Command::Inspect { shot, frames, json } => {
             let scene = match Scene::load(&shot) {
                 Ok(s) => s,

@@ -3,7 +3,6 @@
 //! same folder, then rename: an interrupted render never leaves a partial file).
 
 pub mod exr;
-pub mod mitsuba;
 pub mod png;
 
 use std::path::{Path, PathBuf};

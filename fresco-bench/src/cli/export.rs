@@ -1,12 +1,14 @@
-//! `fresco mitsuba SHOT --frame F -o DIR`: one frame as a Mitsuba 3 scene.
+//! `fresco-bench mitsuba SHOT --frame F -o DIR` (also `fresco mitsuba`): one
+//! frame as a Mitsuba 3 scene.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use super::fail;
-use super::render::{parse_resolution, write_json};
-use crate::output::mitsuba::{write_scene, MitsubaOptions};
-use crate::scene::Scene;
+use fresco::cli::fail;
+use fresco::cli::render::{parse_resolution, write_json};
+use fresco::scene::Scene;
+
+use crate::scene_export::{write_scene, MitsubaOptions};
 
 #[derive(clap::Args)]
 pub struct MitsubaArgs {

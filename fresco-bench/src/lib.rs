@@ -1,4 +1,6 @@
-//! `fresco bench`: run time against error, one reproducible suite.
+//! `fresco-bench`: run time against error, one reproducible suite, and the
+//! Mitsuba 3 export it races against. Its own crate so that the renderer a
+//! pipeline links carries neither the harness nor its plotting.
 //!
 //! For each shot (default `helico`, `car`, `killeroo` from `fixtures/shots/`)
 //! and frame (default 1):
@@ -24,11 +26,14 @@
 //! previous render of the same frame).
 
 pub mod cache;
+pub mod cli;
+pub mod format;
 pub mod mitsuba;
 pub mod plot;
 pub mod readout;
 pub mod record;
 pub mod report;
+pub mod scene_export;
 pub mod sequence;
 pub mod throughput;
 
@@ -38,11 +43,11 @@ use std::time::Instant;
 use clap::ValueEnum;
 use serde::Serialize;
 
-use crate::metrics::compare;
-use crate::output::exr;
-use crate::render::{Mode, RenderParams, Renderer};
-use crate::scene::Scene;
-use record::{BenchRun, Budget};
+use fresco::metrics::compare;
+use fresco::output::exr;
+use fresco::render::{Mode, RenderParams, Renderer};
+use fresco::scene::Scene;
+use record::{BenchRun, Budget, Findings};
 use report::{ConfigSummary, Report};
 
 /// Anything that stops the bench.
@@ -50,26 +55,26 @@ use report::{ConfigSummary, Report};
 #[error("{0}")]
 pub struct BenchError(pub String);
 
-impl From<crate::render::RenderError> for BenchError {
-    fn from(e: crate::render::RenderError) -> Self {
+impl From<fresco::render::RenderError> for BenchError {
+    fn from(e: fresco::render::RenderError) -> Self {
         BenchError(e.to_string())
     }
 }
 
-impl From<crate::scene::SceneError> for BenchError {
-    fn from(e: crate::scene::SceneError) -> Self {
+impl From<fresco::scene::SceneError> for BenchError {
+    fn from(e: fresco::scene::SceneError) -> Self {
         BenchError(e.to_string())
     }
 }
 
-impl From<crate::shading::WorldError> for BenchError {
-    fn from(e: crate::shading::WorldError) -> Self {
+impl From<fresco::shading::WorldError> for BenchError {
+    fn from(e: fresco::shading::WorldError) -> Self {
         BenchError(e.to_string())
     }
 }
 
-impl From<crate::output::OutputError> for BenchError {
-    fn from(e: crate::output::OutputError) -> Self {
+impl From<fresco::output::OutputError> for BenchError {
+    fn from(e: fresco::output::OutputError) -> Self {
         BenchError(e.to_string())
     }
 }
@@ -286,7 +291,7 @@ pub fn reference_at(
         } else {
             "rendered"
         },
-        report::sig(r.info.seconds, 4),
+        format::sig(r.info.seconds, 4),
         r.info.path.display()
     );
     Ok(r)
@@ -345,11 +350,11 @@ fn render_run(
     eprintln!(
         "bench: {name} frame {frame}: {mode} {}: {} s, {} rays, RMSE {}, display RMSE {}, relMSE {}",
         budget.label(),
-        report::sig(run.seconds, 4),
-        report::fmt_count(rendered.stats.rays_total),
-        report::sig(error.rmse, 4),
-        report::sig(error.display_rmse, 4),
-        report::sig(error.rel_mse, 4)
+        format::sig(run.seconds, 4),
+        format::fmt_count(rendered.stats.rays_total),
+        format::sig(error.rmse, 4),
+        format::sig(error.display_rmse, 4),
+        format::sig(error.rel_mse, 4)
     );
     Ok(run)
 }
@@ -433,13 +438,11 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         config: cfg.summary(),
         wall_seconds: 0.0,
         throughput: Vec::new(),
-        references: Vec::new(),
-        runs: Vec::new(),
+        findings: Findings::default(),
         readouts: Vec::new(),
         mitsuba: None,
         sequence: None,
         plots: Vec::new(),
-        notes: Vec::new(),
     };
     let modes = Mode::value_variants();
     for shot in &cfg.shots {
@@ -447,7 +450,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         let scene = Scene::load(&shot.path)?;
         for (i, &frame) in cfg.frames.iter().enumerate() {
             let reference = reference_for(cfg, &scene, &shot.name, frame)?;
-            report.references.push(reference.info.clone());
+            report.findings.references.push(reference.info.clone());
             if i == 0 {
                 report.throughput.extend(throughput::measure(
                     &scene,
@@ -459,26 +462,27 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
                 )?);
             }
             let runs = mode_runs(cfg, &scene, &shot.name, frame, &reference, None, modes)?;
-            report.runs.extend(runs);
+            report.findings.runs.extend(runs);
         }
     }
     for &mode in modes {
         if mode != Mode::Mis {
-            report.notes.push(format!(
+            report.findings.notes.push(format!(
                 "mode `{}` runs over its spherical budget N_max (twice each ladder spp from 4 up; every other parameter at its default)",
                 mode_name(mode)
             ));
         }
     }
-    sequence::stage(cfg, &mut report)?;
+    report.sequence = sequence::stage(cfg, &mut report.findings)?;
     if cfg.mitsuba {
-        mitsuba::stage(cfg, &mut report)?;
+        report.mitsuba = mitsuba::stage(cfg, &mut report.findings)?;
     } else {
         report
+            .findings
             .notes
             .push("Mitsuba curve skipped: --no-mitsuba".into());
     }
-    report.notes.push(format!(
+    report.findings.notes.push(format!(
         "errors include the reference's own noise: at ladder spp n against a reference of {} spp the measured MSE is about (1 + n/{}) times the true one",
         cfg.reference_spp, cfg.reference_spp
     ));
@@ -487,7 +491,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
     report.write(&cfg.out_dir)?;
     eprintln!(
         "bench: done in {} s: {} and {}",
-        report::sig(report.wall_seconds, 4),
+        format::sig(report.wall_seconds, 4),
         cfg.out_dir.join("bench.md").display(),
         cfg.out_dir.join("bench.json").display()
     );

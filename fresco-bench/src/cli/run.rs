@@ -1,16 +1,17 @@
-//! `fresco bench [--quick] [-o DIR]`: run time against error over the fixture
-//! shots (references, tracer throughput, each mode's ladder, frame
-//! sequences, Mitsuba 3's curve); writes `DIR/bench.json`, `DIR/bench.md` and SVG plots. See
-//! `crate::bench`.
+//! `fresco-bench run [--quick] [-o DIR]` (also `fresco bench`): run time
+//! against error over the fixture shots (references, tracer throughput, each
+//! mode's ladder, frame sequences, Mitsuba 3's curve); writes
+//! `DIR/bench.json`, `DIR/bench.md` and SVG plots. See the crate's doc.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use super::fail;
-use super::frames::parse_frames;
-use super::render::parse_resolution;
-use crate::bench::sequence::SequenceConfig;
-use crate::bench::{self, BenchConfig};
+use fresco::cli::fail;
+use fresco::cli::frames::parse_frames;
+use fresco::cli::render::parse_resolution;
+
+use crate::sequence::SequenceConfig;
+use crate::{shot_spec, spp_ladder, BenchConfig};
 
 #[derive(clap::Args)]
 pub struct BenchArgs {
@@ -66,7 +67,7 @@ fn config(args: &BenchArgs) -> Result<BenchConfig, String> {
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| bench::shot_spec(&cfg.root, s))
+        .map(|s| shot_spec(&cfg.root, s))
         .collect();
     if cfg.shots.is_empty() {
         return Err("--shots: no shot given".into());
@@ -90,7 +91,7 @@ fn config(args: &BenchArgs) -> Result<BenchConfig, String> {
         if m == 0 {
             return Err("--max-spp must be at least 1".into());
         }
-        cfg.ladder = bench::spp_ladder(m);
+        cfg.ladder = spp_ladder(m);
     }
     if let Some(r) = args.ref_spp {
         if r == 0 {
@@ -145,7 +146,7 @@ pub fn run(args: BenchArgs) -> ExitCode {
         Err(e) => return fail(format!("--threads: {e}")),
     };
     cfg.threads = pool.current_num_threads();
-    match pool.install(|| bench::run(&cfg)) {
+    match pool.install(|| crate::run(&cfg)) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => fail(format!("bench: {e}")),
     }

@@ -5,7 +5,7 @@
 //! (`scalar_rgb`, `llvm_ad_rgb`) and each sampler (`multijitter`, the strong
 //! one, and `independent`). The bench renders our `mis` ladder and reference
 //! on the same white-metal shot, and every error (ours and Mitsuba's) is
-//! measured with [`crate::metrics::compare`] against our reference. Pixels
+//! measured with [`fresco::metrics::compare`] against our reference. Pixels
 //! whose camera ray hits a mirror (which `direct` does not follow) are masked
 //! out of every comparison of this stage, with a one-pixel border; helico has
 //! none.
@@ -16,14 +16,13 @@ use std::process::Command;
 
 use serde::{Deserialize, Serialize};
 
-use super::record::{BenchRun, Budget};
-use super::report::Report;
+use super::record::{BenchRun, Budget, Findings};
 use super::{median, mode_runs, reference_for, BenchConfig, BenchError};
-use crate::metrics::compare;
-use crate::output::exr;
-use crate::output::mitsuba::{write_scene, MitsubaOptions};
-use crate::render::Mode;
-use crate::scene::Scene;
+use crate::scene_export::{write_scene, MitsubaOptions};
+use fresco::metrics::compare;
+use fresco::output::exr;
+use fresco::render::Mode;
+use fresco::scene::Scene;
 
 pub const VARIANTS: [&str; 2] = ["scalar_rgb", "llvm_ad_rgb"];
 pub const SAMPLERS: [&str; 2] = ["multijitter", "independent"];
@@ -107,20 +106,24 @@ pub fn mirror_mask(object_id: &[f32], width: usize, height: usize, mirrors: &[us
     keep
 }
 
-fn note(report: &mut Report, text: String) {
+fn note(findings: &mut Findings, text: String) {
     eprintln!("bench: mitsuba: {text}");
-    report.notes.push(text);
+    findings.notes.push(text);
 }
 
-/// Runs the Mitsuba stage, adding its runs, reference and summary to `report`;
-/// a missing piece (no helico, no venv) becomes a note, not an error.
-pub fn stage(cfg: &BenchConfig, report: &mut Report) -> Result<(), BenchError> {
+/// Runs the Mitsuba stage, adding its runs and reference to `findings`, and
+/// returns its summary; a missing piece (no helico, no venv) becomes a note
+/// and no summary, not an error.
+pub fn stage(
+    cfg: &BenchConfig,
+    findings: &mut Findings,
+) -> Result<Option<MitsubaSummary>, BenchError> {
     let Some(helico) = cfg.shots.iter().find(|s| s.name == "helico") else {
         note(
-            report,
+            findings,
             "Mitsuba curve skipped: it runs on helico, which is not in --shots".into(),
         );
-        return Ok(());
+        return Ok(None);
     };
     let root = &cfg.root;
     let mitsuba_python = root.join(".venv-mitsuba/bin/python");
@@ -138,10 +141,10 @@ pub fn stage(cfg: &BenchConfig, report: &mut Report) -> Result<(), BenchError> {
     ] {
         if !p.exists() {
             note(
-                report,
+                findings,
                 format!("Mitsuba curve skipped: {} is missing ({what})", p.display()),
             );
-            return Ok(());
+            return Ok(None);
         }
     }
     let dir = cfg.out_dir.join("mitsuba");
@@ -166,7 +169,7 @@ pub fn stage(cfg: &BenchConfig, report: &mut Report) -> Result<(), BenchError> {
     let scene = Scene::load(&white)?;
     let frame = cfg.frames[0];
     let reference = reference_for(cfg, &scene, name, frame)?;
-    report.references.push(reference.info.clone());
+    findings.references.push(reference.info.clone());
 
     let (w, h) = (cfg.width, cfg.height);
     let max_spp = *cfg.ladder.iter().max().unwrap_or(&1);
@@ -198,7 +201,7 @@ pub fn stage(cfg: &BenchConfig, report: &mut Report) -> Result<(), BenchError> {
         mask.as_deref(),
         &[Mode::Mis],
     )?;
-    report.runs.extend(ours);
+    findings.runs.extend(ours);
 
     let runs_dir = dir.join("runs");
     let ladder = cfg
@@ -273,7 +276,7 @@ pub fn stage(cfg: &BenchConfig, report: &mut Report) -> Result<(), BenchError> {
             if run.spp >= entry.0 {
                 *entry = (run.spp, error.mean_relative_difference, error.rmse);
             }
-            report.runs.push(BenchRun {
+            findings.runs.push(BenchRun {
                 shot: name.to_string(),
                 frame,
                 width: w,
@@ -309,8 +312,7 @@ pub fn stage(cfg: &BenchConfig, report: &mut Report) -> Result<(), BenchError> {
         result.runs.clear();
         summary.variants.push(result);
     }
-    report.mitsuba = Some(summary);
-    Ok(())
+    Ok(Some(summary))
 }
 
 fn status_string(r: &VariantResult) -> String {

@@ -9,8 +9,8 @@ use std::path::Path;
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
 
+use super::format::sig;
 use super::record::Curve;
-use super::report::sig;
 use super::BenchError;
 
 /// One series: points joined by a line (when `line`) and marked by dots.
@@ -251,7 +251,7 @@ pub fn write_svg_panels(path: &Path, plots: &[Plot], size: (u32, u32)) -> Result
         }
         root.present().map_err(|e| fail(e.to_string()))?;
     }
-    crate::output::write_atomically(path, |tmp| {
+    fresco::output::write_atomically(path, |tmp| {
         std::fs::write(tmp, svg).map_err(|e| e.to_string())
     })?;
     Ok(())

@@ -16,10 +16,10 @@ use std::path::{Path, PathBuf};
 use glam::{Mat3, Mat4, Vec3};
 use quick_xml::Writer;
 
-use super::{write_atomically, OutputError};
-use crate::material::Bsdf;
-use crate::scene::Scene;
-use crate::shading::bsdf_of;
+use fresco::material::Bsdf;
+use fresco::output::{write_atomically, OutputError};
+use fresco::scene::Scene;
+use fresco::shading::bsdf_of;
 
 /// What the Mitsuba scene should render.
 #[derive(Clone, Debug)]

@@ -27,9 +27,9 @@ use serde::Serialize;
 
 use super::record::ReferenceInfo;
 use super::BenchError;
-use crate::output::exr;
-use crate::render::{RenderParams, Renderer};
-use crate::scene::{Material, Scene};
+use fresco::output::exr;
+use fresco::render::{RenderParams, Renderer};
+use fresco::scene::{Material, Scene};
 
 /// 64-bit FNV-1a.
 #[derive(Clone, Copy, Debug)]
@@ -235,7 +235,7 @@ struct Sidecar<'a> {
     files: &'a [FileDigest],
     code_version: &'a str,
     seconds: f64,
-    stats: &'a crate::render::FrameStats,
+    stats: &'a fresco::render::FrameStats,
 }
 
 /// The reference of `(scene, frame, params)`: read from `dir` when a file
@@ -308,7 +308,7 @@ pub fn reference(
         stats: &rendered.stats,
     })
     .map_err(|e| BenchError(e.to_string()))?;
-    crate::output::write_atomically(&sidecar, |tmp| {
+    fresco::output::write_atomically(&sidecar, |tmp| {
         std::fs::write(tmp, text + "\n").map_err(|e| e.to_string())
     })?;
     let object_id = rendered
@@ -328,7 +328,7 @@ pub fn reference(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::render::Mode;
+    use fresco::render::Mode;
 
     fn files() -> Vec<FileDigest> {
         vec![
@@ -423,11 +423,10 @@ mod tests {
 
     #[test]
     fn shot_files_follow_fixture_references() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        // the workspace root, where the fixtures are
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
         let shot = root.join("fixtures/shots/killeroo.usda");
-        if !shot.is_file() {
-            return;
-        }
+        assert!(shot.is_file(), "{}", shot.display());
         let text = std::fs::read_to_string(&shot).unwrap();
         let dir = shot.parent().unwrap();
         let found: Vec<_> = usda_assets(&text)

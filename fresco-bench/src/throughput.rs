@@ -20,12 +20,12 @@ use rayon::prelude::*;
 
 use super::record::ThroughputRun;
 use super::BenchError;
-use crate::camera::Camera;
-use crate::math::sampler::Rng;
-use crate::scene::{ChangeTracker, Scene};
-use crate::shading::tiles::TILE;
-use crate::shading::World;
-use crate::trace::{Hit, Ray, Tracer};
+use fresco::camera::Camera;
+use fresco::math::sampler::Rng;
+use fresco::scene::{ChangeTracker, Scene};
+use fresco::shading::tiles::TILE;
+use fresco::shading::World;
+use fresco::trace::{Hit, Ray, Tracer};
 
 const BATCH: usize = TILE * TILE;
 

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
-use crate::metrics::ImageError;
+use fresco::metrics::ImageError;
 
 /// How much work a run was given.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -148,4 +148,13 @@ pub fn curves(runs: &[&BenchRun], metric: impl Fn(&BenchRun) -> f64) -> Vec<Curv
         c.points.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
     out
+}
+
+/// What the measuring stages add to the report: the references they
+/// rendered, their runs, and notes on what they skipped or how to read them.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Findings {
+    pub references: Vec<ReferenceInfo>,
+    pub runs: Vec<BenchRun>,
+    pub notes: Vec<String>,
 }

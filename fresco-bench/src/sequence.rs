@@ -43,16 +43,16 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::cache::Reference;
+use super::format::{fmt_count, md_table, sig, Align};
 use super::plot::{self, Series};
 use super::readout::{time_to_reach, Readout};
-use super::record::{Budget, ReferenceInfo};
-use super::report::{fmt_count, md_table, sig, Align, Report};
+use super::record::{Budget, Findings, ReferenceInfo};
 use super::{mode_name, reference_at, run_params, BenchConfig, BenchError};
-use crate::cache::DiscardCounts;
-use crate::metrics::{compare, ImageError};
-use crate::output::exr;
-use crate::render::{Mode, RenderedFrame, Renderer};
-use crate::scene::Scene;
+use fresco::cache::DiscardCounts;
+use fresco::metrics::{compare, ImageError};
+use fresco::output::exr;
+use fresco::render::{Mode, RenderedFrame, Renderer};
+use fresco::scene::Scene;
 
 /// The sequence stage's parameters.
 #[derive(Clone, Debug, Serialize)]
@@ -74,7 +74,7 @@ impl SequenceConfig {
     /// shared); full: frames 1-24 with 1024-spp references (4096 at 320x180
     /// for 72 frames would take hours on 2 cores).
     pub fn preset(quick: bool, still_reference_spp: u32) -> SequenceConfig {
-        let defaults = crate::render::RenderParams::default();
+        let defaults = fresco::render::RenderParams::default();
         SequenceConfig {
             frames: (1..=if quick { 8 } else { 24 }).collect(),
             mis_spp: if quick {
@@ -399,46 +399,49 @@ fn references(
     cfg: &BenchConfig,
     scene: &Scene,
     name: &str,
-    report: &mut Report,
+    findings: &mut Findings,
 ) -> Result<Vec<Reference>, BenchError> {
     let seq = cfg.sequence.as_ref().expect("sequence stage configured");
     let mut out = Vec::new();
     for &frame in &seq.frames {
         let r = reference_at(cfg, scene, name, frame, seq.reference_spp)?;
         let known = |i: &ReferenceInfo| i.key == r.info.key;
-        if !report.references.iter().any(known) {
-            report.references.push(r.info.clone());
+        if !findings.references.iter().any(known) {
+            findings.references.push(r.info.clone());
         }
         out.push(r);
     }
     Ok(out)
 }
 
-/// Runs the stage: every shot, mode and budget; fills `report.sequence`.
-pub fn stage(cfg: &BenchConfig, report: &mut Report) -> Result<(), BenchError> {
+/// Runs the stage: every shot, mode and budget (`None`: not configured,
+/// which `findings` notes).
+pub fn stage(
+    cfg: &BenchConfig,
+    findings: &mut Findings,
+) -> Result<Option<SequenceReport>, BenchError> {
     let Some(seq) = &cfg.sequence else {
-        report
+        findings
             .notes
             .push("sequence stage skipped: --no-sequence".into());
-        return Ok(());
+        return Ok(None);
     };
     let mut runs = Vec::new();
     for shot in &cfg.shots {
         let scene = Scene::load(&shot.path)?;
-        let refs = references(cfg, &scene, &shot.name, report)?;
+        let refs = references(cfg, &scene, &shot.name, findings)?;
         for &mode in <Mode as clap::ValueEnum>::value_variants() {
             for budget in seq.budgets(mode) {
                 runs.push(run_sequence(cfg, &scene, &shot.name, mode, budget, &refs)?);
             }
         }
     }
-    report.sequence = Some(SequenceReport {
+    Ok(Some(SequenceReport {
         config: seq.clone(),
         runs,
         summaries: Vec::new(),
         equal_error: Vec::new(),
-    });
-    Ok(())
+    }))
 }
 
 /// The table row of one run.

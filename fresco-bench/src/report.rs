@@ -7,10 +7,11 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use super::format::{fmt_count, md_table, sig, Align};
 use super::mitsuba::MitsubaSummary;
 use super::plot;
 use super::readout::{error_at_time, time_to_reach, Readout};
-use super::record::{curves, BenchRun, Budget, ReferenceInfo, ThroughputRun};
+use super::record::{curves, BenchRun, Budget, Findings, ThroughputRun};
 use super::sequence::SequenceReport;
 use super::BenchError;
 
@@ -62,101 +63,13 @@ pub struct Report {
     pub config: ConfigSummary,
     pub wall_seconds: f64,
     pub throughput: Vec<ThroughputRun>,
-    pub references: Vec<ReferenceInfo>,
-    pub runs: Vec<BenchRun>,
+    #[serde(flatten)]
+    pub findings: Findings,
     pub readouts: Vec<ReadoutRow>,
     pub mitsuba: Option<MitsubaSummary>,
     /// The frame sequences (`None`: stage skipped).
     pub sequence: Option<SequenceReport>,
     pub plots: Vec<PathBuf>,
-    pub notes: Vec<String>,
-}
-
-/// `x` with `digits` significant digits, plain notation from 1e-4 to 1e6.
-pub fn sig(x: f64, digits: usize) -> String {
-    if !x.is_finite() {
-        return format!("{x}");
-    }
-    if x == 0.0 {
-        return "0".into();
-    }
-    let mag = x.abs().log10().floor() as i32;
-    if !(-4..6).contains(&mag) {
-        return format!("{:.*e}", digits.saturating_sub(1), x);
-    }
-    let decimals = (digits as i32 - 1 - mag).max(0) as usize;
-    format!("{x:.decimals$}")
-}
-
-/// A ray count: `921.6 k`, `15.94 M`.
-pub fn fmt_count(n: u64) -> String {
-    let x = n as f64;
-    if x >= 1e9 {
-        format!("{} G", sig(x * 1e-9, 4))
-    } else if x >= 1e6 {
-        format!("{} M", sig(x * 1e-6, 4))
-    } else if x >= 1e3 {
-        format!("{} k", sig(x * 1e-3, 4))
-    } else {
-        n.to_string()
-    }
-}
-
-/// Column alignment of a Markdown table.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Align {
-    Left,
-    Right,
-}
-
-/// A Markdown (GFM) table, columns padded to equal width, `|` in cells escaped.
-pub fn md_table(headers: &[&str], align: &[Align], rows: &[Vec<String>]) -> String {
-    let escape = |s: &str| s.replace('|', "\\|");
-    let n = headers.len();
-    let cells: Vec<Vec<String>> = std::iter::once(headers.iter().map(|h| escape(h)).collect())
-        .chain(rows.iter().map(|r| {
-            (0..n)
-                .map(|i| r.get(i).map_or(String::new(), |c| escape(c)))
-                .collect()
-        }))
-        .collect();
-    let width: Vec<usize> = (0..n)
-        .map(|i| {
-            cells
-                .iter()
-                .map(|r| r[i].chars().count())
-                .max()
-                .unwrap_or(0)
-                .max(3)
-        })
-        .collect();
-    let right = |i: usize| align.get(i) == Some(&Align::Right);
-    let line = |r: &[String]| {
-        let mut s = String::from("|");
-        for (i, c) in r.iter().enumerate() {
-            let pad = width[i] - c.chars().count();
-            if right(i) {
-                s += &format!(" {}{} |", " ".repeat(pad), c);
-            } else {
-                s += &format!(" {}{} |", c, " ".repeat(pad));
-            }
-        }
-        s + "\n"
-    };
-    let mut out = line(&cells[0]);
-    out += "|";
-    for (i, w) in width.iter().enumerate() {
-        out += &if right(i) {
-            format!(" {}: |", "-".repeat(w - 1))
-        } else {
-            format!(" {} |", "-".repeat(*w))
-        };
-    }
-    out += "\n";
-    for r in &cells[1..] {
-        out += &line(r);
-    }
-    out
 }
 
 fn seconds(x: f64) -> String {
@@ -206,8 +119,9 @@ impl Report {
         self.readouts.clear();
         self.plots.clear();
         let multi_frame = self.config.frames.len() > 1;
-        for (shot, frame) in shot_frames(&self.runs) {
+        for (shot, frame) in shot_frames(&self.findings.runs) {
             let runs: Vec<&BenchRun> = self
+                .findings
                 .runs
                 .iter()
                 .filter(|r| r.shot == shot && r.frame == frame)
@@ -272,11 +186,11 @@ impl Report {
     /// Writes `bench.json` and `bench.md` into `dir`.
     pub fn write(&self, dir: &Path) -> Result<(), BenchError> {
         let json = serde_json::to_string_pretty(self).map_err(|e| BenchError(e.to_string()))?;
-        crate::output::write_atomically(&dir.join("bench.json"), |tmp| {
+        fresco::output::write_atomically(&dir.join("bench.json"), |tmp| {
             std::fs::write(tmp, json + "\n").map_err(|e| e.to_string())
         })?;
         let md = self.markdown(dir);
-        crate::output::write_atomically(&dir.join("bench.md"), |tmp| {
+        fresco::output::write_atomically(&dir.join("bench.md"), |tmp| {
             std::fs::write(tmp, md).map_err(|e| e.to_string())
         })?;
         Ok(())
@@ -364,9 +278,10 @@ impl Report {
             md += "\n";
         }
 
-        if !self.references.is_empty() {
+        if !self.findings.references.is_empty() {
             md += "## References\n\n";
             let rows: Vec<Vec<String>> = self
+                .findings
                 .references
                 .iter()
                 .map(|r| {
@@ -394,9 +309,10 @@ impl Report {
             md += "\n";
         }
 
-        for (shot, frame) in shot_frames(&self.runs) {
+        for (shot, frame) in shot_frames(&self.findings.runs) {
             md += &format!("## {shot}, frame {frame}\n\n");
             let runs: Vec<&BenchRun> = self
+                .findings
                 .runs
                 .iter()
                 .filter(|r| r.shot == shot && r.frame == frame)
@@ -559,9 +475,9 @@ impl Report {
             }
             md += "\n";
         }
-        if !self.notes.is_empty() {
+        if !self.findings.notes.is_empty() {
             md += "## Notes\n\n";
-            for n in &self.notes {
+            for n in &self.findings.notes {
                 md += &format!("- {n}\n");
             }
             md += "\n";
@@ -573,7 +489,7 @@ impl Report {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metrics::ImageError;
+    use fresco::metrics::ImageError;
 
     fn run(mode: &str, budget: Budget, seconds: f64, rmse: f64) -> BenchRun {
         BenchRun {
@@ -623,13 +539,14 @@ mod tests {
             },
             wall_seconds: 1.0,
             throughput: Vec::new(),
-            references: Vec::new(),
-            runs,
+            findings: Findings {
+                runs,
+                ..Findings::default()
+            },
             readouts: Vec::new(),
             mitsuba: None,
             sequence: None,
             plots: Vec::new(),
-            notes: Vec::new(),
         }
     }
 
