@@ -81,7 +81,7 @@ fn adaptive_shades_a_sparse_set_of_pixels() {
             s.shaded_fraction
         );
         assert!(s.points_new > 0 && s.points_initial > 0);
-        assert!(s.samples_per_point_max <= RenderParams::default().n_max);
+        assert!(s.samples_per_point_max <= RenderParams::default().points.n_max);
         assert_eq!(f.stats.nonfinite_pixels, 0);
         let mask = aov(&f, "shaded");
         let shaded = mask.iter().filter(|&&m| m == 1.0).count();
@@ -118,9 +118,10 @@ fn scaling_the_whole_scene_changes_neither_density_nor_image() {
     // noise level: the same scene with another seed
     let other = render(
         &reference,
-        RenderParams {
-            seed: 4,
-            ..p.clone()
+        {
+            let mut p = p.clone();
+            p.sampling.seed = 4;
+            p
         },
         1,
     );
@@ -153,9 +154,10 @@ fn rotating_scene_and_environment_together_changes_nothing() {
     let a = render(&reference, p.clone(), 1);
     let other = render(
         &reference,
-        RenderParams {
-            seed: 4,
-            ..p.clone()
+        {
+            let mut p = p.clone();
+            p.sampling.seed = 4;
+            p
         },
         1,
     );
@@ -176,10 +178,11 @@ fn rotating_scene_and_environment_together_changes_nothing() {
 /// A converged `mis` frame (its own seed, so that no image under test shares
 /// its samples).
 fn reference(scene: &Scene, w: usize, h: usize, frame: i64, spp: u32, seed: u32) -> RenderedFrame {
-    let p = RenderParams {
-        spp,
-        seed,
-        ..params(Mode::Mis, w, h)
+    let p = {
+        let mut p = params(Mode::Mis, w, h);
+        p.sampling.spp = spp;
+        p.sampling.seed = seed;
+        p
     };
     render(scene, p, frame)
 }
@@ -193,9 +196,10 @@ fn equal_ray_errors(name: &str) -> (ImageError, ImageError) {
     let adaptive = render(&scene, params(Mode::Adaptive, w, h), 1);
     let one = render(
         &scene,
-        RenderParams {
-            spp: 1,
-            ..params(Mode::Mis, w, h)
+        {
+            let mut p = params(Mode::Mis, w, h);
+            p.sampling.spp = 1;
+            p
         },
         1,
     )
@@ -204,9 +208,10 @@ fn equal_ray_errors(name: &str) -> (ImageError, ImageError) {
     let spp = adaptive.stats.rays_total.div_ceil(one) as u32;
     let mis = render(
         &scene,
-        RenderParams {
-            spp,
-            ..params(Mode::Mis, w, h)
+        {
+            let mut p = params(Mode::Mis, w, h);
+            p.sampling.spp = spp;
+            p
         },
         1,
     );

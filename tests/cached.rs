@@ -13,8 +13,11 @@ fn params(width: usize, height: usize) -> RenderParams {
         mode: Mode::Cached,
         width,
         height,
-        spp: 8,
-        seed: 5,
+        sampling: fresco::sampling::SamplingSettings {
+            spp: 8,
+            seed: 5,
+            ..Default::default()
+        },
         ..RenderParams::default()
     }
 }
@@ -318,11 +321,12 @@ fn cached_and_fresh_display_rmse(
     let (w, h) = (128, 72);
     let refs = self::frames(
         name,
-        RenderParams {
-            mode: Mode::Mis,
-            spp: 256,
-            seed: 7919,
-            ..params(w, h)
+        {
+            let mut p = params(w, h);
+            p.mode = Mode::Mis;
+            p.sampling.spp = 256;
+            p.sampling.seed = 7919;
+            p
         },
         frames.clone(),
     );

@@ -18,10 +18,11 @@ fn render(scene: &Scene, p: RenderParams, frame: i64) -> RenderedFrame {
 }
 
 fn reference(scene: &Scene, w: usize, h: usize, spp: u32) -> RenderedFrame {
-    let p = RenderParams {
-        spp,
-        seed: 11,
-        ..params(Mode::Mis, w, h)
+    let p = {
+        let mut p = params(Mode::Mis, w, h);
+        p.sampling.spp = spp;
+        p.sampling.seed = 11;
+        p
     };
     render(scene, p, 1)
 }
@@ -36,9 +37,10 @@ fn silhouette_errors(name: &str) -> [(ImageError, ImageError); 2] {
     [true, false].map(|coverage| {
         let f = render(
             &scene,
-            RenderParams {
-                coverage,
-                ..params(Mode::Adaptive, w, h)
+            {
+                let mut p = params(Mode::Adaptive, w, h);
+                p.sampling.coverage = coverage;
+                p
             },
             1,
         );

@@ -34,7 +34,10 @@ fn params(mode: Mode) -> RenderParams {
         mode,
         width: WIDTH,
         height: HEIGHT,
-        seed: 3,
+        sampling: fresco::sampling::SamplingSettings {
+            seed: 3,
+            ..Default::default()
+        },
         ..RenderParams::default()
     }
 }
@@ -95,52 +98,46 @@ fn rays(run: &[RenderedFrame]) -> u64 {
 
 /// The variants compared, as (name, parameters).
 fn variants(seed: u32) -> [(&'static str, RenderParams); 5] {
-    let cached = RenderParams {
-        seed,
-        ..params(Mode::Cached)
+    let cached = {
+        let mut p = params(Mode::Cached);
+        p.sampling.seed = seed;
+        p
     };
     [
         ("B_t on", cached.clone()),
-        (
-            "B_t off",
-            RenderParams {
-                temporal: false,
-                ..cached.clone()
-            },
-        ),
-        (
-            "linear motion",
-            RenderParams {
-                motion: MotionModel::Linear,
-                ..cached.clone()
-            },
-        ),
-        (
-            "no cache",
-            RenderParams {
-                seed,
-                ..params(Mode::Adaptive)
-            },
-        ),
+        ("B_t off", {
+            let mut p = cached.clone();
+            p.cache.temporal = false;
+            p
+        }),
+        ("linear motion", {
+            let mut p = cached.clone();
+            p.points.motion = MotionModel::Linear;
+            p
+        }),
+        ("no cache", {
+            let mut p = params(Mode::Adaptive);
+            p.sampling.seed = seed;
+            p
+        }),
         // the paper's motion given more samples, to spend at least the rays
         // `v + omega x r` spends
-        (
-            "linear motion, N_max 128",
-            RenderParams {
-                motion: MotionModel::Linear,
-                n_max: 128,
-                ..cached
-            },
-        ),
+        ("linear motion, N_max 128", {
+            let mut p = cached;
+            p.points.motion = MotionModel::Linear;
+            p.points.n_max = 128;
+            p
+        }),
     ]
 }
 
 #[test]
 fn temporal_bandwidth_removes_the_shadow_ghosts() {
-    let refs = render(RenderParams {
-        spp: 256,
-        seed: 7919,
-        ..params(Mode::Mis)
+    let refs = render({
+        let mut p = params(Mode::Mis);
+        p.sampling.spp = 256;
+        p.sampling.seed = 7919;
+        p
     });
     let masks = left_by_the_shadow(&refs);
     // pooled over three seeds: one seed's ghosts are a few hundred pixels

@@ -15,8 +15,11 @@ fn params(width: usize, height: usize, spp: u32) -> RenderParams {
         mode: Mode::Mis,
         width,
         height,
-        spp,
-        seed: 7,
+        sampling: fresco::sampling::SamplingSettings {
+            spp,
+            seed: 7,
+            ..Default::default()
+        },
         ..RenderParams::default()
     }
 }

@@ -5,7 +5,7 @@
 mod common;
 
 use common::*;
-use fresco::render::{FrameStats, Mode, RenderParams, RenderedFrame, Renderer};
+use fresco::render::{Ablations, FrameStats, Mode, RenderParams, RenderedFrame, Renderer};
 use fresco::scene::Scene;
 
 fn params(mode: Mode, width: usize, height: usize) -> RenderParams {
@@ -13,8 +13,11 @@ fn params(mode: Mode, width: usize, height: usize) -> RenderParams {
         mode,
         width,
         height,
-        spp: 4,
-        seed: 5,
+        sampling: fresco::sampling::SamplingSettings {
+            spp: 4,
+            seed: 5,
+            ..Default::default()
+        },
         ..RenderParams::default()
     }
 }
@@ -24,7 +27,16 @@ fn frames(
     p: RenderParams,
     range: std::ops::RangeInclusive<i64>,
 ) -> Vec<RenderedFrame> {
-    let mut r = Renderer::new(scene, p).unwrap();
+    frames_with(scene, p, Ablations::default(), range)
+}
+
+fn frames_with(
+    scene: &Scene,
+    p: RenderParams,
+    ablations: Ablations,
+    range: std::ops::RangeInclusive<i64>,
+) -> Vec<RenderedFrame> {
+    let mut r = Renderer::with_ablations(scene, p, ablations).unwrap();
     range.map(|f| r.render(f).unwrap()).collect()
 }
 
@@ -86,11 +98,12 @@ fn static_shot_skips_velocity_angular_tests_commits_and_whole_frames() {
 fn reusing_unchanged_frames_gives_identical_images() {
     let scene = Scene::load(shot("static.usda")).unwrap();
     let on = frames(&scene, params(Mode::Cached, 96, 54), 1..=5);
-    let off = frames(
+    let off = frames_with(
         &scene,
-        RenderParams {
+        params(Mode::Cached, 96, 54),
+        Ablations {
             reuse_unchanged: false,
-            ..params(Mode::Cached, 96, 54)
+            ..Ablations::default()
         },
         1..=5,
     );

@@ -27,9 +27,15 @@ fn params(mode: Mode) -> RenderParams {
         mode,
         width: WIDTH,
         height: HEIGHT,
-        spp: 4,
-        seed: 3,
-        n_max: 32,
+        sampling: fresco::sampling::SamplingSettings {
+            spp: 4,
+            seed: 3,
+            ..Default::default()
+        },
+        points: fresco::integrate::point::PointSettings {
+            n_max: 32,
+            ..Default::default()
+        },
         ..RenderParams::default()
     }
 }
@@ -264,9 +270,10 @@ fn render_with(
 
 /// The same render with another seed: the yardstick of "equal within noise".
 fn other_seed(mode: Mode) -> RenderParams {
-    RenderParams {
-        seed: 4,
-        ..params(mode)
+    {
+        let mut p = params(mode);
+        p.sampling.seed = 4;
+        p
     }
 }
 

@@ -252,7 +252,7 @@ pub fn reference(
     let key = reference_key(&files, params, frame, &version);
     let path = dir.join(format!(
         "{name}_f{frame}_{}x{}_mis{}_{key}.exr",
-        params.width, params.height, params.spp
+        params.width, params.height, params.sampling.spp
     ));
     let sidecar = path.with_extension("json");
     let mut info = ReferenceInfo {
@@ -260,8 +260,8 @@ pub fn reference(
         frame,
         width: params.width,
         height: params.height,
-        spp: params.spp,
-        seed: params.seed,
+        spp: params.sampling.spp,
+        seed: params.sampling.seed,
         key: key.clone(),
         path: path.clone(),
         cached: false,
@@ -348,8 +348,11 @@ mod tests {
             mode: Mode::Mis,
             width: 160,
             height: 90,
-            spp,
-            seed: 7919,
+            sampling: fresco::sampling::SamplingSettings {
+                spp,
+                seed: 7919,
+                ..Default::default()
+            },
             ..RenderParams::default()
         }
     }
@@ -379,7 +382,7 @@ mod tests {
         let mut p = params(512);
         p.width = 161;
         let mut other_seed = params(512);
-        other_seed.seed = 1;
+        other_seed.sampling.seed = 1;
         let mut changed_file = files();
         changed_file[1].hash = "fedcba9876543211".into();
         let variants = [

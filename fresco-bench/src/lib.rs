@@ -275,13 +275,16 @@ pub fn reference_at(
         mode: Mode::Mis,
         width: cfg.width,
         height: cfg.height,
-        spp,
-        seed: cfg.reference_seed,
+        sampling: fresco::sampling::SamplingSettings {
+            spp,
+            seed: cfg.reference_seed,
+            ..Default::default()
+        },
         ..RenderParams::default()
     };
     eprintln!(
         "bench: {name} frame {frame}: reference (mis, {} spp, {}x{})",
-        params.spp, params.width, params.height
+        params.sampling.spp, params.width, params.height
     );
     let r = cache::reference(scene, name, frame, &params, &cfg.out_dir.join("refs"))?;
     eprintln!(
@@ -364,20 +367,16 @@ fn render_run(
 pub fn run_params(cfg: &BenchConfig, mode: Mode, budget: Budget) -> RenderParams {
     let defaults = RenderParams::default();
     let (spp, n_max) = match budget {
-        Budget::Spp(n) => (n, defaults.n_max),
-        Budget::NMax(n) => (defaults.spp, n),
-        Budget::Default => (defaults.spp, defaults.n_max),
+        Budget::Spp(n) => (n, defaults.points.n_max),
+        Budget::NMax(n) => (defaults.sampling.spp, n),
+        Budget::Default => (defaults.sampling.spp, defaults.points.n_max),
     };
-    RenderParams {
-        mode,
-        width: cfg.width,
-        height: cfg.height,
-        spp,
-        seed: cfg.seed,
-        n_max,
-        n_min: defaults.n_min.min(n_max),
-        ..defaults
-    }
+    let mut p = RenderParams::new(mode, cfg.width, cfg.height);
+    p.sampling.spp = spp;
+    p.sampling.seed = cfg.seed;
+    p.points.n_max = n_max;
+    p.points.n_min = defaults.points.n_min.min(n_max);
+    p
 }
 
 /// The runs of every mode in `modes` on one frame: `mis` over the spp

@@ -87,7 +87,7 @@ impl SequenceConfig {
             } else {
                 vec![16, 32, 64, 128]
             },
-            target_n_max: defaults.n_max,
+            target_n_max: defaults.points.n_max,
             reference_spp: if quick {
                 still_reference_spp
             } else {

@@ -9,8 +9,12 @@ use serde::Serialize;
 
 use super::fail;
 use super::frames::{frame_path, parse_frames};
+use crate::cache::CacheSettings;
+use crate::integrate::point::PointSettings;
 use crate::output::{exr, png, write_atomically};
+use crate::reconstruct::FilterSettings;
 use crate::render::{FrameStats, Mode, RenderParams, Renderer};
+use crate::sampling::SamplingSettings;
 use crate::scene::Scene;
 
 #[derive(clap::Args)]
@@ -20,7 +24,7 @@ pub struct RenderArgs {
     #[arg(long, value_enum, default_value = "cached")]
     pub mode: Mode,
     /// Samples per pixel (`mis`).
-    #[arg(long, default_value_t = RenderParams::default().spp)]
+    #[arg(long, default_value_t = SamplingSettings::default().spp)]
     pub spp: u32,
     /// Frames: `1-24`, `1-24x2`, `12`, `1,5,9` (default: the stage's range).
     #[arg(long)]
@@ -43,16 +47,16 @@ pub struct RenderArgs {
     #[arg(long)]
     pub no_preview: bool,
     /// Maximum reconstruction radius f_max (pixels); B_min = 1 / (2 f_max).
-    #[arg(long, default_value_t = RenderParams::default().f_max)]
+    #[arg(long, default_value_t = FilterSettings::default().f_max)]
     pub fmax: f32,
     /// Spherical sampling budget N_max (MIS pairs per radiance point).
-    #[arg(long, default_value_t = RenderParams::default().n_max)]
+    #[arg(long, default_value_t = PointSettings::default().n_max)]
     pub nmax: u32,
     /// Floor on the spherical sample count per radiance point.
-    #[arg(long, default_value_t = RenderParams::default().n_min)]
+    #[arg(long, default_value_t = PointSettings::default().n_min)]
     pub nmin: u32,
     /// Stride of the initial uniform radiance points (density 1 / stride^2).
-    #[arg(long, default_value_t = RenderParams::default().init_stride)]
+    #[arg(long, default_value_t = SamplingSettings::default().init_stride)]
     pub init_stride: usize,
     /// Occluder motion model for the temporal bandwidth: `rigid` (v + omega x r) or the paper's `linear`.
     #[arg(long, value_enum, default_value = "rigid")]
@@ -152,19 +156,26 @@ pub fn run(args: RenderArgs) -> ExitCode {
         ));
     }
     let params = RenderParams {
-        mode: args.mode,
-        width,
-        height,
-        spp: args.spp,
-        seed: args.seed,
-        f_max: args.fmax,
-        n_max: args.nmax,
-        n_min: args.nmin,
-        init_stride: args.init_stride,
-        motion: args.motion,
-        temporal: !args.no_temporal,
-        coverage: !args.no_coverage,
-        ..RenderParams::default()
+        sampling: SamplingSettings {
+            spp: args.spp,
+            seed: args.seed,
+            init_stride: args.init_stride,
+            coverage: !args.no_coverage,
+        },
+        points: PointSettings {
+            n_max: args.nmax,
+            n_min: args.nmin,
+            motion: args.motion,
+        },
+        filter: FilterSettings {
+            f_max: args.fmax,
+            ..FilterSettings::default()
+        },
+        cache: CacheSettings {
+            temporal: !args.no_temporal,
+            ..CacheSettings::default()
+        },
+        ..RenderParams::new(args.mode, width, height)
     };
     let pool = match rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))

@@ -74,6 +74,45 @@ pub enum MotionModel {
     Linear,
 }
 
+/// How many samples a radiance point takes and how it models motion.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct PointSettings {
+    /// Spherical sampling budget N_max per radiance point (MIS pairs).
+    pub n_max: u32,
+    /// Floor on N_Omega: 4 B^2 is a quadrature rate, a Monte Carlo estimate
+    /// needs a few samples even for a smooth integrand (our addition).
+    pub n_min: u32,
+    /// Occluder velocities for the temporal bandwidth: rigid (v + omega x r)
+    /// or the paper's linear.
+    pub motion: MotionModel,
+}
+
+impl Default for PointSettings {
+    fn default() -> Self {
+        PointSettings {
+            n_max: 64,
+            n_min: 8,
+            motion: MotionModel::Rigid,
+        }
+    }
+}
+
+impl PointSettings {
+    /// The first setting out of range, by its flag.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.n_max == 0 {
+            return Err("--nmax must be at least 1".into());
+        }
+        if self.n_min == 0 || self.n_min > self.n_max {
+            return Err(format!(
+                "--nmin {} must be in [1, --nmax {}]",
+                self.n_min, self.n_max
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Everything a point needs besides its shading point.
 pub struct PointContext<'a> {
     pub world: &'a World<'a>,
@@ -85,11 +124,7 @@ pub struct PointContext<'a> {
     pub bandwidth: &'a crate::light::bandwidth::EnvBandwidth,
     pub seed: u32,
     pub frame: u32,
-    pub n_max: u32,
-    /// Floor on N_Omega: 4 B^2 is a quadrature rate, a Monte Carlo estimate
-    /// needs a few samples even for a smooth integrand.
-    pub n_min: u32,
-    pub motion: MotionModel,
+    pub settings: PointSettings,
     /// Whether anything in the scene moves (else no velocity work at all).
     pub animated: bool,
     /// t_min used where nothing occludes (Appendix A).
@@ -214,7 +249,7 @@ fn velocity(ctx: &PointContext, prim: u32, p: Vec3) -> DVec3 {
         return DVec3::ZERO;
     };
     let m = &frame.prims[prim as usize].motion;
-    match ctx.motion {
+    match ctx.settings.motion {
         MotionModel::Rigid => m.velocity_at(p.as_dvec3()),
         MotionModel::Linear => m.linear,
     }
@@ -231,7 +266,7 @@ fn lighting_rotation(ctx: &PointContext, prim: u32) -> DVec3 {
     let Some(frame) = &ctx.world.frame else {
         return DVec3::ZERO;
     };
-    let receiver = match ctx.motion {
+    let receiver = match ctx.settings.motion {
         MotionModel::Rigid if ctx.animated => frame.prims[prim as usize].motion.angular,
         _ => DVec3::ZERO,
     };
@@ -259,7 +294,7 @@ pub fn shade_point(
     // averages; the frequency chain (and so the cache) keeps the centre's
     let swing = footprint_swing(ctx, sp, frame.n.dot(sp.wo).abs(), geom.curvature);
     let b_l_pixel = light_bandwidth_widened(ctx, &cone, swing).max(b_l);
-    let n_l = n_light_samples(cone_light_bandwidth(b_l_pixel, sigma), ctx.n_max).value;
+    let n_l = n_light_samples(cone_light_bandwidth(b_l_pixel, sigma), ctx.settings.n_max).value;
     let sampler = Sampler::new(ctx.seed, ctx.frame, pixel);
     let cone_frame = ConeFrame::from_axis(cone.mu.as_dvec3());
     let mut stats = VisibilityStats::new(cone_frame);
@@ -385,9 +420,9 @@ pub fn shade_point(
     let n_omega = if single.is_some() {
         1
     } else {
-        spherical_sample_count(n_l, coverage, ctx.n_max)
+        spherical_sample_count(n_l, coverage, ctx.settings.n_max)
             .max(n_l)
-            .max(ctx.n_min)
+            .max(ctx.settings.n_min)
     };
 
     // remaining samples: the same estimator, with plain occlusion queries on

@@ -16,6 +16,43 @@ use rayon::prelude::*;
 use crate::integrate::point::RadiancePoint;
 use crate::shading::GBuffer;
 
+/// The reconstruction filter's settings.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct FilterSettings {
+    /// Maximum reconstruction radius in pixels; B_min = 1 / (2 f_max) is
+    /// the lowest density the sampling asks for (section 7).
+    pub f_max: f32,
+    /// Eq. 21's feature standard deviations.
+    pub sigmas: FilterSigmas,
+}
+
+/// Largest `--fmax` accepted (pixels): the filter visits ~(2 f_max)^2 pixels.
+pub const MAX_F_MAX: f32 = 64.0;
+
+impl Default for FilterSettings {
+    fn default() -> Self {
+        FilterSettings {
+            f_max: crate::frequency::F_MAX as f32,
+            sigmas: FilterSigmas::default(),
+        }
+    }
+}
+
+impl FilterSettings {
+    /// The first setting out of range, by its flag.
+    pub fn validate(&self) -> Result<(), String> {
+        // the radius lies in [1, f_max] pixels and B_min = 1/(2 f_max) must
+        // stay a density below one point per pixel
+        if !(self.f_max.is_finite() && (1.0..=MAX_F_MAX).contains(&self.f_max)) {
+            return Err(format!(
+                "--fmax {} must be a number of pixels in [1, {MAX_F_MAX}]",
+                self.f_max
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// User standard deviations of eq. 21's feature distances.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct FilterSigmas {
@@ -33,11 +70,8 @@ impl Default for FilterSigmas {
     fn default() -> Self {
         FilterSigmas {
             // 0.35 rather than 0.5 of the spacing: at density 1 a 0.5 kernel
-            // gives the 8 neighbours 0.6 of the pixel's own weight and halves
-            // lamp highlights (helico: a pixel converged to 12 against the
-            // reference's 32 at any N_max). Frame 1, 240x135, seeds 0-2:
-            // display RMSE lower in 9/9, relative MSE in 8/9; rays +0-4%
-            // (narrower kernels open more holes, which get points).
+            // gives the 8 neighbours 0.6 of the pixel's own weight, which
+            // flattens a highlight one pixel wide (docs/method.md)
             position: 0.35,
             normal: 0.25,
             occluder_direction: 0.3,

@@ -470,8 +470,8 @@ fn pixel_inputs(
                 camera,
                 sp,
                 i,
-                params.spp,
-                Sampler::new(params.seed, env_frame, i as u32),
+                params.sampling.spp,
+                Sampler::new(params.sampling.seed, env_frame, i as u32),
                 &mut texture_rays,
             );
             let info = PixelInfo {
@@ -533,7 +533,7 @@ fn pixel_statistics(
                     fov_y,
                     w as u32,
                     h as u32,
-                    params.f_max as f64,
+                    params.filter.f_max as f64,
                 )
                 .value as f32
             }
@@ -581,7 +581,13 @@ pub fn render_sparse(
     let (gb, mut rays) = match same_gbuffer {
         Some(gb) => (gb.clone(), RayCounts::default()),
         None => {
-            let gb = gbuffer::build(world, camera, params.spp, params.seed, env_frame);
+            let gb = gbuffer::build(
+                world,
+                camera,
+                params.sampling.spp,
+                params.sampling.seed,
+                env_frame,
+            );
             let rays = gb.rays;
             (gb, rays)
         }
@@ -593,7 +599,7 @@ pub fn render_sparse(
         Some(prev) => (prev.info.clone(), prev.coverage.clone()),
         None => {
             let info = pixel_inputs(world, camera, params, env_frame, &gb, &mut rays);
-            let edges = if params.coverage {
+            let edges = if params.sampling.coverage {
                 coverage::boundary_pixels(&gb)
             } else {
                 Vec::new()
@@ -603,8 +609,8 @@ pub fn render_sparse(
                 camera,
                 &gb,
                 &edges,
-                params.spp,
-                params.seed,
+                params.sampling.spp,
+                params.sampling.seed,
                 env_frame,
                 &mut rays,
             );
@@ -616,9 +622,9 @@ pub fn render_sparse(
 
     // initial uniform points (density B_min = 1 / stride^2)
     let t1 = Instant::now();
-    let stride = params.init_stride.max(1);
+    let stride = params.sampling.init_stride.max(1);
     let init_density = 1.0 / (stride * stride) as f32;
-    let init: Vec<usize> = initial_pixels(w, h, stride, params.seed, ctx.frame as i64)
+    let init: Vec<usize> = initial_pixels(w, h, stride, params.sampling.seed, ctx.frame as i64)
         .into_iter()
         .map(|(x, y)| y * w + x)
         .collect();
@@ -720,7 +726,7 @@ pub fn render_sparse(
                 )
             }),
         );
-        rejection_sample(&density, &covered, params.seed, ctx.frame as i64)
+        rejection_sample(&density, &covered, params.sampling.seed, ctx.frame as i64)
             .into_iter()
             .filter(|&i| !taken[i] && gb.pixels[i].shading.is_some())
             .collect()
@@ -760,8 +766,8 @@ pub fn render_sparse(
         &all,
         &grid,
         &radius,
-        params.f_max,
-        &params.filter,
+        params.filter.f_max,
+        &params.filter.sigmas,
     );
     // a hole with a point of its own (whose features matched nothing) keeps it
     let mut own: Vec<Option<usize>> = vec![None; n];

@@ -5,20 +5,22 @@
 
 pub mod adaptive;
 pub mod coverage;
+pub mod params;
+
+pub use params::{Ablations, Mode, RenderParams};
 
 use std::time::Instant;
 
 use glam::Vec2;
 use serde::Serialize;
 
-use crate::cache::{Cache, CacheSettings};
+use crate::cache::Cache;
 use crate::camera::Camera;
-use crate::integrate::point::{MotionModel, PointContext};
+use crate::integrate::point::PointContext;
 use crate::integrate::{shade, SampleStream};
 use crate::light::bandwidth::EnvBandwidth;
 use crate::math::sampler::Sampler;
 use crate::output::{Aov, FrameImage};
-use crate::reconstruct::FilterSigmas;
 use crate::scene::{ChangeSet, ChangeTracker, Scene};
 use crate::shading::tiles::map_pixels;
 use crate::shading::{RayCounts, World, WorldError};
@@ -37,116 +39,6 @@ pub enum RenderError {
     #[error("{0}")]
     Invalid(String),
 }
-
-/// How a frame is rendered.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Mode {
-    /// Every pixel, `spp` samples, environment + BSDF sampling with MIS.
-    Mis,
-    /// Frequency-driven sparse pixels, adaptive spherical sampling,
-    /// cross-bilateral reconstruction; no cache (Durand et al. 2005-style).
-    Adaptive,
-    /// `adaptive` plus the object-space radiance cache across frames (the paper's method).
-    Cached,
-}
-
-/// Every parameter of a render, shared by the CLI, the stats JSON and the docs.
-#[derive(Clone, Debug, Serialize)]
-pub struct RenderParams {
-    pub mode: Mode,
-    pub width: usize,
-    pub height: usize,
-    /// Samples per pixel (`mis`): each one camera ray and one MIS pair.
-    pub spp: u32,
-    pub seed: u32,
-    /// Maximum reconstruction radius in pixels; B_min = 1 / (2 f_max) (section 7).
-    pub f_max: f32,
-    /// Spherical sampling budget N_max per radiance point (MIS pairs).
-    pub n_max: u32,
-    /// Floor on the spherical sample count (our addition: see `PointContext::n_min`).
-    pub n_min: u32,
-    /// Stride of the initial uniform points (density 1 / stride^2).
-    pub init_stride: usize,
-    /// Eq. 21's feature standard deviations.
-    pub filter: FilterSigmas,
-    /// Occluder velocities: rigid (v + omega x r) or the paper's linear.
-    pub motion: MotionModel,
-    /// Radiance points average their pixel's area (jittered camera ray per MIS pair).
-    pub area_sampling: bool,
-    /// Boundary pixels (silhouettes, seams, horizon) are the mean of `spp`
-    /// sub-pixel rays (`render::coverage`; off: each shows its centre's surface).
-    pub coverage: bool,
-    /// The cache's lifespan test from the temporal bandwidth B_t (off: the ghosting comparison).
-    pub temporal: bool,
-    /// `cached`: an unchanged frame after a quiet one takes the previous
-    /// frame's validation, density and reconstruction and traces only its
-    /// environment pixels (same image; off: the full path, for the test
-    /// that says so).
-    pub reuse_unchanged: bool,
-}
-
-impl Default for RenderParams {
-    fn default() -> Self {
-        RenderParams {
-            mode: Mode::Mis,
-            width: 640,
-            height: 360,
-            spp: 16,
-            seed: 0,
-            f_max: crate::frequency::F_MAX as f32,
-            n_max: 64,
-            n_min: 8,
-            init_stride: 4,
-            filter: FilterSigmas::default(),
-            motion: MotionModel::Rigid,
-            area_sampling: true,
-            coverage: true,
-            temporal: true,
-            reuse_unchanged: true,
-        }
-    }
-}
-
-impl RenderParams {
-    /// Checks the parameters a user sets, naming the flag of the first one
-    /// out of range (a render never starts from values that would trip a
-    /// clamp or an assertion deep inside a stage).
-    pub fn validate(&self) -> Result<(), String> {
-        if self.spp == 0 {
-            return Err("--spp must be at least 1".into());
-        }
-        // The filter radius lies in [1, f_max] pixels and B_min = 1/(2 f_max)
-        // must stay a density below one point per pixel.
-        if !(self.f_max.is_finite() && (1.0..=MAX_F_MAX).contains(&self.f_max)) {
-            return Err(format!(
-                "--fmax {} must be a number of pixels in [1, {MAX_F_MAX}]",
-                self.f_max
-            ));
-        }
-        if self.n_max == 0 {
-            return Err("--nmax must be at least 1".into());
-        }
-        if self.n_min == 0 || self.n_min > self.n_max {
-            return Err(format!(
-                "--nmin {} must be in [1, --nmax {}]",
-                self.n_min, self.n_max
-            ));
-        }
-        if !(1..=MAX_INIT_STRIDE).contains(&self.init_stride) {
-            return Err(format!(
-                "--init-stride {} must be in [1, {MAX_INIT_STRIDE}]",
-                self.init_stride
-            ));
-        }
-        Ok(())
-    }
-}
-
-/// Largest `--fmax` accepted (pixels): the filter visits ~(2 f_max)^2 pixels.
-pub const MAX_F_MAX: f32 = 64.0;
-/// Largest `--init-stride` accepted (pixels).
-pub const MAX_INIT_STRIDE: usize = 64;
 
 /// Mean luminance of an environment over the sphere (texels weighted by solid angle).
 fn environment_mean_luminance(env: &crate::light::EnvMap) -> f64 {
@@ -281,6 +173,7 @@ pub struct RenderedFrame {
 /// acceleration structures) from frame to frame.
 pub struct Renderer<'s> {
     pub params: RenderParams,
+    ablations: Ablations,
     world: World<'s>,
     tracker: ChangeTracker,
     /// The environment's bandwidth hierarchy (section 4), built once.
@@ -309,11 +202,16 @@ struct PixelOut {
 
 impl<'s> Renderer<'s> {
     pub fn new(scene: &'s Scene, params: RenderParams) -> Result<Renderer<'s>, RenderError> {
-        if params.width == 0 || params.height == 0 {
-            return Err(RenderError::Invalid(
-                "resolution must be at least 1x1".into(),
-            ));
-        }
+        Renderer::with_ablations(scene, params, Ablations::default())
+    }
+
+    /// A renderer with some of its components turned off (for the tests and
+    /// comparisons that measure what they buy).
+    pub fn with_ablations(
+        scene: &'s Scene,
+        params: RenderParams,
+        ablations: Ablations,
+    ) -> Result<Renderer<'s>, RenderError> {
         params.validate().map_err(RenderError::Invalid)?;
         let world = World::new(scene)?;
         let bandwidth = if params.mode == Mode::Mis || world.env.is_constant() {
@@ -331,6 +229,7 @@ impl<'s> Renderer<'s> {
         let mean_radiance = environment_mean_luminance(&world.env);
         Ok(Renderer {
             params,
+            ablations,
             world,
             tracker: ChangeTracker::new(),
             bandwidth,
@@ -390,7 +289,7 @@ impl<'s> Renderer<'s> {
             mode: self.params.mode,
             width: self.params.width,
             height: self.params.height,
-            spp: self.params.spp,
+            spp: self.params.sampling.spp,
             rays,
             rays_total: rays.total(),
             rays_per_second: rays.total() as f64 / t_render.max(1e-9),
@@ -426,14 +325,14 @@ impl<'s> Renderer<'s> {
     ) -> PixelOut {
         let world = &self.world;
         let pixel = (y * self.params.width + x) as u32;
-        let sampler = Sampler::new(self.params.seed, frame as u32, pixel);
+        let sampler = Sampler::new(self.params.sampling.seed, frame as u32, pixel);
         let mut sum = glam::Vec3::ZERO;
         let mut out = PixelOut {
             depth: f32::INFINITY,
             object: -1.0,
             ..Default::default()
         };
-        for i in 0..self.params.spp {
+        for i in 0..self.params.sampling.spp {
             let mut stream = SampleStream::new(&sampler, i);
             let jitter = stream.next_2d();
             let cr = camera.ray(Vec2::new(x as f32, y as f32) + jitter);
@@ -456,7 +355,7 @@ impl<'s> Renderer<'s> {
                 out.nonfinite = true;
             }
         }
-        out.rgb = (sum / self.params.spp as f32).to_array();
+        out.rgb = (sum / self.params.sampling.spp as f32).to_array();
         out
     }
 
@@ -465,13 +364,11 @@ impl<'s> Renderer<'s> {
         PointContext {
             world: &self.world,
             camera,
-            area_sampling: self.params.area_sampling,
+            area_sampling: self.ablations.area_sampling,
             bandwidth: &self.bandwidth,
-            seed: self.params.seed,
+            seed: self.params.sampling.seed,
             frame: frame as u32,
-            n_max: self.params.n_max,
-            n_min: self.params.n_min.min(self.params.n_max),
-            motion: self.params.motion,
+            settings: self.params.points,
             animated: self.animated,
             t_min_unoccluded: crate::frequency::t_min_unoccluded(((hi - lo).length() * 0.5) as f64),
             mean_radiance: self.mean_radiance,
@@ -486,16 +383,13 @@ impl<'s> Renderer<'s> {
     ) -> (FrameImage, RayCounts, u64, SparseStats, SkipStats) {
         let mut cache = std::mem::take(&mut self.cache);
         let time = frame as f64 * self.world.scene.stage.seconds_per_code();
-        let settings = CacheSettings {
-            temporal: self.params.temporal,
-            ..CacheSettings::default()
-        };
+        let settings = self.params.cache;
         let cached = self.params.mode == Mode::Cached;
         let last = self.last.take();
         let reusable = last.as_ref().filter(|l| {
             cached
                 && unchanged
-                && self.params.reuse_unchanged
+                && self.ablations.reuse_unchanged
                 && l.is_quiet()
                 && cache.all_alive_at(time, &settings)
         });
@@ -518,7 +412,7 @@ impl<'s> Renderer<'s> {
                         .filter(|_| cached && unchanged)
                         .map(|frame| Unchanged {
                             frame,
-                            same_gbuffer: self.params.reuse_unchanged,
+                            same_gbuffer: self.ablations.reuse_unchanged,
                         });
                 render_sparse(
                     &self.world,

@@ -7,8 +7,57 @@
 //! shading of points.
 
 use glam::Vec2;
+use serde::Serialize;
 
 use crate::math::sampler::Rng;
+
+/// Where a frame samples and how many sub-pixel rays a pixel takes.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct SamplingSettings {
+    /// Samples per pixel: `mis`'s camera samples (each one MIS pair), and
+    /// the sparse modes' sub-pixel rays per environment, texture and
+    /// boundary pixel.
+    pub spp: u32,
+    /// Seeds every sampler (with the frame and the pixel).
+    pub seed: u32,
+    /// Stride of the initial uniform radiance points, pixels (density
+    /// 1 / stride^2).
+    pub init_stride: usize,
+    /// Boundary pixels (silhouettes, seams, horizon) are the mean of `spp`
+    /// sub-pixel rays (`render::coverage`); off, each shows its centre's
+    /// surface.
+    pub coverage: bool,
+}
+
+/// Largest `--init-stride` accepted (pixels).
+pub const MAX_INIT_STRIDE: usize = 64;
+
+impl Default for SamplingSettings {
+    fn default() -> Self {
+        SamplingSettings {
+            spp: 16,
+            seed: 0,
+            init_stride: 4,
+            coverage: true,
+        }
+    }
+}
+
+impl SamplingSettings {
+    /// The first setting out of range, by its flag.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.spp == 0 {
+            return Err("--spp must be at least 1".into());
+        }
+        if !(1..=MAX_INIT_STRIDE).contains(&self.init_stride) {
+            return Err(format!(
+                "--init-stride {} must be in [1, {MAX_INIT_STRIDE}]",
+                self.init_stride
+            ));
+        }
+        Ok(())
+    }
+}
 
 /// Pixels of the initial uniform sampling: one jittered pixel per
 /// `stride x stride` cell (density 1 / stride^2), deterministic per frame.

@@ -108,8 +108,11 @@ pub fn test_params(
         mode,
         width,
         height,
-        spp: 8,
-        seed: 3,
+        sampling: fresco::sampling::SamplingSettings {
+            spp: 8,
+            seed: 3,
+            ..Default::default()
+        },
         ..fresco::render::RenderParams::default()
     }
 }
