@@ -74,6 +74,14 @@ impl Camera {
         self.aperture.0 / self.focal / self.width as f64
     }
 
+    /// The horizontal field of view per pixel, radians: a pixel's world size
+    /// at distance d, unforeshortened, is about `d * pixel_angle()` (the
+    /// reconstruction's point spacing; [`pixel_pitch`](Self::pixel_pitch)
+    /// is the exact on-axis film pitch).
+    pub fn pixel_angle(&self) -> f32 {
+        self.fov().0 as f32 / self.width as f32
+    }
+
     /// Horizontal and vertical fields of view, radians (section 7's f_x, f_y).
     pub fn fov(&self) -> (f64, f64) {
         (

@@ -1,10 +1,12 @@
 //! fresco: a frequency-based radiance-cache renderer for animated USD shots lit
 //! by a distant environment (Dubouchet, Belcour, Nowrouzezahrai, EGSR 2017).
 //!
-//! Modules follow the data flow (DESIGN.md section 2): `scene` (USD shot in,
-//! time-sampled scene graph with per-prim motion out) feeds `render`, which
-//! syncs `trace` (Embree) with what changed, shades with `integrate` over
-//! `material` and `light`, and hands images to `output`.
+//! Modules follow the data flow of `docs/ARCHITECTURE.md`, top layer first:
+//! `cli`; `render` (the frame loop); `cache` and `reconstruct`; `integrate`
+//! (radiance at a shading point); `shading` (the world as the integrators see
+//! it, the G-buffer) and `sampling`; `camera`, `light`, `material`,
+//! `texture`; and the leaves `frequency`, `math`, `metrics`, `output`,
+//! `scene`, `trace`. Every import points down (`tests/layout.rs`).
 
 pub mod cache;
 pub mod camera;

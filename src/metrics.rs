@@ -1,4 +1,4 @@
-//! Image error metrics (DESIGN.md section 7). Linear RMSE on these scenes is
+//! Image error metrics (docs/performance.md reports all three). Linear RMSE on these scenes is
 //! dominated by a few lamp highlights on glossy metal, so three are reported:
 //! linear RMSE, display-range RMSE (both images clipped to [0, 1]) and relative
 //! MSE, mean of (x - r)^2 / (r^2 + 0.01). All are over the three channels of

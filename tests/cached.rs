@@ -28,7 +28,7 @@ fn frames(name: &str, p: RenderParams, range: std::ops::RangeInclusive<i64>) -> 
     range.map(|f| r.render(f).unwrap()).collect()
 }
 
-fn cache(f: &RenderedFrame) -> &fresco::render::adaptive::CacheFrameStats {
+fn cache(f: &RenderedFrame) -> &fresco::render::CacheFrameStats {
     f.stats.sparse.as_ref().unwrap().cache.as_ref().unwrap()
 }
 

@@ -7,7 +7,7 @@ Writes OUT.json (described exactly by schemas/scene.schema.json) and OUT.bin
 (little-endian f32/u32 arrays addressed by the JSON's {offset, count} views).
 Output is deterministic: the same stage gives the same bytes.
 
-What is exported (DESIGN.md section 4):
+What is exported (README.md, "The scene contract"):
   - stage metadata: timeCodesPerSecond, framesPerSecond, start/end time codes,
     upAxis, metersPerUnit;
   - every visible UsdGeomMesh of default or render purpose (instance proxies

@@ -51,7 +51,7 @@
 //!   moved is compared with the centre's hit, up to `offset x pixel
 //!   footprint` away from where it really lands. The spatial test adds that
 //!   distance to r_x (else a moving camera fails every entry whose r_x is
-//!   below half a pixel: the car orbit lost 90% of its entries to B_x). A
+//!   below half a pixel, docs/method.md). A
 //!   static frame lands exactly on the centres and gets no allowance.
 //! - **Bandwidths stay in world units.** B_x is stored as shaded; an object
 //!   whose scale is animated keeps its entries' r_x in world units.
@@ -434,14 +434,12 @@ struct Validator<'a> {
 }
 
 impl Validator<'_> {
-    /// World size of one pixel on the surface seen at `sp`, foreshortened
-    /// (capped at 5x, about 78 degrees), an upper bound off the optical axis
-    /// (see [`Camera::pixel_pitch`]): the G-buffer only knows the surface at
-    /// pixel centres, so an entry landing off-centre is compared with a
-    /// point up to this far (times the offset) from where it really lands.
+    /// The footprint of the pixel showing `sp`: the G-buffer only knows the
+    /// surface at pixel centres, so an entry landing off-centre is compared
+    /// with a point up to this far (times the offset) from where it really
+    /// lands.
     fn pixel_footprint(&self, sp: &ShadingPoint) -> f64 {
-        let cos = sp.surface.ns.dot(sp.wo).abs().max(0.2) as f64;
-        self.camera.pixel_pitch() * sp.distance as f64 / cos
+        sp.pixel_footprint(self.camera, sp.surface.ns.dot(sp.wo).abs())
     }
 
     /// The tests of section 5.2-5.3 in order; the first failure is the

@@ -18,7 +18,7 @@
 //! distance d = 1 / (2 c_v |k|). The chain as printed gives exactly this
 //! factor with k > 0 convex (tested against a 2D ray-traced circle), while
 //! the paper's printed closed forms have (1 - 2 c_v d k), i.e. they assume
-//! the opposite sign (DESIGN.md section 8).
+//! the opposite sign (docs/ARCHITECTURE.md, section 5).
 //!
 //! # The derivation (s = sigma_L^2, c = c_i, t = t_min)
 //!

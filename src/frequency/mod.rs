@@ -41,7 +41,7 @@
 //! renderer can count clamps in its stats; the few functions on user
 //! parameters that clamp silently say so in their doc comment.
 //!
-//! # Paper vs. implementation (DESIGN.md section 8 and beyond)
+//! # Paper vs. implementation (docs/ARCHITECTURE.md, section 5)
 //!
 //! - The closed forms are derived from the operator chain as printed, not
 //!   copied from the paper's print (which has the sign of k flipped and

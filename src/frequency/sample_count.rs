@@ -2,7 +2,7 @@
 //! N_L = 4 B^2 from the environment's bandwidth over the BRDF cone, and
 //! eq. 3's visibility easing N_Omega = f_V + N_L, f_V = f(sigma_V / sigma_rho).
 //!
-//! # The easing (eq. 3, DESIGN.md section 8)
+//! # The easing (eq. 3; docs/ARCHITECTURE.md, section 5)
 //!
 //! As printed, f(x) = (N_max - N_Omega) e^(-(x - 1/2)^2 / 2) is already 0.88
 //! of the budget at x = 0 (no occlusion), against the text. We use a

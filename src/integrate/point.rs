@@ -231,7 +231,7 @@ fn footprint_swing(ctx: &PointContext, sp: &ShadingPoint, cos_v: f32, curvature:
     if !ctx.area_sampling || curvature == 0.0 {
         return 0.0;
     }
-    let span = ctx.camera.pixel_pitch() as f32 * sp.distance / cos_v.max(MIN_FORESHORTENING);
+    let span = sp.pixel_footprint(ctx.camera, cos_v) as f32;
     let swing = curvature.abs() * span; // 2 x (normal turn over half the pixel)
     if swing.is_finite() {
         swing
@@ -239,10 +239,6 @@ fn footprint_swing(ctx: &PointContext, sp: &ShadingPoint, cos_v: f32, curvature:
         std::f32::consts::FRAC_PI_2
     }
 }
-
-/// Smallest |n . wo| used to foreshorten a pixel's footprint (about 78
-/// degrees): the footprint of a grazing pixel is long, not infinite.
-const MIN_FORESHORTENING: f32 = 0.2;
 
 fn velocity(ctx: &PointContext, prim: u32, p: Vec3) -> DVec3 {
     let Some(frame) = &ctx.world.frame else {

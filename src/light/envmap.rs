@@ -31,7 +31,7 @@
 use crate::light::distribution::{sample_bilinear, PiecewiseConstant2D};
 use crate::light::LightError;
 use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
-use crate::math::ONE_MINUS_EPSILON;
+use crate::math::{luminance, ONE_MINUS_EPSILON};
 use glam::{Mat3, Vec2, Vec3};
 use rayon::prelude::*;
 use std::f32::consts::{PI, TAU};
@@ -86,11 +86,6 @@ struct Corners {
     cell: [usize; 2],
     texels: [usize; 4],
     frac: Vec2,
-}
-
-/// Rec. 709 luminance.
-fn luminance(c: Vec3) -> f32 {
-    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
 }
 
 impl EnvMap {

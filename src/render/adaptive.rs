@@ -10,10 +10,10 @@ use std::time::Instant;
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
-use serde::Serialize;
 
-use super::{RenderParams, SkipStats};
-use crate::cache::{Cache, CacheSettings, DiscardCounts};
+use super::params::RenderParams;
+use super::stats::{CacheFrameStats, SkipStats, SparseStats};
+use crate::cache::{Cache, CacheSettings};
 use crate::camera::Camera;
 use crate::frequency::{occluded_bandwidths, pixel_density, ChainInputs, ChainParams};
 use crate::integrate::point::{
@@ -27,66 +27,6 @@ use crate::shading::dimension::AREA_JITTER;
 use crate::shading::{gbuffer, shading_frame, GBuffer, RayCounts, ShadingPoint, World};
 
 use super::coverage::{self, Coverage};
-
-/// Per-frame statistics of the sparse modes.
-#[derive(Clone, Debug, Default, Serialize)]
-pub struct SparseStats {
-    pub pixels_total: usize,
-    /// Pixels with a surface to shade (not background, not mirror-to-sky).
-    pub pixels_shadeable: usize,
-    pub points_initial: usize,
-    pub points_new: usize,
-    pub points_reused: usize,
-    /// Points given to pixels the filter left without neighbours.
-    pub points_holes: usize,
-    /// Newly shaded points whose radiance came out non-finite and was
-    /// zeroed (0 expected; the pixel-level count is `nonfinite_pixels`).
-    pub points_clamped: usize,
-    /// Boundary pixels resolved from sub-pixel rays (`render::coverage`).
-    pub edge_pixels: usize,
-    /// Points shaded for surfaces of boundary pixels that no reconstruction
-    /// stands for (glossy surfaces beside their centre's; counted in
-    /// `shaded_fraction`, not stored in the cache).
-    pub points_edge: usize,
-    /// Newly shaded points (initial + new + holes) over all pixels.
-    pub shaded_fraction: f64,
-    /// Spherical MIS pairs per newly shaded point.
-    pub samples_per_point_mean: f64,
-    pub samples_per_point_max: u32,
-    pub mean_density: f64,
-    pub seconds_gbuffer: f64,
-    pub seconds_initial: f64,
-    pub seconds_density: f64,
-    pub seconds_shade: f64,
-    pub seconds_reconstruct: f64,
-    /// Reprojection, validation and insertion of the cache.
-    pub seconds_cache: f64,
-    /// The cache's frame (mode `cached` only).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub cache: Option<CacheFrameStats>,
-}
-
-/// What the cache did in one frame.
-#[derive(Clone, Debug, Default, Serialize)]
-pub struct CacheFrameStats {
-    /// Points reused from the cache.
-    pub reused: usize,
-    /// reused / (reused + newly shaded).
-    pub reuse_ratio: f64,
-    pub discards: DiscardCounts,
-    pub merged: usize,
-    /// Newly shaded points the cache refused (non-finite position or
-    /// radiance, or a singular object transform): a clamp, 0 expected.
-    pub not_stored: usize,
-    /// Entries after this frame's insertions.
-    pub entries: usize,
-    pub bytes: usize,
-    pub bytes_per_entry: usize,
-    /// (prim, entries, bytes).
-    pub per_prim: Vec<(u32, usize, usize)>,
-    /// Nothing moved since the last frame: initial points were skipped.
-    pub unchanged_frame: bool,
-}
 
 /// The cache's part of a frame: the cache, its validity settings, the time
 /// (seconds) and whether nothing changed since the previous frame.
@@ -174,6 +114,22 @@ struct Shaded {
     skips: SkipStats,
 }
 
+impl Shaded {
+    /// Adds the points' rays, clamps and skips to the frame's and hands the
+    /// points over.
+    fn account(
+        self,
+        rays: &mut RayCounts,
+        stats: &mut SparseStats,
+        skips: &mut SkipStats,
+    ) -> Vec<RadiancePoint> {
+        rays.add(&self.rays);
+        stats.points_clamped += self.clamped;
+        skips.add_points(&self.skips);
+        self.points
+    }
+}
+
 /// Per-pixel frequency inputs computed once from the G-buffer.
 #[derive(Clone, Copy, Default)]
 struct PixelInfo {
@@ -217,9 +173,9 @@ fn curvature(gb: &GBuffer, x: usize, y: usize) -> f32 {
 
 /// The texture factor of a pixel (section 6: multiplied after the filter),
 /// averaged over `samples` jittered camera rays that hit the pixel's group,
-/// as `mis` averages texture x radiance per camera sample. The centre's
-/// value alone aliases every texture edge (killeroo's checker: display RMSE
-/// 0.10 at any budget). Untextured materials cost nothing.
+/// as `mis` averages texture x radiance per camera sample: the centre's
+/// value alone aliases every texture edge at any budget. Untextured
+/// materials cost nothing.
 fn pixel_texture(
     world: &World,
     camera: &Camera,
@@ -463,7 +419,7 @@ fn pixel_inputs(
             let Some(sp) = &gb.pixels[i].shading else {
                 return (PixelInfo::default(), RayCounts::default());
             };
-            let footprint = camera.fov().0 as f32 / w as f32 * sp.distance;
+            let footprint = camera.pixel_angle() * sp.distance;
             let mut texture_rays = RayCounts::default();
             let texture = pixel_texture(
                 world,
@@ -638,11 +594,8 @@ pub fn render_sparse(
         mirror_pixels: gb.pixels.iter().filter(|p| p.through_mirror).count(),
         ..SkipStats::default()
     };
-    let shaded = shade_pixels(ctx, &gb, &init, &vec![init_density; n], &info, None);
-    rays.add(&shaded.rays);
-    stats.points_clamped += shaded.clamped;
-    skips.add_points(&shaded.skips);
-    let mut points = shaded.points;
+    let mut points = shade_pixels(ctx, &gb, &init, &vec![init_density; n], &info, None)
+        .account(&mut rays, &mut stats, &mut skips);
     stats.points_initial = points.len();
     stats.seconds_initial = t1.elapsed().as_secs_f64();
 
@@ -735,12 +688,10 @@ pub fn render_sparse(
 
     // new points where the density is not covered yet
     let t3 = Instant::now();
-    let shaded = shade_pixels(ctx, &gb, &new_pixels, &density, &info, Some(&up));
-    rays.add(&shaded.rays);
-    stats.points_clamped += shaded.clamped;
-    skips.add_points(&shaded.skips);
-    stats.points_new = shaded.points.len();
-    points.extend(shaded.points);
+    let new_points = shade_pixels(ctx, &gb, &new_pixels, &density, &info, Some(&up))
+        .account(&mut rays, &mut stats, &mut skips);
+    stats.points_new = new_points.len();
+    points.extend(new_points);
     stats.seconds_shade = t3.elapsed().as_secs_f64();
 
     // reconstruction (eq. 20-21); pixels left without neighbours get a point
@@ -788,11 +739,8 @@ pub fn render_sparse(
         })
         .collect();
     if !empty.is_empty() {
-        let shaded = shade_pixels(ctx, &gb, &empty, &density, &info, Some(&up));
-        rays.add(&shaded.rays);
-        stats.points_clamped += shaded.clamped;
-        skips.add_points(&shaded.skips);
-        let fill = shaded.points;
+        let fill = shade_pixels(ctx, &gb, &empty, &density, &info, Some(&up))
+            .account(&mut rays, &mut stats, &mut skips);
         for p in &fill {
             rec.rgb[p.pixel as usize] = p.radiance * textures[p.pixel as usize];
             rec.radiance[p.pixel as usize] = p.radiance;
@@ -805,12 +753,10 @@ pub fn render_sparse(
     let edge_radiance = match same_view {
         Some(prev) => prev.edge_radiance.clone(),
         None => {
-            let edge = shade_edge_points(ctx, env_frame, &coverage.points, &info, &density);
-            rays.add(&edge.rays);
-            stats.points_clamped += edge.clamped;
-            skips.add_points(&edge.skips);
-            stats.points_edge = edge.points.len();
-            edge.points.iter().map(|p| p.radiance).collect()
+            let edge = shade_edge_points(ctx, env_frame, &coverage.points, &info, &density)
+                .account(&mut rays, &mut stats, &mut skips);
+            stats.points_edge = edge.len();
+            edge.iter().map(|p| p.radiance).collect()
         }
     };
     coverage::resolve(&coverage, &rec.radiance, &edge_radiance, &mut rec.rgb);

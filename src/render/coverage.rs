@@ -14,12 +14,11 @@
 //!   approximation the filter makes);
 //! - any other surface: a radiance point of its own, shaded on the pixel
 //!   with the rays of that surface ([`Coverage::points`]). Glossy radiance
-//!   can change completely within a pixel near a silhouette (killeroo's
-//!   knot: a neighbour's highlight read by the rays beside it put 1-5 into
-//!   pixels whose reference is 0.15-0.25), so it is never carried over.
+//!   can change completely within a pixel near a silhouette (a neighbour's
+//!   highlight is not this pixel's), so it is never carried over.
 //!
-//! `tests/coverage.rs` measures what it buys on the silhouettes (display
-//! RMSE about a third of the centre-only image's on car and helico).
+//! `tests/coverage.rs` measures what it buys on the silhouettes
+//! (docs/method.md has the numbers).
 //!
 //! Owns: finding boundary pixels in the G-buffer, tracing their sub-pixel
 //! rays and deciding where each reads its radiance (once per G-buffer), and

@@ -6,13 +6,14 @@
 pub mod adaptive;
 pub mod coverage;
 pub mod params;
+pub mod stats;
 
 pub use params::{Ablations, Mode, RenderParams};
+pub use stats::{CacheFrameStats, CommitReport, FrameStats, SkipStats, SparseStats, StageSeconds};
 
 use std::time::Instant;
 
 use glam::Vec2;
-use serde::Serialize;
 
 use crate::cache::Cache;
 use crate::camera::Camera;
@@ -21,11 +22,11 @@ use crate::integrate::{shade, SampleStream};
 use crate::light::bandwidth::EnvBandwidth;
 use crate::math::sampler::Sampler;
 use crate::output::{Aov, FrameImage};
-use crate::scene::{ChangeSet, ChangeTracker, Scene};
+use crate::scene::{ChangeTracker, Scene};
 use crate::shading::tiles::map_pixels;
 use crate::shading::{RayCounts, World, WorldError};
-use crate::trace::{CommitStats, Ray};
-use adaptive::{render_sparse, reuse_unchanged, CacheStep, SparseFrame, SparseStats, Unchanged};
+use crate::trace::Ray;
+use adaptive::{render_sparse, reuse_unchanged, CacheStep, SparseFrame, Unchanged};
 
 /// Anything that stops a render.
 #[derive(Debug, thiserror::Error)]
@@ -55,111 +56,6 @@ fn environment_mean_luminance(env: &crate::light::EnvMap) -> f64 {
         sum / weight
     } else {
         0.0
-    }
-}
-
-/// Seconds spent per stage of a frame.
-#[derive(Clone, Copy, Debug, Default, Serialize)]
-pub struct StageSeconds {
-    pub scene: f64,
-    pub commit: f64,
-    pub render: f64,
-    pub total: f64,
-}
-
-/// Per-frame statistics (the stats JSON).
-#[derive(Clone, Debug, Serialize)]
-pub struct FrameStats {
-    pub frame: i64,
-    pub mode: Mode,
-    pub width: usize,
-    pub height: usize,
-    pub spp: u32,
-    pub rays: RayCounts,
-    pub rays_total: u64,
-    pub rays_per_second: f64,
-    pub seconds: StageSeconds,
-    pub changes: ChangeSet,
-    pub commit: CommitReport,
-    /// Pixels whose radiance came out non-finite and were zeroed (should be 0).
-    pub nonfinite_pixels: u64,
-    /// The sparse modes' points, densities and stage times.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub sparse: Option<SparseStats>,
-    /// Work the frame skipped because the scene did not need it.
-    pub skips: SkipStats,
-}
-
-/// What a frame skipped because the scene did not need it (the stats'
-/// `skips`). Point and pixel counters are the sparse modes' (0 in `mis`,
-/// which has no radiance points); cache counters are `cached`'s.
-#[derive(Clone, Copy, Debug, Default, Serialize)]
-pub struct SkipStats {
-    /// Velocities (receivers', occluders') and the occluders' part of B_t
-    /// are evaluated: something in the shot moves (prims or the dome).
-    /// False on a static shot, and in `mis`, which never needs them.
-    pub velocity_work: bool,
-    /// Newly shaded points that evaluated no velocity (all of them on a
-    /// static shot, none on an animated one).
-    pub points_without_velocity_work: usize,
-    pub points_with_velocity_work: usize,
-    /// Newly shaded points whose BRDF cone is Lambert's fixed hemisphere:
-    /// no lobe fit (the environment bandwidth is looked up once over the
-    /// hemisphere), and their cache entries skip the view-cone test.
-    pub cone_fits_skipped: usize,
-    /// Cache entries that reached the view-cone test and skipped it
-    /// (view-independent radiance).
-    pub angular_tests_skipped: usize,
-    /// Pixels whose camera ray reflected off a mirror: the G-buffer follows
-    /// it to the reflected surface (or the environment) instead of
-    /// integrating the mirror's hemisphere.
-    pub mirror_pixels: usize,
-    /// Newly shaded points on a surface seen through a mirror.
-    pub mirror_points: usize,
-    /// Hemispherical MIS pairs spent on mirror surfaces themselves (0:
-    /// mirrors are traced, never integrated).
-    pub mirror_surface_samples: u64,
-    /// Newly shaded points that took one cosine-weighted sample because the
-    /// environment is constant and nothing occludes them
-    /// (`integrate::point::constant_environment_sample`).
-    pub constant_environment_single_sample: usize,
-    /// Nothing to rebuild, update or commit in the acceleration structures.
-    pub acceleration_commit_skipped: bool,
-    /// The change set is empty (not the first frame): in `cached` no
-    /// initial and no new points are shaded, every valid entry is reused.
-    pub unchanged_frame: bool,
-    /// `cached`: validation, density and reconstruction were the previous
-    /// frame's (`RenderParams::reuse_unchanged`); only environment pixels
-    /// were traced.
-    pub frame_reused: bool,
-}
-
-impl SkipStats {
-    /// Adds the per-point counters of `o`.
-    pub fn add_points(&mut self, o: &SkipStats) {
-        self.points_without_velocity_work += o.points_without_velocity_work;
-        self.points_with_velocity_work += o.points_with_velocity_work;
-        self.cone_fits_skipped += o.cone_fits_skipped;
-        self.mirror_points += o.mirror_points;
-        self.mirror_surface_samples += o.mirror_surface_samples;
-        self.constant_environment_single_sample += o.constant_environment_single_sample;
-    }
-}
-
-#[derive(Clone, Copy, Debug, Default, Serialize)]
-pub struct CommitReport {
-    pub meshes_rebuilt: u32,
-    pub instances_updated: u32,
-    pub top_level_committed: bool,
-}
-
-impl From<CommitStats> for CommitReport {
-    fn from(c: CommitStats) -> Self {
-        CommitReport {
-            meshes_rebuilt: c.meshes_rebuilt,
-            instances_updated: c.instances_updated,
-            top_level_committed: c.top_level_committed,
-        }
     }
 }
 
@@ -194,10 +90,34 @@ pub struct Renderer<'s> {
 #[derive(Clone, Copy, Default)]
 struct PixelOut {
     rgb: [f32; 3],
-    depth: f32,
-    normal: [f32; 3],
-    object: f32,
+    primary: PrimaryHit,
     nonfinite: bool,
+}
+
+/// The primary hit of a pixel, for the AOVs every mode writes.
+#[derive(Clone, Copy, Default)]
+struct PrimaryHit {
+    /// Camera depth along the view axis (+inf: nothing hit).
+    depth: f32,
+    /// World shading normal.
+    normal: [f32; 3],
+    /// Prim index (-1: nothing hit).
+    object: f32,
+}
+
+/// The AOVs `Z`, `N` and `objectId`, in scanline order.
+fn push_primary_aovs(image: &mut FrameImage, hits: &[PrimaryHit]) {
+    image
+        .aovs
+        .push(Aov::scalar("Z", hits.iter().map(|h| h.depth).collect()));
+    image.aovs.push(Aov::vector(
+        "N",
+        hits.iter().flat_map(|h| h.normal).collect(),
+    ));
+    image.aovs.push(Aov::scalar(
+        "objectId",
+        hits.iter().map(|h| h.object).collect(),
+    ));
 }
 
 impl<'s> Renderer<'s> {
@@ -328,8 +248,11 @@ impl<'s> Renderer<'s> {
         let sampler = Sampler::new(self.params.sampling.seed, frame as u32, pixel);
         let mut sum = glam::Vec3::ZERO;
         let mut out = PixelOut {
-            depth: f32::INFINITY,
-            object: -1.0,
+            primary: PrimaryHit {
+                depth: f32::INFINITY,
+                normal: [0.0; 3],
+                object: -1.0,
+            },
             ..Default::default()
         };
         for i in 0..self.params.sampling.spp {
@@ -341,9 +264,11 @@ impl<'s> Renderer<'s> {
             let l = match world.intersect(&ray) {
                 Some(s) => {
                     if i == 0 {
-                        out.depth = s.t * cr.dir.dot(camera.forward());
-                        out.normal = s.ns.to_array();
-                        out.object = s.prim as f32;
+                        out.primary = PrimaryHit {
+                            depth: s.t * cr.dir.dot(camera.forward()),
+                            normal: s.ns.to_array(),
+                            object: s.prim as f32,
+                        };
                     }
                     shade(world, &s, -cr.dir, &mut stream, 0, rays)
                 }
@@ -442,19 +367,17 @@ impl<'s> Renderer<'s> {
                 }
             })
             .collect();
-        let gb = &sparse.gbuffer;
-        image.aovs.push(Aov::scalar(
-            "Z",
-            gb.pixels.iter().map(|p| p.depth).collect(),
-        ));
-        image.aovs.push(Aov::vector(
-            "N",
-            gb.pixels.iter().flat_map(|p| p.normal.to_array()).collect(),
-        ));
-        image.aovs.push(Aov::scalar(
-            "objectId",
-            gb.pixels.iter().map(|p| p.object).collect(),
-        ));
+        let primary: Vec<PrimaryHit> = sparse
+            .gbuffer
+            .pixels
+            .iter()
+            .map(|p| PrimaryHit {
+                depth: p.depth,
+                normal: p.normal.to_array(),
+                object: p.object,
+            })
+            .collect();
+        push_primary_aovs(&mut image, &primary);
         image
             .aovs
             .push(Aov::scalar("density", sparse.density.clone()));
@@ -483,17 +406,8 @@ impl<'s> Renderer<'s> {
         let (w, h) = (self.params.width, self.params.height);
         let mut image = FrameImage::new(w, h);
         image.rgb = pixels.iter().map(|p| p.rgb).collect();
-        image
-            .aovs
-            .push(Aov::scalar("Z", pixels.iter().map(|p| p.depth).collect()));
-        image.aovs.push(Aov::vector(
-            "N",
-            pixels.iter().flat_map(|p| p.normal).collect(),
-        ));
-        image.aovs.push(Aov::scalar(
-            "objectId",
-            pixels.iter().map(|p| p.object).collect(),
-        ));
+        let primary: Vec<PrimaryHit> = pixels.iter().map(|p| p.primary).collect();
+        push_primary_aovs(&mut image, &primary);
         image
     }
 }

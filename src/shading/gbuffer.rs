@@ -31,7 +31,18 @@ pub struct ShadingPoint {
     pub distance: f32,
 }
 
+/// Smallest |n . wo| a pixel's footprint is foreshortened by (about 78
+/// degrees): the footprint of a grazing pixel is long, not infinite.
+pub const MIN_FORESHORTENING: f32 = 0.2;
+
 impl ShadingPoint {
+    /// World size of one pixel on this surface, foreshortened by
+    /// `cos_view` = |n . wo| (at most 1 / [`MIN_FORESHORTENING`] times), an
+    /// upper bound off the optical axis (see [`Camera::pixel_pitch`]).
+    pub fn pixel_footprint(&self, camera: &Camera, cos_view: f32) -> f64 {
+        camera.pixel_pitch() * self.distance as f64 / cos_view.max(MIN_FORESHORTENING) as f64
+    }
+
     /// Points are only ever blended with points of the same group: same
     /// object, seen directly or through the same mirror.
     pub fn group(&self) -> u64 {

@@ -1,0 +1,176 @@
+//! What a frame reports (its stats JSON, `schemas/stats.schema.json`): the
+//! rays it traced, seconds per stage, what changed and what the commit
+//! rebuilt, the work it skipped, and the sparse modes' points and cache.
+
+use serde::Serialize;
+
+use super::params::Mode;
+use crate::cache::DiscardCounts;
+use crate::scene::ChangeSet;
+use crate::shading::RayCounts;
+use crate::trace::CommitStats;
+
+/// Seconds spent per stage of a frame.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct StageSeconds {
+    pub scene: f64,
+    pub commit: f64,
+    pub render: f64,
+    pub total: f64,
+}
+
+/// Per-frame statistics (the stats JSON).
+#[derive(Clone, Debug, Serialize)]
+pub struct FrameStats {
+    pub frame: i64,
+    pub mode: Mode,
+    pub width: usize,
+    pub height: usize,
+    pub spp: u32,
+    pub rays: RayCounts,
+    pub rays_total: u64,
+    pub rays_per_second: f64,
+    pub seconds: StageSeconds,
+    pub changes: ChangeSet,
+    pub commit: CommitReport,
+    /// Pixels whose radiance came out non-finite and were zeroed (should be 0).
+    pub nonfinite_pixels: u64,
+    /// The sparse modes' points, densities and stage times.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sparse: Option<SparseStats>,
+    /// Work the frame skipped because the scene did not need it.
+    pub skips: SkipStats,
+}
+
+/// What a frame skipped because the scene did not need it (the stats'
+/// `skips`). Point and pixel counters are the sparse modes' (0 in `mis`,
+/// which has no radiance points); cache counters are `cached`'s.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct SkipStats {
+    /// Velocities (receivers', occluders') and the occluders' part of B_t
+    /// are evaluated: something in the shot moves (prims or the dome).
+    /// False on a static shot, and in `mis`, which never needs them.
+    pub velocity_work: bool,
+    /// Newly shaded points that evaluated no velocity (all of them on a
+    /// static shot, none on an animated one).
+    pub points_without_velocity_work: usize,
+    pub points_with_velocity_work: usize,
+    /// Newly shaded points whose BRDF cone is Lambert's fixed hemisphere:
+    /// no lobe fit (the environment bandwidth is looked up once over the
+    /// hemisphere), and their cache entries skip the view-cone test.
+    pub cone_fits_skipped: usize,
+    /// Cache entries that reached the view-cone test and skipped it
+    /// (view-independent radiance).
+    pub angular_tests_skipped: usize,
+    /// Pixels whose camera ray reflected off a mirror: the G-buffer follows
+    /// it to the reflected surface (or the environment) instead of
+    /// integrating the mirror's hemisphere.
+    pub mirror_pixels: usize,
+    /// Newly shaded points on a surface seen through a mirror.
+    pub mirror_points: usize,
+    /// Hemispherical MIS pairs spent on mirror surfaces themselves (0:
+    /// mirrors are traced, never integrated).
+    pub mirror_surface_samples: u64,
+    /// Newly shaded points that took one cosine-weighted sample because the
+    /// environment is constant and nothing occludes them
+    /// (`integrate::point::constant_environment_sample`).
+    pub constant_environment_single_sample: usize,
+    /// Nothing to rebuild, update or commit in the acceleration structures.
+    pub acceleration_commit_skipped: bool,
+    /// The change set is empty (not the first frame): in `cached` no
+    /// initial and no new points are shaded, every valid entry is reused.
+    pub unchanged_frame: bool,
+    /// `cached`: validation, density and reconstruction were the previous
+    /// frame's (`RenderParams::reuse_unchanged`); only environment pixels
+    /// were traced.
+    pub frame_reused: bool,
+}
+
+impl SkipStats {
+    /// Adds the per-point counters of `o`.
+    pub fn add_points(&mut self, o: &SkipStats) {
+        self.points_without_velocity_work += o.points_without_velocity_work;
+        self.points_with_velocity_work += o.points_with_velocity_work;
+        self.cone_fits_skipped += o.cone_fits_skipped;
+        self.mirror_points += o.mirror_points;
+        self.mirror_surface_samples += o.mirror_surface_samples;
+        self.constant_environment_single_sample += o.constant_environment_single_sample;
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct CommitReport {
+    pub meshes_rebuilt: u32,
+    pub instances_updated: u32,
+    pub top_level_committed: bool,
+}
+
+impl From<CommitStats> for CommitReport {
+    fn from(c: CommitStats) -> Self {
+        CommitReport {
+            meshes_rebuilt: c.meshes_rebuilt,
+            instances_updated: c.instances_updated,
+            top_level_committed: c.top_level_committed,
+        }
+    }
+}
+
+/// Per-frame statistics of the sparse modes.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SparseStats {
+    pub pixels_total: usize,
+    /// Pixels with a surface to shade (not background, not mirror-to-sky).
+    pub pixels_shadeable: usize,
+    pub points_initial: usize,
+    pub points_new: usize,
+    pub points_reused: usize,
+    /// Points given to pixels the filter left without neighbours.
+    pub points_holes: usize,
+    /// Newly shaded points whose radiance came out non-finite and was
+    /// zeroed (0 expected; the pixel-level count is `nonfinite_pixels`).
+    pub points_clamped: usize,
+    /// Boundary pixels resolved from sub-pixel rays (`render::coverage`).
+    pub edge_pixels: usize,
+    /// Points shaded for surfaces of boundary pixels that no reconstruction
+    /// stands for (glossy surfaces beside their centre's; counted in
+    /// `shaded_fraction`, not stored in the cache).
+    pub points_edge: usize,
+    /// Newly shaded points (initial + new + holes) over all pixels.
+    pub shaded_fraction: f64,
+    /// Spherical MIS pairs per newly shaded point.
+    pub samples_per_point_mean: f64,
+    pub samples_per_point_max: u32,
+    pub mean_density: f64,
+    pub seconds_gbuffer: f64,
+    pub seconds_initial: f64,
+    pub seconds_density: f64,
+    pub seconds_shade: f64,
+    pub seconds_reconstruct: f64,
+    /// Reprojection, validation and insertion of the cache.
+    pub seconds_cache: f64,
+    /// The cache's frame (mode `cached` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cache: Option<CacheFrameStats>,
+}
+
+/// What the cache did in one frame.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct CacheFrameStats {
+    /// Points reused from the cache.
+    pub reused: usize,
+    /// reused / (reused + newly shaded).
+    pub reuse_ratio: f64,
+    pub discards: DiscardCounts,
+    pub merged: usize,
+    /// Newly shaded points the cache refused (non-finite position or
+    /// radiance, or a singular object transform): a clamp, 0 expected.
+    pub not_stored: usize,
+    /// Entries after this frame's insertions.
+    pub entries: usize,
+    pub bytes: usize,
+    pub bytes_per_entry: usize,
+    /// (prim, entries, bytes).
+    pub per_prim: Vec<(u32, usize, usize)>,
+    /// Nothing moved since the last frame: initial points were skipped.
+    pub unchanged_frame: bool,
+}
