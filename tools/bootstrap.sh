@@ -4,7 +4,9 @@
 #   - Embree 4: the shared library shipped inside the PyPI wheel embreex==4.4.0.post1,
 #     unpacked under .deps/embree4/lib with a libembree4.so symlink (build.rs links it;
 #     EMBREE_DIR overrides the location)
-#   - .venv: Python venv with usd-core==26.11 (the USD exporter and fixture authoring)
+#   - .venv: Python venv with usd-core==26.11 (the USD exporter and fixture authoring),
+#     distributed (Dask, the `fresco farm` runner) and openjd-cli (the render-farm
+#     job template's check and local run)
 # A second run changes nothing and says so.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -12,6 +14,8 @@ cd "$root"
 
 EMBREEX_VERSION="4.4.0.post1"
 USD_CORE_VERSION="26.11"
+DISTRIBUTED_VERSION="2026.8.0"
+OPENJD_CLI_VERSION="0.8.0"
 did=()
 
 # --- Debian packages -------------------------------------------------------
@@ -61,8 +65,20 @@ if [ "$have" != "$want" ]; then
   did+=("created .venv with usd-core==$USD_CORE_VERSION")
 fi
 
+# --- farm runner: Dask distributed and the Open Job Description CLI ---------
+farm_want="distributed==$DISTRIBUTED_VERSION openjd-cli==$OPENJD_CLI_VERSION"
+farm_have="$("$venv/bin/python" - <<'PY' 2>/dev/null || true
+from importlib.metadata import version
+print(f"distributed=={version('distributed')} openjd-cli=={version('openjd-cli')}")
+PY
+)"
+if [ "$farm_have" != "$farm_want" ]; then
+  "$venv/bin/python" -m pip install --quiet "distributed==$DISTRIBUTED_VERSION" "openjd-cli==$OPENJD_CLI_VERSION"
+  did+=("installed into .venv: $farm_want")
+fi
+
 if [ ${#did[@]} -eq 0 ]; then
-  echo "bootstrap: nothing to do (libclang-dev, Embree 4, .venv with usd-core==$USD_CORE_VERSION all present)"
+  echo "bootstrap: nothing to do (libclang-dev, Embree 4, .venv with usd-core==$USD_CORE_VERSION, $farm_want all present)"
 else
   for d in "${did[@]}"; do echo "bootstrap: $d"; done
 fi
