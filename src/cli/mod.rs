@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod compare;
 pub mod expect;
+pub mod farm;
 pub mod frames;
 pub mod inspect;
 pub mod mitsuba;
@@ -48,6 +49,8 @@ pub enum Command {
     Compare(compare::CompareArgs),
     /// Write one frame as a Mitsuba 3 scene (XML + PLY) for cross-checking.
     Mitsuba(mitsuba::MitsubaArgs),
+    /// Render a shot in chunks on Dask distributed (a local cluster or `--scheduler`), merged into one summary.
+    Farm(farm::FarmArgs),
     /// Run time against error: references, tracer throughput, each mode's ladder, Mitsuba 3.
     Bench(bench::BenchArgs),
 }
@@ -65,6 +68,7 @@ pub fn main() -> ExitCode {
         Command::Compare(args) => compare::run(args),
         Command::Mitsuba(args) => mitsuba::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Farm(args) => farm::run(args),
         Command::Inspect { shot, frames, json } => {
             let scene = match Scene::load(&shot) {
                 Ok(s) => s,

@@ -80,6 +80,10 @@ pub struct RenderArgs {
     /// Exposure (stops) of the PNG previews.
     #[arg(long, default_value_t = 0.0)]
     pub preview_exposure: f32,
+    /// Where the shot summary goes (default: beside the frames,
+    /// `NAME.summary.json`); the chunks of a farm render each get their own.
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
 }
 
 pub fn parse_resolution(s: &str) -> Result<(usize, usize), String> {
@@ -313,7 +317,11 @@ fn render_frames(
         frames_skipped: &skipped,
         per_frame: &all_stats,
     };
-    if let Err(e) = write_json(&summary_path(pattern), &summary) {
+    let summary_file = args
+        .summary
+        .clone()
+        .unwrap_or_else(|| summary_path(pattern));
+    if let Err(e) = write_json(&summary_file, &summary) {
         return fail(e);
     }
     if !violations.is_empty() {
