@@ -7,8 +7,8 @@ because an attempt whose worker is killed leaves no other trace: the
 scheduler re-runs the task elsewhere and the client only ever sees the last
 attempt. The runner merges these logs into the shot's summary.
 
-The runner pickles this module by value, so the workers need nothing of the
-repository on their path; they need the fresco binary and the shared folder
+The runner has this module pickled by value, so the workers need nothing of
+the repository on their path; they need the fresco binary and the shared folder
 at the same paths as the machine that started the farm.
 """
 
@@ -22,10 +22,6 @@ import time
 # cannot help). Anything else, a crash or a signal, is worth another attempt.
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
-
-
-class ChunkFailed(RuntimeError):
-    """A render that crashed or was killed; Dask retries the task."""
 
 
 def chunk_name(first, last):
@@ -76,7 +72,8 @@ def render_chunk(job, first, last, warmup):
     """Renders frames first..last; returns how the render ended.
 
     Exit 0 and exit 2 (bad input) are returned; any other ending raises
-    ChunkFailed so that Dask runs the task again.
+    RuntimeError so that Dask runs the task again (a builtin, which any
+    client unpickles).
     """
     log = attempts_log(job["chunks_dir"], first, last)
     attempt = 1 + sum(1 for r in read_attempts(log) if r.get("event") == "start")
@@ -104,7 +101,7 @@ def render_chunk(job, first, last, warmup):
         "seconds": seconds, "error": errors[-1] if errors else None, **where,
     })
     if done.returncode not in (EXIT_OK, EXIT_BAD_INPUT):
-        raise ChunkFailed(
+        raise RuntimeError(
             f"frames {first}-{last}: fresco render exited {done.returncode}"
             + (f": {errors[-1]}" if errors else "")
         )

@@ -71,6 +71,15 @@ def connect(job):
     return Client(cluster), cluster
 
 
+def render_chunk(job, first, last, warmup):
+    """The task. Defined here, in `__main__`, because Dask pickles a graph
+    that mentions `__main__` with cloudpickle, which then carries
+    `chunk_task` by value (registered below); a graph naming only
+    importable functions is pickled by reference, which a worker started
+    elsewhere cannot resolve."""
+    return chunk_task.render_chunk(job, first, last, warmup)
+
+
 class Progress:
     """Chunks and frames done, on one line rewritten in place on a terminal,
     a line per change otherwise."""
@@ -135,7 +144,7 @@ def run(job):
             if os.path.exists(log):
                 os.remove(log)
             future = client.submit(
-                chunk_task.render_chunk, job, first, last, warmup,
+                render_chunk, job, first, last, warmup,
                 key=f"fresco-chunk-{first}-{last}-{os.getpid()}-{time.time_ns()}",
                 retries=job["retries"], pure=False,
             )
@@ -154,7 +163,9 @@ def run(job):
                 except Exception as e:  # a chunk out of retries: say which, go on with the rest
                     log = chunk_task.attempts_log(job["chunks_dir"], first, last)
                     tries = sum(r.get("event") == "start" for r in chunk_task.read_attempts(log))
-                    failures.append(f"frames {first}-{last} failed after {tries} attempts: {e}")
+                    failures.append(
+                        f"frames {first}-{last} failed after {tries} attempts: {' '.join(str(e).split())}"
+                    )
                     continue
                 if result["exit"] != chunk_task.EXIT_OK:
                     failures.append(f"frames {first}-{last}: {result['error'] or 'fresco render exited 2'}")
