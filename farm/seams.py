@@ -3,10 +3,12 @@
 For every K it renders the shot with `fresco farm --chunk N --warmup K` (the
 embedded local cluster) and compares each frame with one `fresco render` of
 the whole range: whether every channel is bit-identical, and the RMSE of the
-beauty (linear RGB) at chunk-boundary frames (the first frame of every chunk
-but the first) against in-chunk frames (the others of those chunks; the first
-chunk starts cold like the uninterrupted render and always matches). Prints
-a Markdown table.
+beauty (linear RGB). Chunks whose warm-up reaches back to the range's first
+frame (the first chunk, and any chunk with K >= its distance from the start)
+see the frames an uninterrupted render saw and are counted apart; for the
+others the table gives the RMSE at their first frame (the seam) and at their
+other frames. The last row is the same render with the next seed, the size of
+the noise the seams are to be read against. Prints a Markdown table.
 
     .venv/bin/python farm/seams.py fixtures/shots/helico.usda --frames 1-24 \
         --chunk 6 --warmups 0,1,2,4,8 --res 64x36
@@ -59,32 +61,43 @@ def main():
     p.add_argument("--fresco", default=os.path.join(REPO, "target/release/fresco"))
     a = p.parse_args()
     first, last = (int(x) for x in a.frames.split("-"))
-    flags = ["--frames", a.frames, "--res", a.res, "--mode", a.mode, "--seed", a.seed,
-             "--quiet", "--no-preview"]
-    boundaries = set(range(first + a.chunk, last + 1, a.chunk))
-    in_chunk = set(range(first + a.chunk, last + 1)) - boundaries
+    flags = ["--frames", a.frames, "--res", a.res, "--mode", a.mode, "--quiet", "--no-preview"]
+    chunk_starts = range(first, last + 1, a.chunk)
+    all_frames = range(first, last + 1)
     print(f"{a.shot}, frames {a.frames} in chunks of {a.chunk}, {a.res}, {a.mode}\n")
-    print("| warm-up K | frames bit-identical | boundary frames RMSE (mean / max) | in-chunk frames RMSE (mean / max) |")
-    print("|---:|---:|---:|---:|")
+    print("| warm-up K | frames bit-identical | of which in chunks warmed from the start | "
+          "seam frames RMSE (mean / max) | other frames RMSE (mean / max) |")
+    print("|---:|---:|---:|---:|---:|")
     with tempfile.TemporaryDirectory() as tmp:
-        full = os.path.join(tmp, "full.####.exr")
-        fresco(a.fresco, "render", a.shot, *flags, "--threads", "1", "-o", full)
-        reference = {f: channels(full.replace("####", f"{f:04d}")) for f in range(first, last + 1)}
-        for k in (int(x) for x in a.warmups.split(",")):
-            out = os.path.join(tmp, f"k{k}", "s.####.exr")
-            fresco(a.fresco, "farm", a.shot, *flags, "--chunk", str(a.chunk), "--warmup", str(k),
-                   "-o", out)
-            same, errors = 0, {}
-            for f in range(first, last + 1):
-                img = channels(out.replace("####", f"{f:04d}"))
-                same += identical(img, reference[f])
-                errors[f] = rgb_rmse(img, reference[f])
+        def render(name, seed):
+            pattern = os.path.join(tmp, name + ".####.exr")
+            fresco(a.fresco, "render", a.shot, *flags, "--seed", seed, "--threads", "1", "-o", pattern)
+            return {f: channels(pattern.replace("####", f"{f:04d}")) for f in all_frames}
+
+        reference = render("full", a.seed)
+
+        def row(label, images, warmup):
+            # a chunk is warmed from the start when its warm-up reaches the range's first frame
+            cold = [c for c in chunk_starts if warmup is None or min(warmup, c - first) < c - first]
+            seams = set(cold)
+            others = {f for c in cold for f in range(c + 1, min(c + a.chunk, last + 1))}
+            warm = set(all_frames) - seams - others
+            errors = {f: rgb_rmse(images[f], reference[f]) for f in all_frames}
+            same = {f for f in all_frames if identical(images[f], reference[f])}
 
             def stat(frames):
                 e = [errors[f] for f in frames]
                 return f"{np.mean(e):.5f} / {max(e):.5f}" if e else "-"
 
-            print(f"| {k} | {same}/{last - first + 1} | {stat(boundaries)} | {stat(in_chunk)} |", flush=True)
+            print(f"| {label} | {len(same)}/{len(all_frames)} | {len(same & warm)}/{len(warm)} | "
+                  f"{stat(seams)} | {stat(others)} |", flush=True)
+
+        for k in (int(x) for x in a.warmups.split(",")):
+            out = os.path.join(tmp, f"k{k}", "s.####.exr")
+            fresco(a.fresco, "farm", a.shot, *flags, "--seed", a.seed, "--chunk", str(a.chunk),
+                   "--warmup", str(k), "-o", out)
+            row(str(k), {f: channels(out.replace("####", f"{f:04d}")) for f in all_frames}, k)
+        row(f"uninterrupted, seed {int(a.seed) + 1}", render("noise", str(int(a.seed) + 1)), None)
 
 
 if __name__ == "__main__":

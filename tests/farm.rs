@@ -347,8 +347,10 @@ fn bad_input_is_refused_by_name_before_anything_is_written() {
     let mut cmd = farm(&out, "h", &["--scheduler", &silent, "--connect-timeout", "3"]);
     refused(d, cmd, &format!("fresco farm: error: --scheduler {silent}: no scheduler answered within 3 s"));
 
-    cmd = farm(&out, "h", &["--chunk", "0"]);
-    refused(d, cmd, "--chunk");
+    cmd = fresco();
+    cmd.args(["farm", shot("helico.usda").to_str().unwrap(), "--chunk", "0"])
+        .args(["-o", out.join("h.####.exr").to_str().unwrap()]);
+    refused(d, cmd, "invalid value '0' for '--chunk <N>': a chunk is a whole number of frames, at least 1");
 
     cmd = fresco();
     cmd.args(["farm", shot("helico.usda").to_str().unwrap(), "--frames", "20-30"])
@@ -365,6 +367,24 @@ fn bad_input_is_refused_by_name_before_anything_is_written() {
     std::fs::write(&file, "").unwrap();
     cmd = farm(&file.join("sub"), "h", &[]);
     refused(d, cmd, &format!("{} is not a folder", file.display()));
+
+    // a Python without Dask (the system's, where it has none); a scene JSON
+    // needs no usd-core to load
+    let has_dask = Command::new("python3")
+        .args(["-c", "import distributed"])
+        .stderr(Stdio::null())
+        .status()
+        .map_or(true, |s| s.success());
+    if !has_dask {
+        let (scene, bin) = minimal_scene();
+        let scenes = tempfile::tempdir().unwrap();
+        let json = write_scene(scenes.path(), &scene, &bin);
+        cmd = fresco();
+        cmd.args(["farm", json.to_str().unwrap(), "--chunk", "2", "--res", RES])
+            .args(["-o", out.join("m.####.exr").to_str().unwrap()])
+            .env("FRESCO_PYTHON", "python3");
+        refused(d, cmd, "has no 'distributed' (Dask); run tools/bootstrap.sh");
+    }
 
     // a read-only folder (root writes anywhere, so only where the test is not root)
     let locked = d.join("locked");

@@ -23,7 +23,7 @@ pub struct FarmArgs {
     #[command(flatten)]
     pub render: RenderArgs,
     /// Frames per chunk (one task each).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_name = "N", value_parser = chunk_size)]
     pub chunk: u64,
     /// Dask scheduler to send the chunks to, e.g. `tcp://HOST:8786` (default:
     /// a local cluster of cores / --threads worker processes).
@@ -36,6 +36,13 @@ pub struct FarmArgs {
     /// Seconds to wait for the scheduler to answer.
     #[arg(long, default_value_t = 10.0)]
     pub connect_timeout: f64,
+}
+
+fn chunk_size(s: &str) -> Result<u64, String> {
+    match s.parse::<u64>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err("a chunk is a whole number of frames, at least 1".into()),
+    }
 }
 
 /// An error for the exit code 2 path, named after the subcommand as the
