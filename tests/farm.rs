@@ -55,7 +55,13 @@ impl Cluster {
         let address = format!("tcp://127.0.0.1:{port}");
         let log = |name: &str| Stdio::from(std::fs::File::create(logs.join(name)).unwrap());
         let scheduler = Command::new(venv_bin("dask"))
-            .args(["scheduler", "--host", "127.0.0.1", "--port", &port.to_string()])
+            .args([
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                &port.to_string(),
+            ])
             .arg("--no-dashboard")
             .stdout(log("scheduler.out"))
             .stderr(log("scheduler.err"))
@@ -70,7 +76,13 @@ impl Cluster {
             // no nanny: the worker is this process, so killing it loses the worker
             let w = Command::new(venv_bin("dask"))
                 .args(["worker", &cluster.address, "--nthreads", "1", "--no-nanny"])
-                .args(["--host", "127.0.0.1", "--no-dashboard", "--name", &format!("w{i}")])
+                .args([
+                    "--host",
+                    "127.0.0.1",
+                    "--no-dashboard",
+                    "--name",
+                    &format!("w{i}"),
+                ])
                 .stdout(log(&format!("worker{i}.out")))
                 .stderr(log(&format!("worker{i}.err")))
                 .spawn()
@@ -82,7 +94,11 @@ impl Cluster {
             .args([&cluster.address, &workers.to_string()])
             .output()
             .unwrap();
-        assert!(ready.status.success(), "cluster did not come up: {}", text(&ready));
+        assert!(
+            ready.status.success(),
+            "cluster did not come up: {}",
+            text(&ready)
+        );
         cluster
     }
 }
@@ -113,7 +129,12 @@ fn frame(dir: &Path, name: &str, f: i64) -> PathBuf {
 /// One uninterrupted `fresco render` of helico's `frames` into `dir/ref.####.exr`.
 fn reference(dir: &Path, frames: &str) {
     let out = fresco()
-        .args(["render", shot("helico.usda").to_str().unwrap(), "--frames", frames])
+        .args([
+            "render",
+            shot("helico.usda").to_str().unwrap(),
+            "--frames",
+            frames,
+        ])
         .args(["--res", RES, "--quiet", "--no-preview", "--threads", "1"])
         .args(["-o", dir.join("ref.####.exr").to_str().unwrap()])
         .output()
@@ -123,17 +144,33 @@ fn reference(dir: &Path, frames: &str) {
 
 fn farm(dir: &Path, name: &str, extra: &[&str]) -> Command {
     let mut cmd = fresco();
-    cmd.args(["farm", shot("helico.usda").to_str().unwrap(), "--frames", "1-24"])
-        .args(["--res", RES, "--no-preview", "--chunk", "6", "--warmup", "24"])
-        .args(["-o", dir.join(format!("{name}.####.exr")).to_str().unwrap()])
-        .args(extra);
+    cmd.args([
+        "farm",
+        shot("helico.usda").to_str().unwrap(),
+        "--frames",
+        "1-24",
+    ])
+    .args([
+        "--res",
+        RES,
+        "--no-preview",
+        "--chunk",
+        "6",
+        "--warmup",
+        "24",
+    ])
+    .args(["-o", dir.join(format!("{name}.####.exr")).to_str().unwrap()])
+    .args(extra);
     cmd
 }
 
 fn assert_frames_match_reference(dir: &Path, name: &str, frames: std::ops::RangeInclusive<i64>) {
     for f in frames {
         let p = frame(dir, name, f);
-        assert!(p.with_extension("json").is_file(), "frame {f}: stats missing");
+        assert!(
+            p.with_extension("json").is_file(),
+            "frame {f}: stats missing"
+        );
         assert!(
             channels(&p) == channels(&frame(dir, "ref", f)),
             "frame {f} differs from the uninterrupted render"
@@ -161,7 +198,9 @@ fn four_chunks_on_two_workers_match_one_render_and_a_rerun_skips_them() {
     let d = dir.path();
     let cluster = Cluster::start(2, d);
     reference(d, "1-24");
-    let out = farm(d, "h", &["--scheduler", &cluster.address]).output().unwrap();
+    let out = farm(d, "h", &["--scheduler", &cluster.address])
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", text(&out));
     assert_frames_match_reference(d, "h", 1..=24);
 
@@ -175,10 +214,20 @@ fn four_chunks_on_two_workers_match_one_render_and_a_rerun_skips_them() {
         .sum();
     assert_eq!(s["rays_total"].as_u64(), Some(rays));
     let chunks = s["farm"]["chunks"].as_array().unwrap();
-    let frames: Vec<&str> = chunks.iter().map(|c| c["frames"].as_str().unwrap()).collect();
+    let frames: Vec<&str> = chunks
+        .iter()
+        .map(|c| c["frames"].as_str().unwrap())
+        .collect();
     assert_eq!(frames, ["1-6", "7-12", "13-18", "19-24"]);
-    let warmups: Vec<i64> = chunks.iter().map(|c| c["warmup"].as_i64().unwrap()).collect();
-    assert_eq!(warmups, [0, 6, 12, 18], "a warm-up never reaches before frame 1");
+    let warmups: Vec<i64> = chunks
+        .iter()
+        .map(|c| c["warmup"].as_i64().unwrap())
+        .collect();
+    assert_eq!(
+        warmups,
+        [0, 6, 12, 18],
+        "a warm-up never reaches before frame 1"
+    );
     for c in chunks {
         assert_eq!(c["status"], "rendered", "{c}");
         assert_eq!(c["attempts"], 1, "{c}");
@@ -196,8 +245,13 @@ fn four_chunks_on_two_workers_match_one_render_and_a_rerun_skips_them() {
     assert_eq!(s["params"]["width"], 32);
 
     // a second run finds every chunk written and renders nothing
-    let modified = std::fs::metadata(frame(d, "h", 9)).unwrap().modified().unwrap();
-    let again = farm(d, "h", &["--scheduler", &cluster.address]).output().unwrap();
+    let modified = std::fs::metadata(frame(d, "h", 9))
+        .unwrap()
+        .modified()
+        .unwrap();
+    let again = farm(d, "h", &["--scheduler", &cluster.address])
+        .output()
+        .unwrap();
     assert!(again.status.success(), "{}", text(&again));
     assert!(
         String::from_utf8_lossy(&again.stderr).contains("4 of 4 chunks already written, skipped"),
@@ -207,9 +261,16 @@ fn four_chunks_on_two_workers_match_one_render_and_a_rerun_skips_them() {
     let s = summary(d, "h");
     assert_eq!(s["frames_skipped"].as_array().unwrap().len(), 24);
     assert!(per_frame(&s).is_empty());
-    assert!(s["farm"]["chunks"].as_array().unwrap().iter().all(|c| c["status"] == "skipped"));
+    assert!(s["farm"]["chunks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|c| c["status"] == "skipped"));
     assert_eq!(
-        std::fs::metadata(frame(d, "h", 9)).unwrap().modified().unwrap(),
+        std::fs::metadata(frame(d, "h", 9))
+            .unwrap()
+            .modified()
+            .unwrap(),
         modified
     );
 }
@@ -238,7 +299,10 @@ fn a_worker_killed_during_a_chunk_is_replaced_by_a_retry() {
         }
         if start.elapsed() > Duration::from_secs(90) || run.try_wait().unwrap().is_some() {
             let _ = run.kill();
-            panic!("chunk 7-12 never stalled: {}", text(&run.wait_with_output().unwrap()));
+            panic!(
+                "chunk 7-12 never stalled: {}",
+                text(&run.wait_with_output().unwrap())
+            );
         }
         std::thread::sleep(Duration::from_millis(100));
     };
@@ -292,7 +356,10 @@ fn the_openjd_template_checks_and_runs_two_chunks() {
         .args(param("Warmup", "4"))
         .args(param("Resolution", RES))
         .args(param("Threads", "1"))
-        .args(param("OutputPattern", d.join("o.####.exr").to_str().unwrap()))
+        .args(param(
+            "OutputPattern",
+            d.join("o.####.exr").to_str().unwrap(),
+        ))
         .args(param("Fresco", env!("CARGO_BIN_EXE_fresco")))
         .output()
         .unwrap();
@@ -302,7 +369,10 @@ fn the_openjd_template_checks_and_runs_two_chunks() {
     assert!(log.contains("frames 5-8, warm-up 4"), "{log}");
     assert_frames_match_reference(d, "o", 1..=8);
     for c in ["0001-0004", "0005-0008"] {
-        assert!(d.join(format!("o.chunks/{c}.summary.json")).is_file(), "{c}");
+        assert!(
+            d.join(format!("o.chunks/{c}.summary.json")).is_file(),
+            "{c}"
+        );
     }
 }
 
@@ -316,7 +386,11 @@ fn refused(dir: &Path, mut cmd: Command, what: &str) {
     assert_eq!(out.status.code(), Some(2), "{}", text(&out));
     assert!(stderr.contains(what), "expected '{what}' in: {stderr}");
     assert!(!stderr.contains("Traceback"), "{stderr}");
-    assert!(start.elapsed() < Duration::from_secs(60), "took {:?}", start.elapsed());
+    assert!(
+        start.elapsed() < Duration::from_secs(60),
+        "took {:?}",
+        start.elapsed()
+    );
     assert_eq!(listing(dir), before, "something was left behind: {stderr}");
 }
 
@@ -344,22 +418,63 @@ fn bad_input_is_refused_by_name_before_anything_is_written() {
 
     // nothing listens on a fresh free port
     let silent = format!("tcp://127.0.0.1:{}", free_port());
-    let mut cmd = farm(&out, "h", &["--scheduler", &silent, "--connect-timeout", "3"]);
-    refused(d, cmd, &format!("fresco farm: error: --scheduler {silent}: no scheduler answered within 3 s"));
+    let mut cmd = farm(
+        &out,
+        "h",
+        &["--scheduler", &silent, "--connect-timeout", "3"],
+    );
+    refused(
+        d,
+        cmd,
+        &format!("fresco farm: error: --scheduler {silent}: no scheduler answered within 3 s"),
+    );
 
     cmd = fresco();
-    cmd.args(["farm", shot("helico.usda").to_str().unwrap(), "--chunk", "0"])
-        .args(["-o", out.join("h.####.exr").to_str().unwrap()]);
-    refused(d, cmd, "invalid value '0' for '--chunk <N>': a chunk is a whole number of frames, at least 1");
+    cmd.args([
+        "farm",
+        shot("helico.usda").to_str().unwrap(),
+        "--chunk",
+        "0",
+    ])
+    .args(["-o", out.join("h.####.exr").to_str().unwrap()]);
+    refused(
+        d,
+        cmd,
+        "invalid value '0' for '--chunk <N>': a chunk is a whole number of frames, at least 1",
+    );
 
     cmd = fresco();
-    cmd.args(["farm", shot("helico.usda").to_str().unwrap(), "--frames", "20-30"])
-        .args(["--chunk", "4", "-o", out.join("h.####.exr").to_str().unwrap()]);
-    refused(d, cmd, "--frames 20-30: outside the shot's frame range 1-24");
+    cmd.args([
+        "farm",
+        shot("helico.usda").to_str().unwrap(),
+        "--frames",
+        "20-30",
+    ])
+    .args([
+        "--chunk",
+        "4",
+        "-o",
+        out.join("h.####.exr").to_str().unwrap(),
+    ]);
+    refused(
+        d,
+        cmd,
+        "--frames 20-30: outside the shot's frame range 1-24",
+    );
 
     cmd = fresco();
-    cmd.args(["farm", shot("helico.usda").to_str().unwrap(), "--frames", "1-24x2"])
-        .args(["--chunk", "4", "-o", out.join("h.####.exr").to_str().unwrap()]);
+    cmd.args([
+        "farm",
+        shot("helico.usda").to_str().unwrap(),
+        "--frames",
+        "1-24x2",
+    ])
+    .args([
+        "--chunk",
+        "4",
+        "-o",
+        out.join("h.####.exr").to_str().unwrap(),
+    ]);
     refused(d, cmd, "needs one range A-B");
 
     // a file where the output folder should be
@@ -383,7 +498,11 @@ fn bad_input_is_refused_by_name_before_anything_is_written() {
         cmd.args(["farm", json.to_str().unwrap(), "--chunk", "2", "--res", RES])
             .args(["-o", out.join("m.####.exr").to_str().unwrap()])
             .env("FRESCO_PYTHON", "python3");
-        refused(d, cmd, "has no 'distributed' (Dask); run tools/bootstrap.sh");
+        refused(
+            d,
+            cmd,
+            "has no 'distributed' (Dask); run tools/bootstrap.sh",
+        );
     }
 
     // a read-only folder (root writes anywhere, so only where the test is not root)
@@ -396,4 +515,60 @@ fn bad_input_is_refused_by_name_before_anything_is_written() {
         cmd = farm(&locked, "h", &[]);
         refused(d, cmd, "not writable");
     }
+}
+
+/// The embedded local cluster (no `--scheduler`), and `--expect` checked on
+/// the merged summary: exit 1 naming every frame that breaks a rule, and
+/// only those.
+#[test]
+fn expect_rules_are_checked_on_the_merged_summary_of_a_local_cluster() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let expect = d.join("expect.json");
+    // no frame reuses more than all of its points: frames 3 and 4 must fail
+    std::fs::write(
+        &expect,
+        r#"{ "rules": [ { "frames": "3-4", "min_reuse_ratio": 1.01 }, { "max_nonfinite_pixels": 0 } ] }"#,
+    )
+    .unwrap();
+    let run = |name: &str, expect: &Path| {
+        fresco()
+            .args([
+                "farm",
+                shot("helico.usda").to_str().unwrap(),
+                "--frames",
+                "1-4",
+            ])
+            .args([
+                "--res",
+                RES,
+                "--no-preview",
+                "--chunk",
+                "2",
+                "--warmup",
+                "4",
+            ])
+            .args(["-o", d.join(format!("{name}.####.exr")).to_str().unwrap()])
+            .arg("--expect")
+            .arg(expect)
+            .output()
+            .unwrap()
+    };
+    let out = run("strict", &expect);
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let failed: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("fresco farm: expectation failed: "))
+        .collect();
+    assert_eq!(failed.len(), 2, "{stderr}");
+    assert!(failed[0].contains("frame 3: reuse ratio"), "{stderr}");
+    assert!(failed[1].contains("frame 4: reuse ratio"), "{stderr}");
+    let s = summary(d, "strict");
+    assert_eq!(per_frame(&s), [1, 2, 3, 4]);
+    assert_eq!(s["farm"]["scheduler"], "local");
+
+    std::fs::write(&expect, r#"{ "rules": [ { "max_nonfinite_pixels": 0 } ] }"#).unwrap();
+    let out = run("lenient", &expect);
+    assert!(out.status.success(), "{}", text(&out));
 }

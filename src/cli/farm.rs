@@ -91,7 +91,10 @@ pub fn run(args: FarmArgs) -> ExitCode {
     let shot = cwd.join(&r.shot);
     let pattern = cwd
         .join(r.output.clone().unwrap_or_else(|| {
-            let stem = r.shot.file_stem().map_or("shot".into(), |s| s.to_string_lossy());
+            let stem = r
+                .shot
+                .file_stem()
+                .map_or("shot".into(), |s| s.to_string_lossy());
             format!("out/{stem}.####.exr")
         }))
         .to_string_lossy()
@@ -101,13 +104,19 @@ pub fn run(args: FarmArgs) -> ExitCode {
             "-o '{pattern}': several frames need a #### or $F4 frame token"
         ));
     }
-    let summary = r.summary.as_ref().map_or_else(|| summary_path(&pattern), |s| cwd.join(s));
+    let summary = r
+        .summary
+        .as_ref()
+        .map_or_else(|| summary_path(&pattern), |s| cwd.join(s));
     for dir in [Path::new(&frame_path(&pattern, first)), summary.as_path()]
         .iter()
         .filter_map(|p| p.parent())
     {
         if let Err(e) = check_writable(dir) {
-            return fail(format!("-o '{pattern}': output folder {}: {e}", dir.display()));
+            return fail(format!(
+                "-o '{pattern}': output folder {}: {e}",
+                dir.display()
+            ));
         }
     }
     let fresco = match std::env::current_exe() {
@@ -142,7 +151,9 @@ pub fn run(args: FarmArgs) -> ExitCode {
                 python.display()
             ))
         }
-        Ok(s) if !s.success() => return ExitCode::from(s.code().map_or(2, |c| c.clamp(1, 255) as u8)),
+        Ok(s) if !s.success() => {
+            return ExitCode::from(s.code().map_or(2, |c| c.clamp(1, 255) as u8))
+        }
         Ok(_) => {}
     }
     match expect {
@@ -239,7 +250,10 @@ fn check_merged(expect: &Expect, summary: &Path) -> ExitCode {
     let mut violations = Vec::new();
     for stats in &frames {
         let Some(m) = FrameMeasures::from_json(stats) else {
-            return fail(format!("{}: a per_frame entry lacks frame or nonfinite_pixels", summary.display()));
+            return fail(format!(
+                "{}: a per_frame entry lacks frame or nonfinite_pixels",
+                summary.display()
+            ));
         };
         for v in expect.check_measures(&m) {
             violations.push(format!("frame {}: {v}", m.frame));
@@ -265,7 +279,9 @@ mod tests {
         assert_eq!(frame_span(Some("7"), (1, 24)), Ok((7, 7)));
         assert!(frame_span(Some("1-24x2"), (1, 24)).is_err());
         assert!(frame_span(Some("1,3"), (1, 24)).is_err());
-        assert!(frame_span(Some("20-30"), (1, 24)).unwrap_err().contains("1-24"));
+        assert!(frame_span(Some("20-30"), (1, 24))
+            .unwrap_err()
+            .contains("1-24"));
         assert!(frame_span(Some("0-4"), (1, 24)).is_err());
     }
 }
