@@ -102,8 +102,7 @@ def render_chunk(job, first, last, warmup):
     })
     if done.returncode not in (EXIT_OK, EXIT_BAD_INPUT):
         raise RuntimeError(
-            f"frames {first}-{last}: fresco render exited {done.returncode}"
-            + (f": {errors[-1]}" if errors else "")
+            f"fresco render exited {done.returncode}" + (f": {errors[-1]}" if errors else "")
         )
     return {
         "first": first, "last": last, "exit": done.returncode, "attempt": attempt,

@@ -66,7 +66,7 @@ def connect(job):
     workers = max(1, (os.cpu_count() or 1) // job["threads"])
     cluster = LocalCluster(
         n_workers=workers, threads_per_worker=1, processes=True,
-        dashboard_address=None, silence_logs=logging.ERROR,
+        dashboard_address=None, silence_logs=logging.CRITICAL,
     )
     return Client(cluster), cluster
 

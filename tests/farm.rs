@@ -572,3 +572,87 @@ fn expect_rules_are_checked_on_the_merged_summary_of_a_local_cluster() {
     let out = run("lenient", &expect);
     assert!(out.status.success(), "{}", text(&out));
 }
+
+/// A render that crashes is tried again (and the retry's frames are the
+/// right ones); a render that exits 2, bad input, is not: retrying cannot
+/// change its answer. The workers run a wrapper around fresco.
+#[test]
+fn a_crashed_chunk_is_retried_and_a_refused_one_is_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    reference(d, "1-4");
+    let wrapper = |name: &str, body: &str| {
+        let p = d.join(name);
+        std::fs::write(&p, format!("#!/bin/sh\n{body}\n")).unwrap();
+        let mut perms = std::fs::metadata(&p).unwrap().permissions();
+        std::os::unix::fs::PermissionsExt::set_mode(&mut perms, 0o755);
+        std::fs::set_permissions(&p, perms).unwrap();
+        p
+    };
+    // each chunk's first attempt crashes (exit 101, as a Rust panic does)
+    let crash_once = wrapper(
+        "crash_once",
+        &format!(
+            "marker=\"{}/crashed-$(echo \"$*\" | md5sum | cut -c1-8)\"\n\
+             if [ ! -e \"$marker\" ]; then touch \"$marker\"; echo 'thread main panicked' >&2; exit 101; fi\n\
+             exec '{}' \"$@\"",
+            d.display(),
+            env!("CARGO_BIN_EXE_fresco")
+        ),
+    );
+    let refuse = wrapper(
+        "refuse",
+        "echo 'fresco: error: refused on purpose' >&2\nexit 2",
+    );
+    let run = |name: &str, binary: &Path| {
+        fresco()
+            .args([
+                "farm",
+                shot("helico.usda").to_str().unwrap(),
+                "--frames",
+                "1-4",
+            ])
+            .args([
+                "--res",
+                RES,
+                "--no-preview",
+                "--chunk",
+                "2",
+                "--warmup",
+                "4",
+            ])
+            .args([
+                "--retries",
+                "1",
+                "--worker-binary",
+                binary.to_str().unwrap(),
+            ])
+            .args(["-o", d.join(format!("{name}.####.exr")).to_str().unwrap()])
+            .output()
+            .unwrap()
+    };
+    let out = run("c", &crash_once);
+    assert!(out.status.success(), "{}", text(&out));
+    assert_frames_match_reference(d, "c", 1..=4);
+    let s = summary(d, "c");
+    for c in s["farm"]["chunks"].as_array().unwrap() {
+        assert_eq!(c["attempts"], 2, "{c}");
+        assert_eq!(c["attempt_log"][0]["outcome"], "failed", "{c}");
+        assert_eq!(c["attempt_log"][0]["exit"], 101, "{c}");
+        assert_eq!(c["attempt_log"][1]["outcome"], "ok", "{c}");
+    }
+    assert_eq!(s["farm"]["retries_total"], 2);
+
+    let out = run("r", &refuse);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("fresco farm: error: frames 1-2: fresco: error: refused on purpose"),
+        "{stderr}"
+    );
+    let s = summary(d, "r");
+    for c in s["farm"]["chunks"].as_array().unwrap() {
+        assert_eq!(c["attempts"], 1, "bad input is not retried: {c}");
+        assert_eq!(c["status"], "failed", "{c}");
+    }
+}

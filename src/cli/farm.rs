@@ -33,6 +33,10 @@ pub struct FarmArgs {
     /// exit 2, is not).
     #[arg(long, default_value_t = 2)]
     pub retries: u32,
+    /// The fresco binary the workers run (default: this one; the path must
+    /// be the same on every host).
+    #[arg(long, value_name = "PATH")]
+    pub worker_binary: Option<PathBuf>,
     /// Seconds to wait for the scheduler to answer.
     #[arg(long, default_value_t = 10.0)]
     pub connect_timeout: f64,
@@ -119,8 +123,12 @@ pub fn run(args: FarmArgs) -> ExitCode {
             ));
         }
     }
-    let fresco = match std::env::current_exe() {
-        Ok(p) => p,
+    let fresco = match args
+        .worker_binary
+        .clone()
+        .map_or_else(std::env::current_exe, Ok)
+    {
+        Ok(p) => cwd.join(p),
         Err(e) => return fail(format!("cannot find the fresco binary: {e}")),
     };
     let job = json!({
