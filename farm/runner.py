@@ -114,10 +114,58 @@ class Progress:
             print(file=sys.stderr)
 
 
+def render_chunks(client, job, todo, progress, already_done):
+    """Submits the chunks to render and waits for them, showing progress;
+    returns one sentence per chunk that failed."""
+    futures = {}
+    for first, last, warmup in todo:
+        # a new run's attempts start from 1
+        log = chunk_task.attempts_log(job["chunks_dir"], first, last)
+        if os.path.exists(log):
+            os.remove(log)
+        future = client.submit(
+            render_chunk, job, first, last, warmup,
+            key=f"fresco-chunk-{first}-{last}-{os.getpid()}-{time.time_ns()}",
+            retries=job["retries"], pure=False,
+        )
+        futures[future] = (first, last)
+    from distributed import wait
+
+    pending, failures = set(futures), []
+    progress.update(already_done)
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        for future in done:
+            first, last = futures[future]
+            try:
+                result = future.result()
+            except Exception as e:  # a chunk out of retries: say which, go on with the rest
+                log = chunk_task.attempts_log(job["chunks_dir"], first, last)
+                tries = sum(r.get("event") == "start" for r in chunk_task.read_attempts(log))
+                failures.append(
+                    f"frames {first}-{last} failed after {tries} attempts: {' '.join(str(e).split())}"
+                )
+                continue
+            if result["exit"] != chunk_task.EXIT_OK:
+                failures.append(f"frames {first}-{last}: {result['error'] or 'fresco render exited 2'}")
+                continue
+            progress.note(
+                f"frames {first}-{last} done on {result['worker'] or 'a worker'} "
+                f"({result['host']}, attempt {result['attempt']}, {result['seconds']:.1f} s)"
+            )
+        progress.update(len(futures) - len(pending) + already_done)
+    progress.close()
+    return failures
+
+
 def run(job):
     start = time.monotonic()
     job["chunks_dir"] = chunks_folder(job["summary"])
-    job["test_stall_chunk"] = int(os.environ["FRESCO_FARM_TEST_STALL"]) if os.environ.get("FRESCO_FARM_TEST_STALL") else None
+    stall = os.environ.get("FRESCO_FARM_TEST_STALL")
+    job["test_stall_chunk"] = int(stall) if stall else None
     chunks = chunks_of(job["first"], job["last"], job["chunk"], job["warmup"])
     frames_skipped = {
         f for f in range(job["first"], job["last"] + 1) if merge.is_finished(job["pattern"], f)
@@ -125,71 +173,34 @@ def run(job):
     skipped = {(a, b) for a, b, _ in chunks if all(f in frames_skipped for f in range(a, b + 1))}
     todo = [c for c in chunks if (c[0], c[1]) not in skipped]
 
-    client, cluster = connect(job)
-    try:
-        from distributed import wait
-        import cloudpickle
+    progress = Progress(job, chunks, job["quiet"])
+    if skipped:
+        progress.note(f"{len(skipped)} of {len(chunks)} chunks already written, skipped")
+    failures = []
+    if todo:  # a finished shot needs no cluster
+        client, cluster = connect(job)
+        try:
+            import cloudpickle
 
-        # Workers on other machines do not have farm/ on their path.
-        cloudpickle.register_pickle_by_value(chunk_task)
-        os.makedirs(job["chunks_dir"], exist_ok=True)
-        os.makedirs(os.path.dirname(merge.frame_files(job["pattern"], job["first"])[0]), exist_ok=True)
-        progress = Progress(job, chunks, job["quiet"])
-        if skipped:
-            progress.note(f"{len(skipped)} of {len(chunks)} chunks already written, skipped")
-        futures = {}
-        for first, last, warmup in todo:
-            # a new run's attempts start from 1
-            log = chunk_task.attempts_log(job["chunks_dir"], first, last)
-            if os.path.exists(log):
-                os.remove(log)
-            future = client.submit(
-                render_chunk, job, first, last, warmup,
-                key=f"fresco-chunk-{first}-{last}-{os.getpid()}-{time.time_ns()}",
-                retries=job["retries"], pure=False,
-            )
-            futures[future] = (first, last)
-        pending, failures = set(futures), []
-        progress.update(len(skipped))
-        while pending:
-            try:
-                done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
-            except TimeoutError:
-                done = set()
-            for future in done:
-                first, last = futures[future]
-                try:
-                    result = future.result()
-                except Exception as e:  # a chunk out of retries: say which, go on with the rest
-                    log = chunk_task.attempts_log(job["chunks_dir"], first, last)
-                    tries = sum(r.get("event") == "start" for r in chunk_task.read_attempts(log))
-                    failures.append(
-                        f"frames {first}-{last} failed after {tries} attempts: {' '.join(str(e).split())}"
-                    )
-                    continue
-                if result["exit"] != chunk_task.EXIT_OK:
-                    failures.append(f"frames {first}-{last}: {result['error'] or 'fresco render exited 2'}")
-                    continue
-                progress.note(
-                    f"frames {first}-{last} done on {result['worker'] or 'a worker'} "
-                    f"({result['host']}, attempt {result['attempt']}, {result['seconds']:.1f} s)"
-                )
-            progress.update(len(futures) - len(pending) + len(skipped))
-        progress.close()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+            # Workers on other machines do not have farm/ on their path.
+            cloudpickle.register_pickle_by_value(chunk_task)
+            # folders only once the scheduler answered: a refused farm leaves nothing
+            os.makedirs(job["chunks_dir"], exist_ok=True)
+            os.makedirs(os.path.dirname(merge.frame_files(job["pattern"], job["first"])[0]), exist_ok=True)
+            failures = render_chunks(client, job, todo, progress, len(skipped))
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
 
     summary = merge.merge(job, chunks, skipped, frames_skipped, time.monotonic() - start)
     merge.write_atomically(job["summary"], summary)
     if failures:
         raise FarmError("; ".join(failures))
     if not job["quiet"]:
-        farm = summary["farm"]
         print(
             f"fresco farm: {summary['frames']} frames written in {len(todo)} chunks "
-            f"({farm['retries_total']} retries), {len(frames_skipped)} already written; "
+            f"({summary['farm']['retries_total']} retries), {len(frames_skipped)} already written; "
             f"summary {job['summary']}",
             file=sys.stderr,
         )
