@@ -128,6 +128,8 @@ pub fn run(args: FarmArgs) -> ExitCode {
         .clone()
         .map_or_else(std::env::current_exe, Ok)
     {
+        // a bare name is looked up on each worker's PATH
+        Ok(p) if p.components().count() == 1 => p,
         Ok(p) => cwd.join(p),
         Err(e) => return fail(format!("cannot find the fresco binary: {e}")),
     };
@@ -159,9 +161,9 @@ pub fn run(args: FarmArgs) -> ExitCode {
                 python.display()
             ))
         }
-        Ok(s) if !s.success() => {
-            return ExitCode::from(s.code().map_or(2, |c| c.clamp(1, 255) as u8))
-        }
+        // the runner's own errors are exit 2; a runner that died otherwise
+        // (a signal, a broken venv) did not check anything either
+        Ok(s) if !s.success() => return ExitCode::from(2),
         Ok(_) => {}
     }
     match expect {
