@@ -2,7 +2,8 @@
 # `fresco render --frames A-B --warmup K --resume` whose images equal an
 # uninterrupted render of the range where the warm-up covers the cache's reach
 # (README, "Farm renders"). Open Job Description 2023-09 with TASK_CHUNKING:
-# the farm cuts the frame range into contiguous chunks of ChunkSize frames.
+# the farm cuts the frame range into contiguous chunks of ChunkSize frames;
+# a last step merges the shot's summary.
 #
 #   openjd check farm/fresco.openjd.yaml
 #   openjd run farm/fresco.openjd.yaml -p Shot=$PWD/fixtures/shots/helico.usda \
@@ -99,3 +100,29 @@ steps:
               --frames "$first-$last" --warmup "$warmup" --resume --quiet \
               --res '{{Param.Resolution}}' --mode '{{Param.Mode}}' "${threads[@]}" \
               -o "$pattern" --summary "$summary"
+  - name: Summary
+    # the shot's summary merged from the chunks', and every frame's stats,
+    # once all of them are written (fresco farm --summarize renders nothing)
+    dependencies:
+      - dependsOn: Render
+    script:
+      actions:
+        onRun:
+          command: '{{Param.Fresco}}'
+          args:
+            - farm
+            - '{{Param.Shot}}'
+            - --summarize
+            - --quiet
+            - --frames
+            - '{{Param.FirstFrame}}-{{Param.LastFrame}}'
+            - --chunk
+            - '{{Param.ChunkSize}}'
+            - --warmup
+            - '{{Param.Warmup}}'
+            - --res
+            - '{{Param.Resolution}}'
+            - --mode
+            - '{{Param.Mode}}'
+            - -o
+            - '{{Param.OutputPattern}}'

@@ -68,6 +68,15 @@ def _attempts(records):
     return out
 
 
+def chunk_status(skipped, final_attempt):
+    if skipped:
+        return "skipped"
+    if not final_attempt:
+        # no attempt log: rendered outside `fresco farm` (`--summarize`)
+        return "rendered elsewhere"
+    return "rendered" if final_attempt.get("exit") == 0 else "failed"
+
+
 def merge(job, chunks, skipped_chunks, frames_skipped, seconds_total):
     """The merged summary (a dict) of a farm run over `chunks`.
 
@@ -87,7 +96,7 @@ def merge(job, chunks, skipped_chunks, frames_skipped, seconds_total):
         records.append({
             "frames": f"{first}-{last}",
             "warmup": warmup,
-            "status": "skipped" if skipped else ("rendered" if final.get("exit") == 0 else "failed"),
+            "status": chunk_status(skipped, final),
             "worker": final.get("worker"),
             "host": final.get("host"),
             "seconds": final.get("seconds"),

@@ -161,6 +161,18 @@ def render_chunks(client, job, todo, progress, already_done):
     return failures
 
 
+def summarize(job, chunks, written, start):
+    """`--summarize`: the merged summary of chunks rendered elsewhere."""
+    missing = [f for f in range(job["first"], job["last"] + 1) if f not in written]
+    if missing:
+        shown = ", ".join(map(str, missing[:8])) + (", ..." if len(missing) > 8 else "")
+        raise FarmError(f"--summarize: {len(missing)} frames are not written yet ({shown})")
+    summary = merge.merge(job, chunks, set(), set(), time.monotonic() - start)
+    merge.write_atomically(job["summary"], summary)
+    if not job["quiet"]:
+        print(f"fresco farm: summary of {summary['frames']} frames: {job['summary']}", file=sys.stderr)
+
+
 def run(job):
     start = time.monotonic()
     job["chunks_dir"] = chunks_folder(job["summary"])
@@ -170,6 +182,10 @@ def run(job):
     frames_skipped = {
         f for f in range(job["first"], job["last"] + 1) if merge.is_finished(job["pattern"], f)
     }
+    if job.get("summarize"):
+        # every frame is in the summary, as if this run had written them
+        summarize(job, chunks, frames_skipped, start)
+        return
     skipped = {(a, b) for a, b, _ in chunks if all(f in frames_skipped for f in range(a, b + 1))}
     todo = [c for c in chunks if (c[0], c[1]) not in skipped]
 

@@ -374,6 +374,18 @@ fn the_openjd_template_checks_and_runs_two_chunks() {
             "{c}"
         );
     }
+    // the last step merged the shot's summary, every frame in it
+    let s = summary(d, "o");
+    assert_eq!(per_frame(&s), (1..=8).collect::<Vec<_>>());
+    assert_eq!(s["frames_skipped"], serde_json::json!([]));
+    let chunks: Vec<&str> = s["farm"]["chunks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["frames"].as_str().unwrap())
+        .collect();
+    assert_eq!(chunks, ["1-4", "5-8"]);
+    assert_eq!(s["params"]["width"], 32);
 }
 
 /// Runs a farm command expected to fail on bad input: exit 2, one
@@ -476,6 +488,14 @@ fn bad_input_is_refused_by_name_before_anything_is_written() {
         out.join("h.####.exr").to_str().unwrap(),
     ]);
     refused(d, cmd, "needs one range A-B");
+
+    // nothing to summarize yet
+    cmd = farm(&out, "h", &["--summarize"]);
+    refused(
+        d,
+        cmd,
+        "--summarize: 24 frames are not written yet (1, 2, 3, 4, 5, 6, 7, 8, ...)",
+    );
 
     // a file where the output folder should be
     let file = d.join("not_a_folder");

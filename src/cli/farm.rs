@@ -37,6 +37,11 @@ pub struct FarmArgs {
     /// be the same on every host).
     #[arg(long, value_name = "PATH")]
     pub worker_binary: Option<PathBuf>,
+    /// Render nothing: merge the summary of a range whose chunks are all
+    /// written (rendered elsewhere, e.g. by the OpenJD template); every
+    /// frame's stats go into `per_frame` and the `--expect` checks.
+    #[arg(long)]
+    pub summarize: bool,
     /// Seconds to wait for the scheduler to answer.
     #[arg(long, default_value_t = 10.0)]
     pub connect_timeout: f64,
@@ -148,6 +153,7 @@ pub fn run(args: FarmArgs) -> ExitCode {
         "retries": args.retries,
         "connect_timeout": args.connect_timeout,
         "quiet": r.quiet,
+        "summarize": args.summarize,
     });
     let python = usd::python();
     let status = Command::new(&python)
