@@ -16,29 +16,17 @@ import os
 import chunk_task
 
 
-def frame_files(pattern, frame):
-    """The EXR and stats JSON of a frame (`####` or `$F4` / `$F` tokens)."""
-    if "#" in pattern:
-        start = pattern.index("#")
-        width = len(pattern[start:]) - len(pattern[start:].lstrip("#"))
-        exr = f"{pattern[:start]}{frame:0{width}d}{pattern[start + width:]}"
-    elif "$F" in pattern:
-        start = pattern.index("$F")
-        digits = ""
-        for c in pattern[start + 2:]:
-            if not c.isdigit():
-                break
-            digits += c
-        width = int(digits) if digits else 0
-        exr = f"{pattern[:start]}{frame:0{width}d}{pattern[start + 2 + len(digits):]}"
-    else:
-        exr = pattern
+def frame_files(job, frame):
+    """The EXR and stats JSON of a frame. `fresco farm` expands the output
+    pattern itself (`frame_exr`), so that the frame tokens have one
+    implementation."""
+    exr = job["frame_exr"][str(frame)]
     return exr, os.path.splitext(exr)[0] + ".json"
 
 
-def is_finished(pattern, frame):
+def is_finished(job, frame):
     """`fresco render --resume`'s rule: the EXR and the stats JSON both exist."""
-    return all(os.path.isfile(p) for p in frame_files(pattern, frame))
+    return all(os.path.isfile(p) for p in frame_files(job, frame))
 
 
 def _read_json(path):
@@ -107,7 +95,7 @@ def merge(job, chunks, skipped_chunks, frames_skipped, seconds_total):
         for frame in range(first, last + 1):
             if frame in frames_skipped:
                 continue
-            stats = _read_json(frame_files(job["pattern"], frame)[1])
+            stats = _read_json(frame_files(job, frame)[1])
             if stats is not None:
                 per_frame.append(stats)
     written = len(per_frame)

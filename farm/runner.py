@@ -1,8 +1,8 @@
 """`fresco farm`'s runner: a shot's chunks as tasks on Dask distributed.
 
 `fresco farm` checks the command line and the shot, then runs this script in
-the project's venv with the job as one JSON argument (absolute paths, the
-render flags every chunk gets). The runner splits the frame range into chunks,
+the project's venv with the job as JSON on stdin (absolute paths, each frame's
+EXR path, the render flags every chunk gets). The runner splits the frame range into chunks,
 skips those whose frames are all written already, submits the others as
 `chunk_task.render_chunk` tasks (retried on a crash or a lost worker, not on
 bad input) to an embedded LocalCluster or to `--scheduler`, shows chunks and
@@ -97,7 +97,7 @@ class Progress:
 
     def update(self, chunks_done):
         frames_done = sum(
-            merge.is_finished(self.job["pattern"], f) for f in range(self.job["first"], self.job["last"] + 1)
+            merge.is_finished(self.job, f) for f in range(self.job["first"], self.job["last"] + 1)
         )
         state = (chunks_done, frames_done)
         if self.quiet or state == self.shown:
@@ -145,12 +145,11 @@ def render_chunks(client, job, todo, progress, already_done):
             except Exception as e:  # a chunk out of retries: say which, go on with the rest
                 log = chunk_task.attempts_log(job["chunks_dir"], first, last)
                 tries = sum(r.get("event") == "start" for r in chunk_task.read_attempts(log))
-                failures.append(
-                    f"frames {first}-{last} failed after {tries} attempts: {' '.join(str(e).split())}"
-                )
+                failures.append((first, f"frames {first}-{last} failed after {tries} attempts: "
+                                 f"{' '.join(str(e).split())}"))
                 continue
             if result["exit"] != chunk_task.EXIT_OK:
-                failures.append(f"frames {first}-{last}: {result['error'] or 'fresco render exited 2'}")
+                failures.append((first, f"frames {first}-{last}: {result['error'] or 'fresco render exited 2'}"))
                 continue
             progress.note(
                 f"frames {first}-{last} done on {result['worker'] or 'a worker'} "
@@ -158,7 +157,7 @@ def render_chunks(client, job, todo, progress, already_done):
             )
         progress.update(len(futures) - len(pending) + already_done)
     progress.close()
-    return failures
+    return [message for _, message in sorted(failures)]  # in frame order, however they finished
 
 
 def summarize(job, chunks, written, start):
@@ -180,7 +179,7 @@ def run(job):
     job["test_stall_chunk"] = int(stall) if stall else None
     chunks = chunks_of(job["first"], job["last"], job["chunk"], job["warmup"])
     frames_skipped = {
-        f for f in range(job["first"], job["last"] + 1) if merge.is_finished(job["pattern"], f)
+        f for f in range(job["first"], job["last"] + 1) if merge.is_finished(job, f)
     }
     if job.get("summarize"):
         # every frame is in the summary, as if this run had written them
@@ -202,7 +201,7 @@ def run(job):
             cloudpickle.register_pickle_by_value(chunk_task)
             # folders only once the scheduler answered: a refused farm leaves nothing
             os.makedirs(job["chunks_dir"], exist_ok=True)
-            os.makedirs(os.path.dirname(merge.frame_files(job["pattern"], job["first"])[0]), exist_ok=True)
+            os.makedirs(os.path.dirname(merge.frame_files(job, job["first"])[0]), exist_ok=True)
             failures = render_chunks(client, job, todo, progress, len(skipped))
         finally:
             client.close()
@@ -227,9 +226,13 @@ def main():
     # connections; the runner reports what matters itself.
     logging.getLogger("distributed").setLevel(logging.CRITICAL)
     try:
-        if len(sys.argv) != 2:
-            raise FarmError("usage: runner.py JOB_JSON (run it through `fresco farm`)")
-        run(json.loads(sys.argv[1]))
+        if len(sys.argv) != 1 or sys.stdin.isatty():
+            raise FarmError("runner.py reads its job as JSON on stdin: run it through `fresco farm`")
+        try:
+            job = json.loads(sys.stdin.read())
+        except json.JSONDecodeError:
+            raise FarmError("the job on stdin is not JSON: run runner.py through `fresco farm`") from None
+        run(job)
     except FarmError as e:
         print(f"fresco farm: error: {e}", file=sys.stderr)
         return 2

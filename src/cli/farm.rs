@@ -6,8 +6,9 @@
 //! chunks and merges their summaries; the `--expect` rules are then checked
 //! here on the merged summary, with the rules `fresco render` uses.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode};
+use std::process::{Command, ExitCode, Stdio};
 
 use clap::ValueEnum;
 use serde_json::json;
@@ -146,6 +147,9 @@ pub fn run(args: FarmArgs) -> ExitCode {
         "chunk": args.chunk,
         "warmup": r.warmup,
         "pattern": pattern,
+        "frame_exr": (first..=last)
+            .map(|f| (f.to_string(), json!(frame_path(&pattern, f))))
+            .collect::<serde_json::Map<_, _>>(),
         "summary": summary,
         "threads": threads,
         "render_flags": render_flags(r, threads),
@@ -156,10 +160,20 @@ pub fn run(args: FarmArgs) -> ExitCode {
         "summarize": args.summarize,
     });
     let python = usd::python();
+    // on stdin: a long shot's frame list would pass the length limit of
+    // one command-line argument
     let status = Command::new(&python)
         .arg(runner())
-        .arg(job.to_string())
-        .status();
+        .stdin(Stdio::piped())
+        .spawn()
+        .and_then(|mut runner| {
+            let sent = runner.stdin.take().map_or(Ok(()), |mut stdin| {
+                stdin.write_all(job.to_string().as_bytes())
+            });
+            // the stdin handle is closed here, so the runner sees the end
+            let status = runner.wait();
+            sent.and(status)
+        });
     match status {
         Err(e) => {
             return fail(format!(
