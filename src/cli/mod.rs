@@ -5,6 +5,7 @@
 
 pub mod compare;
 pub mod expect;
+pub mod farm;
 pub mod frames;
 pub mod handover;
 pub mod inspect;
@@ -59,6 +60,8 @@ pub enum Command {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<std::ffi::OsString>,
     },
+    /// Render a shot in chunks on Dask distributed (a local cluster or `--scheduler`), merged into one summary.
+    Farm(farm::FarmArgs),
 }
 
 /// An error for the exit code 2 path.
@@ -74,6 +77,7 @@ pub fn main() -> ExitCode {
         Command::Compare(args) => compare::run(args),
         Command::Mitsuba { args } => handover::bench_crate("mitsuba", &args),
         Command::Bench { args } => handover::bench_crate("run", &args),
+        Command::Farm(args) => farm::run(args),
         Command::Inspect { shot, frames, json } => {
             let scene = match Scene::load(&shot) {
                 Ok(s) => s,
