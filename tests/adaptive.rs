@@ -146,6 +146,44 @@ fn scaling_the_whole_scene_changes_neither_density_nor_image() {
     }
 }
 
+/// Moving the whole shot away from the world origin (camera, prims and all)
+/// must not change what the frequency analysis sees: distances between
+/// points are compared relative to the eye, not to the origin.
+#[test]
+fn translating_the_whole_scene_changes_neither_density_nor_image() {
+    let (dir, base) = exported("helico.usda");
+    let reference = load_transformed(&dir, &base, "base");
+    let p = params(Mode::Adaptive, 96, 54);
+    let a = render(&reference, p.clone(), 1);
+    let other = render(
+        &reference,
+        {
+            let mut p = p.clone();
+            p.sampling.seed = 4;
+            p
+        },
+        1,
+    );
+    let noise = compare(rgb(&other), rgb(&a), None).rmse;
+    let mut v = base.clone();
+    let offset = glam::DVec3::new(300.0, -40.0, 250.0);
+    transform_shot(&mut v, DMat4::from_translation(offset), 1.0);
+    let moved = render(&load_transformed(&dir, &v, "moved"), p, 1);
+    let (da, dm) = (aov(&a, "density"), aov(&moved, "density"));
+    let mean = da.iter().sum::<f32>() / da.len() as f32;
+    let diff = da.iter().zip(dm).map(|(x, y)| (x - y).abs()).sum::<f32>() / da.len() as f32;
+    assert!(
+        diff <= 0.02 * mean,
+        "translated: density differs by {diff} (mean {mean})"
+    );
+    let e = compare(rgb(&moved), rgb(&a), None);
+    assert!(
+        e.rmse <= 1.5 * noise,
+        "translated image differs by {} (noise {noise})",
+        e.rmse
+    );
+}
+
 #[test]
 fn rotating_scene_and_environment_together_changes_nothing() {
     let (dir, base) = exported("helico.usda");

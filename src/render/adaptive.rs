@@ -233,7 +233,8 @@ fn upsample(
     let (x, y) = (i % gb.width, i / gb.width);
     let (mut wsum, mut mu, mut sv, mut inv_t, mut ratio) =
         (0.0f32, Vec3::ZERO, 0.0f32, 0.0f32, 0.0f32);
-    let scale = sp.surface.p.length().max(1e-30);
+    // relative to the distance from the eye: the world origin is no scale
+    let scale = sp.distance.max(1e-30);
     for id in grid.around(x, y, radius) {
         let p = &points[id as usize];
         if p.group != sp.group() {
