@@ -46,6 +46,13 @@ nested.usda (24 tc/s):
     The Spinner's pivot is the world origin, so a point with position p(t) in ArmA's
     space has world position Ry(theta(t)) (p + a(t)) and world velocity
     omega x x_world + Ry(theta) (1.2, 0, 0), omega = (0, pi/2, 0) rad/s.
+keyed.usda (24 tc/s): motion at the ends of an animation.
+    /World/Hub (a box) translate (0, 1, 0), rotateY = 20 * (t - 1) deg -> (0, 8 pi / 3 rad/s
+    = 8.378, 0) up to its last key at frame 24, held after; static children
+    /World/Hub/ArmA translate (1.5, 0, 0) and /World/Hub/ArmB translate (-1.5, 0.3, 0),
+    rotateXYZ (30, 0, 0) deg. /World/Late translate (0, 0.5, -2) has two keys, rotateY 0 at frame 6 and
+    180 deg at frame 18 (2 pi rad/s between them, held before and after); static child
+    /World/Late/Tip translate (0.8, 0, 0).
 deform.usda (24 tc/s): /World/Flag (translate (0, 0.8, 0), static) is a 2 m x 1 m sheet
     in its local XZ plane, 20 x 10 quads (21 x 11 points, x in [-1, 1], z in [-0.5, 0.5])
     whose points are time-sampled at every frame:
@@ -691,6 +698,26 @@ def shot_nested():
     return stage
 
 
+def shot_keyed():
+    stage = new_stage()
+    F = frames(stage)
+    ground_mat = add_material(stage, "Ground", (0.5, 0.5, 0.5), roughness=0.9)
+    blue = add_material(stage, "Blue", (0.2, 0.35, 0.8), roughness=0.7)
+    g, _ = grid_xz(-4, 4, -4, 4, 4, 4)
+    add_mesh(stage, "/World/Ground", g, ground_mat, closed=False)
+    cube = box(0.2, 0.2, 0.2)
+    add_mesh(stage, "/World/Hub", cube, blue, translate=(0.0, 1.0, 0.0),
+             rotate_y={t: lin(t, 1, 20.0) for t in F})
+    add_mesh(stage, "/World/Hub/ArmA", cube, blue, translate=(1.5, 0.0, 0.0))
+    add_mesh(stage, "/World/Hub/ArmB", cube, blue, translate=(-1.5, 0.3, 0.0), rotate_xyz=(30.0, 0.0, 0.0))
+    add_mesh(stage, "/World/Late", cube, blue, translate=(0.0, 0.5, -2.0),
+             rotate_y={6: 0.0, 18: 180.0})
+    add_mesh(stage, "/World/Late/Tip", cube, blue, translate=(0.8, 0.0, 0.0))
+    add_camera(stage, eye=(0.0, 4.5, 6.5), target=(0.0, 0.5, 0.0))
+    add_dome(stage, SKY_SOFT)
+    return stage
+
+
 def flag_points(xs, zs, t):
     x, z = np.meshgrid(xs, zs)
     phase = 2.0 * np.pi * (x / 2.0 - t / 24.0)
@@ -782,6 +809,7 @@ SHOTS = [
     ("motion.usda", shot_motion),
     ("constant_env.usda", shot_constant_env),
     ("sweep.usda", shot_sweep),
+    ("keyed.usda", shot_keyed),
 ]
 
 

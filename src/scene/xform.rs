@@ -169,6 +169,25 @@ fn skew(w: DVec3) -> DMat3 {
     )
 }
 
+/// Relative size, against a matrix's largest entry, of the entry-wise
+/// difference below which two samples are one pose. f64 resolves an entry to
+/// half an ulp, and the exporter's matrices are a few products of USD's op
+/// matrices, so a pose repeated through another path differs by a few ulps:
+/// no motion can be read below that.
+const POSE_ROUNDOFF: f64 = 4.0 * f64::EPSILON;
+
+/// True when two samples are the same placement up to the round-off of the
+/// numbers that hold them (a held key, a parent that stopped).
+fn same_pose(a: &Xform, b: &Xform) -> bool {
+    let (a, b) = (a.matrix.to_cols_array(), b.matrix.to_cols_array());
+    let size = a.iter().chain(&b).fold(0.0_f64, |m, x| m.max(x.abs()));
+    let difference = a
+        .iter()
+        .zip(&b)
+        .fold(0.0_f64, |m, (x, y)| m.max((y - x).abs()));
+    difference <= POSE_ROUNDOFF * size
+}
+
 /// The rigid motion of time-sampled transforms at time `t` (time codes), with
 /// `seconds_per_code` converting time codes to seconds.
 ///
@@ -200,10 +219,12 @@ pub fn motion_at(samples: &TimeSamples<Xform>, t: f64, seconds_per_code: f64) ->
         Bracket::At(i) => {
             let outside = t < times[0] || t > times[n - 1];
             // a side on which the prim holds still is ignored, so motion that
-            // starts or stops at a key is reported at full speed
-            let moving = |s: &Twist| *s != Twist::default();
-            let left = (i > 0 && !outside).then(|| screw(i - 1)).filter(moving);
-            let right = (i + 1 < n && !outside).then(|| screw(i)).filter(moving);
+            // starts or stops at a key is reported at full speed; stillness is
+            // read from the samples, not from their screw, whose logarithm turns
+            // round-off into a tiny twist that would halve the other side
+            let moves = |j: usize| !same_pose(&values[j], &values[j + 1]);
+            let left = (i > 0 && !outside && moves(i - 1)).then(|| screw(i - 1));
+            let right = (i + 1 < n && !outside && moves(i)).then(|| screw(i));
             match (left, right) {
                 (Some(l), Some(r)) => Twist {
                     omega: (l.omega + r.omega) * 0.5,
