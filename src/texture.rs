@@ -124,11 +124,48 @@ impl Texture {
 
 type Texels = (usize, usize, Vec<Vec3>);
 
+/// Largest side of an image texture or environment map, in texels.
+pub const MAX_IMAGE_SIDE: usize = 1 << 15;
+
+/// Largest decoded image: texels are held as f32 RGB (12 bytes each), and a
+/// file's header may claim any size however few bytes follow it.
+pub const MAX_IMAGE_BYTES: u64 = 1 << 31;
+
+/// Refuses an image size before anything is allocated for it.
+pub fn check_image_size(width: usize, height: usize) -> Result<(), String> {
+    if width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
+        return Err(format!(
+            "{width}x{height} texels: a side is larger than {MAX_IMAGE_SIDE}"
+        ));
+    }
+    let bytes = width as u64 * height as u64 * 12;
+    if bytes > MAX_IMAGE_BYTES {
+        return Err(format!(
+            "{width}x{height} texels decode to {bytes} bytes, more than {MAX_IMAGE_BYTES}"
+        ));
+    }
+    Ok(())
+}
+
+/// Checks the size every layer of an EXR's header claims, reading only the
+/// header; a header that does not parse is left to the full read to report.
+pub fn check_exr_size(path: &Path) -> Result<(), String> {
+    match exr::meta::MetaData::read_from_file(path, false) {
+        Ok(meta) => meta
+            .headers
+            .iter()
+            .try_for_each(|h| check_image_size(h.layer_size.width(), h.layer_size.height())),
+        Err(_) => Ok(()),
+    }
+}
+
 fn read_png(path: &Path) -> Result<Texels, String> {
     let file = std::fs::File::open(path).map_err(|e| e.to_string())?;
     let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
     decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = decoder.read_info().map_err(|e| e.to_string())?;
+    let header = reader.info();
+    check_image_size(header.width as usize, header.height as usize)?;
     let mut buf = vec![0; reader.output_buffer_size().ok_or("image too large")?];
     let info = reader.next_frame(&mut buf).map_err(|e| e.to_string())?;
     let channels = info.color_type.samples();
@@ -145,6 +182,7 @@ fn read_png(path: &Path) -> Result<Texels, String> {
 }
 
 fn read_exr(path: &Path) -> Result<Texels, String> {
+    check_exr_size(path)?;
     let image = crate::output::exr::read_channels(path).map_err(|e| e.to_string())?;
     let rgb = image.rgb(path).map_err(|e| e.to_string())?;
     Ok((

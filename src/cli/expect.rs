@@ -14,7 +14,7 @@
 
 use serde::Deserialize;
 
-use super::frames::parse_frames;
+use super::frames::FrameList;
 use crate::render::FrameStats;
 
 #[derive(Deserialize, Debug, Clone)]
@@ -27,6 +27,9 @@ pub struct Expect {
 #[serde(deny_unknown_fields)]
 pub struct Rule {
     pub frames: Option<String>,
+    /// `frames` parsed once by [`Expect::load`].
+    #[serde(skip)]
+    frame_list: Option<FrameList>,
     pub min_reuse_ratio: Option<f64>,
     pub max_shaded_fraction: Option<f64>,
     pub max_nonfinite_pixels: Option<u64>,
@@ -35,12 +38,14 @@ pub struct Rule {
 impl Expect {
     pub fn load(path: &std::path::Path) -> Result<Expect, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let e: Expect =
+        let mut e: Expect =
             serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-        for (i, r) in e.rules.iter().enumerate() {
+        for (i, r) in e.rules.iter_mut().enumerate() {
             if let Some(f) = &r.frames {
-                parse_frames(f)
-                    .map_err(|m| format!("{}: rules[{i}].frames: {m}", path.display()))?;
+                r.frame_list = Some(
+                    FrameList::parse(f)
+                        .map_err(|m| format!("{}: rules[{i}].frames: {m}", path.display()))?,
+                );
             }
         }
         Ok(e)
@@ -50,12 +55,10 @@ impl Expect {
     pub fn check(&self, stats: &FrameStats) -> Vec<String> {
         let mut out = Vec::new();
         for rule in &self.rules {
-            let applies = match &rule.frames {
-                Some(f) => parse_frames(f)
-                    .map(|v| v.contains(&stats.frame))
-                    .unwrap_or(false),
-                None => true,
-            };
+            let applies = rule
+                .frame_list
+                .as_ref()
+                .is_none_or(|f| f.contains(stats.frame));
             if !applies {
                 continue;
             }

@@ -1,19 +1,27 @@
 //! `fresco inspect SHOT`: what a shot holds and how it moves, frame by frame.
+//!
+//! The per-frame parts (motion, change sets) are computed while they are
+//! written, one frame at a time, so a long frame list streams out in constant
+//! memory.
 
-use serde::Serialize;
+use std::io::Write;
 
+use serde::{Serialize, Serializer};
+
+use super::frames::FrameList;
+use crate::scene::xform::motion_at;
 use crate::scene::{ChangeTracker, Material, Scene};
 
 #[derive(Serialize)]
-pub struct Report {
+pub struct Report<'a> {
     pub source: String,
     pub stage: crate::scene::StageInfo,
     pub frames: (i64, i64),
     pub camera: CameraReport,
     pub dome: DomeReport,
     pub materials: Vec<MaterialReport>,
-    pub prims: Vec<PrimReport>,
-    pub frame_changes: Vec<FrameChanges>,
+    pub prims: Vec<PrimReport<'a>>,
+    pub frame_changes: ChangesPerFrame<'a>,
 }
 
 #[derive(Serialize)]
@@ -44,7 +52,7 @@ pub struct MaterialReport {
 }
 
 #[derive(Serialize)]
-pub struct PrimReport {
+pub struct PrimReport<'a> {
     pub id: usize,
     pub path: String,
     pub mesh: usize,
@@ -54,7 +62,60 @@ pub struct PrimReport {
     pub animated: bool,
     pub deforming: bool,
     /// Per frame (animated prims only): origin velocity (units/s) and angular velocity (rad/s).
-    pub motion: Vec<FrameMotion>,
+    pub motion: MotionPerFrame<'a>,
+}
+
+/// A prim's motion at each frame of a list, evaluated as it is read.
+pub struct MotionPerFrame<'a> {
+    scene: &'a Scene,
+    prim: usize,
+    frames: &'a FrameList,
+}
+
+impl MotionPerFrame<'_> {
+    pub fn iter(&self) -> impl Iterator<Item = FrameMotion> + '_ {
+        let prim = &self.scene.prims[self.prim];
+        let spc = self.scene.stage.seconds_per_code();
+        let frames = (!prim.is_static()).then(|| self.frames.iter());
+        frames.into_iter().flatten().map(move |frame| {
+            let m = motion_at(&prim.xform, frame as f64, spc);
+            FrameMotion {
+                frame,
+                origin: m.origin.to_array(),
+                linear: m.linear.to_array(),
+                angular: m.angular.to_array(),
+            }
+        })
+    }
+}
+
+impl Serialize for MotionPerFrame<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.iter())
+    }
+}
+
+/// The change set of each frame of a list against the one before it in the
+/// list, evaluated as it is read.
+pub struct ChangesPerFrame<'a> {
+    scene: &'a Scene,
+    frames: &'a FrameList,
+}
+
+impl ChangesPerFrame<'_> {
+    pub fn iter(&self) -> impl Iterator<Item = FrameChanges> + '_ {
+        let mut tracker = ChangeTracker::new();
+        self.frames.iter().map(move |frame| FrameChanges {
+            frame,
+            changes: tracker.observe(self.scene, &self.scene.at(frame as f64)),
+        })
+    }
+}
+
+impl Serialize for ChangesPerFrame<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.iter())
+    }
 }
 
 #[derive(Serialize)]
@@ -90,39 +151,13 @@ fn material_summary(m: &Material) -> (String, String) {
     }
 }
 
-pub fn report(scene: &Scene, frames: &[i64]) -> Report {
-    let evaluated: Vec<_> = frames.iter().map(|&f| (f, scene.at(f as f64))).collect();
-    let mut tracker = ChangeTracker::new();
-    let frame_changes = evaluated
-        .iter()
-        .map(|(f, fs)| FrameChanges {
-            frame: *f,
-            changes: tracker.observe(scene, fs),
-        })
-        .collect();
+pub fn report<'a>(scene: &'a Scene, frames: &'a FrameList) -> Report<'a> {
     let prims = scene
         .prims
         .iter()
         .enumerate()
         .map(|(id, p)| {
             let mesh = &scene.meshes[p.mesh];
-            let animated = !p.is_static();
-            let motion = if animated {
-                evaluated
-                    .iter()
-                    .map(|(f, fs)| {
-                        let m = fs.prims[id].motion;
-                        FrameMotion {
-                            frame: *f,
-                            origin: m.origin.to_array(),
-                            linear: m.linear.to_array(),
-                            angular: m.angular.to_array(),
-                        }
-                    })
-                    .collect()
-            } else {
-                Vec::new()
-            };
             PrimReport {
                 id,
                 path: p.path.clone(),
@@ -134,12 +169,16 @@ pub fn report(scene: &Scene, frames: &[i64]) -> Report {
                     .iter()
                     .map(|&m| scene.materials[m].path().to_string())
                     .collect(),
-                animated,
+                animated: !p.is_static(),
                 deforming: p
                     .deformation
                     .as_ref()
                     .is_some_and(|d| !d.points.is_constant()),
-                motion,
+                motion: MotionPerFrame {
+                    scene,
+                    prim: id,
+                    frames,
+                },
             }
         })
         .collect();
@@ -177,7 +216,7 @@ pub fn report(scene: &Scene, frames: &[i64]) -> Report {
             })
             .collect(),
         prims,
-        frame_changes,
+        frame_changes: ChangesPerFrame { scene, frames },
     }
 }
 
@@ -185,10 +224,11 @@ fn v3(v: &[f64; 3]) -> String {
     format!("({:.4}, {:.4}, {:.4})", v[0], v[1], v[2])
 }
 
-pub fn print_human(r: &Report) {
+pub fn print_human(r: &Report, out: &mut impl Write) -> std::io::Result<()> {
     let s = &r.stage;
-    println!("shot {}", r.source);
-    println!(
+    writeln!(out, "shot {}", r.source)?;
+    writeln!(
+        out,
         "  frames {}-{} at {} fps, {} time codes/s, upAxis {:?}, {} m/unit",
         r.frames.0,
         r.frames.1,
@@ -196,9 +236,10 @@ pub fn print_human(r: &Report) {
         s.time_codes_per_second,
         s.up_axis,
         s.meters_per_unit
-    );
+    )?;
     let c = &r.camera;
-    println!(
+    writeln!(
+        out,
         "camera {}  focal {} aperture {} x {} clip {}-{}{}",
         c.path,
         c.focal_length,
@@ -207,9 +248,10 @@ pub fn print_human(r: &Report) {
         c.clipping_range.0,
         c.clipping_range.1,
         if c.animated { "  (animated)" } else { "" }
-    );
+    )?;
     let d = &r.dome;
-    println!(
+    writeln!(
+        out,
         "dome {}  texture {}  intensity {} exposure {} color ({}, {}, {}){}",
         d.path,
         d.texture.as_deref().unwrap_or("none (constant)"),
@@ -219,19 +261,20 @@ pub fn print_human(r: &Report) {
         d.color[1],
         d.color[2],
         if d.animated { "  (animated)" } else { "" }
-    );
-    println!("materials ({})", r.materials.len());
+    )?;
+    writeln!(out, "materials ({})", r.materials.len())?;
     for m in &r.materials {
-        println!("  {}  {}: {}", m.path, m.kind, m.summary);
+        writeln!(out, "  {}  {}: {}", m.path, m.kind, m.summary)?;
     }
-    println!("prims ({})", r.prims.len());
+    writeln!(out, "prims ({})", r.prims.len())?;
     for p in &r.prims {
         let kind = match (p.animated, p.deforming) {
             (_, true) => "deforming",
             (true, false) => "animated",
             _ => "static",
         };
-        println!(
+        writeln!(
+            out,
             "  {:>3} {}  mesh {} ({} points, {} triangles)  materials [{}]  {kind}",
             p.id,
             p.path,
@@ -239,32 +282,35 @@ pub fn print_human(r: &Report) {
             p.points,
             p.triangles,
             p.materials.join(", ")
-        );
-        for m in &p.motion {
-            println!(
+        )?;
+        for m in p.motion.iter() {
+            writeln!(
+                out,
                 "        frame {:>4}: v {} units/s  omega {} rad/s",
                 m.frame,
                 v3(&m.linear),
                 v3(&m.angular)
-            );
+            )?;
         }
     }
-    println!("changes per frame");
-    for f in &r.frame_changes {
+    writeln!(out, "changes per frame")?;
+    for f in r.frame_changes.iter() {
         let c = &f.changes;
         if c.initial {
-            println!("  frame {:>4}: initial", f.frame);
+            writeln!(out, "  frame {:>4}: initial", f.frame)?;
         } else if c.is_empty() {
-            println!("  frame {:>4}: nothing changed", f.frame);
+            writeln!(out, "  frame {:>4}: nothing changed", f.frame)?;
         } else {
-            println!(
+            writeln!(
+                out,
                 "  frame {:>4}: transforms {:?} points {:?}{}{}",
                 f.frame,
                 c.transforms,
                 c.points,
                 if c.camera { " camera" } else { "" },
                 if c.dome { " dome" } else { "" }
-            );
+            )?;
         }
     }
+    Ok(())
 }

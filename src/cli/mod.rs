@@ -8,9 +8,11 @@ pub mod compare;
 pub mod expect;
 pub mod frames;
 pub mod inspect;
+pub mod limits;
 pub mod mitsuba;
 pub mod render;
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -70,22 +72,21 @@ pub fn main() -> ExitCode {
                 Ok(s) => s,
                 Err(e) => return fail(e),
             };
-            let frames = match frames.as_deref().map(frames::parse_frames) {
-                Some(Ok(f)) => f,
-                Some(Err(e)) => return fail(format!("--frames: {e}")),
-                None => {
-                    let (a, b) = scene.frame_range();
-                    (a..=b).collect()
-                }
+            let frames = match frames::requested(frames.as_deref(), &scene) {
+                Ok(f) => f,
+                Err(e) => return fail(e),
             };
             let report = inspect::report(&scene, &frames);
-            if json {
-                match serde_json::to_string_pretty(&report) {
-                    Ok(s) => println!("{s}"),
-                    Err(e) => return fail(e),
-                }
+            let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+            let written = if json {
+                serde_json::to_writer_pretty(&mut out, &report)
+                    .map_err(std::io::Error::from)
+                    .and_then(|()| writeln!(out))
             } else {
-                inspect::print_human(&report);
+                inspect::print_human(&report, &mut out)
+            };
+            if let Err(e) = written.and_then(|()| out.flush()) {
+                return fail(format!("stdout: {e}"));
             }
             ExitCode::SUCCESS
         }

@@ -8,7 +8,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::fail;
-use super::frames::{frame_path, parse_frames};
+use super::frames::frame_path;
 use crate::output::{exr, png, write_atomically};
 use crate::render::{FrameStats, Mode, RenderParams, Renderer};
 use crate::scene::Scene;
@@ -131,14 +131,21 @@ pub fn run(args: RenderArgs) -> ExitCode {
         Ok(s) => s,
         Err(e) => return fail(e),
     };
-    let frames = match args.frames.as_deref().map(parse_frames) {
-        Some(Ok(f)) => f,
-        Some(Err(e)) => return fail(format!("--frames: {e}")),
-        None => {
-            let (a, b) = scene.frame_range();
-            (a..=b).collect()
-        }
+    let frames = match super::frames::requested(args.frames.as_deref(), &scene) {
+        Ok(f) => f,
+        Err(e) => return fail(e),
     };
+    if let Err(e) = super::limits::check(&super::limits::RenderRequest {
+        width,
+        height,
+        spp: args.spp,
+        threads: args.threads,
+        warmup: args.warmup,
+        frames: &frames,
+    }) {
+        return fail(e);
+    }
+    let frames: Vec<i64> = frames.iter().collect();
     let pattern = args.output.clone().unwrap_or_else(|| {
         let stem = args
             .shot

@@ -494,6 +494,10 @@ fn channel<'a>(layer: &'a FlatLayer, name: &str) -> Option<&'a FlatChannel> {
 
 /// Reads (width, height, texels) of the first layer with R, G, B.
 fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<Vec3>), LightError> {
+    crate::texture::check_exr_size(path).map_err(|reason| LightError::Unsupported {
+        path: path.into(),
+        reason,
+    })?;
     let image = exr::prelude::read_all_flat_layers_from_file(path).map_err(|e| match e {
         exr::error::Error::Io(io) if io.kind() == std::io::ErrorKind::NotFound => {
             LightError::NotFound { path: path.into() }
