@@ -10,6 +10,7 @@ pub mod frames;
 pub mod inspect;
 pub mod limits;
 pub mod mitsuba;
+pub mod outputs;
 pub mod render;
 
 use std::io::Write;

@@ -9,6 +9,7 @@ use serde::Serialize;
 
 use super::fail;
 use super::frames::frame_path;
+use super::outputs::{preview_path, stats_path};
 use crate::output::{exr, png, write_atomically};
 use crate::render::{FrameStats, Mode, RenderParams, Renderer};
 use crate::scene::Scene;
@@ -158,6 +159,10 @@ pub fn run(args: RenderArgs) -> ExitCode {
             "-o '{pattern}': several frames need a #### or $F4 frame token"
         ));
     }
+    let inputs = super::outputs::input_files(&scene, args.expect.as_deref());
+    if let Err(e) = super::outputs::check(&pattern, &frames, !args.no_preview, &inputs) {
+        return fail(e);
+    }
     let params = RenderParams {
         mode: args.mode,
         width,
@@ -209,7 +214,7 @@ fn render_frames(
         .iter()
         .map(|&f| {
             let exr_path = PathBuf::from(frame_path(pattern, f));
-            args.resume && exr_path.is_file() && exr_path.with_extension("json").is_file()
+            args.resume && exr_path.is_file() && stats_path(&exr_path).is_file()
         })
         .collect();
     let last_missing = finished.iter().rposition(|done| !done);
@@ -261,7 +266,7 @@ fn render_frames(
         if !args.no_preview {
             let img = &rendered.image;
             if let Err(e) = png::write_preview(
-                &exr_path.with_extension("png"),
+                &preview_path(&exr_path),
                 img.width,
                 img.height,
                 &img.rgb,
@@ -270,7 +275,7 @@ fn render_frames(
                 return fail(e);
             }
         }
-        if let Err(e) = write_json(&exr_path.with_extension("json"), &rendered.stats) {
+        if let Err(e) = write_json(&stats_path(&exr_path), &rendered.stats) {
             return fail(e);
         }
         let s = &rendered.stats;

@@ -1,0 +1,99 @@
+//! Outputs that cannot clobber each other: every frame's EXR, preview and
+//! stats JSON and the shot summary are computed and checked before anything
+//! is rendered; a clash (within a frame, across frames, or with an input
+//! file) exits 2 naming it and writes nothing.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use common::*;
+
+/// Renders the minimal scene at 8x8 with `args`; returns (exit code, stderr).
+fn render(scene: &Path, args: &[&str]) -> (Option<i32>, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_fresco"))
+        .arg("render")
+        .arg(scene)
+        .args(["--res", "8x8", "--spp", "1", "--quiet"])
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).to_string(),
+    )
+}
+
+fn assert_clash(scene: &Path, args: &[&str], what: &str) {
+    let (code, err) = render(scene, args);
+    assert_eq!(code, Some(2), "{args:?}: {err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.starts_with("fresco: error: -o '"), "{err}");
+    assert!(err.contains(what), "no '{what}' in: {err}");
+}
+
+fn scene(dir: &Path) -> std::path::PathBuf {
+    let (scene, bin) = minimal_scene();
+    write_scene(dir, &scene, &bin)
+}
+
+#[test]
+fn an_output_named_like_its_sidecar_is_refused_before_rendering() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scene(dir.path());
+    let out = dir.path().join("out");
+    let o = |name: &str| out.join(name).to_string_lossy().to_string();
+    assert_clash(
+        &scene,
+        &["--frames", "1", "-o", &o("x.json")],
+        "EXR and stats JSON",
+    );
+    assert_clash(
+        &scene,
+        &["--frames", "1", "-o", &o("x.png")],
+        "EXR and PNG preview",
+    );
+    assert_clash(
+        &scene,
+        &["--frames", "1-2", "-o", &o("x.exr$F")],
+        "frames 1 and 2",
+    );
+    assert_clash(
+        &scene,
+        &["--frames", "1-2", "-o", &o("x.####")],
+        "frames 1 and 2",
+    );
+    assert!(!out.exists(), "a refused render wrote {}", out.display());
+    // without a preview, a .png EXR name clashes with nothing
+    let (code, err) = render(
+        &scene,
+        &["--frames", "1", "--no-preview", "-o", &o("x.png")],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.join("x.png").is_file() && out.join("x.json").is_file());
+}
+
+#[test]
+fn an_output_that_is_an_input_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scene(dir.path());
+    let before = std::fs::read(&scene).unwrap();
+    // scene.exr's stats JSON would be scene.json, the shot itself
+    let o = dir.path().join("scene.exr").to_string_lossy().to_string();
+    assert_clash(&scene, &["--frames", "1", "-o", &o], "is an input");
+    // and a frame's EXR that is the geometry sidecar
+    let o = dir.path().join("scene.bin").to_string_lossy().to_string();
+    assert_clash(
+        &scene,
+        &["--frames", "1", "--no-preview", "-o", &o],
+        "is an input",
+    );
+    assert_eq!(std::fs::read(&scene).unwrap(), before);
+    let mut names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["scene.bin", "scene.json"]);
+}
