@@ -12,6 +12,7 @@ pub mod limits;
 pub mod mitsuba;
 pub mod outputs;
 pub mod render;
+pub mod resume;
 
 use std::io::Write;
 use std::path::PathBuf;

@@ -205,16 +205,17 @@ fn render_frames(
         Ok(r) => r,
         Err(e) => return fail(e),
     };
-    // --resume: a frame is finished when its EXR and its stats JSON (written
-    // last) both exist. The cache carries state from frame to frame, so in
+    // --resume: a frame is finished when its stats JSON (written last) and
+    // its EXR read back as this command writes them (`super::resume`). The cache carries state from frame to frame, so in
     // `cached` mode a finished frame is rendered again, not written, while a
     // later frame still has to be written: those then see the cache an
     // uninterrupted render gives them. The other modes skip it outright.
+    super::resume::remove_stale_temporaries(pattern, frames);
     let finished: Vec<bool> = frames
         .iter()
         .map(|&f| {
             let exr_path = PathBuf::from(frame_path(pattern, f));
-            args.resume && exr_path.is_file() && stats_path(&exr_path).is_file()
+            args.resume && super::resume::is_finished(&exr_path, f, &renderer.params)
         })
         .collect();
     let last_missing = finished.iter().rposition(|done| !done);
@@ -275,7 +276,8 @@ fn render_frames(
                 return fail(e);
             }
         }
-        if let Err(e) = write_json(&stats_path(&exr_path), &rendered.stats) {
+        let record = super::resume::StatsRecord::new(&rendered.stats, &renderer.params);
+        if let Err(e) = write_json(&stats_path(&exr_path), &record) {
             return fail(e);
         }
         let s = &rendered.stats;

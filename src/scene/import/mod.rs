@@ -5,6 +5,7 @@
 //! schema cannot express live here: references resolve, indices are in range,
 //! sample times increase, every number is finite, files exist.
 
+pub mod export_folder;
 pub mod json;
 pub mod usd;
 
@@ -25,13 +26,10 @@ use json::{MaterialFile, ScalarSamplesFile, SceneFile, View, XformSamplesFile};
 /// Loads a USD stage (exported on the fly) or a scene JSON.
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
     if usd::is_usd(path) {
-        let dir = tempfile::Builder::new()
-            .prefix("fresco-export-")
-            .tempdir()
-            .map_err(|e| SceneError::Io {
-                file: std::env::temp_dir(),
-                source: e,
-            })?;
+        let dir = export_folder::ExportFolder::create().map_err(|e| SceneError::Io {
+            file: std::env::temp_dir(),
+            source: e,
+        })?;
         let json = usd::export(path, dir.path())?;
         let mut scene = load_json(&json, path)?;
         scene.source = path.to_path_buf();

@@ -4,7 +4,7 @@
 //! override the interpreter and the script.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
 
 use crate::scene::SceneError;
 
@@ -43,12 +43,22 @@ pub fn export(shot: &Path, dir: &Path) -> Result<PathBuf, SceneError> {
     }
     let out = dir.join("scene.json");
     let python = python();
-    let output = Command::new(&python)
-        .arg(exporter())
+    let mut cmd = Command::new(&python);
+    cmd.arg(exporter())
         .arg(shot)
         .arg("-o")
         .arg(&out)
-        .output()
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    super::export_folder::dies_with_parent(&mut cmd);
+    let output = cmd
+        .spawn()
+        .and_then(|child| {
+            super::export_folder::exporter_running(Some(child.id()));
+            let output = child.wait_with_output();
+            super::export_folder::exporter_running(None);
+            output
+        })
         .map_err(|e| SceneError::Export {
             file: shot.to_path_buf(),
             stderr: format!(

@@ -1,0 +1,153 @@
+//! `--resume`: which frames an earlier run of the same command finished.
+//!
+//! A frame is finished only when its stats JSON parses and was written by a
+//! run with this command's parameters (frame, mode, resolution, spp, seed and
+//! code version) and its EXR reads back at that size with the channels the
+//! mode writes. Anything else (a 0-byte EXR, garbage JSON, a frame of another
+//! `--res`) is rendered again. Temporary files that killed runs left beside
+//! the outputs are removed first.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::frames::frame_path;
+use super::outputs::stats_path;
+use crate::render::{FrameStats, Mode, RenderParams};
+
+/// The version of the code that rendered a frame, written into its stats.
+pub const CODE_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// A frame's stats JSON: the renderer's stats plus what `--resume` needs to
+/// tell which command wrote them.
+#[derive(Serialize)]
+pub struct StatsRecord<'a> {
+    #[serde(flatten)]
+    pub stats: &'a FrameStats,
+    pub seed: u32,
+    pub version: &'static str,
+}
+
+impl<'a> StatsRecord<'a> {
+    pub fn new(stats: &'a FrameStats, params: &RenderParams) -> StatsRecord<'a> {
+        StatsRecord {
+            stats,
+            seed: params.seed,
+            version: CODE_VERSION,
+        }
+    }
+}
+
+/// The channels of a frame's EXR in `mode`: beauty and AOVs.
+pub fn channels(mode: Mode) -> Vec<&'static str> {
+    let mut names = vec!["R", "G", "B", "Z", "N.X", "N.Y", "N.Z", "objectId"];
+    if mode != Mode::Mis {
+        names.extend(["density", "B_S", "spp", "shaded"]);
+    }
+    if mode == Mode::Cached {
+        names.push("discard");
+    }
+    names
+}
+
+/// True when frame `frame`'s outputs at `exr` are complete and were written
+/// with `params`.
+pub fn is_finished(exr: &Path, frame: i64, params: &RenderParams) -> bool {
+    stats_match(&stats_path(exr), frame, params) && exr_matches(exr, params)
+}
+
+fn stats_match(path: &Path, frame: i64, p: &RenderParams) -> bool {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return false;
+    };
+    let Ok(stats) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return false;
+    };
+    let expected = [
+        ("frame", serde_json::json!(frame)),
+        ("mode", serde_json::to_value(p.mode).unwrap_or_default()),
+        ("width", serde_json::json!(p.width)),
+        ("height", serde_json::json!(p.height)),
+        ("spp", serde_json::json!(p.spp)),
+        ("seed", serde_json::json!(p.seed)),
+        ("version", serde_json::json!(CODE_VERSION)),
+    ];
+    expected
+        .iter()
+        .all(|(field, value)| stats.get(field) == Some(value))
+}
+
+fn exr_matches(path: &Path, p: &RenderParams) -> bool {
+    let Ok(image) = crate::output::exr::read_channels(path) else {
+        return false;
+    };
+    let mut found: Vec<&str> = image.channels.iter().map(|(n, _)| n.as_str()).collect();
+    let mut wanted = channels(p.mode);
+    found.sort_unstable();
+    wanted.sort_unstable();
+    image.width == p.width
+        && image.height == p.height
+        && found == wanted
+        && image
+            .channels
+            .iter()
+            .all(|(_, data)| data.len() == p.width * p.height)
+}
+
+/// Removes the temporary files (`.NAME.tmp-PID`, see
+/// [`crate::output::write_atomically`]) whose writer is no longer running,
+/// in every folder the frames write to.
+pub fn remove_stale_temporaries(pattern: &str, frames: &[i64]) {
+    // only where process ids can be looked up
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let folders: BTreeSet<PathBuf> = frames
+        .iter()
+        .map(|&f| {
+            let exr = PathBuf::from(frame_path(pattern, f));
+            exr.parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .unwrap_or(Path::new("."))
+                .to_path_buf()
+        })
+        .collect();
+    for folder in folders {
+        let Ok(entries) = std::fs::read_dir(&folder) else {
+            continue;
+        };
+        for entry in entries.flatten() {
+            let name = entry.file_name();
+            let Some(pid) = name.to_str().and_then(temporary_writer) else {
+                continue;
+            };
+            if !Path::new("/proc").join(pid.to_string()).exists() {
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
+    }
+}
+
+/// The writer's process id of a temporary file name `.NAME.tmp-PID`.
+fn temporary_writer(name: &str) -> Option<u32> {
+    let rest = name.strip_prefix('.')?;
+    let (stem, pid) = rest.rsplit_once(".tmp-")?;
+    if stem.is_empty() {
+        return None;
+    }
+    pid.parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn temporary_names() {
+        assert_eq!(temporary_writer(".h.0001.exr.tmp-4242"), Some(4242));
+        assert_eq!(temporary_writer("h.0001.exr"), None);
+        assert_eq!(temporary_writer(".h.0001.exr.tmp-x"), None);
+        assert_eq!(temporary_writer("..tmp-12"), None);
+    }
+}

@@ -1,0 +1,227 @@
+//! `--resume` verifies what it skips: a frame counts as finished only when
+//! its EXR reads back at the command's size with its mode's channels and its
+//! stats JSON was written with the command's parameters. A render killed
+//! while writing an EXR, or while exporting its USD stage, is finished by
+//! `--resume` with every frame equal bit for bit to an uninterrupted render
+//! and nothing left behind.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::*;
+
+fn fresco(tmp: &Path) -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_fresco"));
+    // a private temporary folder, to see what a run leaves in it
+    cmd.env("TMPDIR", tmp);
+    cmd
+}
+
+/// `render SHOT --mode cached --frames 1-4` at `res` into `out/f.####.exr`.
+fn render_cmd(tmp: &Path, shot: &Path, out: &Path, res: &str, resume: bool) -> Command {
+    let mut cmd = fresco(tmp);
+    cmd.arg("render")
+        .arg(shot)
+        .args([
+            "--mode", "cached", "--frames", "1-4", "--spp", "1", "--seed", "5",
+        ])
+        .args(["--res", res, "--quiet", "--no-preview", "-o"])
+        .arg(out.join("f.####.exr"));
+    if resume {
+        cmd.arg("--resume");
+    }
+    cmd.stdout(Stdio::piped()).stderr(Stdio::piped());
+    cmd
+}
+
+fn run(mut cmd: Command) -> String {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).to_string()
+}
+
+/// Every channel of an EXR by name, as bits.
+fn channels(path: &Path) -> Vec<(String, Vec<u32>)> {
+    let exr = fresco::output::exr::read_channels(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    exr.channels
+        .iter()
+        .map(|(n, d)| (n.clone(), d.iter().map(|v| v.to_bits()).collect()))
+        .collect()
+}
+
+fn names(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map(|d| {
+            d.map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names
+}
+
+/// Frames 1-4 of `reference` and `out` are equal bit for bit, every stats
+/// JSON parses, and `out` holds nothing else.
+fn assert_complete_and_identical(out: &Path, reference: &Path) {
+    for f in 1..=4 {
+        let exr = format!("f.{f:04}.exr");
+        assert_eq!(
+            channels(&out.join(&exr)),
+            channels(&reference.join(&exr)),
+            "frame {f} differs from the uninterrupted render"
+        );
+        let stats = std::fs::read_to_string(out.join(format!("f.{f:04}.json"))).unwrap();
+        serde_json::from_str::<serde_json::Value>(&stats).unwrap();
+    }
+    let mut expected: Vec<String> = (1..=4)
+        .flat_map(|f| [format!("f.{f:04}.exr"), format!("f.{f:04}.json")])
+        .chain(["f.summary.json".to_string()])
+        .collect();
+    expected.sort();
+    assert_eq!(names(out), expected, "left behind in {}", out.display());
+}
+
+struct Setup {
+    _dir: tempfile::TempDir,
+    tmp: PathBuf,
+    shot: PathBuf,
+    reference: PathBuf,
+    out: PathBuf,
+}
+
+fn setup(shot: Option<PathBuf>) -> Setup {
+    let dir = tempfile::tempdir().unwrap();
+    let tmp = dir.path().join("tmp");
+    std::fs::create_dir(&tmp).unwrap();
+    let shot = shot.unwrap_or_else(|| {
+        let (scene, bin) = minimal_scene();
+        write_scene(dir.path(), &scene, &bin)
+    });
+    let reference = dir.path().join("reference");
+    run(render_cmd(&tmp, &shot, &reference, "320x180", false));
+    Setup {
+        tmp,
+        shot,
+        reference,
+        out: dir.path().join("out"),
+        _dir: dir,
+    }
+}
+
+#[test]
+fn damaged_or_foreign_frames_are_rendered_again() {
+    let s = setup(None);
+    run(render_cmd(&s.tmp, &s.shot, &s.out, "320x180", false));
+    // frame 1: an empty EXR; frame 2: garbage stats; frame 3: another --res
+    std::fs::write(s.out.join("f.0001.exr"), b"").unwrap();
+    std::fs::write(s.out.join("f.0002.json"), b"{ not json").unwrap();
+    let other = s.out.parent().unwrap().join("other");
+    run(render_cmd(&s.tmp, &s.shot, &other, "64x36", false));
+    for ext in ["exr", "json"] {
+        std::fs::copy(
+            other.join(format!("f.0003.{ext}")),
+            s.out.join(format!("f.0003.{ext}")),
+        )
+        .unwrap();
+    }
+    // a temporary file of a writer that no longer runs
+    let stale = s.out.join(".f.0004.exr.tmp-999999999");
+    std::fs::write(&stale, b"partial").unwrap();
+    let stdout = run(render_cmd(&s.tmp, &s.shot, &s.out, "320x180", true));
+    assert!(
+        stdout.contains("resume: 1 of 4 frames already written"),
+        "{stdout}"
+    );
+    assert_complete_and_identical(&s.out, &s.reference);
+}
+
+/// The temporary files of atomic writes in `dir`.
+fn temporaries(dir: &Path) -> Vec<String> {
+    names(dir)
+        .into_iter()
+        .filter(|n| n.contains(".tmp-"))
+        .collect()
+}
+
+#[test]
+fn a_render_killed_while_writing_an_exr_is_finished_by_resume() {
+    let s = setup(None);
+    // kill the render the moment a temporary EXR shows; retry until a kill
+    // lands inside a write (the file is still there after the process died)
+    let mut caught = false;
+    for _ in 0..20 {
+        let _ = std::fs::remove_dir_all(&s.out);
+        let mut child = render_cmd(&s.tmp, &s.shot, &s.out, "320x180", false)
+            .spawn()
+            .unwrap();
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(60) {
+            if temporaries(&s.out)
+                .iter()
+                .any(|n| n.ends_with(&format!(".tmp-{}", child.id())))
+            {
+                child.kill().unwrap();
+                break;
+            }
+            if child.try_wait().unwrap().is_some() {
+                break;
+            }
+        }
+        let _ = child.kill();
+        child.wait().unwrap();
+        if !temporaries(&s.out).is_empty() {
+            caught = true;
+            break;
+        }
+    }
+    assert!(caught, "no kill landed inside an EXR write in 20 tries");
+    run(render_cmd(&s.tmp, &s.shot, &s.out, "320x180", true));
+    assert_complete_and_identical(&s.out, &s.reference);
+}
+
+#[test]
+fn a_render_killed_while_exporting_leaves_no_export_folder() {
+    let s = setup(Some(shot("helico.usda")));
+    assert_eq!(
+        names(&s.tmp),
+        Vec::<String>::new(),
+        "a finished run left its export"
+    );
+    for signal in ["-KILL", "-TERM"] {
+        let mut child = render_cmd(&s.tmp, &s.shot, &s.out, "320x180", false)
+            .spawn()
+            .unwrap();
+        let start = Instant::now();
+        while names(&s.tmp).is_empty() && start.elapsed() < Duration::from_secs(60) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!(!names(&s.tmp).is_empty(), "no export folder appeared");
+        let pid = child.id().to_string();
+        Command::new("kill").args([signal, &pid]).status().unwrap();
+        let status = child.wait().unwrap();
+        assert!(!status.success());
+        if signal == "-TERM" {
+            // the handler removes the folder before the signal ends the process
+            assert_eq!(
+                names(&s.tmp),
+                Vec::<String>::new(),
+                "SIGTERM left its export"
+            );
+        }
+    }
+    run(render_cmd(&s.tmp, &s.shot, &s.out, "320x180", true));
+    assert_complete_and_identical(&s.out, &s.reference);
+    assert_eq!(
+        names(&s.tmp),
+        Vec::<String>::new(),
+        "an export folder was left behind"
+    );
+}
