@@ -10,12 +10,13 @@
 //! ```
 //! A rule without `frames` applies to every rendered frame. `min_reuse_ratio`
 //! needs mode `cached`, `max_shaded_fraction` a sparse mode; a rule that asks
-//! for a statistic the mode does not produce is itself a violation.
+//! for a statistic the mode does not produce is a usage error (exit 2,
+//! before rendering).
 
 use serde::Deserialize;
 
 use super::frames::FrameList;
-use crate::render::FrameStats;
+use crate::render::{FrameStats, Mode};
 
 #[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
@@ -49,6 +50,43 @@ impl Expect {
             }
         }
         Ok(e)
+    }
+
+    /// Loads the rules of a render in `mode`, refusing any the mode cannot meet.
+    pub fn load_for(path: &std::path::Path, mode: Mode) -> Result<Expect, String> {
+        let e = Expect::load(path)?;
+        e.check_mode(mode)
+            .map_err(|m| format!("{}: {m}", path.display()))?;
+        Ok(e)
+    }
+
+    /// The first rule asking for a statistic `mode` does not produce.
+    fn check_mode(&self, mode: Mode) -> Result<(), String> {
+        let name = serde_json::to_value(mode).unwrap_or_default();
+        for (i, r) in self.rules.iter().enumerate() {
+            if r.min_reuse_ratio.is_some() && mode != Mode::Cached {
+                return Err(format!(
+                    "rules[{i}].min_reuse_ratio: needs --mode cached (the render is {name})"
+                ));
+            }
+            if r.max_shaded_fraction.is_some() && mode == Mode::Mis {
+                return Err(format!(
+                    "rules[{i}].max_shaded_fraction: needs a sparse mode, adaptive or cached (the render is {name})"
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The frame's non-finite pixels (zeroed by the clamp) as a violation,
+    /// unless the user allowed them.
+    pub fn nonfinite(stats: &FrameStats, allowed: bool) -> Option<String> {
+        (stats.nonfinite_pixels > 0 && !allowed).then(|| {
+            format!(
+                "{} non-finite pixels (zeroed; --allow-nonfinite accepts them)",
+                stats.nonfinite_pixels
+            )
+        })
     }
 
     /// Every violated bound of one frame, as sentences.

@@ -78,6 +78,10 @@ pub struct RenderArgs {
     /// instead of the mean of their sub-pixel rays (for comparisons).
     #[arg(long)]
     pub no_coverage: bool,
+    /// Exit 0 even when a frame had non-finite pixels (zeroed in the output);
+    /// without it such a frame makes the render exit 1.
+    #[arg(long)]
+    pub allow_nonfinite: bool,
     /// Exposure (stops) of the PNG previews.
     #[arg(long, default_value_t = 0.0)]
     pub preview_exposure: f32,
@@ -196,7 +200,8 @@ fn render_frames(
     args: &RenderArgs,
 ) -> ExitCode {
     let start = Instant::now();
-    let expect = match args.expect.as_deref().map(super::expect::Expect::load) {
+    let load_expect = |path| super::expect::Expect::load_for(path, params.mode);
+    let expect = match args.expect.as_deref().map(load_expect) {
         Some(Ok(e)) => Some(e),
         Some(Err(e)) => return fail(format!("--expect: {e}")),
         None => None,
@@ -296,6 +301,8 @@ fn render_frames(
             }
         }
         bar.inc(1);
+        let nonfinite = super::expect::Expect::nonfinite(&rendered.stats, args.allow_nonfinite);
+        violations.extend(nonfinite.map(|v| format!("frame {f}: {v}")));
         if let Some(e) = &expect {
             for v in e.check(&rendered.stats) {
                 violations.push(format!("frame {f}: {v}"));
