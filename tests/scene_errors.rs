@@ -208,3 +208,42 @@ fn negative_dome_intensity_and_bad_clipping() {
     let (err, path) = load_broken(|s, _| s["camera"]["clippingRange"] = json!([10.0, 1.0]));
     assert_names(&err, &path, "/World/Camera", "clippingRange");
 }
+
+/// An exporter refusal names the prim and the field in one line, without a
+/// Python traceback.
+fn assert_export_refuses(name: &str, prim: &str, field: &str, problem: &str) {
+    let text = usd_error(name);
+    assert!(!text.contains("Traceback"), "{name}: {text}");
+    let line = format!("{}: {prim}: {field}: ", bad(name).display());
+    assert!(text.contains(&line), "{name}: no '{line}' in: {text}");
+    assert!(text.contains(problem), "{name}: no '{problem}' in: {text}");
+}
+
+#[test]
+fn stage_time_range_is_validated_by_the_exporter() {
+    assert_export_refuses("start_after_end.usda", "/", "startTimeCode", "after endTimeCode");
+    assert_export_refuses("start_nan.usda", "/", "startTimeCode", "non-finite");
+    assert_export_refuses("huge_range.usda", "/", "endTimeCode", "more than 1000000 frames");
+}
+
+#[test]
+fn attributes_authored_with_the_wrong_type_are_named() {
+    let surface = "/World/Looks/Grey/PreviewSurface";
+    assert_export_refuses("roughness_color.usda", surface, "inputs:roughness", "expected a number");
+    assert_export_refuses("diffuse_float.usda", surface, "inputs:diffuseColor", "expected 3 numbers");
+    assert_export_refuses("intensity_string.usda", "/World/Dome", "inputs:intensity", "a string");
+}
+
+#[test]
+fn out_of_range_material_inputs_are_refused_not_clamped() {
+    // the exporter passes them on; the scene loader owns the ranges
+    for (name, field) in [
+        ("metallic_2.usda", "inputs:metallic"),
+        ("roughness_negative.usda", "inputs:roughness"),
+    ] {
+        let path = bad(name);
+        let err = Scene::load(&path).expect_err(name);
+        assert_names(&err, &path, "/World/Looks/Grey", field);
+        assert!(err.to_string().contains("must be in [0, 1]"), "{err}");
+    }
+}

@@ -77,7 +77,10 @@ constant_env.usda: static Lambert ground (albedo 0.5) and sphere (albedo 0.8, r 
 
 Bad inputs (fixtures/bad/, hand-written text, each a valid minimal shot except
 for the defect its name says): syntax_error, nan_matrix, nan_point,
-missing_texture, no_camera, unknown_binding, face_index_out_of_range.
+missing_texture, no_camera, unknown_binding, face_index_out_of_range,
+start_after_end, start_nan, huge_range (endTimeCode 1e12), roughness_color
+(authored as color3f), diffuse_float (diffuseColor as float), intensity_string
+(dome intensity as a string), metallic_2, roughness_negative.
 """
 
 import math
@@ -928,7 +931,25 @@ def bad_fixtures():
         "no_camera.usda": bad_text(camera=""),
         "unknown_binding.usda": bad_text(box_binding="/World/Looks/DoesNotExist"),
         "face_index_out_of_range.usda": bad_text(box_indices=BOX_INDICES.replace("7, 3", "8, 3")),
+        "start_after_end.usda": edit(good, "startTimeCode = 1", "startTimeCode = 30"),
+        "start_nan.usda": edit(good, "startTimeCode = 1", "startTimeCode = nan"),
+        "huge_range.usda": edit(good, "endTimeCode = 24", "endTimeCode = 1000000000000"),
+        "roughness_color.usda": edit(good, "float inputs:roughness = 0.5",
+                                     "color3f inputs:roughness = (0.5, 0.5, 0.5)"),
+        "diffuse_float.usda": edit(good, "color3f inputs:diffuseColor = (0.5, 0.5, 0.5)",
+                                   "float inputs:diffuseColor = 0.5"),
+        "intensity_string.usda": edit(good, "float inputs:intensity = 1",
+                                      'string inputs:intensity = "bright"'),
+        "metallic_2.usda": edit(good, "float inputs:metallic = 0", "float inputs:metallic = 2"),
+        "roughness_negative.usda": edit(good, "float inputs:roughness = 0.5",
+                                        "float inputs:roughness = -1"),
     }, good
+
+
+def edit(text, old, new):
+    """`text` with its one occurrence of `old` replaced."""
+    assert text.count(old) == 1, old
+    return text.replace(old, new)
 
 
 # ---------------------------------------------------------------------------

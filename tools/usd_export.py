@@ -74,6 +74,32 @@ def check_finite(values, prim, field, stride=1):
             fail(prim, field, f"non-finite value {x} at {where}")
 
 
+def type_name(value):
+    return "a string" if isinstance(value, str) else f"{type(value).__name__} {value!r}"
+
+
+def number(value, prim, field):
+    """A finite number, or a named failure (a value authored with another
+    type, a vector, a string or None is not one)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        fail(prim, field, f"expected a number, got {type_name(value)}")
+    value = float(value)
+    if not math.isfinite(value):
+        fail(prim, field, f"non-finite value {value}")
+    return value
+
+
+def numbers(value, count, prim, field):
+    """`count` finite numbers (a color3f, a float4), or a named failure."""
+    try:
+        items = list(value) if not isinstance(value, (str, bytes)) else None
+    except TypeError:
+        items = None
+    if items is None or len(items) != count:
+        fail(prim, field, f"expected {count} numbers, got {type_name(value)}")
+    return [number(c, prim, f"{field}[{i}]") for i, c in enumerate(items)]
+
+
 def flat3(vecs):
     return [float(c) for v in vecs for c in (v[0], v[1], v[2])]
 
@@ -92,9 +118,19 @@ def matrix_list(m, prim, field):
 # Time
 
 
+# The renderer's limit of frames one command evaluates (src/cli/frames.rs):
+# a longer range cannot be sampled at every frame.
+MAX_FRAMES = 1_000_000
+
+
 def frame_times(stage):
     """Integer frames of the range plus one handle frame on each side."""
-    start, end = stage.GetStartTimeCode(), stage.GetEndTimeCode()
+    start = number(stage.GetStartTimeCode(), "/", "startTimeCode")
+    end = number(stage.GetEndTimeCode(), "/", "endTimeCode")
+    if start > end:
+        fail("/", "startTimeCode", f"{start:g} is after endTimeCode {end:g}")
+    if end - start + 1 > MAX_FRAMES:
+        fail("/", "endTimeCode", f"the range {start:g}-{end:g} holds more than {MAX_FRAMES} frames")
     first, last = math.floor(start) - 1, math.ceil(end) + 1
     return [float(t) for t in range(first, last + 1)], (float(first), float(last))
 
@@ -313,7 +349,7 @@ def texture_record(tex_shader, source, material_path):
     for name in ("scale", "bias"):
         value, _ = input_value(tex_shader, name, None)
         if value is not None:
-            record[name] = [float(c) for c in value]
+            record[name] = numbers(value, 4, tex_shader.GetPath(), "inputs:" + name)
     return record
 
 
@@ -327,7 +363,7 @@ def export_material(material, source):
         fail(shader.GetPath(), "info:id", f"unsupported surface shader '{shader_id}' (UsdPreviewSurface only)")
     record = {"path": str(path), "kind": "previewSurface"}
     diffuse, diffuse_src = input_value(shader, "diffuseColor", Gf.Vec3f(0.18, 0.18, 0.18))
-    record["diffuseColor"] = [float(c) for c in diffuse]
+    record["diffuseColor"] = numbers(diffuse, 3, shader.GetPath(), "inputs:diffuseColor")
     if diffuse_src is not None:
         if diffuse_src.GetIdAttr().Get() == "UsdUVTexture":
             record["diffuseColor"] = [1.0, 1.0, 1.0]
@@ -339,16 +375,12 @@ def export_material(material, source):
         value, src = input_value(shader, name, default)
         if src is not None:
             warn(source, shader.GetPath(), "inputs:" + name, "texture-driven values are not supported; using the constant")
-        value = float(value)
-        if not math.isfinite(value):
-            fail(shader.GetPath(), "inputs:" + name, f"non-finite value {value}")
-        record[name] = min(max(value, 0.0), 1.0)
+        # passed on as authored: the scene loader owns the valid ranges
+        record[name] = number(value, shader.GetPath(), "inputs:" + name)
     spec, _ = input_value(shader, "specularColor", Gf.Vec3f(0.0, 0.0, 0.0))
-    record["specularColor"] = [float(c) for c in spec]
+    record["specularColor"] = numbers(spec, 3, shader.GetPath(), "inputs:specularColor")
     workflow, _ = input_value(shader, "useSpecularWorkflow", 0)
-    record["useSpecularWorkflow"] = bool(workflow)
-    for key in ("diffuseColor", "specularColor"):
-        check_finite(record[key], shader.GetPath(), "inputs:" + key)
+    record["useSpecularWorkflow"] = number(workflow, shader.GetPath(), "inputs:useSpecularWorkflow") != 0
     return record
 
 
@@ -382,7 +414,8 @@ def sampled_scalar(attr, frames, span, t0):
         times = attr_sample_times(attr, frames, span)
     else:
         times = [t0]
-    return {"times": times, "values": [float(attr.Get(Usd.TimeCode(t))) for t in times]}
+    prim, field = attr.GetPrim().GetPath(), attr.GetName()
+    return {"times": times, "values": [number(attr.Get(Usd.TimeCode(t)), prim, field) for t in times]}
 
 
 def export_camera(stage, wanted, frames, span, t0):
@@ -397,16 +430,19 @@ def export_camera(stage, wanted, frames, span, t0):
     cam = UsdGeom.Camera(prim)
     if cam.GetProjectionAttr().Get() != UsdGeom.Tokens.perspective:
         fail(prim.GetPath(), "projection", "only perspective cameras are supported")
-    clip = cam.GetClippingRangeAttr().Get(Usd.TimeCode(t0))
+    at = Usd.TimeCode(t0)
+    where = prim.GetPath()
     record = {
         "path": str(prim.GetPath()),
         "xform": world_xform_samples(prim, xform_sample_times(prim, frames, span)),
         "focalLength": sampled_scalar(cam.GetFocalLengthAttr(), frames, span, t0),
-        "horizontalAperture": float(cam.GetHorizontalApertureAttr().Get(Usd.TimeCode(t0))),
-        "verticalAperture": float(cam.GetVerticalApertureAttr().Get(Usd.TimeCode(t0))),
-        "horizontalApertureOffset": float(cam.GetHorizontalApertureOffsetAttr().Get(Usd.TimeCode(t0))),
-        "verticalApertureOffset": float(cam.GetVerticalApertureOffsetAttr().Get(Usd.TimeCode(t0))),
-        "clippingRange": [float(clip[0]), float(clip[1])],
+        "horizontalAperture": number(cam.GetHorizontalApertureAttr().Get(at), where, "horizontalAperture"),
+        "verticalAperture": number(cam.GetVerticalApertureAttr().Get(at), where, "verticalAperture"),
+        "horizontalApertureOffset": number(cam.GetHorizontalApertureOffsetAttr().Get(at), where,
+                                           "horizontalApertureOffset"),
+        "verticalApertureOffset": number(cam.GetVerticalApertureOffsetAttr().Get(at), where,
+                                         "verticalApertureOffset"),
+        "clippingRange": numbers(cam.GetClippingRangeAttr().Get(at), 2, where, "clippingRange"),
         "projection": "perspective",
     }
     for key in ("horizontalAperture", "verticalAperture"):
@@ -439,12 +475,11 @@ def export_dome(stage, frames, span, t0, source):
         if fmt not in ("latlong", "automatic"):
             fail(prim.GetPath(), "inputs:texture:format", f"unsupported format '{fmt}' (latlong only)")
         record["texture"] = resolved
-    record["intensity"] = float(dome.GetIntensityAttr().Get(Usd.TimeCode(t0)))
-    record["exposure"] = float(dome.GetExposureAttr().Get(Usd.TimeCode(t0)))
-    record["color"] = [float(c) for c in dome.GetColorAttr().Get(Usd.TimeCode(t0))]
-    check_finite([record["intensity"], record["exposure"]] + record["color"], prim.GetPath(), "inputs:intensity/exposure/color")
-    if record["intensity"] < 0:
-        fail(prim.GetPath(), "inputs:intensity", f"must not be negative, got {record['intensity']}")
+    at = Usd.TimeCode(t0)
+    # passed on as authored: the scene loader owns the valid ranges
+    record["intensity"] = number(dome.GetIntensityAttr().Get(at), prim.GetPath(), "inputs:intensity")
+    record["exposure"] = number(dome.GetExposureAttr().Get(at), prim.GetPath(), "inputs:exposure")
+    record["color"] = numbers(dome.GetColorAttr().Get(at), 3, prim.GetPath(), "inputs:color")
     record["xform"] = world_xform_samples(prim, xform_sample_times(prim, frames, span))
     return record
 
@@ -508,12 +543,12 @@ def export_stage(stage, source, camera_path):
         "source": source,
         "geometry": None,
         "stage": {
-            "timeCodesPerSecond": float(stage.GetTimeCodesPerSecond()),
-            "framesPerSecond": float(stage.GetFramesPerSecond()),
-            "startTimeCode": float(stage.GetStartTimeCode()),
-            "endTimeCode": float(stage.GetEndTimeCode()),
+            "timeCodesPerSecond": number(stage.GetTimeCodesPerSecond(), "/", "timeCodesPerSecond"),
+            "framesPerSecond": number(stage.GetFramesPerSecond(), "/", "framesPerSecond"),
+            "startTimeCode": number(stage.GetStartTimeCode(), "/", "startTimeCode"),
+            "endTimeCode": number(stage.GetEndTimeCode(), "/", "endTimeCode"),
             "upAxis": str(UsdGeom.GetStageUpAxis(stage)),
-            "metersPerUnit": float(UsdGeom.GetStageMetersPerUnit(stage)),
+            "metersPerUnit": number(UsdGeom.GetStageMetersPerUnit(stage), "/", "metersPerUnit"),
         },
         "meshes": meshes,
         "materials": [materials[k] for k in sorted(materials)],
@@ -546,6 +581,9 @@ def main(argv=None):
         scene, sidecar = export_stage(stage, source, args.camera)
     except ExportError as e:
         print(f"{source}: {e.prim}: {e.field}: {e.message}", file=sys.stderr)
+        return 2
+    except Exception as e:  # a value no check above foresaw: still one line, exit 2
+        print(f"{source}: /: export: unexpected {type(e).__name__}: {e}", file=sys.stderr)
         return 2
     out_json = os.path.abspath(args.output)
     stem, _ = os.path.splitext(out_json)
