@@ -221,17 +221,42 @@ fn assert_export_refuses(name: &str, prim: &str, field: &str, problem: &str) {
 
 #[test]
 fn stage_time_range_is_validated_by_the_exporter() {
-    assert_export_refuses("start_after_end.usda", "/", "startTimeCode", "after endTimeCode");
+    assert_export_refuses(
+        "start_after_end.usda",
+        "/",
+        "startTimeCode",
+        "after endTimeCode",
+    );
     assert_export_refuses("start_nan.usda", "/", "startTimeCode", "non-finite");
-    assert_export_refuses("huge_range.usda", "/", "endTimeCode", "more than 1000000 frames");
+    assert_export_refuses(
+        "huge_range.usda",
+        "/",
+        "endTimeCode",
+        "more than 1000000 frames",
+    );
 }
 
 #[test]
 fn attributes_authored_with_the_wrong_type_are_named() {
     let surface = "/World/Looks/Grey/PreviewSurface";
-    assert_export_refuses("roughness_color.usda", surface, "inputs:roughness", "expected a number");
-    assert_export_refuses("diffuse_float.usda", surface, "inputs:diffuseColor", "expected 3 numbers");
-    assert_export_refuses("intensity_string.usda", "/World/Dome", "inputs:intensity", "a string");
+    assert_export_refuses(
+        "roughness_color.usda",
+        surface,
+        "inputs:roughness",
+        "expected a number",
+    );
+    assert_export_refuses(
+        "diffuse_float.usda",
+        surface,
+        "inputs:diffuseColor",
+        "expected 3 numbers",
+    );
+    assert_export_refuses(
+        "intensity_string.usda",
+        "/World/Dome",
+        "inputs:intensity",
+        "a string",
+    );
 }
 
 #[test]
