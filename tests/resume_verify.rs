@@ -199,12 +199,15 @@ fn a_render_killed_while_exporting_leaves_no_export_folder() {
         let mut child = render_cmd(&s.tmp, &s.shot, &s.out, "320x180", false)
             .spawn()
             .unwrap();
+        // this run's own folder (the folder of a run killed before may still be there)
+        let pid = child.id().to_string();
+        let own = format!("fresco-export-{pid}-");
+        let exporting = || names(&s.tmp).iter().any(|n| n.starts_with(&own));
         let start = Instant::now();
-        while names(&s.tmp).is_empty() && start.elapsed() < Duration::from_secs(60) {
+        while !exporting() && start.elapsed() < Duration::from_secs(60) {
             std::thread::sleep(Duration::from_millis(5));
         }
-        assert!(!names(&s.tmp).is_empty(), "no export folder appeared");
-        let pid = child.id().to_string();
+        assert!(exporting(), "no export folder appeared");
         Command::new("kill").args([signal, &pid]).status().unwrap();
         let status = child.wait().unwrap();
         assert!(!status.success());

@@ -33,6 +33,7 @@ extern "C" {
     fn rmdir(path: *const c_char) -> c_int;
     fn raise(sig: c_int) -> c_int;
     fn prctl(option: c_int, ...) -> c_int;
+    fn getppid() -> c_int;
 }
 
 /// The running exporter's process id (0: none).
@@ -126,13 +127,21 @@ pub fn exporter_running(pid: Option<u32>) {
     EXPORTER.store(pid, Ordering::SeqCst);
 }
 
-/// Makes a spawned exporter die with this process.
+/// Makes a spawned exporter die with this process. A parent that died
+/// while the child was being set up never sends the signal, so the child
+/// checks that its parent is still the one that spawned it.
 pub fn dies_with_parent(cmd: &mut std::process::Command) {
     use std::os::unix::process::CommandExt;
-    // SAFETY: prctl is async-signal-safe, as pre_exec requires.
+    const ESRCH: i32 = 3;
+    let parent = std::process::id() as c_int;
+    // SAFETY: prctl and getppid are async-signal-safe, and the error is made
+    // without allocating, as pre_exec requires.
     unsafe {
-        cmd.pre_exec(|| {
+        cmd.pre_exec(move || {
             prctl(PR_SET_PDEATHSIG, SIGKILL as std::ffi::c_ulong);
+            if getppid() != parent {
+                return Err(std::io::Error::from_raw_os_error(ESRCH));
+            }
             Ok(())
         });
     }
