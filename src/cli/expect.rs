@@ -62,7 +62,8 @@ impl Expect {
 
     /// The first rule asking for a statistic `mode` does not produce.
     fn check_mode(&self, mode: Mode) -> Result<(), String> {
-        let name = serde_json::to_value(mode).unwrap_or_default();
+        let value = serde_json::to_value(mode).unwrap_or_default();
+        let name = value.as_str().unwrap_or_default();
         for (i, r) in self.rules.iter().enumerate() {
             if r.min_reuse_ratio.is_some() && mode != Mode::Cached {
                 return Err(format!(
