@@ -129,6 +129,8 @@ fn read_png(path: &Path) -> Result<Texels, String> {
     let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
     decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = decoder.read_info().map_err(|e| e.to_string())?;
+    let header = reader.info();
+    crate::output::check_image_size(header.width as usize, header.height as usize)?;
     let mut buf = vec![0; reader.output_buffer_size().ok_or("image too large")?];
     let info = reader.next_frame(&mut buf).map_err(|e| e.to_string())?;
     let channels = info.color_type.samples();
@@ -145,6 +147,7 @@ fn read_png(path: &Path) -> Result<Texels, String> {
 }
 
 fn read_exr(path: &Path) -> Result<Texels, String> {
+    crate::output::exr::check_exr_size(path)?;
     let image = crate::output::exr::read_channels(path).map_err(|e| e.to_string())?;
     let rgb = image.rgb(path).map_err(|e| e.to_string())?;
     Ok((

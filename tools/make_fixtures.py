@@ -46,6 +46,13 @@ nested.usda (24 tc/s):
     The Spinner's pivot is the world origin, so a point with position p(t) in ArmA's
     space has world position Ry(theta(t)) (p + a(t)) and world velocity
     omega x x_world + Ry(theta) (1.2, 0, 0), omega = (0, pi/2, 0) rad/s.
+keyed.usda (24 tc/s): motion at the ends of an animation.
+    /World/Hub (a box) translate (0, 1, 0), rotateY = 20 * (t - 1) deg -> (0, 8 pi / 3 rad/s
+    = 8.378, 0) up to its last key at frame 24, held after; static children
+    /World/Hub/ArmA translate (1.5, 0, 0) and /World/Hub/ArmB translate (-1.5, 0.3, 0),
+    rotateXYZ (30, 0, 0) deg. /World/Late translate (0, 0.5, -2) has two keys, rotateY 0 at frame 6 and
+    180 deg at frame 18 (2 pi rad/s between them, held before and after); static child
+    /World/Late/Tip translate (0.8, 0, 0).
 deform.usda (24 tc/s): /World/Flag (translate (0, 0.8, 0), static) is a 2 m x 1 m sheet
     in its local XZ plane, 20 x 10 quads (21 x 11 points, x in [-1, 1], z in [-0.5, 0.5])
     whose points are time-sampled at every frame:
@@ -70,7 +77,10 @@ constant_env.usda: static Lambert ground (albedo 0.5) and sphere (albedo 0.8, r 
 
 Bad inputs (fixtures/bad/, hand-written text, each a valid minimal shot except
 for the defect its name says): syntax_error, nan_matrix, nan_point,
-missing_texture, no_camera, unknown_binding, face_index_out_of_range.
+missing_texture, no_camera, unknown_binding, face_index_out_of_range,
+start_after_end, start_nan, huge_range (endTimeCode 1e12), roughness_color
+(authored as color3f), diffuse_float (diffuseColor as float), intensity_string
+(dome intensity as a string), metallic_2, roughness_negative.
 """
 
 import math
@@ -691,6 +701,26 @@ def shot_nested():
     return stage
 
 
+def shot_keyed():
+    stage = new_stage()
+    F = frames(stage)
+    ground_mat = add_material(stage, "Ground", (0.5, 0.5, 0.5), roughness=0.9)
+    blue = add_material(stage, "Blue", (0.2, 0.35, 0.8), roughness=0.7)
+    g, _ = grid_xz(-4, 4, -4, 4, 4, 4)
+    add_mesh(stage, "/World/Ground", g, ground_mat, closed=False)
+    cube = box(0.2, 0.2, 0.2)
+    add_mesh(stage, "/World/Hub", cube, blue, translate=(0.0, 1.0, 0.0),
+             rotate_y={t: lin(t, 1, 20.0) for t in F})
+    add_mesh(stage, "/World/Hub/ArmA", cube, blue, translate=(1.5, 0.0, 0.0))
+    add_mesh(stage, "/World/Hub/ArmB", cube, blue, translate=(-1.5, 0.3, 0.0), rotate_xyz=(30.0, 0.0, 0.0))
+    add_mesh(stage, "/World/Late", cube, blue, translate=(0.0, 0.5, -2.0),
+             rotate_y={6: 0.0, 18: 180.0})
+    add_mesh(stage, "/World/Late/Tip", cube, blue, translate=(0.8, 0.0, 0.0))
+    add_camera(stage, eye=(0.0, 4.5, 6.5), target=(0.0, 0.5, 0.0))
+    add_dome(stage, SKY_SOFT)
+    return stage
+
+
 def flag_points(xs, zs, t):
     x, z = np.meshgrid(xs, zs)
     phase = 2.0 * np.pi * (x / 2.0 - t / 24.0)
@@ -782,6 +812,7 @@ SHOTS = [
     ("motion.usda", shot_motion),
     ("constant_env.usda", shot_constant_env),
     ("sweep.usda", shot_sweep),
+    ("keyed.usda", shot_keyed),
 ]
 
 
@@ -900,7 +931,25 @@ def bad_fixtures():
         "no_camera.usda": bad_text(camera=""),
         "unknown_binding.usda": bad_text(box_binding="/World/Looks/DoesNotExist"),
         "face_index_out_of_range.usda": bad_text(box_indices=BOX_INDICES.replace("7, 3", "8, 3")),
+        "start_after_end.usda": edit(good, "startTimeCode = 1", "startTimeCode = 30"),
+        "start_nan.usda": edit(good, "startTimeCode = 1", "startTimeCode = nan"),
+        "huge_range.usda": edit(good, "endTimeCode = 24", "endTimeCode = 1000000000000"),
+        "roughness_color.usda": edit(good, "float inputs:roughness = 0.5",
+                                     "color3f inputs:roughness = (0.5, 0.5, 0.5)"),
+        "diffuse_float.usda": edit(good, "color3f inputs:diffuseColor = (0.5, 0.5, 0.5)",
+                                   "float inputs:diffuseColor = 0.5"),
+        "intensity_string.usda": edit(good, "float inputs:intensity = 1",
+                                      'string inputs:intensity = "bright"'),
+        "metallic_2.usda": edit(good, "float inputs:metallic = 0", "float inputs:metallic = 2"),
+        "roughness_negative.usda": edit(good, "float inputs:roughness = 0.5",
+                                        "float inputs:roughness = -1"),
     }, good
+
+
+def edit(text, old, new):
+    """`text` with its one occurrence of `old` replaced."""
+    assert text.count(old) == 1, old
+    return text.replace(old, new)
 
 
 # ---------------------------------------------------------------------------

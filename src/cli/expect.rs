@@ -10,12 +10,13 @@
 //! ```
 //! A rule without `frames` applies to every rendered frame. `min_reuse_ratio`
 //! needs mode `cached`, `max_shaded_fraction` a sparse mode; a rule that asks
-//! for a statistic the mode does not produce is itself a violation.
+//! for a statistic the mode does not produce is a usage error (exit 2,
+//! before rendering).
 
 use serde::Deserialize;
 
-use super::frames::parse_frames;
-use crate::render::FrameStats;
+use super::frames::FrameList;
+use crate::render::{FrameStats, Mode};
 
 #[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
@@ -27,6 +28,9 @@ pub struct Expect {
 #[serde(deny_unknown_fields)]
 pub struct Rule {
     pub frames: Option<String>,
+    /// `frames` parsed once by [`Expect::load`].
+    #[serde(skip)]
+    frame_list: Option<FrameList>,
     pub min_reuse_ratio: Option<f64>,
     pub max_shaded_fraction: Option<f64>,
     pub max_nonfinite_pixels: Option<u64>,
@@ -35,15 +39,55 @@ pub struct Rule {
 impl Expect {
     pub fn load(path: &std::path::Path) -> Result<Expect, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let e: Expect =
+        let mut e: Expect =
             serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-        for (i, r) in e.rules.iter().enumerate() {
+        for (i, r) in e.rules.iter_mut().enumerate() {
             if let Some(f) = &r.frames {
-                parse_frames(f)
-                    .map_err(|m| format!("{}: rules[{i}].frames: {m}", path.display()))?;
+                r.frame_list = Some(
+                    FrameList::parse(f)
+                        .map_err(|m| format!("{}: rules[{i}].frames: {m}", path.display()))?,
+                );
             }
         }
         Ok(e)
+    }
+
+    /// Loads the rules of a render in `mode`, refusing any the mode cannot meet.
+    pub fn load_for(path: &std::path::Path, mode: Mode) -> Result<Expect, String> {
+        let e = Expect::load(path)?;
+        e.check_mode(mode)
+            .map_err(|m| format!("{}: {m}", path.display()))?;
+        Ok(e)
+    }
+
+    /// The first rule asking for a statistic `mode` does not produce.
+    fn check_mode(&self, mode: Mode) -> Result<(), String> {
+        let value = serde_json::to_value(mode).unwrap_or_default();
+        let name = value.as_str().unwrap_or_default();
+        for (i, r) in self.rules.iter().enumerate() {
+            if r.min_reuse_ratio.is_some() && mode != Mode::Cached {
+                return Err(format!(
+                    "rules[{i}].min_reuse_ratio: needs --mode cached (the render is {name})"
+                ));
+            }
+            if r.max_shaded_fraction.is_some() && mode == Mode::Mis {
+                return Err(format!(
+                    "rules[{i}].max_shaded_fraction: needs a sparse mode, adaptive or cached (the render is {name})"
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The frame's non-finite pixels (zeroed by the clamp) as a violation,
+    /// unless the user allowed them.
+    pub fn nonfinite(stats: &FrameStats, allowed: bool) -> Option<String> {
+        (stats.nonfinite_pixels > 0 && !allowed).then(|| {
+            format!(
+                "{} non-finite pixels (zeroed; --allow-nonfinite accepts them)",
+                stats.nonfinite_pixels
+            )
+        })
     }
 
     /// Every violated bound of one frame, as sentences.
@@ -62,12 +106,7 @@ impl Expect {
     pub fn check_measures(&self, m: &FrameMeasures) -> Vec<String> {
         let mut out = Vec::new();
         for rule in &self.rules {
-            let applies = match &rule.frames {
-                Some(f) => parse_frames(f)
-                    .map(|v| v.contains(&m.frame))
-                    .unwrap_or(false),
-                None => true,
-            };
+            let applies = rule.frame_list.as_ref().is_none_or(|f| f.contains(m.frame));
             if !applies {
                 continue;
             }

@@ -15,7 +15,8 @@ use serde_json::json;
 
 use super::expect::{Expect, FrameMeasures};
 use super::frames::{frame_path, parse_frames};
-use super::render::{parse_resolution, summary_path, RenderArgs};
+use super::outputs::summary_path;
+use super::render::{parse_resolution, RenderArgs};
 use crate::scene::import::usd;
 use crate::scene::Scene;
 

@@ -8,7 +8,8 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::fail;
-use super::frames::{frame_path, parse_frames};
+use super::frames::frame_path;
+use super::outputs::{preview_path, stats_path, summary_path};
 use crate::cache::CacheSettings;
 use crate::integrate::point::PointSettings;
 use crate::output::{exr, png, write_atomically};
@@ -81,6 +82,10 @@ pub struct RenderArgs {
     /// instead of the mean of their sub-pixel rays (for comparisons).
     #[arg(long)]
     pub no_coverage: bool,
+    /// Exit 0 even when a frame had non-finite pixels (zeroed in the output);
+    /// without it such a frame makes the render exit 1.
+    #[arg(long)]
+    pub allow_nonfinite: bool,
     /// Exposure (stops) of the PNG previews.
     #[arg(long, default_value_t = 0.0)]
     pub preview_exposure: f32,
@@ -101,19 +106,6 @@ pub fn parse_resolution(s: &str) -> Result<(usize, usize), String> {
             "--res '{s}': width and height must be whole numbers in 1..32768"
         )),
     }
-}
-
-/// `out/shot.####.exr` -> `out/shot.summary.json`.
-pub fn summary_path(pattern: &str) -> PathBuf {
-    let p = Path::new(pattern);
-    let stem = p
-        .file_stem()
-        .map(|s| s.to_string_lossy().to_string())
-        .unwrap_or_default();
-    let cut = stem.find(['#', '$']).unwrap_or(stem.len());
-    let base = stem[..cut].trim_end_matches(['.', '_', '-']);
-    let base = if base.is_empty() { "shot" } else { base };
-    p.with_file_name(format!("{base}.summary.json"))
 }
 
 #[derive(Serialize)]
@@ -139,14 +131,21 @@ pub fn run(args: RenderArgs) -> ExitCode {
         Ok(s) => s,
         Err(e) => return fail(e),
     };
-    let frames = match args.frames.as_deref().map(parse_frames) {
-        Some(Ok(f)) => f,
-        Some(Err(e)) => return fail(format!("--frames: {e}")),
-        None => {
-            let (a, b) = scene.frame_range();
-            (a..=b).collect()
-        }
+    let frames = match super::frames::requested(args.frames.as_deref(), &scene) {
+        Ok(f) => f,
+        Err(e) => return fail(e),
     };
+    if let Err(e) = super::limits::check(&super::limits::RenderRequest {
+        width,
+        height,
+        spp: args.spp,
+        threads: args.threads,
+        warmup: args.warmup,
+        frames: &frames,
+    }) {
+        return fail(e);
+    }
+    let frames: Vec<i64> = frames.iter().collect();
     let pattern = args.output.clone().unwrap_or_else(|| {
         let stem = args
             .shot
@@ -158,6 +157,10 @@ pub fn run(args: RenderArgs) -> ExitCode {
         return fail(format!(
             "-o '{pattern}': several frames need a #### or $F4 frame token"
         ));
+    }
+    let inputs = super::outputs::input_files(&scene, args.expect.as_deref());
+    if let Err(e) = super::outputs::check(&pattern, &frames, !args.no_preview, &inputs) {
+        return fail(e);
     }
     let params = RenderParams {
         sampling: SamplingSettings {
@@ -199,7 +202,8 @@ fn render_frames(
     args: &RenderArgs,
 ) -> ExitCode {
     let start = Instant::now();
-    let expect = match args.expect.as_deref().map(super::expect::Expect::load) {
+    let load_expect = |path| super::expect::Expect::load_for(path, params.mode);
+    let expect = match args.expect.as_deref().map(load_expect) {
         Some(Ok(e)) => Some(e),
         Some(Err(e)) => return fail(format!("--expect: {e}")),
         None => None,
@@ -208,16 +212,17 @@ fn render_frames(
         Ok(r) => r,
         Err(e) => return fail(e),
     };
-    // --resume: a frame is finished when its EXR and its stats JSON (written
-    // last) both exist. The cache carries state from frame to frame, so in
+    // --resume: a frame is finished when its stats JSON (written last) and
+    // its EXR read back as this command writes them (`super::resume`). The cache carries state from frame to frame, so in
     // `cached` mode a finished frame is rendered again, not written, while a
     // later frame still has to be written: those then see the cache an
     // uninterrupted render gives them. The other modes skip it outright.
+    super::resume::remove_stale_temporaries(pattern, frames);
     let finished: Vec<bool> = frames
         .iter()
         .map(|&f| {
             let exr_path = PathBuf::from(frame_path(pattern, f));
-            args.resume && exr_path.is_file() && exr_path.with_extension("json").is_file()
+            args.resume && super::resume::is_finished(&exr_path, f, &renderer.params)
         })
         .collect();
     let last_missing = finished.iter().rposition(|done| !done);
@@ -269,7 +274,7 @@ fn render_frames(
         if !args.no_preview {
             let img = &rendered.image;
             if let Err(e) = png::write_preview(
-                &exr_path.with_extension("png"),
+                &preview_path(&exr_path),
                 img.width,
                 img.height,
                 &img.rgb,
@@ -278,7 +283,8 @@ fn render_frames(
                 return fail(e);
             }
         }
-        if let Err(e) = write_json(&exr_path.with_extension("json"), &rendered.stats) {
+        let record = super::resume::StatsRecord::new(&rendered.stats, &renderer.params);
+        if let Err(e) = write_json(&stats_path(&exr_path), &record) {
             return fail(e);
         }
         let s = &rendered.stats;
@@ -297,6 +303,8 @@ fn render_frames(
             }
         }
         bar.inc(1);
+        let nonfinite = super::expect::Expect::nonfinite(&rendered.stats, args.allow_nonfinite);
+        violations.extend(nonfinite.map(|v| format!("frame {f}: {v}")));
         if let Some(e) = &expect {
             for v in e.check(&rendered.stats) {
                 violations.push(format!("frame {f}: {v}"));

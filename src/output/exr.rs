@@ -108,6 +108,18 @@ pub fn read_channels(path: &Path) -> Result<ExrChannels, OutputError> {
     })
 }
 
+/// Checks the size every layer of an EXR's header claims, reading only the
+/// header; a header that does not parse is left to the full read to report.
+pub fn check_exr_size(path: &Path) -> Result<(), String> {
+    match exr::meta::MetaData::read_from_file(path, false) {
+        Ok(meta) => meta
+            .headers
+            .iter()
+            .try_for_each(|h| super::check_image_size(h.layer_size.width(), h.layer_size.height())),
+        Err(_) => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -93,3 +93,26 @@ pub fn write_atomically(
         err(e.to_string())
     })
 }
+
+/// Largest side of an image texture or environment map, in texels.
+pub const MAX_IMAGE_SIDE: usize = 1 << 15;
+
+/// Largest decoded image: texels are held as f32 RGB (12 bytes each), and a
+/// file's header may claim any size however few bytes follow it.
+pub const MAX_IMAGE_BYTES: u64 = 1 << 31;
+
+/// Refuses an image size before anything is allocated for it.
+pub fn check_image_size(width: usize, height: usize) -> Result<(), String> {
+    if width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
+        return Err(format!(
+            "{width}x{height} texels: a side is larger than {MAX_IMAGE_SIDE}"
+        ));
+    }
+    let bytes = width as u64 * height as u64 * 12;
+    if bytes > MAX_IMAGE_BYTES {
+        return Err(format!(
+            "{width}x{height} texels decode to {bytes} bytes, more than {MAX_IMAGE_BYTES}"
+        ));
+    }
+    Ok(())
+}
