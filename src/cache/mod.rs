@@ -479,7 +479,16 @@ impl Validator<'_> {
         };
         let fail = |reason| Err((Some(pixel), reason));
 
-        // (2) z-buffer: the pixel shows the same object through the same mirror
+        // (2) z-buffer: the pixel shows the same object through the same
+        // mirror, and (seen directly) at the entry's depth and from the
+        // side it was shaded on: a hidden part of the same object (its far
+        // side, a fold behind the visible one) is not what the pixel shows
+        let eye_distance = (self.eye - p).length() as f64;
+        let scale = max_abs(p)
+            .max(max_abs(p_obj))
+            .max(max_abs(self.eye))
+            .max(eye_distance);
+        let slack_x = POSITION_TOLERANCE * scale;
         let group = group_of(prim, e.mirror);
         let sp = match self
             .gbuffer
@@ -490,14 +499,18 @@ impl Validator<'_> {
             Some(sp) if sp.group() == group => sp,
             _ => return fail(DiscardReason::ZTest),
         };
+        if !mirror {
+            // an entry off the pixel's centre sits up to its offset times
+            // the footprint nearer or farther than the centre's hit
+            let depth_gap = (eye_distance - sp.distance as f64).abs();
+            let visible = depth_gap <= slack_x + (sub_pixel + 0.5) * self.pixel_footprint(&sp);
+            let same_side = xf.normal_to_world(e.normal()).dot(sp.surface.ns) >= 0.0;
+            if !(visible && same_side) {
+                return fail(DiscardReason::ZTest);
+            }
+        }
 
         // (3) spatial patch
-        let eye_distance = (self.eye - p).length() as f64;
-        let scale = max_abs(p)
-            .max(max_abs(p_obj))
-            .max(max_abs(self.eye))
-            .max(eye_distance);
-        let slack_x = POSITION_TOLERANCE * scale;
         let r_x = spatial_radius(e.b_x as f64, s.q_x);
         let d = (sp.surface.p - p).length() as f64;
         let inside_patch = d <= r_x + slack_x + sub_pixel * self.pixel_footprint(&sp); // false for NaN

@@ -536,10 +536,11 @@ fn a_camera_move_discards_glossy_entries_by_b_theta_and_keeps_lambert_ones() {
 fn the_first_failing_test_is_the_reason() {
     // tiny r_x and tiny r_theta after a camera move. Where the pixel now shows
     // another part of the same object (the ground behind a step of the same
-    // prim comes into view, or hides), the spatial test fails first (B_x);
-    // elsewhere the entry lands within its sub-pixel allowance of the surface
-    // it was shaded on, passes B_x, and the view cone fails (B_theta); no
-    // later test is ever the reason
+    // prim comes into view, or hides), the z-test fails first: the entry is
+    // not at the depth the pixel shows; elsewhere the entry lands within its
+    // sub-pixel allowance of the surface it was shaded on, passes the z-test
+    // and B_x, and the view cone fails (B_theta); no later test is ever the
+    // reason
     const STEP: Rect = Rect {
         prim: 0,
         z: 2.5,
@@ -563,13 +564,13 @@ fn the_first_failing_test_is_the_reason() {
     let gb = gbuffer(&far, &camera(&far), &[GROUND, STEP]);
     let r = reproject(&mut cache, &far, &gb, 10.0, &CacheSettings::default());
     assert!(
-        r.discards.b_x > 0 && r.discards.b_theta > 0,
+        r.discards.z_test > 0 && r.discards.b_theta > 0,
         "{:?}",
         r.discards
     );
     assert_eq!(
         r.discards.total(),
-        r.discards.b_x + r.discards.b_theta + r.discards.off_screen,
+        r.discards.z_test + r.discards.b_theta + r.discards.off_screen,
         "{:?}",
         r.discards
     );
@@ -663,6 +664,62 @@ fn landing_on_another_group_fails_the_z_test() {
         ]
     );
     assert_eq!(r.points.len(), W * H - 3);
+}
+
+/// The card's entries, then a frame whose pixels show the same prim 0.5
+/// nearer (a fold of the same object in front of them), well inside their
+/// broad r_x: hidden entries are not what the pixel shows.
+#[test]
+fn a_hidden_part_of_the_same_object_fails_the_z_test() {
+    let frame = base_frame();
+    let cam = camera(&frame);
+    let gb0 = gbuffer(&frame, &cam, &[GROUND, CARD]);
+    let mut cache = Cache::new();
+    let card: Vec<RadiancePoint> = all_points(&gb0, LAMBERT)
+        .into_iter()
+        .filter(|p| p.group == gb0.pixels[p.pixel as usize].shading.unwrap().group())
+        .filter(|p| gb0.pixels[p.pixel as usize].shading.unwrap().surface.prim == 1)
+        .collect();
+    assert!(!card.is_empty());
+    cache.insert(&card, &frame, 0.0);
+    let fold = Rect { z: 1.5, ..CARD };
+    let gb1 = gbuffer(&frame, &cam, &[GROUND, CARD, fold]);
+    let r = reproject(&mut cache, &frame, &gb1, FRAME, &CacheSettings::default());
+    let covered = card
+        .iter()
+        .filter(|p| gb1.pixels[p.pixel as usize].shading.unwrap().surface.p.z > 1.4)
+        .count();
+    assert!(covered > 0);
+    assert!(r.discards.z_test >= covered, "{:?}", r.discards);
+    for p in &r.points {
+        let shown = gb1.pixels[p.pixel as usize].shading.unwrap();
+        assert!(
+            (shown.surface.p - p.p).length() < 0.1,
+            "a hidden entry was reused"
+        );
+    }
+}
+
+/// The same surface at the same place seen from its other side (its normal
+/// flipped towards the viewer): the entries shaded on the first side are
+/// not reused there.
+#[test]
+fn the_other_side_of_a_surface_fails_the_z_test() {
+    let frame = base_frame();
+    let cam = camera(&frame);
+    let gb0 = gbuffer(&frame, &cam, &[GROUND]);
+    let mut cache = Cache::new();
+    cache.insert(&all_points(&gb0, LAMBERT), &frame, 0.0);
+    let mut gb1 = gbuffer(&frame, &cam, &[GROUND]);
+    for px in gb1.pixels.iter_mut() {
+        if let Some(sp) = px.shading.as_mut() {
+            sp.surface.ns = -sp.surface.ns;
+            sp.surface.ng = -sp.surface.ng;
+        }
+    }
+    let r = reproject(&mut cache, &frame, &gb1, FRAME, &CacheSettings::default());
+    assert!(r.points.is_empty(), "{} entries reused", r.points.len());
+    assert_eq!(r.discards.z_test, W * H);
 }
 
 #[test]
