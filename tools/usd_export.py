@@ -11,7 +11,8 @@ What is exported (README.md, "The scene contract"):
   - stage metadata: timeCodesPerSecond, framesPerSecond, start/end time codes,
     upAxis, metersPerUnit;
   - every visible UsdGeomMesh of default or render purpose (instance proxies
-    included), fan-triangulated, with normals and the `st` primvar expanded to
+    included), triangulated (fan for convex faces, ear clipping for concave
+    ones; holeIndices faces are not rendered), with normals and the `st` primvar expanded to
     triangle corners, GeomSubset material bindings, and its WORLD transform
     (UsdGeomXformCache, so parent animation composes) at every integer frame of
     the range, one handle frame on each side, and every authored xform sample of
@@ -172,9 +173,88 @@ def world_xform_samples(prim, times):
 # Meshes
 
 
-def triangulate(prim, counts, indices, num_points, holes, left_handed):
-    """Fan triangulation. Returns (triangles, corner_of_face_vertex, face_of_tri),
-    where corners index the original face-vertex array."""
+def polygon_normal(pts):
+    """Newell's normal of a polygon (3D points in order): its direction is the
+    side the polygon is counter-clockwise seen from, for any simple polygon."""
+    nx = ny = nz = 0.0
+    n = len(pts)
+    for i in range(n):
+        x0, y0, z0 = pts[i]
+        x1, y1, z1 = pts[(i + 1) % n]
+        nx += (y0 - y1) * (z0 + z1)
+        ny += (z0 - z1) * (x0 + x1)
+        nz += (x0 - x1) * (y0 + y1)
+    return nx, ny, nz
+
+
+def project_to_plane(pts, normal):
+    """2D coordinates in the polygon's own plane (dropping the normal's
+    dominant axis), oriented so that the polygon is counter-clockwise."""
+    ax = max(range(3), key=lambda k: abs(normal[k]))
+    u, v = [(1, 2), (2, 0), (0, 1)][ax]
+    flip = normal[ax] < 0
+    return [((p[v], p[u]) if flip else (p[u], p[v])) for p in pts]
+
+
+def cross2(o, a, b):
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def ear_clip(pts2):
+    """Triangles (as index triples into pts2, in polygon order) of a simple
+    counter-clockwise polygon, by ear clipping; None if no ear is found (a
+    self-intersecting or degenerate polygon)."""
+    remaining = list(range(len(pts2)))
+    tris = []
+    while len(remaining) > 3:
+        m = len(remaining)
+        for k in range(m):
+            a, b, c = remaining[k - 1], remaining[k], remaining[(k + 1) % m]
+            pa, pb, pc = pts2[a], pts2[b], pts2[c]
+            if cross2(pa, pb, pc) <= 0:
+                continue  # reflex or degenerate corner: not an ear
+            inside = False
+            for j in remaining:
+                if j in (a, b, c):
+                    continue
+                q = pts2[j]
+                if cross2(pa, pb, q) >= 0 and cross2(pb, pc, q) >= 0 and cross2(pc, pa, q) >= 0:
+                    inside = True
+                    break
+            if not inside:
+                tris.append((a, b, c))
+                del remaining[k]
+                break
+        else:
+            return None
+    tris.append(tuple(remaining))
+    return tris
+
+
+def face_triangles(pts):
+    """Triangles (local corner triples) of one face whose corner positions are
+    `pts`: the fan for a convex face (what it always was), ear clipping in the
+    face's own plane for a concave one, so no triangle covers area outside it."""
+    n = len(pts)
+    fan = [(0, k, k + 1) for k in range(1, n - 1)]
+    if n == 3:
+        return fan
+    normal = polygon_normal(pts)
+    if not any(normal):
+        return fan  # degenerate (zero area): nothing to cover
+    pts2 = project_to_plane(pts, normal)
+    if all(cross2(pts2[i - 1], pts2[i], pts2[(i + 1) % n]) >= 0 for i in range(n)):
+        return fan
+    return ear_clip(pts2) or fan
+
+
+def triangulate(prim, counts, indices, points, holes, left_handed):
+    """Triangulation (fan for convex faces, ear clipping in the face's plane
+    for concave ones). Faces listed in `holes` (UsdGeomMesh holeIndices: face
+    indices not to render) produce no triangles. Returns (triangles,
+    corner_of_face_vertex, face_of_tri), where corners index the original
+    face-vertex array."""
+    num_points = len(points)
     if sum(counts) != len(indices):
         fail(prim, "faceVertexCounts",
              f"counts sum to {sum(counts)} but faceVertexIndices has {len(indices)} entries")
@@ -189,8 +269,9 @@ def triangulate(prim, counts, indices, num_points, holes, left_handed):
         if n < 3:
             fail(prim, "faceVertexCounts", f"face {f} has {n} vertices (at least 3 needed)")
         if f not in holes:
-            for k in range(1, n - 1):
-                c = (base, base + k, base + k + 1)
+            face_pts = [points[indices[base + k]] for k in range(n)]
+            for (i, j, k) in face_triangles(face_pts):
+                c = (base + i, base + j, base + k)
                 if left_handed:
                     c = (c[0], c[2], c[1])
                 corners.append(c)
@@ -246,7 +327,8 @@ def export_mesh(mesh, prim, sidecar, frames, span, t0):
     left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
     pts = flat3(points)
     check_finite(pts, prim.GetPath(), "points", 3)
-    tris, corners, faces = triangulate(prim.GetPath(), counts, indices, len(points), holes, left)
+    tris, corners, faces = triangulate(prim.GetPath(), counts, indices,
+                                     [tuple(points[i]) for i in range(len(points))], holes, left)
     if not tris:
         return None
     out = {
