@@ -40,3 +40,41 @@ fn concave_polygons_cover_exactly_their_area_and_holes_are_not_rendered() {
         assert!(worst > 0.999, "{path}: a triangle faces away ({worst})");
     }
 }
+
+/// A stage that must fail to export: the exporter's message.
+fn export_error(name: &str) -> String {
+    let path = bad(name);
+    match Scene::load(&path) {
+        Err(e @ fresco::scene::SceneError::Export { .. }) => e.to_string(),
+        Err(e) => panic!("{name}: expected an export error, got {e}"),
+        Ok(_) => panic!("{name} loaded"),
+    }
+}
+
+#[test]
+fn references_and_payloads_compose_and_missing_ones_are_errors() {
+    // references.usda: the crate asset (a cube 0.5 above its origin) by
+    // reference at x = -2 and by payload at x = 2
+    let scene = Scene::load(shot("references.usda")).unwrap_or_else(|e| panic!("{e}"));
+    for (path, x) in [
+        ("/World/ByReference/Geom", -2.0),
+        ("/World/ByPayload/Geom", 2.0),
+    ] {
+        let id = scene.prim_by_path(path).unwrap_or_else(|| panic!("{path} not composed"));
+        let m = scene.at(1.0).prims[id].world_from_object;
+        let origin = m.transform_point3(glam::DVec3::ZERO);
+        assert!((origin - glam::DVec3::new(x, 0.0, 0.0)).length() < 1e-9, "{path}: {origin:?}");
+        assert_eq!(scene.meshes[scene.prims[id].mesh].triangles.len(), 12);
+    }
+    for (name, field, asset) in [
+        ("missing_reference.usda", "references", "no_such_asset.usda"),
+        ("missing_payload.usda", "payload", "no_such_payload.usda"),
+    ] {
+        let text = export_error(name);
+        let line = format!("{}: /World/Missing: {field}: ", bad(name).display());
+        assert!(text.contains(&line), "{name}: no '{line}' in: {text}");
+        assert!(text.contains(asset), "{name}: the asset is not named: {text}");
+        // the one line, without usd-core's own diagnostics around it
+        assert!(!text.contains("_ReportErrors"), "{name}: usd-core noise in: {text}");
+    }
+}

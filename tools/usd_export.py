@@ -27,6 +27,7 @@ import argparse
 import json
 import math
 import os
+import re
 import struct
 import sys
 
@@ -640,6 +641,38 @@ def export_stage(stage, source, camera_path):
     }, sidecar
 
 
+def check_composition(stage):
+    """A reference, payload or sublayer that cannot be opened is an error
+    naming the prim that introduces it and the asset path (usd-core only
+    warns and composes the prim without it)."""
+    for e in stage.GetCompositionErrors():
+        text = " ".join(str(e).split())
+        site = getattr(e, "rootSite", None)
+        prim = str(site.path) if site is not None and site.path else "/"
+        kind = re.search(r"for (reference|payload|sublayer)", text)
+        field = {"reference": "references", "payload": "payload", "sublayer": "subLayers"}.get(
+            kind.group(1) if kind else None, "composition")
+        asset = re.search(r"@([^@]*)@", text)
+        if asset and "Could not open asset" in text:
+            fail(prim, field, f"cannot open asset '{asset.group(1)}' (does it exist?)")
+        fail(prim, field, text)
+
+
+def open_stage(source):
+    """The stage with every payload loaded, or None; usd-core's own
+    diagnostics on stderr are silenced while it opens (what goes wrong is
+    reported by check_composition, one line per problem)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            return Usd.Stage.Open(source, Usd.Stage.LoadAll)
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("shot", help="a .usda/.usdc/.usdz stage")
@@ -651,7 +684,7 @@ def main(argv=None):
         print(f"{source}: /: file: no such file", file=sys.stderr)
         return 2
     try:
-        stage = Usd.Stage.Open(source)
+        stage = open_stage(source)
     except Tf.ErrorException as e:
         msg = " ".join(str(e).split())
         print(f"{source}: /: stage: usd-core cannot open it: {msg}", file=sys.stderr)
@@ -660,6 +693,7 @@ def main(argv=None):
         print(f"{source}: /: stage: usd-core cannot open it", file=sys.stderr)
         return 2
     try:
+        check_composition(stage)
         scene, sidecar = export_stage(stage, source, args.camera)
     except ExportError as e:
         print(f"{source}: {e.prim}: {e.field}: {e.message}", file=sys.stderr)
