@@ -10,7 +10,9 @@ use glam::Vec3;
 /// Sum of the triangles' areas of a prim's mesh, and the smallest cosine
 /// between a triangle's normal and `facing` (negative: a folded triangle).
 fn area_and_facing(scene: &Scene, path: &str, facing: Vec3) -> (f32, f32) {
-    let id = scene.prim_by_path(path).unwrap_or_else(|| panic!("no {path}"));
+    let id = scene
+        .prim_by_path(path)
+        .unwrap_or_else(|| panic!("no {path}"));
     let mesh = &scene.meshes[scene.prims[id].mesh];
     let mut area = 0.0;
     let mut worst = 1.0f32;
@@ -60,10 +62,15 @@ fn references_and_payloads_compose_and_missing_ones_are_errors() {
         ("/World/ByReference/Geom", -2.0),
         ("/World/ByPayload/Geom", 2.0),
     ] {
-        let id = scene.prim_by_path(path).unwrap_or_else(|| panic!("{path} not composed"));
+        let id = scene
+            .prim_by_path(path)
+            .unwrap_or_else(|| panic!("{path} not composed"));
         let m = scene.at(1.0).prims[id].world_from_object;
         let origin = m.transform_point3(glam::DVec3::ZERO);
-        assert!((origin - glam::DVec3::new(x, 0.0, 0.0)).length() < 1e-9, "{path}: {origin:?}");
+        assert!(
+            (origin - glam::DVec3::new(x, 0.0, 0.0)).length() < 1e-9,
+            "{path}: {origin:?}"
+        );
         assert_eq!(scene.meshes[scene.prims[id].mesh].triangles.len(), 12);
     }
     for (name, field, asset) in [
@@ -73,8 +80,94 @@ fn references_and_payloads_compose_and_missing_ones_are_errors() {
         let text = export_error(name);
         let line = format!("{}: /World/Missing: {field}: ", bad(name).display());
         assert!(text.contains(&line), "{name}: no '{line}' in: {text}");
-        assert!(text.contains(asset), "{name}: the asset is not named: {text}");
+        assert!(
+            text.contains(asset),
+            "{name}: the asset is not named: {text}"
+        );
         // the one line, without usd-core's own diagnostics around it
-        assert!(!text.contains("_ReportErrors"), "{name}: usd-core noise in: {text}");
+        assert!(
+            !text.contains("_ReportErrors"),
+            "{name}: usd-core noise in: {text}"
+        );
     }
+}
+
+fn fresco(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_fresco"))
+        .args(args)
+        .output()
+        .expect("fresco runs")
+}
+
+#[test]
+fn unsupported_content_is_warned_by_prim_path_and_refused_with_strict() {
+    // unsupported.usda: its doc string lists what fresco does not render
+    let want = [
+        ("/World/Sun", "light", "DistantLight"),
+        ("/World/Bulb", "light", "SphereLight"),
+        ("/World/Softbox", "light", "RectLight"),
+        ("/World/Spot", "light", "DiskLight"),
+        ("/World/Tube", "light", "CylinderLight"),
+        ("/World/Smooth", "subdivisionScheme", "control mesh"),
+        (
+            "/World/MoreLooks/Glow/PreviewSurface",
+            "inputs:emissiveColor",
+            "emission",
+        ),
+    ];
+    let path = shot("unsupported.usda");
+    // counted in the scene JSON, in order
+    let dir = tempfile::tempdir().unwrap();
+    let json =
+        fresco::scene::import::usd::export(&path, dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    let value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let got: Vec<(String, String, String)> = value["warnings"]
+        .as_array()
+        .expect("a warnings list")
+        .iter()
+        .map(|w| {
+            let s = |k: &str| w[k].as_str().unwrap().to_string();
+            (s("prim"), s("field"), s("message"))
+        })
+        .collect();
+    assert_eq!(got.len(), want.len(), "{got:#?}");
+    for ((prim, field, message), (wp, wf, wm)) in got.iter().zip(want) {
+        assert_eq!((prim.as_str(), field.as_str()), (wp, wf), "{got:#?}");
+        assert!(message.contains(wm), "{prim}: {message}");
+    }
+    // on stderr, by prim path; the shot still renders what it can
+    let out = fresco(&["inspect".as_ref(), path.as_os_str(), "--json".as_ref()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    for (prim, field, _) in want {
+        let line = format!("{}: {prim}: {field}: warning: ", path.display());
+        assert!(stderr.contains(&line), "no '{line}' in: {stderr}");
+    }
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let prims: Vec<&str> = report["prims"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["path"].as_str().unwrap())
+        .collect();
+    assert!(prims.contains(&"/World/Smooth"), "{prims:?}");
+    // --strict: the first one is an error, exit 2
+    for command in ["inspect", "render"] {
+        let out = fresco(&[command.as_ref(), path.as_os_str(), "--strict".as_ref()]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{command} --strict: {stderr}");
+        let line = format!("{}: /World/Sun: light: ", path.display());
+        assert!(
+            stderr.contains(&line) && stderr.contains("--strict"),
+            "{stderr}"
+        );
+    }
+    // a stage without any of it has no warnings at all
+    let out = fresco(&["inspect".as_ref(), shot("static.usda").as_os_str()]);
+    assert!(
+        out.status.success() && out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

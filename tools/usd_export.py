@@ -20,7 +20,10 @@ What is exported (README.md, "The scene contract"):
   - time-sampled points (and authored `velocities`) of deforming meshes;
   - the camera, the dome light and the UsdPreviewSurface materials.
 
-Errors go to stderr as `FILE: PRIM: FIELD: message`, exit status 2.
+Errors go to stderr as `FILE: PRIM: FIELD: message`, exit status 2. What is
+not rendered (subdivision, lights other than the dome, emission) is warned
+about on stderr as `FILE: PRIM: FIELD: warning: message` and listed in the
+JSON's `warnings`; with --strict each one is an error instead.
 """
 
 import argparse
@@ -46,7 +49,17 @@ def fail(prim, field, message):
     raise ExportError(str(prim), field, message)
 
 
+# Warnings of this export, in order: (prim, field, message). They go to stderr
+# as `FILE: PRIM: FIELD: warning: message` and into the scene JSON's
+# `warnings`; with --strict the first one is an error instead (exit 2).
+WARNINGS = []
+STRICT = False
+
+
 def warn(source, prim, field, message):
+    if STRICT:
+        fail(prim, field, f"{message} (an error with --strict)")
+    WARNINGS.append({"prim": str(prim), "field": field, "message": message})
     print(f"{source}: {prim}: {field}: warning: {message}", file=sys.stderr)
 
 
@@ -317,11 +330,17 @@ def mesh_normals(mesh, prim):
     return None, None, None
 
 
-def export_mesh(mesh, prim, sidecar, frames, span, t0):
+def export_mesh(mesh, prim, sidecar, frames, span, t0, source):
     points_attr = mesh.GetPointsAttr()
     points = points_attr.Get(Usd.TimeCode(t0)) or points_attr.Get(Usd.TimeCode.EarliestTime())
     if points is None or len(points) == 0:
         return None
+    scheme = mesh.GetSubdivisionSchemeAttr().Get()
+    if scheme != UsdGeom.Tokens.none:
+        # unauthored, USD's fallback is catmullClark: author "none" for a polygon mesh
+        authored = "" if mesh.GetSubdivisionSchemeAttr().HasAuthoredValue() else " (USD's fallback; author \"none\" for a polygon mesh)"
+        warn(source, prim.GetPath(), "subdivisionScheme",
+             f"'{scheme}'{authored} is not subdivided: rendered as its control mesh")
     counts = list(mesh.GetFaceVertexCountsAttr().Get(Usd.TimeCode(t0)) or [])
     indices = list(mesh.GetFaceVertexIndicesAttr().Get(Usd.TimeCode(t0)) or [])
     holes = list(mesh.GetHoleIndicesAttr().Get() or [])
@@ -460,6 +479,13 @@ def export_material(material, source):
             warn(source, shader.GetPath(), "inputs:" + name, "texture-driven values are not supported; using the constant")
         # passed on as authored: the scene loader owns the valid ranges
         record[name] = number(value, shader.GetPath(), "inputs:" + name)
+    emissive, emissive_src = input_value(shader, "emissiveColor", Gf.Vec3f(0.0, 0.0, 0.0))
+    if emissive_src is not None:
+        warn(source, shader.GetPath(), "inputs:emissiveColor",
+             "emission is not supported (texture-driven); the surface does not emit")
+    elif any(c != 0 for c in numbers(emissive, 3, shader.GetPath(), "inputs:emissiveColor")):
+        warn(source, shader.GetPath(), "inputs:emissiveColor",
+             f"emission is not supported; the surface does not emit {tuple(float(c) for c in emissive)}")
     spec, _ = input_value(shader, "specularColor", Gf.Vec3f(0.0, 0.0, 0.0))
     record["specularColor"] = numbers(spec, 3, shader.GetPath(), "inputs:specularColor")
     workflow, _ = input_value(shader, "useSpecularWorkflow", 0)
@@ -539,6 +565,18 @@ def export_camera(stage, wanted, frames, span, t0):
     return record
 
 
+def warn_unsupported_lights(stage, source):
+    """Every light but the dome (DistantLight, SphereLight, RectLight,
+    DiskLight, CylinderLight, ...) is ignored, with a warning."""
+    for prim in stage.Traverse():
+        if prim.IsA(UsdLux.DomeLight) or not prim.HasAPI(UsdLux.LightAPI):
+            continue
+        if UsdGeom.Imageable(prim).ComputeVisibility() == UsdGeom.Tokens.invisible:
+            continue
+        warn(source, prim.GetPath(), "light",
+             f"unsupported light type '{prim.GetTypeName()}' is ignored (fresco renders dome lighting only)")
+
+
 def export_dome(stage, frames, span, t0, source):
     domes = [p for p in stage.Traverse() if p.IsA(UsdLux.DomeLight)]
     if not domes:
@@ -583,13 +621,14 @@ def export_stage(stage, source, camera_path):
     frames, span = frame_times(stage)
     t0 = float(stage.GetStartTimeCode())
     sidecar = Sidecar()
+    warn_unsupported_lights(stage, source)
     meshes, mesh_index, materials, prims = [], {}, {}, []
     predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
     for prim in Usd.PrimRange(stage.GetPseudoRoot(), predicate):
         if not renderable(prim):
             continue
         mesh = UsdGeom.Mesh(prim)
-        exported = export_mesh(mesh, prim, sidecar, frames, span, t0)
+        exported = export_mesh(mesh, prim, sidecar, frames, span, t0, source)
         if exported is None:
             continue
         mesh_record, faces, deformation = exported
@@ -620,7 +659,7 @@ def export_stage(stage, source, camera_path):
         if deformation is not None:
             record["deformation"] = deformation
         prims.append(record)
-    return {
+    scene = {
         "format": "fresco.scene",
         "version": 1,
         "source": source,
@@ -638,7 +677,10 @@ def export_stage(stage, source, camera_path):
         "prims": prims,
         "camera": export_camera(stage, camera_path, frames, span, t0),
         "domeLight": export_dome(stage, frames, span, t0, source),
-    }, sidecar
+    }
+    if WARNINGS:
+        scene["warnings"] = list(WARNINGS)
+    return scene, sidecar
 
 
 def check_composition(stage):
@@ -678,7 +720,12 @@ def main(argv=None):
     parser.add_argument("shot", help="a .usda/.usdc/.usdz stage")
     parser.add_argument("-o", "--output", required=True, help="scene JSON to write (the .bin sidecar goes beside it)")
     parser.add_argument("--camera", help="camera prim path (default: the first UsdGeomCamera)")
+    parser.add_argument("--strict", action="store_true",
+                        help="what would be a warning (an unsupported light, a subdivision surface, emission) is an error")
     args = parser.parse_args(argv)
+    global STRICT
+    STRICT = args.strict
+    WARNINGS.clear()
     source = os.path.abspath(args.shot)
     if not os.path.isfile(source):
         print(f"{source}: /: file: no such file", file=sys.stderr)

@@ -88,6 +88,7 @@ pub fn run(args: FarmArgs) -> ExitCode {
         Some(Err(e)) => return fail(format!("--expect: {e}")),
         None => None,
     };
+    crate::scene::import::usd::set_strict(r.strict);
     let scene = match Scene::load(&r.shot) {
         Ok(s) => s,
         Err(e) => return fail(e),
@@ -260,6 +261,7 @@ fn render_flags(r: &RenderArgs, threads: usize) -> Vec<String> {
         (r.no_temporal, "--no-temporal"),
         (r.no_coverage, "--no-coverage"),
         (r.no_preview, "--no-preview"),
+        (r.strict, "--strict"),
     ] {
         if on {
             flags.push(flag.into());

@@ -45,6 +45,10 @@ pub enum Command {
         /// Machine-readable output.
         #[arg(long)]
         json: bool,
+        /// USD stages: what the exporter would warn about (unsupported lights,
+        /// subdivision surfaces, emission) is an error (exit 2).
+        #[arg(long)]
+        strict: bool,
     },
     /// Render frames of a shot to EXR (+ AOVs), PNG previews and stats JSON.
     Render(render::RenderArgs),
@@ -82,7 +86,13 @@ pub fn main() -> ExitCode {
         Command::Mitsuba { args } => handover::bench_crate("mitsuba", &args),
         Command::Bench { args } => handover::bench_crate("run", &args),
         Command::Farm(args) => farm::run(args),
-        Command::Inspect { shot, frames, json } => {
+        Command::Inspect {
+            shot,
+            frames,
+            json,
+            strict,
+        } => {
+            crate::scene::import::usd::set_strict(strict);
             let scene = match Scene::load(&shot) {
                 Ok(s) => s,
                 Err(e) => return fail(e),

@@ -30,6 +30,10 @@ pub struct RenderArgs {
     /// Frames: `1-24`, `1-24x2`, `12`, `1,5,9` (default: the stage's range).
     #[arg(long)]
     pub frames: Option<String>,
+    /// USD stages: what the exporter would warn about (unsupported lights,
+    /// subdivision surfaces, emission) is an error (exit 2).
+    #[arg(long)]
+    pub strict: bool,
     /// Resolution WIDTHxHEIGHT.
     #[arg(long, default_value = "640x360")]
     pub res: String,
@@ -127,6 +131,7 @@ pub fn run(args: RenderArgs) -> ExitCode {
         Ok(r) => r,
         Err(e) => return fail(e),
     };
+    crate::scene::import::usd::set_strict(args.strict);
     let scene = match Scene::load(&args.shot) {
         Ok(s) => s,
         Err(e) => return fail(e),

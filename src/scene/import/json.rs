@@ -18,6 +18,17 @@ pub struct SceneFile {
     pub prims: Vec<PrimFile>,
     pub camera: CameraFile,
     pub dome_light: DomeFile,
+    /// What the exporter warned about (already reported on its stderr).
+    #[serde(default)]
+    pub warnings: Vec<WarningFile>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct WarningFile {
+    pub prim: String,
+    pub field: String,
+    pub message: String,
 }
 
 #[derive(Deserialize, Debug)]

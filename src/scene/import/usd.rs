@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::scene::SceneError;
 
@@ -33,6 +34,15 @@ pub fn exporter() -> PathBuf {
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/usd_export.py"))
 }
 
+static STRICT: AtomicBool = AtomicBool::new(false);
+
+/// With `true`, later exports pass `--strict` to the exporter: what it would
+/// warn about (an unsupported light, a subdivision surface, emission) is an
+/// error instead (`fresco render/inspect --strict`).
+pub fn set_strict(strict: bool) {
+    STRICT.store(strict, Ordering::Relaxed);
+}
+
 /// Exports `shot` into `dir/scene.json` (+ `scene.bin`); returns the JSON path.
 pub fn export(shot: &Path, dir: &Path) -> Result<PathBuf, SceneError> {
     if !shot.is_file() {
@@ -48,6 +58,7 @@ pub fn export(shot: &Path, dir: &Path) -> Result<PathBuf, SceneError> {
         .arg(shot)
         .arg("-o")
         .arg(&out)
+        .args(STRICT.load(Ordering::Relaxed).then_some("--strict"))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     super::export_folder::dies_with_parent(&mut cmd);
@@ -73,6 +84,11 @@ pub fn export(shot: &Path, dir: &Path) -> Result<PathBuf, SceneError> {
                 .trim_end()
                 .to_string(),
         });
+    }
+    // the exporter's warnings (`FILE: PRIM: FIELD: warning: ...`) are passed on
+    let warnings = String::from_utf8_lossy(&output.stderr);
+    if !warnings.trim().is_empty() {
+        eprintln!("{}", warnings.trim_end());
     }
     Ok(out)
 }
