@@ -171,3 +171,74 @@ fn unsupported_content_is_warned_by_prim_path_and_refused_with_strict() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn point_instancer_instances_are_prims_with_their_own_motion() {
+    // instancer.usda: three instances of a 0.5 m cube (its doc string); the
+    // instancer sits at (0, 0, -1), instance 1 moves (2.4, 0, 0) units/s
+    let path = shot("instancer.usda");
+    let names = [
+        "/World/Crates[0]/Cube",
+        "/World/Crates[1]/Cube",
+        "/World/Crates[2]/Cube",
+    ];
+    let out = fresco(&["inspect".as_ref(), path.as_os_str(), "--json".as_ref()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let prims = report["prims"].as_array().unwrap();
+    let listed: Vec<&str> = prims
+        .iter()
+        .map(|p| p["path"].as_str().unwrap())
+        .filter(|p| p.contains("Crates"))
+        .collect();
+    assert_eq!(
+        listed, names,
+        "the prototype is drawn only as its instances"
+    );
+    let by_path = |name: &str| prims.iter().find(|p| p["path"] == name).unwrap();
+    // one mesh, shared
+    let mesh = by_path(names[0])["mesh"].clone();
+    assert!(names.iter().all(|n| by_path(n)["mesh"] == mesh));
+    assert_eq!(by_path(names[0])["animated"], false);
+    assert_eq!(by_path(names[2])["animated"], false);
+    let moving = by_path(names[1]);
+    assert_eq!(moving["animated"], true);
+    for m in moving["motion"].as_array().unwrap() {
+        let f = m["frame"].as_f64().unwrap();
+        let v: Vec<f64> = serde_json::from_value(m["linear"].clone()).unwrap();
+        let o: Vec<f64> = serde_json::from_value(m["origin"].clone()).unwrap();
+        assert!(
+            (v[0] - 2.4).abs() < 1e-4 && v[1].abs() < 1e-6 && v[2].abs() < 1e-6,
+            "frame {f}: velocity {v:?}"
+        );
+        let want = [0.1 * (f - 1.0), 0.5, -1.0];
+        assert!(
+            o.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-5),
+            "frame {f}: origin {o:?}"
+        );
+    }
+    // positions (and instance 2's quarter turn) of the static instances
+    let scene = Scene::load(&path).unwrap();
+    let frame = scene.at(2.0);
+    for (name, origin, x_axis) in [
+        (names[0], [-2.0, 0.5, -1.0], [1.0, 0.0, 0.0]),
+        (names[2], [2.0, 0.5, -1.0], [0.0, 0.0, -1.0]),
+    ] {
+        let m = frame.prims[scene.prim_by_path(name).unwrap()].world_from_object;
+        let o = m.transform_point3(glam::DVec3::ZERO);
+        let x = m.transform_vector3(glam::DVec3::X);
+        assert!(
+            (o - glam::DVec3::from(origin)).length() < 1e-6,
+            "{name}: {o:?}"
+        );
+        // quath: half precision
+        assert!(
+            (x - glam::DVec3::from(x_axis)).length() < 1e-3,
+            "{name}: x axis {x:?}"
+        );
+    }
+}

@@ -17,6 +17,8 @@ What is exported (README.md, "The scene contract"):
     (UsdGeomXformCache, so parent animation composes) at every integer frame of
     the range, one handle frame on each side, and every authored xform sample of
     the prim or its ancestors inside that span;
+  - every PointInstancer instance as its own prim (INSTANCER[i]/PROTOTYPE/...),
+    sharing the prototype's mesh, with its world transform per sample;
   - time-sampled points (and authored `velocities`) of deforming meshes;
   - the camera, the dome light and the UsdPreviewSurface materials.
 
@@ -617,48 +619,177 @@ def renderable(prim):
     return img.ComputePurpose() in (UsdGeom.Tokens.default_, UsdGeom.Tokens.render)
 
 
+def prototype_roots(stage):
+    """Prototype roots of every PointInstancer: drawn only as its instances."""
+    roots = set()
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.PointInstancer):
+            for target in UsdGeom.PointInstancer(prim).GetPrototypesRel().GetTargets():
+                roots.add(target)
+    return roots
+
+
+def under(path, roots):
+    return any(path.HasPrefix(r) for r in roots)
+
+
+class PrimExporter:
+    """Builds prim records, sharing meshes and materials between them."""
+
+    def __init__(self, sidecar, frames, span, t0, source):
+        self.sidecar, self.frames, self.span, self.t0, self.source = sidecar, frames, span, t0, source
+        self.meshes, self.mesh_index, self.materials = [], {}, {}
+
+    def record(self, prim):
+        """A prim record without its path and xform, or None (no triangles)."""
+        mesh = UsdGeom.Mesh(prim)
+        exported = export_mesh(mesh, prim, self.sidecar, self.frames, self.span, self.t0, self.source)
+        if exported is None:
+            return None
+        mesh_record, faces, deformation = exported
+        key = json.dumps(mesh_record, sort_keys=True)
+        if key not in self.mesh_index:
+            self.mesh_index[key] = len(self.meshes)
+            self.meshes.append(mesh_record)
+        slots = []
+        material = bound_material(prim)
+        if material is not None:
+            mpath = str(material.GetPath())
+            if mpath not in self.materials:
+                self.materials[mpath] = export_material(material, self.source)
+            slots.append(mpath)
+        tri_slots = subset_slots(mesh, prim, faces, slots, self.materials, self.source)
+        record = {"mesh": self.mesh_index[key], "materials": slots}
+        if tri_slots is not None and any(tri_slots):
+            # subsets bound but no prim-level binding: slot 0 stays the default material
+            record["triangleMaterials"] = self.sidecar.add("I", tri_slots, len(tri_slots))
+        record["doubleSided"] = bool(mesh.GetDoubleSidedAttr().Get())
+        if deformation is not None:
+            record["deformation"] = deformation
+        return record
+
+
+def instancer_sample_times(instancer, frames, span):
+    """The instancer's world-transform times, plus every frame if any of its
+    per-instance attributes is time-sampled."""
+    times = set(xform_sample_times(instancer.GetPrim(), frames, span))
+    for attr in (instancer.GetPositionsAttr(), instancer.GetOrientationsAttr(), instancer.GetScalesAttr(),
+                 instancer.GetProtoIndicesAttr(), instancer.GetVelocitiesAttr(),
+                 instancer.GetAngularVelocitiesAttr(), instancer.GetInvisibleIdsAttr()):
+        if attr and attr.GetNumTimeSamples() > 0:
+            times.update(attr_sample_times(attr, frames, span))
+    if len(times) > 1:
+        times.update(frames)
+    return sorted(times)
+
+
+def export_instancer(prim, exporter, frames, span, source):
+    """A PointInstancer's instances, each a prim per mesh of its prototype
+    (sharing the prototype's mesh) with its own world transform samples
+    (ComputeInstanceTransformsAtTime composed with the instancer's world
+    transform), named INSTANCER[i]/PROTOTYPE-RELATIVE-PATH."""
+    path = prim.GetPath()
+    inst = UsdGeom.PointInstancer(prim)
+    protos = list(inst.GetPrototypesRel().GetTargets())
+    for k, target in enumerate(protos):
+        if not prim.GetStage().GetPrimAtPath(target):
+            fail(path, "prototypes", f"prototype {k} <{target}> does not exist")
+    times = instancer_sample_times(inst, frames, span)
+    per_time, indices = [], None
+    for t in times:
+        at = Usd.TimeCode(t)
+        xforms = inst.ComputeInstanceTransformsAtTime(at, at)
+        ids = list(inst.GetProtoIndicesAttr().Get(at) or [])
+        mask = inst.ComputeMaskAtTime(at)
+        if mask:
+            ids = [i for i, keep in zip(ids, mask) if keep]
+        if len(xforms) != len(ids):
+            fail(path, "protoIndices", f"{len(ids)} protoIndices for {len(xforms)} instances at t={t:g} "
+                 "(positions, orientations, scales and protoIndices must have one value per instance)")
+        if indices is None:
+            indices = ids
+        elif ids != indices:
+            fail(path, "protoIndices", f"the instances change at t={t:g} ({len(ids)} instances, "
+                 f"{len(indices)} before): varying instance counts or prototypes are not supported")
+        world = UsdGeom.XformCache(at).GetLocalToWorldTransform(prim)
+        per_time.append([m * world for m in xforms])
+    if not indices:
+        return []
+    for i, k in enumerate(indices):
+        if k < 0 or k >= len(protos):
+            fail(path, "protoIndices", f"index {k} of instance {i} is out of range ({len(protos)} prototypes)")
+    # each prototype's meshes, with their transform relative to the prototype root
+    proto_meshes = []
+    for target in protos:
+        root = prim.GetStage().GetPrimAtPath(target)
+        entries = []
+        predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+        for p in Usd.PrimRange(root, predicate):
+            if p.IsA(UsdGeom.PointInstancer) and p != root:
+                warn(source, p.GetPath(), "prototypes", "a PointInstancer inside a prototype is not expanded")
+            if not renderable(p):
+                continue
+            record = exporter.record(p)
+            if record is None:
+                continue
+            rel_name = str(p.GetPath().MakeRelativePath(root.GetPath().GetParentPath()))
+            entries.append((p, record, rel_name))
+        proto_meshes.append((root, entries))
+    records = []
+    for i, k in enumerate(indices):
+        root, entries = proto_meshes[k]
+        for p, record, rel_name in entries:
+            matrices = []
+            for t, xforms in zip(times, per_time):
+                cache = UsdGeom.XformCache(Usd.TimeCode(t))
+                local, _ = cache.ComputeRelativeTransform(p, root)
+                matrices.append(matrix_list(local * xforms[i], path, f"instance {i} transform (t={t:g})"))
+            out = {"path": f"{path}[{i}]/{rel_name}"}
+            out.update(record)
+            deformation = out.pop("deformation", None)
+            if len(set(map(tuple, matrices))) == 1:
+                # a static instance: one sample, at the time other static prims use
+                j = times.index(frames[1]) if len(frames) > 1 and frames[1] in times else 0
+                out["xform"] = {"times": [times[j]], "matrices": [matrices[j]]}
+            else:
+                out["xform"] = {"times": times, "matrices": matrices}
+            if deformation is not None:
+                out["deformation"] = deformation
+            records.append(out)
+    return records
+
+
 def export_stage(stage, source, camera_path):
     frames, span = frame_times(stage)
     t0 = float(stage.GetStartTimeCode())
     sidecar = Sidecar()
     warn_unsupported_lights(stage, source)
-    meshes, mesh_index, materials, prims = [], {}, {}, []
+    exporter = PrimExporter(sidecar, frames, span, t0, source)
+    prims = []
+    protos = prototype_roots(stage)
     predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
     for prim in Usd.PrimRange(stage.GetPseudoRoot(), predicate):
+        if under(prim.GetPath(), protos):
+            continue  # drawn as the instances of its PointInstancer
+        if prim.IsA(UsdGeom.PointInstancer):
+            img = UsdGeom.Imageable(prim)
+            if (img.ComputeVisibility() != UsdGeom.Tokens.invisible
+                    and img.ComputePurpose() in (UsdGeom.Tokens.default_, UsdGeom.Tokens.render)):
+                prims.extend(export_instancer(prim, exporter, frames, span, source))
+            continue
         if not renderable(prim):
             continue
-        mesh = UsdGeom.Mesh(prim)
-        exported = export_mesh(mesh, prim, sidecar, frames, span, t0, source)
-        if exported is None:
+        record = exporter.record(prim)
+        if record is None:
             continue
-        mesh_record, faces, deformation = exported
-        key = json.dumps(mesh_record, sort_keys=True)
-        if key not in mesh_index:
-            mesh_index[key] = len(meshes)
-            meshes.append(mesh_record)
-        slots = []
-        material = bound_material(prim)
-        if material is not None:
-            mpath = str(material.GetPath())
-            if mpath not in materials:
-                materials[mpath] = export_material(material, source)
-            slots.append(mpath)
-        tri_slots = subset_slots(mesh, prim, faces, slots, materials, source)
-        record = {
-            "path": str(prim.GetPath()),
-            "mesh": mesh_index[key],
-            "materials": slots,
-        }
-        if tri_slots is not None and any(tri_slots):
-            if not slots or material is None:
-                # subsets bound but no prim-level binding: slot 0 stays the default material
-                pass
-            record["triangleMaterials"] = sidecar.add("I", tri_slots, len(tri_slots))
-        record["doubleSided"] = bool(mesh.GetDoubleSidedAttr().Get())
-        record["xform"] = world_xform_samples(prim, xform_sample_times(prim, frames, span))
+        out = {"path": str(prim.GetPath())}
+        out.update(record)
+        deformation = out.pop("deformation", None)
+        out["xform"] = world_xform_samples(prim, xform_sample_times(prim, frames, span))
         if deformation is not None:
-            record["deformation"] = deformation
-        prims.append(record)
+            out["deformation"] = deformation
+        prims.append(out)
+    meshes, materials = exporter.meshes, exporter.materials
     scene = {
         "format": "fresco.scene",
         "version": 1,
