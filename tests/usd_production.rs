@@ -242,3 +242,37 @@ fn point_instancer_instances_are_prims_with_their_own_motion() {
         );
     }
 }
+
+#[test]
+fn concave_polygon_renders_exactly_its_own_pixels() {
+    // The U of concave.usda rendered (mis) as exported, against the same
+    // prim with a hand-made triangulation of its corners (points in the
+    // fixture's order: corners 0..7 of the U, the notch between 4..7).
+    let scene = Scene::load(shot("concave.usda")).unwrap();
+    let u = scene.prim_by_path("/World/U").unwrap();
+    let mut reference = scene.clone();
+    let mesh = scene.prims[u].mesh;
+    reference.meshes[mesh].triangles = vec![
+        [0, 1, 6],
+        [0, 6, 7],
+        [1, 2, 6],
+        [2, 5, 6],
+        [2, 3, 5],
+        [3, 4, 5],
+    ];
+    let ids = |s: &Scene| {
+        let f = on_threads(2, || {
+            render_frame(s, test_params(fresco::render::Mode::Mis, 96, 54), 1)
+        });
+        aov(&f, "objectId").to_vec()
+    };
+    let (got, want) = (ids(&scene), ids(&reference));
+    let covered = want.iter().filter(|&&id| id == u as f32).count();
+    assert!(covered > 200, "the U covers {covered} pixels: not in view?");
+    let differ = got.iter().zip(&want).filter(|(a, b)| a != b).count();
+    // pixels whose centre lies on a shared edge may go either way
+    assert!(
+        differ * 100 <= covered,
+        "{differ} pixels differ from the U's {covered}"
+    );
+}
