@@ -11,21 +11,28 @@ What is exported (README.md, "The scene contract"):
   - stage metadata: timeCodesPerSecond, framesPerSecond, start/end time codes,
     upAxis, metersPerUnit;
   - every visible UsdGeomMesh of default or render purpose (instance proxies
-    included), fan-triangulated, with normals and the `st` primvar expanded to
+    included), triangulated (fan for convex faces, ear clipping for concave
+    ones; holeIndices faces are not rendered), with normals and the `st` primvar expanded to
     triangle corners, GeomSubset material bindings, and its WORLD transform
     (UsdGeomXformCache, so parent animation composes) at every integer frame of
     the range, one handle frame on each side, and every authored xform sample of
     the prim or its ancestors inside that span;
+  - every PointInstancer instance as its own prim (INSTANCER[i]/PROTOTYPE/...),
+    sharing the prototype's mesh, with its world transform per sample;
   - time-sampled points (and authored `velocities`) of deforming meshes;
   - the camera, the dome light and the UsdPreviewSurface materials.
 
-Errors go to stderr as `FILE: PRIM: FIELD: message`, exit status 2.
+Errors go to stderr as `FILE: PRIM: FIELD: message`, exit status 2. What is
+not rendered (subdivision, lights other than the dome, emission) is warned
+about on stderr as `FILE: PRIM: FIELD: warning: message` and listed in the
+JSON's `warnings`; with --strict each one is an error instead.
 """
 
 import argparse
 import json
 import math
 import os
+import re
 import struct
 import sys
 
@@ -44,7 +51,17 @@ def fail(prim, field, message):
     raise ExportError(str(prim), field, message)
 
 
+# Warnings of this export, in order: (prim, field, message). They go to stderr
+# as `FILE: PRIM: FIELD: warning: message` and into the scene JSON's
+# `warnings`; with --strict the first one is an error instead (exit 2).
+WARNINGS = []
+STRICT = False
+
+
 def warn(source, prim, field, message):
+    if STRICT:
+        fail(prim, field, f"{message} (an error with --strict)")
+    WARNINGS.append({"prim": str(prim), "field": field, "message": message})
     print(f"{source}: {prim}: {field}: warning: {message}", file=sys.stderr)
 
 
@@ -172,9 +189,88 @@ def world_xform_samples(prim, times):
 # Meshes
 
 
-def triangulate(prim, counts, indices, num_points, holes, left_handed):
-    """Fan triangulation. Returns (triangles, corner_of_face_vertex, face_of_tri),
-    where corners index the original face-vertex array."""
+def polygon_normal(pts):
+    """Newell's normal of a polygon (3D points in order): its direction is the
+    side the polygon is counter-clockwise seen from, for any simple polygon."""
+    nx = ny = nz = 0.0
+    n = len(pts)
+    for i in range(n):
+        x0, y0, z0 = pts[i]
+        x1, y1, z1 = pts[(i + 1) % n]
+        nx += (y0 - y1) * (z0 + z1)
+        ny += (z0 - z1) * (x0 + x1)
+        nz += (x0 - x1) * (y0 + y1)
+    return nx, ny, nz
+
+
+def project_to_plane(pts, normal):
+    """2D coordinates in the polygon's own plane (dropping the normal's
+    dominant axis), oriented so that the polygon is counter-clockwise."""
+    ax = max(range(3), key=lambda k: abs(normal[k]))
+    u, v = [(1, 2), (2, 0), (0, 1)][ax]
+    flip = normal[ax] < 0
+    return [((p[v], p[u]) if flip else (p[u], p[v])) for p in pts]
+
+
+def cross2(o, a, b):
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def ear_clip(pts2):
+    """Triangles (as index triples into pts2, in polygon order) of a simple
+    counter-clockwise polygon, by ear clipping; None if no ear is found (a
+    self-intersecting or degenerate polygon)."""
+    remaining = list(range(len(pts2)))
+    tris = []
+    while len(remaining) > 3:
+        m = len(remaining)
+        for k in range(m):
+            a, b, c = remaining[k - 1], remaining[k], remaining[(k + 1) % m]
+            pa, pb, pc = pts2[a], pts2[b], pts2[c]
+            if cross2(pa, pb, pc) <= 0:
+                continue  # reflex or degenerate corner: not an ear
+            inside = False
+            for j in remaining:
+                if j in (a, b, c):
+                    continue
+                q = pts2[j]
+                if cross2(pa, pb, q) >= 0 and cross2(pb, pc, q) >= 0 and cross2(pc, pa, q) >= 0:
+                    inside = True
+                    break
+            if not inside:
+                tris.append((a, b, c))
+                del remaining[k]
+                break
+        else:
+            return None
+    tris.append(tuple(remaining))
+    return tris
+
+
+def face_triangles(pts):
+    """Triangles (local corner triples) of one face whose corner positions are
+    `pts`: the fan for a convex face (what it always was), ear clipping in the
+    face's own plane for a concave one, so no triangle covers area outside it."""
+    n = len(pts)
+    fan = [(0, k, k + 1) for k in range(1, n - 1)]
+    if n == 3:
+        return fan
+    normal = polygon_normal(pts)
+    if not any(normal):
+        return fan  # degenerate (zero area): nothing to cover
+    pts2 = project_to_plane(pts, normal)
+    if all(cross2(pts2[i - 1], pts2[i], pts2[(i + 1) % n]) >= 0 for i in range(n)):
+        return fan
+    return ear_clip(pts2) or fan
+
+
+def triangulate(prim, counts, indices, points, holes, left_handed):
+    """Triangulation (fan for convex faces, ear clipping in the face's plane
+    for concave ones). Faces listed in `holes` (UsdGeomMesh holeIndices: face
+    indices not to render) produce no triangles. Returns (triangles,
+    corner_of_face_vertex, face_of_tri), where corners index the original
+    face-vertex array."""
+    num_points = len(points)
     if sum(counts) != len(indices):
         fail(prim, "faceVertexCounts",
              f"counts sum to {sum(counts)} but faceVertexIndices has {len(indices)} entries")
@@ -189,8 +285,9 @@ def triangulate(prim, counts, indices, num_points, holes, left_handed):
         if n < 3:
             fail(prim, "faceVertexCounts", f"face {f} has {n} vertices (at least 3 needed)")
         if f not in holes:
-            for k in range(1, n - 1):
-                c = (base, base + k, base + k + 1)
+            face_pts = [points[indices[base + k]] for k in range(n)]
+            for (i, j, k) in face_triangles(face_pts):
+                c = (base + i, base + j, base + k)
                 if left_handed:
                     c = (c[0], c[2], c[1])
                 corners.append(c)
@@ -235,18 +332,25 @@ def mesh_normals(mesh, prim):
     return None, None, None
 
 
-def export_mesh(mesh, prim, sidecar, frames, span, t0):
+def export_mesh(mesh, prim, sidecar, frames, span, t0, source):
     points_attr = mesh.GetPointsAttr()
     points = points_attr.Get(Usd.TimeCode(t0)) or points_attr.Get(Usd.TimeCode.EarliestTime())
     if points is None or len(points) == 0:
         return None
+    scheme = mesh.GetSubdivisionSchemeAttr().Get()
+    if scheme != UsdGeom.Tokens.none:
+        # unauthored, USD's fallback is catmullClark: author "none" for a polygon mesh
+        authored = "" if mesh.GetSubdivisionSchemeAttr().HasAuthoredValue() else " (USD's fallback; author \"none\" for a polygon mesh)"
+        warn(source, prim.GetPath(), "subdivisionScheme",
+             f"'{scheme}'{authored} is not subdivided: rendered as its control mesh")
     counts = list(mesh.GetFaceVertexCountsAttr().Get(Usd.TimeCode(t0)) or [])
     indices = list(mesh.GetFaceVertexIndicesAttr().Get(Usd.TimeCode(t0)) or [])
     holes = list(mesh.GetHoleIndicesAttr().Get() or [])
     left = mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded
     pts = flat3(points)
     check_finite(pts, prim.GetPath(), "points", 3)
-    tris, corners, faces = triangulate(prim.GetPath(), counts, indices, len(points), holes, left)
+    tris, corners, faces = triangulate(prim.GetPath(), counts, indices,
+                                     [tuple(points[i]) for i in range(len(points))], holes, left)
     if not tris:
         return None
     out = {
@@ -377,6 +481,13 @@ def export_material(material, source):
             warn(source, shader.GetPath(), "inputs:" + name, "texture-driven values are not supported; using the constant")
         # passed on as authored: the scene loader owns the valid ranges
         record[name] = number(value, shader.GetPath(), "inputs:" + name)
+    emissive, emissive_src = input_value(shader, "emissiveColor", Gf.Vec3f(0.0, 0.0, 0.0))
+    if emissive_src is not None:
+        warn(source, shader.GetPath(), "inputs:emissiveColor",
+             "emission is not supported (texture-driven); the surface does not emit")
+    elif any(c != 0 for c in numbers(emissive, 3, shader.GetPath(), "inputs:emissiveColor")):
+        warn(source, shader.GetPath(), "inputs:emissiveColor",
+             f"emission is not supported; the surface does not emit {tuple(float(c) for c in emissive)}")
     spec, _ = input_value(shader, "specularColor", Gf.Vec3f(0.0, 0.0, 0.0))
     record["specularColor"] = numbers(spec, 3, shader.GetPath(), "inputs:specularColor")
     workflow, _ = input_value(shader, "useSpecularWorkflow", 0)
@@ -456,6 +567,18 @@ def export_camera(stage, wanted, frames, span, t0):
     return record
 
 
+def warn_unsupported_lights(stage, source):
+    """Every light but the dome (DistantLight, SphereLight, RectLight,
+    DiskLight, CylinderLight, ...) is ignored, with a warning."""
+    for prim in stage.Traverse():
+        if prim.IsA(UsdLux.DomeLight) or not prim.HasAPI(UsdLux.LightAPI):
+            continue
+        if UsdGeom.Imageable(prim).ComputeVisibility() == UsdGeom.Tokens.invisible:
+            continue
+        warn(source, prim.GetPath(), "light",
+             f"unsupported light type '{prim.GetTypeName()}' is ignored (fresco renders dome lighting only)")
+
+
 def export_dome(stage, frames, span, t0, source):
     domes = [p for p in stage.Traverse() if p.IsA(UsdLux.DomeLight)]
     if not domes:
@@ -496,48 +619,178 @@ def renderable(prim):
     return img.ComputePurpose() in (UsdGeom.Tokens.default_, UsdGeom.Tokens.render)
 
 
-def export_stage(stage, source, camera_path):
-    frames, span = frame_times(stage)
-    t0 = float(stage.GetStartTimeCode())
-    sidecar = Sidecar()
-    meshes, mesh_index, materials, prims = [], {}, {}, []
-    predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
-    for prim in Usd.PrimRange(stage.GetPseudoRoot(), predicate):
-        if not renderable(prim):
-            continue
+def prototype_roots(stage):
+    """Prototype roots of every PointInstancer: drawn only as its instances."""
+    roots = set()
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.PointInstancer):
+            for target in UsdGeom.PointInstancer(prim).GetPrototypesRel().GetTargets():
+                roots.add(target)
+    return roots
+
+
+def under(path, roots):
+    return any(path.HasPrefix(r) for r in roots)
+
+
+class PrimExporter:
+    """Builds prim records, sharing meshes and materials between them."""
+
+    def __init__(self, sidecar, frames, span, t0, source):
+        self.sidecar, self.frames, self.span, self.t0, self.source = sidecar, frames, span, t0, source
+        self.meshes, self.mesh_index, self.materials = [], {}, {}
+
+    def record(self, prim):
+        """A prim record without its path and xform, or None (no triangles)."""
         mesh = UsdGeom.Mesh(prim)
-        exported = export_mesh(mesh, prim, sidecar, frames, span, t0)
+        exported = export_mesh(mesh, prim, self.sidecar, self.frames, self.span, self.t0, self.source)
         if exported is None:
-            continue
+            return None
         mesh_record, faces, deformation = exported
         key = json.dumps(mesh_record, sort_keys=True)
-        if key not in mesh_index:
-            mesh_index[key] = len(meshes)
-            meshes.append(mesh_record)
+        if key not in self.mesh_index:
+            self.mesh_index[key] = len(self.meshes)
+            self.meshes.append(mesh_record)
         slots = []
         material = bound_material(prim)
         if material is not None:
             mpath = str(material.GetPath())
-            if mpath not in materials:
-                materials[mpath] = export_material(material, source)
+            if mpath not in self.materials:
+                self.materials[mpath] = export_material(material, self.source)
             slots.append(mpath)
-        tri_slots = subset_slots(mesh, prim, faces, slots, materials, source)
-        record = {
-            "path": str(prim.GetPath()),
-            "mesh": mesh_index[key],
-            "materials": slots,
-        }
+        tri_slots = subset_slots(mesh, prim, faces, slots, self.materials, self.source)
+        record = {"mesh": self.mesh_index[key], "materials": slots}
         if tri_slots is not None and any(tri_slots):
-            if not slots or material is None:
-                # subsets bound but no prim-level binding: slot 0 stays the default material
-                pass
-            record["triangleMaterials"] = sidecar.add("I", tri_slots, len(tri_slots))
+            # subsets bound but no prim-level binding: slot 0 stays the default material
+            record["triangleMaterials"] = self.sidecar.add("I", tri_slots, len(tri_slots))
         record["doubleSided"] = bool(mesh.GetDoubleSidedAttr().Get())
-        record["xform"] = world_xform_samples(prim, xform_sample_times(prim, frames, span))
         if deformation is not None:
             record["deformation"] = deformation
-        prims.append(record)
-    return {
+        return record
+
+
+def instancer_sample_times(instancer, frames, span):
+    """The instancer's world-transform times, plus every frame if any of its
+    per-instance attributes is time-sampled."""
+    times = set(xform_sample_times(instancer.GetPrim(), frames, span))
+    for attr in (instancer.GetPositionsAttr(), instancer.GetOrientationsAttr(), instancer.GetScalesAttr(),
+                 instancer.GetProtoIndicesAttr(), instancer.GetVelocitiesAttr(),
+                 instancer.GetAngularVelocitiesAttr(), instancer.GetInvisibleIdsAttr()):
+        if attr and attr.GetNumTimeSamples() > 0:
+            times.update(attr_sample_times(attr, frames, span))
+    if len(times) > 1:
+        times.update(frames)
+    return sorted(times)
+
+
+def export_instancer(prim, exporter, frames, span, source):
+    """A PointInstancer's instances, each a prim per mesh of its prototype
+    (sharing the prototype's mesh) with its own world transform samples
+    (ComputeInstanceTransformsAtTime composed with the instancer's world
+    transform), named INSTANCER[i]/PROTOTYPE-RELATIVE-PATH."""
+    path = prim.GetPath()
+    inst = UsdGeom.PointInstancer(prim)
+    protos = list(inst.GetPrototypesRel().GetTargets())
+    for k, target in enumerate(protos):
+        if not prim.GetStage().GetPrimAtPath(target):
+            fail(path, "prototypes", f"prototype {k} <{target}> does not exist")
+    times = instancer_sample_times(inst, frames, span)
+    per_time, indices = [], None
+    for t in times:
+        at = Usd.TimeCode(t)
+        xforms = inst.ComputeInstanceTransformsAtTime(at, at)
+        ids = list(inst.GetProtoIndicesAttr().Get(at) or [])
+        mask = inst.ComputeMaskAtTime(at)
+        if mask:
+            ids = [i for i, keep in zip(ids, mask) if keep]
+        if len(xforms) != len(ids):
+            fail(path, "protoIndices", f"{len(ids)} protoIndices for {len(xforms)} instances at t={t:g} "
+                 "(positions, orientations, scales and protoIndices must have one value per instance)")
+        if indices is None:
+            indices = ids
+        elif ids != indices:
+            fail(path, "protoIndices", f"the instances change at t={t:g} ({len(ids)} instances, "
+                 f"{len(indices)} before): varying instance counts or prototypes are not supported")
+        world = UsdGeom.XformCache(at).GetLocalToWorldTransform(prim)
+        per_time.append([m * world for m in xforms])
+    if not indices:
+        return []
+    for i, k in enumerate(indices):
+        if k < 0 or k >= len(protos):
+            fail(path, "protoIndices", f"index {k} of instance {i} is out of range ({len(protos)} prototypes)")
+    # each prototype's meshes, with their transform relative to the prototype root
+    proto_meshes = []
+    for target in protos:
+        root = prim.GetStage().GetPrimAtPath(target)
+        entries = []
+        predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+        for p in Usd.PrimRange(root, predicate):
+            if p.IsA(UsdGeom.PointInstancer) and p != root:
+                warn(source, p.GetPath(), "prototypes", "a PointInstancer inside a prototype is not expanded")
+            if not renderable(p):
+                continue
+            record = exporter.record(p)
+            if record is None:
+                continue
+            rel_name = str(p.GetPath().MakeRelativePath(root.GetPath().GetParentPath()))
+            entries.append((p, record, rel_name))
+        proto_meshes.append((root, entries))
+    records = []
+    for i, k in enumerate(indices):
+        root, entries = proto_meshes[k]
+        for p, record, rel_name in entries:
+            matrices = []
+            for t, xforms in zip(times, per_time):
+                cache = UsdGeom.XformCache(Usd.TimeCode(t))
+                local, _ = cache.ComputeRelativeTransform(p, root)
+                matrices.append(matrix_list(local * xforms[i], path, f"instance {i} transform (t={t:g})"))
+            out = {"path": f"{path}[{i}]/{rel_name}"}
+            out.update(record)
+            deformation = out.pop("deformation", None)
+            if len(set(map(tuple, matrices))) == 1:
+                # a static instance: one sample, at the time other static prims use
+                j = times.index(frames[1]) if len(frames) > 1 and frames[1] in times else 0
+                out["xform"] = {"times": [times[j]], "matrices": [matrices[j]]}
+            else:
+                out["xform"] = {"times": times, "matrices": matrices}
+            if deformation is not None:
+                out["deformation"] = deformation
+            records.append(out)
+    return records
+
+
+def export_stage(stage, source, camera_path):
+    frames, span = frame_times(stage)
+    t0 = float(stage.GetStartTimeCode())
+    sidecar = Sidecar()
+    warn_unsupported_lights(stage, source)
+    exporter = PrimExporter(sidecar, frames, span, t0, source)
+    prims = []
+    protos = prototype_roots(stage)
+    predicate = Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)
+    for prim in Usd.PrimRange(stage.GetPseudoRoot(), predicate):
+        if under(prim.GetPath(), protos):
+            continue  # drawn as the instances of its PointInstancer
+        if prim.IsA(UsdGeom.PointInstancer):
+            img = UsdGeom.Imageable(prim)
+            if (img.ComputeVisibility() != UsdGeom.Tokens.invisible
+                    and img.ComputePurpose() in (UsdGeom.Tokens.default_, UsdGeom.Tokens.render)):
+                prims.extend(export_instancer(prim, exporter, frames, span, source))
+            continue
+        if not renderable(prim):
+            continue
+        record = exporter.record(prim)
+        if record is None:
+            continue
+        out = {"path": str(prim.GetPath())}
+        out.update(record)
+        deformation = out.pop("deformation", None)
+        out["xform"] = world_xform_samples(prim, xform_sample_times(prim, frames, span))
+        if deformation is not None:
+            out["deformation"] = deformation
+        prims.append(out)
+    meshes, materials = exporter.meshes, exporter.materials
+    scene = {
         "format": "fresco.scene",
         "version": 1,
         "source": source,
@@ -555,7 +808,42 @@ def export_stage(stage, source, camera_path):
         "prims": prims,
         "camera": export_camera(stage, camera_path, frames, span, t0),
         "domeLight": export_dome(stage, frames, span, t0, source),
-    }, sidecar
+    }
+    if WARNINGS:
+        scene["warnings"] = list(WARNINGS)
+    return scene, sidecar
+
+
+def check_composition(stage):
+    """A reference, payload or sublayer that cannot be opened is an error
+    naming the prim that introduces it and the asset path (usd-core only
+    warns and composes the prim without it)."""
+    for e in stage.GetCompositionErrors():
+        text = " ".join(str(e).split())
+        site = getattr(e, "rootSite", None)
+        prim = str(site.path) if site is not None and site.path else "/"
+        kind = re.search(r"for (reference|payload|sublayer)", text)
+        field = {"reference": "references", "payload": "payload", "sublayer": "subLayers"}.get(
+            kind.group(1) if kind else None, "composition")
+        asset = re.search(r"@([^@]*)@", text)
+        if asset and "Could not open asset" in text:
+            fail(prim, field, f"cannot open asset '{asset.group(1)}' (does it exist?)")
+        fail(prim, field, text)
+
+
+def open_stage(source):
+    """The stage with every payload loaded, or None; usd-core's own
+    diagnostics on stderr are silenced while it opens (what goes wrong is
+    reported by check_composition, one line per problem)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            return Usd.Stage.Open(source, Usd.Stage.LoadAll)
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 def main(argv=None):
@@ -563,13 +851,18 @@ def main(argv=None):
     parser.add_argument("shot", help="a .usda/.usdc/.usdz stage")
     parser.add_argument("-o", "--output", required=True, help="scene JSON to write (the .bin sidecar goes beside it)")
     parser.add_argument("--camera", help="camera prim path (default: the first UsdGeomCamera)")
+    parser.add_argument("--strict", action="store_true",
+                        help="what would be a warning (an unsupported light, a subdivision surface, emission) is an error")
     args = parser.parse_args(argv)
+    global STRICT
+    STRICT = args.strict
+    WARNINGS.clear()
     source = os.path.abspath(args.shot)
     if not os.path.isfile(source):
         print(f"{source}: /: file: no such file", file=sys.stderr)
         return 2
     try:
-        stage = Usd.Stage.Open(source)
+        stage = open_stage(source)
     except Tf.ErrorException as e:
         msg = " ".join(str(e).split())
         print(f"{source}: /: stage: usd-core cannot open it: {msg}", file=sys.stderr)
@@ -578,6 +871,7 @@ def main(argv=None):
         print(f"{source}: /: stage: usd-core cannot open it", file=sys.stderr)
         return 2
     try:
+        check_composition(stage)
         scene, sidecar = export_stage(stage, source, args.camera)
     except ExportError as e:
         print(f"{source}: {e.prim}: {e.field}: {e.message}", file=sys.stderr)
