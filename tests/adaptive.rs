@@ -109,40 +109,68 @@ fn car_shades_under_a_quarter_at_the_papers_resolution() {
     assert_eq!(f.stats.nonfinite_pixels, 0);
 }
 
-#[test]
-fn scaling_the_whole_scene_changes_neither_density_nor_image() {
-    let (dir, base) = exported("helico.usda");
-    let reference = load_transformed(&dir, &base, "base");
-    let p = params(Mode::Adaptive, 96, 54);
-    let a = render(&reference, p.clone(), 1);
-    // noise level: the same scene with another seed
-    let other = render(
-        &reference,
-        {
-            let mut p = p.clone();
-            p.sampling.seed = 4;
-            p
-        },
-        1,
-    );
-    let noise = compare(rgb(&other), rgb(&a), None).rmse;
-    for k in [1e-3, 1e3] {
-        let mut v = base.clone();
-        transform_shot(&mut v, DMat4::from_scale(glam::DVec3::splat(k)), k);
-        let scaled = render(&load_transformed(&dir, &v, "scaled"), p.clone(), 1);
-        let (da, ds) = (aov(&a, "density"), aov(&scaled, "density"));
+/// helico's frame 1 in `adaptive` at 96x54, its exported scene to transform,
+/// and the noise level to judge a transformed render by: the RMSE between
+/// two seeds of the untransformed one.
+struct Invariance {
+    dir: tempfile::TempDir,
+    base: serde_json::Value,
+    p: RenderParams,
+    frame: RenderedFrame,
+    noise: f64,
+}
+
+impl Invariance {
+    fn new() -> Invariance {
+        let (dir, base) = exported("helico.usda");
+        let reference = load_transformed(&dir, &base, "base");
+        let p = params(Mode::Adaptive, 96, 54);
+        let frame = render(&reference, p.clone(), 1);
+        let mut other_seed = p.clone();
+        other_seed.sampling.seed = 4;
+        let other = render(&reference, other_seed, 1);
+        let noise = compare(rgb(&other), rgb(&frame), None).rmse;
+        Invariance {
+            dir,
+            base,
+            p,
+            frame,
+            noise,
+        }
+    }
+
+    /// The frame of the scene under `m` (`scale`: its uniform scale factor).
+    fn transformed(&self, m: DMat4, scale: f64, name: &str) -> RenderedFrame {
+        let mut v = self.base.clone();
+        transform_shot(&mut v, m, scale);
+        render(&load_transformed(&self.dir, &v, name), self.p.clone(), 1)
+    }
+
+    /// The same density (within 2% of its mean) and image (within 1.5x the noise).
+    fn assert_same_density_and_image(&self, other: &RenderedFrame, what: &str) {
+        let (da, db) = (aov(&self.frame, "density"), aov(other, "density"));
         let mean = da.iter().sum::<f32>() / da.len() as f32;
-        let diff = da.iter().zip(ds).map(|(x, y)| (x - y).abs()).sum::<f32>() / da.len() as f32;
+        let diff = da.iter().zip(db).map(|(x, y)| (x - y).abs()).sum::<f32>() / da.len() as f32;
         assert!(
             diff <= 0.02 * mean,
-            "scale {k}: density differs by {diff} (mean {mean})"
+            "{what}: density differs by {diff} (mean {mean})"
         );
-        let e = compare(rgb(&scaled), rgb(&a), None);
+        let e = compare(rgb(other), rgb(&self.frame), None);
         assert!(
-            e.rmse <= 1.5 * noise,
-            "scale {k}: image differs by {} (noise {noise})",
-            e.rmse
+            e.rmse <= 1.5 * self.noise,
+            "{what}: image differs by {} (noise {})",
+            e.rmse,
+            self.noise
         );
+    }
+}
+
+#[test]
+fn scaling_the_whole_scene_changes_neither_density_nor_image() {
+    let t = Invariance::new();
+    for k in [1e-3, 1e3] {
+        let scaled = t.transformed(DMat4::from_scale(glam::DVec3::splat(k)), k, "scaled");
+        t.assert_same_density_and_image(&scaled, &format!("scale {k}"));
     }
 }
 
@@ -151,64 +179,23 @@ fn scaling_the_whole_scene_changes_neither_density_nor_image() {
 /// points are compared relative to the eye, not to the origin.
 #[test]
 fn translating_the_whole_scene_changes_neither_density_nor_image() {
-    let (dir, base) = exported("helico.usda");
-    let reference = load_transformed(&dir, &base, "base");
-    let p = params(Mode::Adaptive, 96, 54);
-    let a = render(&reference, p.clone(), 1);
-    let other = render(
-        &reference,
-        {
-            let mut p = p.clone();
-            p.sampling.seed = 4;
-            p
-        },
-        1,
-    );
-    let noise = compare(rgb(&other), rgb(&a), None).rmse;
-    let mut v = base.clone();
+    let t = Invariance::new();
     let offset = glam::DVec3::new(300.0, -40.0, 250.0);
-    transform_shot(&mut v, DMat4::from_translation(offset), 1.0);
-    let moved = render(&load_transformed(&dir, &v, "moved"), p, 1);
-    let (da, dm) = (aov(&a, "density"), aov(&moved, "density"));
-    let mean = da.iter().sum::<f32>() / da.len() as f32;
-    let diff = da.iter().zip(dm).map(|(x, y)| (x - y).abs()).sum::<f32>() / da.len() as f32;
-    assert!(
-        diff <= 0.02 * mean,
-        "translated: density differs by {diff} (mean {mean})"
-    );
-    let e = compare(rgb(&moved), rgb(&a), None);
-    assert!(
-        e.rmse <= 1.5 * noise,
-        "translated image differs by {} (noise {noise})",
-        e.rmse
-    );
+    let moved = t.transformed(DMat4::from_translation(offset), 1.0, "moved");
+    t.assert_same_density_and_image(&moved, "translated");
 }
 
 #[test]
 fn rotating_scene_and_environment_together_changes_nothing() {
-    let (dir, base) = exported("helico.usda");
-    let reference = load_transformed(&dir, &base, "base");
-    let p = params(Mode::Adaptive, 96, 54);
-    let a = render(&reference, p.clone(), 1);
-    let other = render(
-        &reference,
-        {
-            let mut p = p.clone();
-            p.sampling.seed = 4;
-            p
-        },
-        1,
-    );
-    let noise = compare(rgb(&other), rgb(&a), None).rmse;
-    let mut v = base.clone();
+    let t = Invariance::new();
     let r = DMat4::from_rotation_y(1.1) * DMat4::from_rotation_x(0.4);
-    transform_shot(&mut v, r, 1.0);
-    let rotated = render(&load_transformed(&dir, &v, "rotated"), p, 1);
-    let e = compare(rgb(&rotated), rgb(&a), None);
+    let rotated = t.transformed(r, 1.0, "rotated");
+    let e = compare(rgb(&rotated), rgb(&t.frame), None);
     assert!(
-        e.rmse <= 1.5 * noise,
-        "rotated image differs by {} (noise {noise})",
-        e.rmse
+        e.rmse <= 1.5 * t.noise,
+        "rotated image differs by {} (noise {})",
+        e.rmse,
+        t.noise
     );
     assert!(e.mean_relative_difference.abs() < 0.01, "{e:?}");
 }
