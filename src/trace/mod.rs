@@ -639,8 +639,13 @@ impl Tracer {
     fn occluded16(&self, rays: &[Ray], out: &mut [bool]) {
         debug_assert!(rays.len() <= PACKET && rays.len() == out.len());
         let mut valid = Valid16([0; PACKET]);
-        // SAFETY: all-zero is a valid bit pattern for this plain-data struct.
-        let mut p: sys::RTCRay16 = unsafe { std::mem::zeroed() };
+        // The ray packet sits at the head of a whole ray-hit packet: with a
+        // bare `RTCRay16` on the stack, parallel occlusion passes corrupted
+        // rayon's join frames beside it (docs/performance.md, the throughput
+        // stage); the library's exact write is not pinned down.
+        // SAFETY: all-zero is a valid bit pattern for these plain-data structs.
+        let mut packet: RayHit16 = unsafe { std::mem::zeroed() };
+        let p = &mut packet.ray;
         for (k, r) in rays.iter().enumerate() {
             if active(r) {
                 valid.0[k] = -1;
@@ -656,7 +661,7 @@ impl Tracer {
             p.mask[k] = u32::MAX;
         }
         // SAFETY: committed scene; packet and mask are 64-byte aligned.
-        unsafe { sys::rtcOccluded16(valid.0.as_ptr(), self.top, &mut p, ptr::null_mut()) };
+        unsafe { sys::rtcOccluded16(valid.0.as_ptr(), self.top, p, ptr::null_mut()) };
         for (k, o) in out.iter_mut().enumerate() {
             *o = valid.0[k] != 0 && p.tfar[k] == f32::NEG_INFINITY;
         }

@@ -188,6 +188,64 @@ fn abi_rayhit16_fits_library() {
     );
 }
 
+/// What the library's 16-wide occlusion kernel writes: everything it
+/// touches must lie inside the `RayHit16` that `occluded16` hands it, and
+/// the packet call must agree with single rays.
+#[test]
+fn abi_occluded16_writes_stay_inside_the_packet() {
+    let (p, t) = unit_triangle();
+    let (tr, _, _) = single(&p, &t, Mat4::IDENTITY);
+    #[repr(C, align(64))]
+    struct Buf([u32; 512]);
+    let mut buf = Buf([0xA5A5_A5A5; 512]);
+    let ray_words = std::mem::size_of::<sys::RTCRay16>() / 4;
+    let packet_words = std::mem::size_of::<RayHit16>() / 4;
+    let valid = Valid16([-1; 16]);
+    unsafe {
+        let ray = buf.0.as_mut_ptr() as *mut sys::RTCRay16;
+        let mut r: sys::RTCRay16 = std::mem::zeroed();
+        for k in 0..16 {
+            // half the lanes hit the triangle, half miss it
+            r.org_x[k] = if k % 2 == 0 { 0.1 } else { 5.0 };
+            r.org_y[k] = 0.1;
+            r.org_z[k] = 1.0;
+            r.dir_z[k] = -1.0;
+            r.tfar[k] = f32::INFINITY;
+            r.mask[k] = u32::MAX;
+        }
+        ray.write(r);
+        sys::rtcOccluded16(valid.0.as_ptr(), tr.top, ray, ptr::null_mut());
+        tr.check().unwrap();
+        for k in 0..16 {
+            assert_eq!((*ray).tfar[k] == f32::NEG_INFINITY, k % 2 == 0, "lane {k}");
+        }
+    }
+    let past_ray: Vec<usize> = (ray_words..buf.0.len())
+        .filter(|&w| buf.0[w] != 0xA5A5_A5A5)
+        .collect();
+    eprintln!(
+        "rtcOccluded16 wrote {} words past RTCRay16 (words {:?}..)",
+        past_ray.len(),
+        past_ray.first()
+    );
+    assert!(
+        past_ray.iter().all(|&w| w < packet_words),
+        "Embree wrote past RTCRayHit16: words {past_ray:?}"
+    );
+    // and the tracer's own call agrees with single rays
+    let rays: Vec<Ray> = (0..16)
+        .map(|k| {
+            let x = if k % 2 == 0 { 0.1 } else { 5.0 };
+            Ray::new(Vec3::new(x, 0.1, 1.0), -Vec3::Z)
+        })
+        .collect();
+    let mut out = [false; 16];
+    tr.occluded(&rays, &mut out);
+    for (k, r) in rays.iter().enumerate() {
+        assert_eq!(out[k], tr.occluded1(r), "lane {k}");
+    }
+}
+
 /// Embree's geometric normal (not exposed; documented in the module docs):
 /// `(p1-p0) x (p2-p0)`, unnormalized, in object space for instanced hits.
 #[test]
