@@ -20,6 +20,16 @@ fn fresco() -> Command {
     Command::new(env!("CARGO_BIN_EXE_fresco"))
 }
 
+/// `fresco farm` over helico's frames 1-4 in chunks of 2 on the local
+/// cluster, warmed by 4 frames; the caller adds the output and the rest.
+fn farm_four_frames() -> Command {
+    let mut cmd = fresco();
+    cmd.args(["farm", shot("helico.usda").to_str().unwrap()])
+        .args(["--frames", "1-4", "--res", RES, "--no-preview"])
+        .args(["--chunk", "2", "--warmup", "4"]);
+    cmd
+}
+
 fn venv_bin(name: &str) -> PathBuf {
     repo().join(".venv/bin").join(name)
 }
@@ -110,16 +120,6 @@ impl Drop for Cluster {
             let _ = c.wait();
         }
     }
-}
-
-/// Every channel of an EXR (beauty and AOVs) by name, as bits.
-fn channels(path: &Path) -> Vec<(String, Vec<u32>)> {
-    let exr = fresco::output::exr::read_channels(path)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    exr.channels
-        .iter()
-        .map(|(n, d)| (n.clone(), d.iter().map(|v| v.to_bits()).collect()))
-        .collect()
 }
 
 fn frame(dir: &Path, name: &str, f: i64) -> PathBuf {
@@ -552,22 +552,7 @@ fn expect_rules_are_checked_on_the_merged_summary_of_a_local_cluster() {
     )
     .unwrap();
     let run = |name: &str, expect: &Path| {
-        fresco()
-            .args([
-                "farm",
-                shot("helico.usda").to_str().unwrap(),
-                "--frames",
-                "1-4",
-            ])
-            .args([
-                "--res",
-                RES,
-                "--no-preview",
-                "--chunk",
-                "2",
-                "--warmup",
-                "4",
-            ])
+        farm_four_frames()
             .args(["-o", d.join(format!("{name}.####.exr")).to_str().unwrap()])
             .arg("--expect")
             .arg(expect)
@@ -625,22 +610,7 @@ fn a_crashed_chunk_is_retried_and_a_refused_one_is_not() {
         "echo 'fresco: error: refused on purpose' >&2\nexit 2",
     );
     let run = |name: &str, binary: &Path| {
-        fresco()
-            .args([
-                "farm",
-                shot("helico.usda").to_str().unwrap(),
-                "--frames",
-                "1-4",
-            ])
-            .args([
-                "--res",
-                RES,
-                "--no-preview",
-                "--chunk",
-                "2",
-                "--warmup",
-                "4",
-            ])
+        farm_four_frames()
             .args([
                 "--retries",
                 "1",

@@ -36,15 +36,6 @@ fn render(dir: &Path, mode: &str, resume: bool) -> String {
     String::from_utf8_lossy(&out.stdout).to_string()
 }
 
-/// Every channel of an EXR (beauty and AOVs) by name, as bits.
-fn channels(path: &Path) -> Vec<(String, Vec<u32>)> {
-    let exr = fresco::output::exr::read_channels(path).unwrap();
-    exr.channels
-        .iter()
-        .map(|(n, d)| (n.clone(), d.iter().map(|v| v.to_bits()).collect()))
-        .collect()
-}
-
 struct Written {
     exr: Vec<u8>,
     json: Vec<u8>,

@@ -47,16 +47,6 @@ fn run(mut cmd: Command) -> String {
     String::from_utf8_lossy(&out.stdout).to_string()
 }
 
-/// Every channel of an EXR by name, as bits.
-fn channels(path: &Path) -> Vec<(String, Vec<u32>)> {
-    let exr = fresco::output::exr::read_channels(path)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    exr.channels
-        .iter()
-        .map(|(n, d)| (n.clone(), d.iter().map(|v| v.to_bits()).collect()))
-        .collect()
-}
-
 fn names(dir: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
         .map(|d| {

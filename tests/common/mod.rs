@@ -154,3 +154,14 @@ pub fn object_boundaries(f: &fresco::render::RenderedFrame) -> Vec<bool> {
         })
         .collect()
 }
+
+/// Every channel of an EXR (beauty and AOVs) by name, as bits: what "bit
+/// for bit the same image" compares.
+pub fn channels(path: &Path) -> Vec<(String, Vec<u32>)> {
+    let exr = fresco::output::exr::read_channels(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    exr.channels
+        .iter()
+        .map(|(n, d)| (n.clone(), d.iter().map(|v| v.to_bits()).collect()))
+        .collect()
+}
