@@ -69,6 +69,21 @@ fn rgb(f: &RenderedFrame) -> &[[f32; 3]] {
     &f.image.rgb
 }
 
+/// The fraction of pixels the paper's a-priori analysis shades (everything
+/// but the a posteriori refinement, which has a budget of its own).
+fn a_priori_fraction(s: &fresco::render::SparseStats) -> f64 {
+    s.shaded_fraction - s.points_refined as f64 / s.pixels_total as f64
+}
+
+fn assert_refinement_within_budget(s: &fresco::render::SparseStats) {
+    let budget = RenderParams::default().refine.max_fraction as f64 * s.pixels_shadeable as f64;
+    assert!(
+        s.points_refined as f64 <= budget.round(),
+        "refined {} pixels, budget {budget}",
+        s.points_refined
+    );
+}
+
 #[test]
 fn adaptive_shades_a_sparse_set_of_pixels() {
     for name in ["helico.usda", "killeroo.usda"] {
@@ -76,19 +91,23 @@ fn adaptive_shades_a_sparse_set_of_pixels() {
         let f = render(&scene, params(Mode::Adaptive, 320, 180), 1);
         let s = f.stats.sparse.as_ref().unwrap();
         assert!(
-            s.shaded_fraction < 0.25,
+            a_priori_fraction(s) < 0.25,
             "{name}: shaded {} of the pixels",
-            s.shaded_fraction
+            a_priori_fraction(s)
         );
+        assert_refinement_within_budget(s);
         assert!(s.points_new > 0 && s.points_initial > 0);
         assert!(s.samples_per_point_max <= RenderParams::default().points.n_max);
         assert_eq!(f.stats.nonfinite_pixels, 0);
         let mask = aov(&f, "shaded");
         let shaded = mask.iter().filter(|&&m| m == 1.0).count();
-        assert_eq!(
-            shaded,
-            s.points_initial + s.points_new + s.points_holes,
-            "{name}: mask and stats disagree"
+        // a-priori points sit on distinct pixels; a refinement point may
+        // share its pixel with one of them
+        let a_priori = s.points_initial + s.points_new + s.points_holes;
+        assert!(
+            (a_priori..=a_priori + s.points_refined).contains(&shaded),
+            "{name}: mask and stats disagree: {shaded} pixels, {a_priori} + {} points",
+            s.points_refined
         );
     }
 }
@@ -105,7 +124,12 @@ fn car_shades_under_a_quarter_at_the_papers_resolution() {
     let scene = Scene::load(shot("car.usda")).unwrap();
     let f = render(&scene, params(Mode::Adaptive, 1280, 720), 1);
     let s = f.stats.sparse.as_ref().unwrap();
-    assert!(s.shaded_fraction < 0.25, "shaded {}", s.shaded_fraction);
+    assert!(
+        a_priori_fraction(s) < 0.25,
+        "shaded {}",
+        a_priori_fraction(s)
+    );
+    assert_refinement_within_budget(s);
     assert_eq!(f.stats.nonfinite_pixels, 0);
 }
 

@@ -42,7 +42,7 @@ fn frames_with(
 
 fn shaded(s: &FrameStats) -> usize {
     let sp = s.sparse.as_ref().unwrap();
-    sp.points_initial + sp.points_new + sp.points_holes + sp.points_edge
+    sp.points_initial + sp.points_new + sp.points_holes + sp.points_edge + sp.points_refined
 }
 
 #[test]
@@ -64,11 +64,13 @@ fn static_shot_skips_velocity_angular_tests_commits_and_whole_frames() {
     assert_eq!(k.mirror_surface_samples, 0);
     // frame 2 validates frame 1's entries: every Lambert entry skips the
     // view-cone test (frame 1's Lambert cone-fit skips less those of its
-    // boundary pixels' own points, which are not cached)
+    // boundary pixels' own points and the points a refinement point
+    // superseded, which are not cached)
     let second = &run[1].stats.skips;
-    let edge = first.sparse.as_ref().unwrap().points_edge;
+    let sparse = first.sparse.as_ref().unwrap();
+    let uncached = sparse.points_edge + sparse.refine.superseded;
     assert!(second.angular_tests_skipped <= k.cone_fits_skipped);
-    assert!(second.angular_tests_skipped + edge >= k.cone_fits_skipped);
+    assert!(second.angular_tests_skipped + uncached >= k.cone_fits_skipped);
     for f in &run[1..] {
         let k = &f.stats.skips;
         assert!(

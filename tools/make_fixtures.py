@@ -802,6 +802,27 @@ def shot_constant_env():
     return stage
 
 
+def shot_glossy():
+    """Glossy spheres reflecting the three lamps, under a bar that sweeps its
+    shadow across them: the highlights vary at pixel scale (the sparse modes'
+    hardest case) and an occluder moves all the time."""
+    stage = new_stage()
+    F = frames(stage)
+    ground_mat = add_material(stage, "Ground", (0.45, 0.45, 0.42), roughness=0.9)
+    steel = add_material(stage, "Steel", (0.9, 0.9, 0.92), roughness=0.3, metallic=1.0)
+    copper = add_material(stage, "Copper", (0.95, 0.6, 0.4), roughness=0.35, metallic=1.0)
+    bar_mat = add_material(stage, "Bar", (0.15, 0.15, 0.17), roughness=0.7)
+    g, _ = grid_xz(-5, 5, -5, 5, 10, 10)
+    add_mesh(stage, "/World/Ground", g, ground_mat, closed=False)
+    add_mesh(stage, "/World/SteelSphere", uv_sphere(0.8, 64, 32), steel, translate=(-0.5, 0.8, 0.0))
+    add_mesh(stage, "/World/CopperSphere", uv_sphere(0.45, 48, 24), copper, translate=(1.0, 0.45, 0.6))
+    add_mesh(stage, "/World/Bar", box(1.1, 0.05, 0.05), bar_mat,
+             translate=(0.0, 2.4, 0.0), rotate_y={t: lin(t, 1, 7.5) for t in F})
+    add_camera(stage, eye=(0.4, 1.7, 4.6), target=(0.1, 0.7, 0.0))
+    add_dome(stage, SKY_LAMPS)
+    return stage
+
+
 SHOTS = [
     ("helico.usda", shot_helico),
     ("killeroo.usda", shot_killeroo),
@@ -813,6 +834,7 @@ SHOTS = [
     ("constant_env.usda", shot_constant_env),
     ("sweep.usda", shot_sweep),
     ("keyed.usda", shot_keyed),
+    ("glossy.usda", shot_glossy),
 ]
 
 

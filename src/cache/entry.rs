@@ -33,6 +33,8 @@ pub(super) const VIEW_INDEPENDENT: u8 = 4;
 pub(super) const MIRROR: u8 = 8;
 /// `mu_v` holds a direction (a zero mean occluder direction has no encoding).
 pub(super) const HAS_MU_V: u8 = 16;
+/// A refinement point (`render::refine`): its pixel shows it alone.
+pub(super) const REFINED: u8 = 32;
 
 /// One cache slot (see the module table for the layout).
 #[repr(C)]

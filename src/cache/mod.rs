@@ -76,7 +76,7 @@ use crate::scene::FrameScene;
 use crate::shading::{GBuffer, ShadingPoint};
 
 pub use entry::ENTRY_BYTES;
-use entry::{oct_encode, Entry, HAS_MU_V, LIVE, MIRROR, MOVING, VIEW_INDEPENDENT};
+use entry::{oct_encode, Entry, HAS_MU_V, LIVE, MIRROR, MOVING, REFINED, VIEW_INDEPENDENT};
 
 /// Relative slack of the spatial test, times the largest coordinate
 /// magnitude involved: about 8 f32 ulps, above the one or two a static
@@ -614,7 +614,7 @@ fn fold(a: &mut Entry, b: &Entry) {
     a.density = a.density.max(b.density);
     a.birth = a.birth.min(b.birth);
     a.samples = a.samples.saturating_add(b.samples);
-    a.flags |= b.flags & MOVING;
+    a.flags |= b.flags & (MOVING | REFINED);
     if !b.is(VIEW_INDEPENDENT) {
         a.flags &= !VIEW_INDEPENDENT;
     }
@@ -718,6 +718,9 @@ impl Cache {
             }
             if mirror != u32::MAX {
                 flags |= MIRROR;
+            }
+            if pt.refined {
+                flags |= REFINED;
             }
             let mut e = Entry {
                 birth: time_seconds,
@@ -883,6 +886,7 @@ impl Cache {
                     density: e.density,
                     samples: e.samples as u32,
                     view_independent: e.is(VIEW_INDEPENDENT),
+                    refined: e.is(REFINED),
                 }
             })
             .collect();

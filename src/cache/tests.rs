@@ -211,6 +211,7 @@ fn point_at(gb: &GBuffer, i: usize, bw: Bw) -> Option<RadiancePoint> {
         density: 0.5,
         samples: 16,
         view_independent: bw.view_independent,
+        refined: false,
     })
 }
 

@@ -243,12 +243,10 @@ fn render_flags(r: &RenderArgs, threads: usize) -> Vec<String> {
     };
     let mut flags: Vec<String> = [
         ("--mode", name(r.mode.to_possible_value())),
-        ("--spp", r.spp.to_string()),
         ("--res", r.res.clone()),
         ("--seed", r.seed.to_string()),
         ("--fmax", r.fmax.to_string()),
-        ("--nmax", r.nmax.to_string()),
-        ("--nmin", r.nmin.to_string()),
+        ("--quality", r.quality.to_string()),
         ("--init-stride", r.init_stride.to_string()),
         ("--motion", name(r.motion.to_possible_value())),
         ("--preview-exposure", r.preview_exposure.to_string()),
@@ -257,6 +255,21 @@ fn render_flags(r: &RenderArgs, threads: usize) -> Vec<String> {
     .into_iter()
     .flat_map(|(k, v)| [k.to_string(), v])
     .collect();
+    let overrides = [
+        ("--spp", r.spp.map(|v| v.to_string())),
+        ("--nmax", r.nmax.map(|v| v.to_string())),
+        ("--nmin", r.nmin.map(|v| v.to_string())),
+        (
+            "--refine-tolerance",
+            r.refine_tolerance.map(|v| v.to_string()),
+        ),
+        ("--refine-max", r.refine_max.map(|v| v.to_string())),
+    ];
+    for (flag, value) in overrides {
+        if let Some(v) = value {
+            flags.extend([flag.to_string(), v]);
+        }
+    }
     for (on, flag) in [
         (r.no_temporal, "--no-temporal"),
         (r.no_coverage, "--no-coverage"),

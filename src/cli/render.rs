@@ -14,6 +14,8 @@ use crate::cache::CacheSettings;
 use crate::integrate::point::PointSettings;
 use crate::output::{exr, png, write_atomically};
 use crate::reconstruct::FilterSettings;
+use crate::render::params::Quality;
+use crate::render::refine::RefineSettings;
 use crate::render::{FrameStats, Mode, RenderParams, Renderer};
 use crate::sampling::SamplingSettings;
 use crate::scene::Scene;
@@ -24,9 +26,11 @@ pub struct RenderArgs {
     pub shot: PathBuf,
     #[arg(long, value_enum, default_value = "cached")]
     pub mode: Mode,
-    /// Samples per pixel (`mis`).
-    #[arg(long, default_value_t = SamplingSettings::default().spp)]
-    pub spp: u32,
+    /// Samples per pixel (`mis`), and the sparse modes' sub-pixel rays per
+    /// environment, texture and boundary pixel (default from --quality, 16
+    /// at 1).
+    #[arg(long)]
+    pub spp: Option<u32>,
     /// Frames: `1-24`, `1-24x2`, `12`, `1,5,9` (default: the stage's range).
     #[arg(long)]
     pub frames: Option<String>,
@@ -54,15 +58,32 @@ pub struct RenderArgs {
     /// Maximum reconstruction radius f_max (pixels); B_min = 1 / (2 f_max).
     #[arg(long, default_value_t = FilterSettings::default().f_max)]
     pub fmax: f32,
-    /// Spherical sampling budget N_max (MIS pairs per radiance point).
-    #[arg(long, default_value_t = PointSettings::default().n_max)]
-    pub nmax: u32,
-    /// Floor on the spherical sample count per radiance point.
-    #[arg(long, default_value_t = PointSettings::default().n_min)]
-    pub nmin: u32,
+    /// Quality q: every budget flag's default moves with it (--spp 16 q,
+    /// --nmax 64 q, --nmin 8 q, --refine-tolerance 0.02 / q, --refine-max
+    /// min(1, 0.3 q)); each doubling about doubles the shading work.
+    #[arg(long, default_value_t = Quality::default().0)]
+    pub quality: f32,
+    /// Spherical sampling budget N_max (MIS pairs per radiance point;
+    /// default from --quality, 64 at 1).
+    #[arg(long)]
+    pub nmax: Option<u32>,
+    /// Floor on the spherical sample count per radiance point (default from
+    /// --quality, 8 at 1).
+    #[arg(long)]
+    pub nmin: Option<u32>,
     /// Stride of the initial uniform radiance points (density 1 / stride^2).
     #[arg(long, default_value_t = SamplingSettings::default().init_stride)]
     pub init_stride: usize,
+    /// A posteriori refinement: a pixel whose point the filter's
+    /// leave-one-out value misses by more than this relative squared error
+    /// gets a point of its own, and so do its neighbours while they fail
+    /// too (0: off; default from --quality, 0.02 at 1).
+    #[arg(long)]
+    pub refine_tolerance: Option<f32>,
+    /// At most this fraction of the shadeable pixels is refined per frame
+    /// (default from --quality, 0.3 at 1).
+    #[arg(long)]
+    pub refine_max: Option<f32>,
     /// Occluder motion model for the temporal bandwidth: `rigid` (v + omega x r) or the paper's `linear`.
     #[arg(long, value_enum, default_value = "rigid")]
     pub motion: crate::integrate::point::MotionModel,
@@ -140,10 +161,15 @@ pub fn run(args: RenderArgs) -> ExitCode {
         Ok(f) => f,
         Err(e) => return fail(e),
     };
+    let quality = match Quality::new(args.quality) {
+        Ok(q) => q,
+        Err(e) => return fail(e),
+    };
+    let spp = args.spp.unwrap_or(quality.spp());
     if let Err(e) = super::limits::check(&super::limits::RenderRequest {
         width,
         height,
-        spp: args.spp,
+        spp,
         threads: args.threads,
         warmup: args.warmup,
         frames: &frames,
@@ -168,15 +194,16 @@ pub fn run(args: RenderArgs) -> ExitCode {
         return fail(e);
     }
     let params = RenderParams {
+        quality,
         sampling: SamplingSettings {
-            spp: args.spp,
+            spp,
             seed: args.seed,
             init_stride: args.init_stride,
             coverage: !args.no_coverage,
         },
         points: PointSettings {
-            n_max: args.nmax,
-            n_min: args.nmin,
+            n_max: args.nmax.unwrap_or(quality.points().n_max),
+            n_min: args.nmin.unwrap_or(quality.points().n_min),
             motion: args.motion,
         },
         filter: FilterSettings {
@@ -186,6 +213,10 @@ pub fn run(args: RenderArgs) -> ExitCode {
         cache: CacheSettings {
             temporal: !args.no_temporal,
             ..CacheSettings::default()
+        },
+        refine: RefineSettings {
+            tolerance: args.refine_tolerance.unwrap_or(quality.refine().tolerance),
+            max_fraction: args.refine_max.unwrap_or(quality.refine().max_fraction),
         },
         ..RenderParams::new(args.mode, width, height)
     };

@@ -62,6 +62,9 @@ pub struct RadiancePoint {
     pub samples: u32,
     /// Whether the cone is the whole hemisphere (view-independent radiance).
     pub view_independent: bool,
+    /// Shaded by the a posteriori refinement (`render::refine`): where it
+    /// lands, the pixel shows it alone.
+    pub refined: bool,
 }
 
 /// How occluder velocities are modelled (eq. 18's v_dot).
@@ -144,6 +147,9 @@ pub struct PixelGeometry {
     /// The frame's points around the pixel (same group) saw no occluder at
     /// all (their upsampled occlusion ratio is 0); false where unknown.
     pub unoccluded_neighbourhood: bool,
+    /// Floor on N_Omega beyond the settings' (a refinement point asks for
+    /// the budget's full count); 0 for none.
+    pub min_samples: u32,
 }
 
 /// What a point's shading skipped, for the frame's `skips` counters.
@@ -419,6 +425,7 @@ pub fn shade_point(
         spherical_sample_count(n_l, coverage, ctx.settings.n_max)
             .max(n_l)
             .max(ctx.settings.n_min)
+            .max(geom.min_samples)
     };
 
     // remaining samples: the same estimator, with plain occlusion queries on
@@ -505,6 +512,7 @@ pub fn shade_point(
         density: geom.density,
         samples: n_omega,
         view_independent: cone.is_hemisphere(),
+        refined: false,
     };
     let report = PointReport {
         clamped,

@@ -154,10 +154,16 @@ pub fn bilateral_weight(
 
 /// Reconstructed radiance per pixel (texture applied), the same before the
 /// texture (what a sub-pixel ray of the pixel's surface reads, see
-/// `render::coverage`), and the pixels left without any usable point.
+/// `render::coverage`), the filter's prediction from the other pixels'
+/// points alone, and the pixels left without any usable point.
 pub struct Reconstruction {
     pub rgb: Vec<Vec3>,
     pub radiance: Vec<Vec3>,
+    /// Eq. 20 without the points that sit on the pixel itself (a
+    /// leave-one-out prediction; `None` where no other point is usable).
+    /// Where a pixel has a point, the difference between the two tells how
+    /// well the filter predicts it from its neighbours.
+    pub predicted: Vec<Option<Vec3>>,
     pub holes: Vec<usize>,
 }
 
@@ -169,59 +175,90 @@ fn material_at(gbuffer: &GBuffer, pixel: u32) -> Option<usize> {
     Some(sp.surface.material)
 }
 
-/// Eq. 20: L_i = T_i sum_p W_{p->i} L_p / sum_p W_{p->i}, over the points of
-/// the pixel's group within `radius_px(i)` pixels (at most `f_max`).
-#[allow(clippy::too_many_arguments)]
-pub fn reconstruct(
-    gbuffer: &GBuffer,
-    features: &[PixelFeatures],
-    textures: &[Vec3],
-    points: &[RadiancePoint],
-    grid: &PointGrid,
-    radius_px: &[f32],
-    f_max: f32,
-    sigmas: &FilterSigmas,
-) -> Reconstruction {
-    let w = gbuffer.width;
-    let results: Vec<(Vec3, Option<Vec3>)> = (0..gbuffer.pixels.len())
+/// What eq. 20 reads of the pixels (the points come separately, with
+/// their grid).
+#[derive(Clone, Copy)]
+pub struct Filter<'a> {
+    pub gbuffer: &'a GBuffer,
+    pub features: &'a [PixelFeatures],
+    pub textures: &'a [Vec3],
+    /// Per pixel, the radius asked for (clamped to [1, f_max]).
+    pub radius_px: &'a [f32],
+    pub f_max: f32,
+    pub sigmas: &'a FilterSigmas,
+}
+
+/// One pixel's filter output.
+#[derive(Clone, Copy, Debug)]
+pub struct PixelEstimate {
+    /// Texture applied (the pixel's direct value where it has no surface).
+    pub rgb: Vec3,
+    /// Before the texture; `None` for a hole.
+    pub radiance: Option<Vec3>,
+    /// From the other pixels' points only.
+    pub predicted: Option<Vec3>,
+}
+
+/// Eq. 20 at pixel `i`: L_i = T_i sum_p W_{p->i} L_p / sum_p W_{p->i}, over
+/// the points of the pixel's group within `radius_px(i)` pixels (at most
+/// `f_max`), and the same sum without the points on pixel `i`.
+pub fn estimate(f: &Filter, points: &[RadiancePoint], grid: &PointGrid, i: usize) -> PixelEstimate {
+    let px = &f.gbuffer.pixels[i];
+    let Some(sp) = &px.shading else {
+        return PixelEstimate {
+            rgb: px.direct,
+            radiance: Some(Vec3::ZERO),
+            predicted: None,
+        };
+    };
+    let w = f.gbuffer.width;
+    let group = sp.group();
+    let material = sp.surface.material;
+    let (x, y) = (i % w, i / w);
+    let radius = f.radius_px[i].clamp(1.0, f.f_max).ceil() as usize;
+    let (mut sum, mut weight) = (Vec3::ZERO, 0.0f32);
+    let (mut own_sum, mut own_weight) = (Vec3::ZERO, 0.0f32);
+    for id in grid.around(x, y, radius) {
+        let p = &points[id as usize];
+        if p.group != group || material_at(f.gbuffer, p.pixel) != Some(material) {
+            continue;
+        }
+        let wgt = bilateral_weight(f.sigmas, sp.surface.p, sp.surface.ns, &f.features[i], p);
+        sum += p.radiance * wgt;
+        weight += wgt;
+        if p.pixel as usize == i {
+            own_sum += p.radiance * wgt;
+            own_weight += wgt;
+        }
+    }
+    let mean = |s: Vec3, w: f32| (w > 1e-6 && s.is_finite()).then(|| s / w);
+    let radiance = mean(sum, weight);
+    PixelEstimate {
+        rgb: radiance.map_or(Vec3::ZERO, |l| l * f.textures[i]),
+        radiance,
+        predicted: mean(sum - own_sum, weight - own_weight),
+    }
+}
+
+/// Eq. 20 at every pixel.
+pub fn reconstruct(f: &Filter, points: &[RadiancePoint], grid: &PointGrid) -> Reconstruction {
+    let results: Vec<PixelEstimate> = (0..f.gbuffer.pixels.len())
         .into_par_iter()
-        .map(|i| {
-            let px = &gbuffer.pixels[i];
-            let Some(sp) = &px.shading else {
-                return (px.direct, Some(Vec3::ZERO));
-            };
-            let group = sp.group();
-            let material = sp.surface.material;
-            let (x, y) = (i % w, i / w);
-            let radius = radius_px[i].clamp(1.0, f_max).ceil() as usize;
-            let mut sum = Vec3::ZERO;
-            let mut weight = 0.0f32;
-            for id in grid.around(x, y, radius) {
-                let p = &points[id as usize];
-                if p.group != group || material_at(gbuffer, p.pixel) != Some(material) {
-                    continue;
-                }
-                let wgt = bilateral_weight(sigmas, sp.surface.p, sp.surface.ns, &features[i], p);
-                sum += p.radiance * wgt;
-                weight += wgt;
-            }
-            if weight > 1e-6 && sum.is_finite() {
-                let l = sum / weight;
-                (l * textures[i], Some(l))
-            } else {
-                (Vec3::ZERO, None)
-            }
-        })
+        .map(|i| estimate(f, points, grid, i))
         .collect();
     let holes = results
         .iter()
         .enumerate()
-        .filter(|(_, r)| r.1.is_none())
+        .filter(|(_, r)| r.radiance.is_none())
         .map(|(i, _)| i)
         .collect();
     Reconstruction {
-        rgb: results.iter().map(|r| r.0).collect(),
-        radiance: results.iter().map(|r| r.1.unwrap_or(Vec3::ZERO)).collect(),
+        rgb: results.iter().map(|r| r.rgb).collect(),
+        radiance: results
+            .iter()
+            .map(|r| r.radiance.unwrap_or(Vec3::ZERO))
+            .collect(),
+        predicted: results.iter().map(|r| r.predicted).collect(),
         holes,
     }
 }

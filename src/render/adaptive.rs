@@ -21,12 +21,13 @@ use crate::integrate::point::{
 };
 use crate::material::cone::brdf_cone;
 use crate::math::sampler::Sampler;
-use crate::reconstruct::{reconstruct, PixelFeatures, PointGrid};
+use crate::reconstruct::{reconstruct, Filter, PixelFeatures, PointGrid};
 use crate::sampling::{covered_density, initial_pixels, rejection_sample};
 use crate::shading::dimension::AREA_JITTER;
 use crate::shading::{gbuffer, shading_frame, GBuffer, RayCounts, ShadingPoint, World};
 
 use super::coverage::{self, Coverage};
+use super::refine::refine;
 
 /// The cache's part of a frame: the cache, its validity settings, the time
 /// (seconds) and whether nothing changed since the previous frame.
@@ -75,7 +76,7 @@ impl SparseFrame {
     /// except the environment pixels' jitter (see [`reuse_unchanged`]).
     pub fn is_quiet(&self) -> bool {
         let s = &self.stats;
-        s.points_initial + s.points_new + s.points_holes == 0
+        s.points_initial + s.points_new + s.points_holes + s.points_refined == 0
             && s.cache
                 .as_ref()
                 .is_some_and(|c| c.unchanged_frame && c.discards.total() == 0 && c.merged == 0)
@@ -305,6 +306,7 @@ fn shade_pixels(
     densities: &[f32],
     info: &[PixelInfo],
     up: Option<&[Upsampled]>,
+    min_samples: u32,
 ) -> Shaded {
     let results: Vec<ShadedPoint> = pixels
         .par_iter()
@@ -315,6 +317,7 @@ fn shade_pixels(
                 curvature: info[i].curvature,
                 density: densities[i],
                 unoccluded_neighbourhood: up.is_some_and(|u| u[i].occlusion == 0.0),
+                min_samples,
             };
             let (point, report) = shade_point(ctx, &sp, i as u32, geom, &mut rays);
             Some((sp, point, report, rays))
@@ -368,6 +371,7 @@ fn shade_edge_points(
                 curvature: e.near.map_or(0.0, |j| info[j].curvature),
                 density: e.near.map_or(1.0, |j| density[j]),
                 unoccluded_neighbourhood: false,
+                min_samples: 0,
             };
             let (point, report) = shade_point(&held, &e.shading, e.pixel as u32, geom, &mut rays);
             (e.shading, point, report, rays)
@@ -595,7 +599,7 @@ pub fn render_sparse(
         mirror_pixels: gb.pixels.iter().filter(|p| p.through_mirror).count(),
         ..SkipStats::default()
     };
-    let mut points = shade_pixels(ctx, &gb, &init, &vec![init_density; n], &info, None)
+    let mut points = shade_pixels(ctx, &gb, &init, &vec![init_density; n], &info, None, 0)
         .account(&mut rays, &mut stats, &mut skips);
     stats.points_initial = points.len();
     stats.seconds_initial = t1.elapsed().as_secs_f64();
@@ -689,7 +693,7 @@ pub fn render_sparse(
 
     // new points where the density is not covered yet
     let t3 = Instant::now();
-    let new_points = shade_pixels(ctx, &gb, &new_pixels, &density, &info, Some(&up))
+    let new_points = shade_pixels(ctx, &gb, &new_pixels, &density, &info, Some(&up), 0)
         .account(&mut rays, &mut stats, &mut skips);
     stats.points_new = new_points.len();
     points.extend(new_points);
@@ -710,17 +714,15 @@ pub fn render_sparse(
         .collect();
     let textures: Vec<Vec3> = info.iter().map(|p| p.texture).collect();
     let radius: Vec<f32> = density.iter().map(|d| 2.0 / d.max(1e-6).sqrt()).collect();
-    let grid = PointGrid::new(w, h, &all);
-    let mut rec = reconstruct(
-        &gb,
-        &features,
-        &textures,
-        &all,
-        &grid,
-        &radius,
-        params.filter.f_max,
-        &params.filter.sigmas,
-    );
+    let filter = Filter {
+        gbuffer: &gb,
+        features: &features,
+        textures: &textures,
+        radius_px: &radius,
+        f_max: params.filter.f_max,
+        sigmas: &params.filter.sigmas,
+    };
+    let mut rec = reconstruct(&filter, &all, &PointGrid::new(w, h, &all));
     // a hole with a point of its own (whose features matched nothing) keeps it
     let mut own: Vec<Option<usize>> = vec![None; n];
     for (k, p) in all.iter().enumerate() {
@@ -740,15 +742,55 @@ pub fn render_sparse(
         })
         .collect();
     if !empty.is_empty() {
-        let fill = shade_pixels(ctx, &gb, &empty, &density, &info, Some(&up))
+        let fill = shade_pixels(ctx, &gb, &empty, &density, &info, Some(&up), 0)
             .account(&mut rays, &mut stats, &mut skips);
         for p in &fill {
             rec.rgb[p.pixel as usize] = p.radiance * textures[p.pixel as usize];
             rec.radiance[p.pixel as usize] = p.radiance;
         }
         stats.points_holes = fill.len();
+        all.extend_from_slice(&fill);
         points.extend(fill);
     }
+    // pixels the filter does not predict get points of their own
+    let full = vec![1.0f32; n];
+    let mut refined = Vec::new();
+    let mut shade_refined = |pixels: &[usize]| {
+        shade_pixels(
+            ctx,
+            &gb,
+            pixels,
+            &full,
+            &info,
+            Some(&up),
+            ctx.settings.n_max,
+        )
+        .account(&mut rays, &mut stats, &mut skips)
+    };
+    let t_refine = Instant::now();
+    stats.refine = refine(
+        &params.refine,
+        unchanged,
+        &gb,
+        &filter,
+        &all,
+        &mut rec,
+        &mut shade_refined,
+        &mut refined,
+    );
+    stats.points_refined = refined.len();
+    // a refined pixel's earlier point is redundant (the refinement point
+    // has more samples on the same pixel); stored too, the two would merge
+    // in the cache a frame later
+    let mut has_refined = vec![false; n];
+    for p in &refined {
+        has_refined[p.pixel as usize] = true;
+    }
+    let before = points.len();
+    points.retain(|p| !has_refined[p.pixel as usize]);
+    stats.refine.superseded = before - points.len();
+    stats.seconds_refine = t_refine.elapsed().as_secs_f64();
+    points.extend(refined);
     // boundary pixels: the mean of their sub-pixel rays (after the holes,
     // whose radiance the rays may read)
     let edge_radiance = match same_view {

@@ -6,6 +6,7 @@
 pub mod adaptive;
 pub mod coverage;
 pub mod params;
+pub mod refine;
 pub mod stats;
 
 pub use params::{Ablations, Mode, RenderParams};

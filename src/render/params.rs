@@ -11,6 +11,8 @@ use crate::integrate::point::PointSettings;
 use crate::reconstruct::FilterSettings;
 use crate::sampling::SamplingSettings;
 
+use super::refine::RefineSettings;
+
 /// How a frame is rendered.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
@@ -28,6 +30,9 @@ pub enum Mode {
 #[derive(Clone, Debug, Serialize)]
 pub struct RenderParams {
     pub mode: Mode,
+    /// The quality the budget settings below were derived from (the
+    /// expert flags may have overridden some).
+    pub quality: Quality,
     /// Output image size, pixels.
     pub width: usize,
     pub height: usize,
@@ -39,6 +44,8 @@ pub struct RenderParams {
     pub filter: FilterSettings,
     /// The cache's validity tests (`cached`).
     pub cache: CacheSettings,
+    /// The sparse modes' a posteriori refinement.
+    pub refine: RefineSettings,
 }
 
 impl Default for RenderParams {
@@ -52,12 +59,14 @@ impl RenderParams {
     pub fn new(mode: Mode, width: usize, height: usize) -> RenderParams {
         RenderParams {
             mode,
+            quality: Quality::default(),
             width,
             height,
             sampling: SamplingSettings::default(),
             points: PointSettings::default(),
             filter: FilterSettings::default(),
             cache: CacheSettings::default(),
+            refine: RefineSettings::default(),
         }
     }
 
@@ -70,7 +79,69 @@ impl RenderParams {
         }
         self.sampling.validate()?;
         self.filter.validate()?;
+        self.refine.validate()?;
         self.points.validate()
+    }
+}
+
+/// The sparse modes' one quality control: `q` moves every budget setting
+/// together along the time-error curve (docs/method.md measures it), so
+/// that each doubling of `q` roughly doubles a frame's shading work:
+/// 16 q samples per pixel (`mis`) or sub-pixel rays per environment,
+/// texture and boundary pixel, N_max = 64 q and N_min = 8 q pairs per
+/// point, refinement tolerance 0.02 / q and budget min(1, 0.3 q) of the
+/// shadeable pixels. 1 is the default; the expert flags (`--spp`, `--nmax`,
+/// `--nmin`, `--refine-tolerance`, `--refine-max`) override single settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Quality(pub f32);
+
+/// The range of `--quality`: below 1/8, N_min would round to one pair;
+/// above 64, N_max exceeds 4096 pairs per point.
+pub const QUALITY_RANGE: std::ops::RangeInclusive<f32> = 0.125..=64.0;
+
+impl Default for Quality {
+    fn default() -> Self {
+        Quality(1.0)
+    }
+}
+
+impl Quality {
+    /// The value, or the flag's message when out of range.
+    pub fn new(q: f32) -> Result<Quality, String> {
+        if q.is_finite() && QUALITY_RANGE.contains(&q) {
+            Ok(Quality(q))
+        } else {
+            Err(format!(
+                "--quality {q} must be in [{}, {}]",
+                QUALITY_RANGE.start(),
+                QUALITY_RANGE.end()
+            ))
+        }
+    }
+
+    /// `mis`'s samples per pixel, and the sparse modes' sub-pixel rays per
+    /// environment, texture and boundary pixel: 16 q.
+    pub fn spp(self) -> u32 {
+        (SamplingSettings::default().spp as f32 * self.0)
+            .round()
+            .max(1.0) as u32
+    }
+
+    pub fn points(self) -> PointSettings {
+        let d = PointSettings::default();
+        PointSettings {
+            n_max: (d.n_max as f32 * self.0).round().max(1.0) as u32,
+            n_min: (d.n_min as f32 * self.0).round().max(1.0) as u32,
+            ..d
+        }
+    }
+
+    pub fn refine(self) -> RefineSettings {
+        let d = RefineSettings::default();
+        RefineSettings {
+            tolerance: d.tolerance / self.0,
+            max_fraction: (d.max_fraction * self.0).min(1.0),
+        }
     }
 }
 

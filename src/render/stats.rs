@@ -5,6 +5,7 @@
 use serde::Serialize;
 
 use super::params::Mode;
+use super::refine::RefineStats;
 use crate::cache::DiscardCounts;
 use crate::scene::ChangeSet;
 use crate::shading::RayCounts;
@@ -135,7 +136,8 @@ pub struct SparseStats {
     /// stands for (glossy surfaces beside their centre's; counted in
     /// `shaded_fraction`, not stored in the cache).
     pub points_edge: usize,
-    /// Newly shaded points (initial + new + holes) over all pixels.
+    /// Newly shaded points (initial + new + holes + refined) and boundary
+    /// points over all pixels.
     pub shaded_fraction: f64,
     /// Spherical MIS pairs per newly shaded point.
     pub samples_per_point_mean: f64,
@@ -148,6 +150,10 @@ pub struct SparseStats {
     pub seconds_reconstruct: f64,
     /// Reprojection, validation and insertion of the cache.
     pub seconds_cache: f64,
+    /// Points shaded by the a posteriori refinement (`render::refine`).
+    pub points_refined: usize,
+    pub seconds_refine: f64,
+    pub refine: RefineStats,
     /// The cache's frame (mode `cached` only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cache: Option<CacheFrameStats>,
