@@ -2,8 +2,8 @@
 //! on a `width x height` raster, row 0 at the top.
 //!
 //! Aperture fit: the horizontal aperture is kept and the vertical one follows
-//! the raster's aspect ratio (USD's "match horizontally" conform policy), so
-//! the image never stretches.
+//! the image's aspect ratio, width x pixel aspect ratio over height (USD's
+//! "adjustApertureHeight" conform policy), so the image never stretches.
 
 use glam::{DMat4, DVec3, Vec2, Vec3};
 
@@ -36,7 +36,7 @@ pub struct Camera {
 impl Camera {
     pub fn new(state: &CameraState, width: usize, height: usize) -> Camera {
         let h = state.horizontal_aperture;
-        let v = h * height as f64 / width as f64;
+        let v = h * height as f64 / (width as f64 * state.pixel_aspect_ratio);
         Camera {
             width,
             height,
@@ -152,6 +152,7 @@ mod tests {
             horizontal_aperture_offset: 0.0,
             vertical_aperture_offset: 0.0,
             clipping_range: (0.1, 1000.0),
+            pixel_aspect_ratio: 1.0,
         }
     }
 
@@ -187,5 +188,36 @@ mod tests {
             let (raster, _) = cam.project(p).unwrap();
             assert!((raster - Vec2::new(x, y)).length() < 1e-3, "{raster:?}");
         }
+    }
+
+    #[test]
+    fn wide_pixels_narrow_the_vertical_field() {
+        // 2:1 pixels on a 64 x 36 raster make a 128:36 image: the top edge's
+        // ray climbs as far as on a 128 x 36 raster of square pixels
+        let wide = Camera::new(
+            &CameraState {
+                pixel_aspect_ratio: 2.0,
+                ..state()
+            },
+            64,
+            36,
+        );
+        let square = Camera::new(&state(), 128, 36);
+        let (a, b) = (
+            wide.ray(Vec2::new(32.0, 0.0)),
+            square.ray(Vec2::new(64.0, 0.0)),
+        );
+        assert!(
+            (a.dir - b.dir).length() < 1e-6,
+            "{:?} vs {:?}",
+            a.dir,
+            b.dir
+        );
+        let (right, _) = wide.project(Vec3::new(1.0, 1.0, 0.0)).unwrap();
+        let (right_sq, _) = square.project(Vec3::new(1.0, 1.0, 0.0)).unwrap();
+        assert!(
+            (right.x * 2.0 - right_sq.x).abs() < 1e-3,
+            "{right:?} {right_sq:?}"
+        );
     }
 }

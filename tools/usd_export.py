@@ -20,7 +20,10 @@ What is exported (README.md, "The scene contract"):
   - every PointInstancer instance as its own prim (INSTANCER[i]/PROTOTYPE/...),
     sharing the prototype's mesh, with its world transform per sample;
   - time-sampled points (and authored `velocities`) of deforming meshes;
-  - the camera, the dome light and the UsdPreviewSurface materials.
+  - the camera (--camera, else the render settings' `camera`, else the first
+    UsdGeomCamera), the dome light and the UsdPreviewSurface materials;
+  - the render settings (resolution, pixelAspectRatio) of the UsdRenderSettings
+    prim that the stage's `renderSettingsPrimPath` names, else of the first one.
 
 Errors go to stderr as `FILE: PRIM: FIELD: message`, exit status 2. What is
 not rendered (subdivision, lights other than the dome, emission) is warned
@@ -36,7 +39,7 @@ import re
 import struct
 import sys
 
-from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdShade
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade
 
 
 class ExportError(Exception):
@@ -529,15 +532,60 @@ def sampled_scalar(attr, frames, span, t0):
     return {"times": times, "values": [number(attr.Get(Usd.TimeCode(t)), prim, field) for t in times]}
 
 
-def export_camera(stage, wanted, frames, span, t0):
-    cameras = [p for p in stage.Traverse() if p.IsA(UsdGeom.Camera)]
+def stage_render_settings(stage):
+    """The stage's UsdRenderSettings prim, or None: the one its
+    `renderSettingsPrimPath` metadata names, else the first in traversal
+    order (several without the metadata: the first)."""
+    named = stage.GetMetadata("renderSettingsPrimPath") if stage.HasAuthoredMetadata("renderSettingsPrimPath") else ""
+    if named:
+        prim = stage.GetPrimAtPath(named) if Sdf.Path.IsValidPathString(named) else None
+        if not prim or not prim.IsA(UsdRender.Settings):
+            fail("/", "renderSettingsPrimPath", f"<{named}> is not a UsdRenderSettings prim (does it exist?)")
+        return UsdRender.Settings(prim)
+    for prim in stage.Traverse():
+        if prim.IsA(UsdRender.Settings):
+            return UsdRender.Settings(prim)
+    return None
+
+
+def export_render_settings(settings):
+    """The settings' resolution and pixel aspect ratio, as authored or USD's
+    fallbacks (what husk renders); the loader owns the valid ranges."""
+    where = settings.GetPath()
+    resolution = settings.GetResolutionAttr().Get()
+    if resolution is None or len(resolution) != 2 or not all(isinstance(c, int) for c in resolution):
+        fail(where, "resolution", f"expected two whole numbers, got {type_name(resolution)}")
+    return {
+        "path": str(where),
+        "resolution": [int(resolution[0]), int(resolution[1])],
+        "pixelAspectRatio": number(settings.GetPixelAspectRatioAttr().Get(), where, "pixelAspectRatio"),
+    }
+
+
+def chosen_camera(stage, wanted, settings):
+    """The camera to render: `--camera` if given, else the render settings'
+    `camera` relationship if authored, else the first UsdGeomCamera."""
     if wanted:
-        cameras = [p for p in cameras if str(p.GetPath()) == wanted]
-        if not cameras:
-            fail(wanted, "camera", "no UsdGeomCamera at this path")
-    if not cameras:
-        fail("/", "camera", "the stage has no UsdGeomCamera")
-    prim = cameras[0]
+        prim = stage.GetPrimAtPath(wanted) if Sdf.Path.IsValidPathString(wanted) and wanted.startswith("/") else None
+        if not prim or not prim.IsActive() or not prim.IsA(UsdGeom.Camera):
+            fail(wanted, "--camera", "no UsdGeomCamera at this path")
+        return prim
+    if settings is not None:
+        targets = settings.GetCameraRel().GetForwardedTargets()
+        if len(targets) > 1:
+            fail(settings.GetPath(), "camera", f"{len(targets)} targets; the relationship names one camera")
+        if targets:
+            prim = stage.GetPrimAtPath(targets[0])
+            if not prim or not prim.IsA(UsdGeom.Camera):
+                fail(settings.GetPath(), "camera", f"target <{targets[0]}> is not a UsdGeomCamera (does it exist?)")
+            return prim
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.Camera):
+            return prim
+    fail("/", "camera", "the stage has no UsdGeomCamera")
+
+
+def export_camera(prim, frames, span, t0):
     cam = UsdGeom.Camera(prim)
     if cam.GetProjectionAttr().Get() != UsdGeom.Tokens.perspective:
         fail(prim.GetPath(), "projection", "only perspective cameras are supported")
@@ -790,6 +838,7 @@ def export_stage(stage, source, camera_path):
             out["deformation"] = deformation
         prims.append(out)
     meshes, materials = exporter.meshes, exporter.materials
+    settings = stage_render_settings(stage)
     scene = {
         "format": "fresco.scene",
         "version": 1,
@@ -806,9 +855,11 @@ def export_stage(stage, source, camera_path):
         "meshes": meshes,
         "materials": [materials[k] for k in sorted(materials)],
         "prims": prims,
-        "camera": export_camera(stage, camera_path, frames, span, t0),
+        "camera": export_camera(chosen_camera(stage, camera_path, settings), frames, span, t0),
         "domeLight": export_dome(stage, frames, span, t0, source),
     }
+    if settings is not None:
+        scene["renderSettings"] = export_render_settings(settings)
     if WARNINGS:
         scene["warnings"] = list(WARNINGS)
     return scene, sidecar
@@ -850,7 +901,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("shot", help="a .usda/.usdc/.usdz stage")
     parser.add_argument("-o", "--output", required=True, help="scene JSON to write (the .bin sidecar goes beside it)")
-    parser.add_argument("--camera", help="camera prim path (default: the first UsdGeomCamera)")
+    parser.add_argument("--camera", help="camera prim path (default: the render settings' camera, else the first UsdGeomCamera)")
     parser.add_argument("--strict", action="store_true",
                         help="what would be a warning (an unsupported light, a subdivision surface, emission) is an error")
     args = parser.parse_args(argv)

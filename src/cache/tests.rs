@@ -58,6 +58,7 @@ fn base_frame() -> FrameScene {
             horizontal_aperture_offset: 0.0,
             vertical_aperture_offset: 0.0,
             clipping_range: (0.1, 1000.0),
+            pixel_aspect_ratio: 1.0,
         },
         dome: DomeLight {
             path: "/dome".into(),
@@ -67,6 +68,7 @@ fn base_frame() -> FrameScene {
             color: Vec3::ONE,
             xform: constant(DMat4::IDENTITY),
         },
+        render_settings: None,
     };
     scene.at(0.0)
 }

@@ -16,9 +16,8 @@ use serde_json::json;
 use super::expect::{Expect, FrameMeasures};
 use super::frames::{frame_path, parse_frames};
 use super::outputs::summary_path;
-use super::render::{parse_resolution, RenderArgs};
+use super::render::{parse_resolution, resolution, RenderArgs};
 use crate::scene::import::usd;
-use crate::scene::Scene;
 
 #[derive(clap::Args)]
 pub struct FarmArgs {
@@ -73,7 +72,7 @@ fn runner() -> PathBuf {
 
 pub fn run(args: FarmArgs) -> ExitCode {
     let r = &args.render;
-    if let Err(e) = parse_resolution(&r.res) {
+    if let Some(Err(e)) = r.res.as_deref().map(parse_resolution) {
         return fail(e);
     }
     if r.warmup < 0 {
@@ -88,9 +87,13 @@ pub fn run(args: FarmArgs) -> ExitCode {
         Some(Err(e)) => return fail(format!("--expect: {e}")),
         None => None,
     };
-    crate::scene::import::usd::set_strict(r.strict);
-    let scene = match Scene::load(&r.shot) {
+    let scene = match super::load_shot(&r.shot, r.strict, r.camera.as_deref()) {
         Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    // the workers get the resolution spelled out, like every other flag
+    let res = match resolution(r.res.as_deref(), &scene) {
+        Ok((w, h)) => format!("{w}x{h}"),
         Err(e) => return fail(e),
     };
     let (first, last) = match frame_span(r.frames.as_deref(), scene.frame_range()) {
@@ -154,7 +157,7 @@ pub fn run(args: FarmArgs) -> ExitCode {
             .collect::<serde_json::Map<_, _>>(),
         "summary": summary,
         "threads": threads,
-        "render_flags": render_flags(r, threads),
+        "render_flags": render_flags(r, &res, threads),
         "scheduler": args.scheduler,
         "retries": args.retries,
         "connect_timeout": args.connect_timeout,
@@ -237,14 +240,14 @@ fn check_writable(dir: &Path) -> Result<(), String> {
 /// The flags every chunk's `fresco render` gets: everything that changes
 /// the pixels or the files written, spelled out so that no worker falls
 /// back to a default of its own.
-fn render_flags(r: &RenderArgs, threads: usize) -> Vec<String> {
+fn render_flags(r: &RenderArgs, res: &str, threads: usize) -> Vec<String> {
     let name = |v: Option<clap::builder::PossibleValue>| {
         v.map(|p| p.get_name().to_string()).unwrap_or_default()
     };
     let mut flags: Vec<String> = [
         ("--mode", name(r.mode.to_possible_value())),
         ("--spp", r.spp.to_string()),
-        ("--res", r.res.clone()),
+        ("--res", res.to_string()),
         ("--seed", r.seed.to_string()),
         ("--fmax", r.fmax.to_string()),
         ("--nmax", r.nmax.to_string()),
@@ -266,6 +269,9 @@ fn render_flags(r: &RenderArgs, threads: usize) -> Vec<String> {
         if on {
             flags.push(flag.into());
         }
+    }
+    if let Some(camera) = &r.camera {
+        flags.extend(["--camera".to_string(), camera.clone()]);
     }
     flags
 }

@@ -18,6 +18,8 @@ pub struct Report<'a> {
     pub stage: crate::scene::StageInfo,
     pub frames: (i64, i64),
     pub camera: CameraReport,
+    /// The stage's UsdRenderSettings (null: none).
+    pub render_settings: Option<crate::scene::RenderSettings>,
     pub dome: DomeReport,
     pub materials: Vec<MaterialReport>,
     pub prims: Vec<PrimReport<'a>>,
@@ -195,6 +197,7 @@ pub fn report<'a>(scene: &'a Scene, frames: &'a FrameList) -> Report<'a> {
             clipping_range: cam.clipping_range,
             animated: !(cam.xform.is_constant() && cam.focal_length.is_constant()),
         },
+        render_settings: scene.render_settings.clone(),
         dome: DomeReport {
             path: scene.dome.path.clone(),
             texture: scene.dome.texture.as_ref().map(|t| t.display().to_string()),
@@ -249,6 +252,13 @@ pub fn print_human(r: &Report, out: &mut impl Write) -> std::io::Result<()> {
         c.clipping_range.1,
         if c.animated { "  (animated)" } else { "" }
     )?;
+    if let Some(s) = &r.render_settings {
+        writeln!(
+            out,
+            "render settings {}  resolution {}x{}  pixel aspect ratio {}",
+            s.path, s.resolution.0, s.resolution.1, s.pixel_aspect_ratio
+        )?;
+    }
     let d = &r.dome;
     writeln!(
         out,

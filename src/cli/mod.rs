@@ -49,6 +49,10 @@ pub enum Command {
         /// subdivision surfaces, emission) is an error (exit 2).
         #[arg(long)]
         strict: bool,
+        /// The camera prim to report (default: the render settings' `camera`,
+        /// else the stage's first camera).
+        #[arg(long, value_name = "PATH")]
+        camera: Option<String>,
     },
     /// Render frames of a shot to EXR (+ AOVs), PNG previews and stats JSON.
     Render(render::RenderArgs),
@@ -78,6 +82,31 @@ pub fn fail(message: impl std::fmt::Display) -> ExitCode {
     ExitCode::from(2)
 }
 
+/// Loads a shot for `render`, `inspect` and `farm`: `strict` makes the
+/// exporter's warnings errors; `camera` picks the camera prim (a scene JSON
+/// holds one camera, so there it must be that one).
+pub fn load_shot(
+    shot: &std::path::Path,
+    strict: bool,
+    camera: Option<&str>,
+) -> Result<Scene, crate::scene::SceneError> {
+    crate::scene::import::usd::set_strict(strict);
+    crate::scene::import::usd::set_camera(camera);
+    let scene = Scene::load(shot)?;
+    match camera {
+        Some(path) if scene.camera.path != path => Err(crate::scene::SceneError::invalid(
+            shot,
+            path,
+            "--camera",
+            format!(
+                "no camera at this path (the scene's is {})",
+                scene.camera.path
+            ),
+        )),
+        _ => Ok(scene),
+    }
+}
+
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
@@ -91,9 +120,9 @@ pub fn main() -> ExitCode {
             frames,
             json,
             strict,
+            camera,
         } => {
-            crate::scene::import::usd::set_strict(strict);
-            let scene = match Scene::load(&shot) {
+            let scene = match load_shot(&shot, strict, camera.as_deref()) {
                 Ok(s) => s,
                 Err(e) => return fail(e),
             };

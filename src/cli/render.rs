@@ -34,9 +34,14 @@ pub struct RenderArgs {
     /// subdivision surfaces, emission) is an error (exit 2).
     #[arg(long)]
     pub strict: bool,
-    /// Resolution WIDTHxHEIGHT.
-    #[arg(long, default_value = "640x360")]
-    pub res: String,
+    /// Resolution WIDTHxHEIGHT (default: the stage's UsdRenderSettings
+    /// `resolution`, else 640x360).
+    #[arg(long)]
+    pub res: Option<String>,
+    /// The camera prim to render (default: the render settings' `camera`,
+    /// else the stage's first camera).
+    #[arg(long, value_name = "PATH")]
+    pub camera: Option<String>,
     /// Output EXR pattern; `####` or `$F4` is the zero-padded frame number.
     #[arg(short, long)]
     pub output: Option<String>,
@@ -99,11 +104,27 @@ pub struct RenderArgs {
     pub summary: Option<PathBuf>,
 }
 
+/// The resolution without `--res`: no render settings, no other.
+pub const DEFAULT_RESOLUTION: (usize, usize) = (640, 360);
+
+/// `--res` if given, else the scene's render settings, else [`DEFAULT_RESOLUTION`].
+pub fn resolution(res: Option<&str>, scene: &Scene) -> Result<(usize, usize), String> {
+    match (res, &scene.render_settings) {
+        (Some(s), _) => parse_resolution(s),
+        (None, Some(settings)) => Ok(settings.resolution),
+        (None, None) => Ok(DEFAULT_RESOLUTION),
+    }
+}
+
 pub fn parse_resolution(s: &str) -> Result<(usize, usize), String> {
     let (w, h) = s
         .split_once('x')
         .ok_or_else(|| format!("--res '{s}': expected WIDTHxHEIGHT"))?;
-    let parse = |v: &str| v.parse::<usize>().ok().filter(|&n| n > 0 && n <= 1 << 15);
+    let parse = |v: &str| {
+        v.parse::<usize>()
+            .ok()
+            .filter(|&n| n > 0 && n <= crate::scene::MAX_RESOLUTION)
+    };
     match (parse(w), parse(h)) {
         (Some(w), Some(h)) => Ok((w, h)),
         _ => Err(format!(
@@ -127,13 +148,15 @@ struct Summary<'a> {
 }
 
 pub fn run(args: RenderArgs) -> ExitCode {
-    let (width, height) = match parse_resolution(&args.res) {
-        Ok(r) => r,
+    if let Some(Err(e)) = args.res.as_deref().map(parse_resolution) {
+        return fail(e);
+    }
+    let scene = match super::load_shot(&args.shot, args.strict, args.camera.as_deref()) {
+        Ok(s) => s,
         Err(e) => return fail(e),
     };
-    crate::scene::import::usd::set_strict(args.strict);
-    let scene = match Scene::load(&args.shot) {
-        Ok(s) => s,
+    let (width, height) = match resolution(args.res.as_deref(), &scene) {
+        Ok(r) => r,
         Err(e) => return fail(e),
     };
     let frames = match super::frames::requested(args.frames.as_deref(), &scene) {

@@ -49,6 +49,8 @@ pub struct CameraState {
     pub horizontal_aperture_offset: f64,
     pub vertical_aperture_offset: f64,
     pub clipping_range: (f64, f64),
+    /// Pixel width over pixel height.
+    pub pixel_aspect_ratio: f64,
 }
 
 /// The dome light at one time.
@@ -103,6 +105,7 @@ impl Scene {
             horizontal_aperture_offset: cam.horizontal_aperture_offset,
             vertical_aperture_offset: cam.vertical_aperture_offset,
             clipping_range: cam.clipping_range,
+            pixel_aspect_ratio: cam.pixel_aspect_ratio,
         };
         let dome_xform: Xform = self.dome.xform.eval(t);
         let dome = DomeState {

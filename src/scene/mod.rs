@@ -41,6 +41,21 @@ pub struct Scene {
     pub prims: Vec<Prim>,
     pub camera: Camera,
     pub dome: DomeLight,
+    /// The stage's UsdRenderSettings: the default resolution, and the camera
+    /// the exporter picked when no other was asked for.
+    pub render_settings: Option<RenderSettings>,
+}
+
+/// The largest width or height of an image (`--res`, a render settings' `resolution`).
+pub const MAX_RESOLUTION: usize = 1 << 15;
+
+/// A UsdRenderSettings prim: what a render without `--res` uses.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RenderSettings {
+    pub path: String,
+    pub resolution: (usize, usize),
+    /// Pixel width over pixel height.
+    pub pixel_aspect_ratio: f64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -199,6 +214,8 @@ pub struct Camera {
     pub horizontal_aperture_offset: f64,
     pub vertical_aperture_offset: f64,
     pub clipping_range: (f64, f64),
+    /// Pixel width over pixel height (the render settings'; 1 without them).
+    pub pixel_aspect_ratio: f64,
 }
 
 /// The dome light: a lat-long texture (USD convention) or a constant colour.

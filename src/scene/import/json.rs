@@ -18,9 +18,20 @@ pub struct SceneFile {
     pub prims: Vec<PrimFile>,
     pub camera: CameraFile,
     pub dome_light: DomeFile,
+    /// The stage's UsdRenderSettings (absent: none).
+    #[serde(default)]
+    pub render_settings: Option<RenderSettingsFile>,
     /// What the exporter warned about (already reported on its stderr).
     #[serde(default)]
     pub warnings: Vec<WarningFile>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields, rename_all = "camelCase")]
+pub struct RenderSettingsFile {
+    pub path: String,
+    pub resolution: [u64; 2],
+    pub pixel_aspect_ratio: f64,
 }
 
 #[derive(Deserialize, Debug)]

@@ -18,8 +18,8 @@ use serde_json::Value;
 use super::samples::{Interpolate, SamplesError, TimeSamples};
 use super::xform::Xform;
 use super::{
-    Camera, Deformation, DomeLight, Material, Mesh, PointSample, Prim, Scene, SceneError,
-    StageInfo, TextureRef, UpAxis,
+    Camera, Deformation, DomeLight, Material, Mesh, PointSample, Prim, RenderSettings, Scene,
+    SceneError, StageInfo, TextureRef, UpAxis, MAX_RESOLUTION,
 };
 use json::{MaterialFile, ScalarSamplesFile, SceneFile, View, XformSamplesFile};
 
@@ -117,10 +117,15 @@ fn prim_and_field(value: &Value, segments: &[String]) -> (String, String) {
                 },
             )
         }
-        [obj, rest @ ..] if (obj == "camera" || obj == "domeLight") && !rest.is_empty() => (
-            named(value.get(obj.as_str())).unwrap_or_else(|| format!("<{obj}>")),
-            rest.join("."),
-        ),
+        [obj, rest @ ..]
+            if (obj == "camera" || obj == "domeLight" || obj == "renderSettings")
+                && !rest.is_empty() =>
+        {
+            (
+                named(value.get(obj.as_str())).unwrap_or_else(|| format!("<{obj}>")),
+                rest.join("."),
+            )
+        }
         _ => (
             "/".to_string(),
             if segments.is_empty() {
@@ -182,7 +187,15 @@ impl Builder<'_> {
             .iter()
             .map(|p| self.prim(p, &meshes, &materials))
             .collect::<Result<Vec<_>, _>>()?;
-        let camera = self.camera(&f.camera)?;
+        let render_settings = f
+            .render_settings
+            .as_ref()
+            .map(|s| self.render_settings(s))
+            .transpose()?;
+        let mut camera = self.camera(&f.camera)?;
+        if let Some(s) = &render_settings {
+            camera.pixel_aspect_ratio = s.pixel_aspect_ratio;
+        }
         let dome = self.dome(&f.dome_light)?;
         Ok(Scene {
             source: self.file.to_path_buf(),
@@ -192,6 +205,35 @@ impl Builder<'_> {
             prims,
             camera,
             dome,
+            render_settings,
+        })
+    }
+
+    /// The render settings' resolution and pixel aspect ratio, in the
+    /// ranges `fresco render --res` accepts.
+    fn render_settings(&self, s: &json::RenderSettingsFile) -> Result<RenderSettings, SceneError> {
+        let path = s.path.as_str();
+        let [w, h] = s.resolution;
+        let in_range = |n: u64| (1..=MAX_RESOLUTION as u64).contains(&n);
+        if !(in_range(w) && in_range(h)) {
+            return Err(self.err(
+                path,
+                "resolution",
+                format!("({w}, {h}): width and height must be in 1..{MAX_RESOLUTION}"),
+            ));
+        }
+        let par = s.pixel_aspect_ratio;
+        if !(par.is_finite() && par > 0.0) {
+            return Err(self.err(
+                path,
+                "pixelAspectRatio",
+                format!("must be positive and finite, got {par}"),
+            ));
+        }
+        Ok(RenderSettings {
+            path: path.to_string(),
+            resolution: (w as usize, h as usize),
+            pixel_aspect_ratio: par,
         })
     }
 
@@ -630,6 +672,7 @@ impl Builder<'_> {
             horizontal_aperture_offset: c.horizontal_aperture_offset,
             vertical_aperture_offset: c.vertical_aperture_offset,
             clipping_range: (near, far),
+            pixel_aspect_ratio: 1.0,
         })
     }
 

@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
 
 use crate::scene::SceneError;
 
@@ -35,12 +36,23 @@ pub fn exporter() -> PathBuf {
 }
 
 static STRICT: AtomicBool = AtomicBool::new(false);
+static CAMERA: Mutex<Option<String>> = Mutex::new(None);
 
 /// With `true`, later exports pass `--strict` to the exporter: what it would
 /// warn about (an unsupported light, a subdivision surface, emission) is an
 /// error instead (`fresco render/inspect --strict`).
 pub fn set_strict(strict: bool) {
     STRICT.store(strict, Ordering::Relaxed);
+}
+
+/// With `Some(path)`, later exports render the camera at `path` instead of
+/// the render settings' or the first one (`fresco render/inspect --camera`).
+pub fn set_camera(camera: Option<&str>) {
+    *CAMERA.lock().unwrap_or_else(|e| e.into_inner()) = camera.map(str::to_string);
+}
+
+fn camera() -> Option<String> {
+    CAMERA.lock().unwrap_or_else(|e| e.into_inner()).clone()
 }
 
 /// Exports `shot` into `dir/scene.json` (+ `scene.bin`); returns the JSON path.
@@ -59,6 +71,12 @@ pub fn export(shot: &Path, dir: &Path) -> Result<PathBuf, SceneError> {
         .arg("-o")
         .arg(&out)
         .args(STRICT.load(Ordering::Relaxed).then_some("--strict"))
+        .args(
+            camera()
+                .map(|c| ["--camera".to_string(), c])
+                .into_iter()
+                .flatten(),
+        )
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     super::export_folder::dies_with_parent(&mut cmd);
