@@ -215,3 +215,67 @@ fn a_camera_path_that_names_no_camera_is_refused() {
         "pixelAspectRatio",
     );
 }
+
+#[test]
+fn an_open_shutter_of_the_rendered_camera_is_warned_about_and_refused_with_strict() {
+    // cameras.usda: /World/Wide's shutter is open from 0 to 0.5, /World/CloseUp's is not
+    let path = shot("cameras.usda");
+    let p = path.to_str().unwrap();
+    let line = format!("{}: /World/Wide: shutter:open: warning: ", path.display());
+    let out = fresco(&["inspect", p]);
+    assert!(
+        out.status.success() && out.stderr.is_empty(),
+        "the rendered camera's shutter is closed: {}",
+        stderr(&out)
+    );
+    let out = fresco(&["inspect", p, "--camera", "/World/Wide"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains(&line),
+        "no '{line}' in: {}",
+        stderr(&out)
+    );
+    assert!(stderr(&out).contains("motion blur is not rendered"));
+    // counted in the scene JSON's warnings, like the other USD warnings
+    fresco::scene::import::usd::set_camera(Some("/World/Wide"));
+    let dir = tempfile::tempdir().unwrap();
+    let json = fresco::scene::import::usd::export(&path, dir.path());
+    fresco::scene::import::usd::set_camera(None);
+    let value: Value =
+        serde_json::from_str(&std::fs::read_to_string(json.unwrap()).unwrap()).unwrap();
+    let warnings = value["warnings"].as_array().expect("a warnings list");
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert_eq!(
+        (&warnings[0]["prim"], &warnings[0]["field"]),
+        (&Value::from("/World/Wide"), &Value::from("shutter:open"))
+    );
+    // --strict: an error, exit 2, for render and inspect alike
+    let out_pattern = dir.path().join("x.####.exr");
+    let wide = ["--camera", "/World/Wide", "--strict"];
+    let render = [
+        &["render", p, "-o", out_pattern.to_str().unwrap()][..],
+        &wide,
+    ]
+    .concat();
+    let inspect = [&["inspect", p][..], &wide].concat();
+    for (command, args) in [("inspect", inspect), ("render", render)] {
+        let out = fresco(&args);
+        let text = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{command} --strict: {text}");
+        let error = format!("{}: /World/Wide: shutter:open: ", path.display());
+        assert!(text.contains(&error) && text.contains("--strict"), "{text}");
+    }
+    // render settings that turn motion blur off ask for what is rendered
+    let dir = tempfile::tempdir().unwrap();
+    let no_blur = (
+        "uniform float pixelAspectRatio = 1",
+        "uniform bool disableMotionBlur = 1\n        uniform float pixelAspectRatio = 1",
+    );
+    let copy = edited_copy(dir.path(), &[no_blur]);
+    let out = fresco(&["inspect", copy.to_str().unwrap(), "--camera", "/World/Wide"]);
+    assert!(
+        out.status.success() && out.stderr.is_empty(),
+        "disableMotionBlur: {}",
+        stderr(&out)
+    );
+}

@@ -114,6 +114,11 @@ fn unsupported_content_is_warned_by_prim_path_and_refused_with_strict() {
             "inputs:emissiveColor",
             "emission",
         ),
+        (
+            "/World/Camera",
+            "shutter:open",
+            "motion blur is not rendered",
+        ),
     ];
     let path = shot("unsupported.usda");
     // counted in the scene JSON, in order

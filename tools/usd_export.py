@@ -26,9 +26,10 @@ What is exported (README.md, "The scene contract"):
     prim that the stage's `renderSettingsPrimPath` names, else of the first one.
 
 Errors go to stderr as `FILE: PRIM: FIELD: message`, exit status 2. What is
-not rendered (subdivision, lights other than the dome, emission) is warned
-about on stderr as `FILE: PRIM: FIELD: warning: message` and listed in the
-JSON's `warnings`; with --strict each one is an error instead.
+not rendered (subdivision, lights other than the dome, emission, the rendered
+camera's open shutter) is warned about on stderr as
+`FILE: PRIM: FIELD: warning: message` and listed in the JSON's `warnings`;
+with --strict each one is an error instead.
 """
 
 import argparse
@@ -585,6 +586,25 @@ def chosen_camera(stage, wanted, settings):
     fail("/", "camera", "the stage has no UsdGeomCamera")
 
 
+def warn_shutter(source, prim, settings, t0):
+    """An open shutter asks for motion blur, which is not rendered (each frame
+    is an instant): a warning, unless the render settings turn blur off."""
+    cam = UsdGeom.Camera(prim)
+    attrs = (cam.GetShutterOpenAttr(), cam.GetShutterCloseAttr())
+    if not any(a.HasAuthoredValue() for a in attrs):
+        return
+    at = Usd.TimeCode(t0)
+    shutter_open, shutter_close = (number(a.Get(at), prim.GetPath(), a.GetName()) for a in attrs)
+    if shutter_open == shutter_close:
+        return
+    if settings is not None and (settings.GetDisableMotionBlurAttr().Get()
+                                 or settings.GetInstantaneousShutterAttr().Get()):
+        return
+    warn(source, prim.GetPath(), "shutter:open",
+         f"shutter open from {shutter_open:g} to {shutter_close:g}: motion blur is not rendered "
+         "(each frame is the instant of its time code)")
+
+
 def export_camera(prim, frames, span, t0):
     cam = UsdGeom.Camera(prim)
     if cam.GetProjectionAttr().Get() != UsdGeom.Tokens.perspective:
@@ -839,6 +859,8 @@ def export_stage(stage, source, camera_path):
         prims.append(out)
     meshes, materials = exporter.meshes, exporter.materials
     settings = stage_render_settings(stage)
+    camera = chosen_camera(stage, camera_path, settings)
+    warn_shutter(source, camera, settings, t0)
     scene = {
         "format": "fresco.scene",
         "version": 1,
@@ -855,7 +877,7 @@ def export_stage(stage, source, camera_path):
         "meshes": meshes,
         "materials": [materials[k] for k in sorted(materials)],
         "prims": prims,
-        "camera": export_camera(chosen_camera(stage, camera_path, settings), frames, span, t0),
+        "camera": export_camera(camera, frames, span, t0),
         "domeLight": export_dome(stage, frames, span, t0, source),
     }
     if settings is not None:
@@ -903,7 +925,7 @@ def main(argv=None):
     parser.add_argument("-o", "--output", required=True, help="scene JSON to write (the .bin sidecar goes beside it)")
     parser.add_argument("--camera", help="camera prim path (default: the render settings' camera, else the first UsdGeomCamera)")
     parser.add_argument("--strict", action="store_true",
-                        help="what would be a warning (an unsupported light, a subdivision surface, emission) is an error")
+                        help="what would be a warning (an unsupported light, a subdivision surface, emission, an open shutter) is an error")
     args = parser.parse_args(argv)
     global STRICT
     STRICT = args.strict

@@ -46,7 +46,7 @@ pub enum Command {
         #[arg(long)]
         json: bool,
         /// USD stages: what the exporter would warn about (unsupported lights,
-        /// subdivision surfaces, emission) is an error (exit 2).
+        /// subdivision surfaces, emission, an open camera shutter) is an error (exit 2).
         #[arg(long)]
         strict: bool,
         /// The camera prim to report (default: the render settings' `camera`,

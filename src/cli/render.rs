@@ -31,7 +31,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub frames: Option<String>,
     /// USD stages: what the exporter would warn about (unsupported lights,
-    /// subdivision surfaces, emission) is an error (exit 2).
+    /// subdivision surfaces, emission, an open camera shutter) is an error (exit 2).
     #[arg(long)]
     pub strict: bool,
     /// Resolution WIDTHxHEIGHT (default: the stage's UsdRenderSettings

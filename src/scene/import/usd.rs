@@ -39,8 +39,8 @@ static STRICT: AtomicBool = AtomicBool::new(false);
 static CAMERA: Mutex<Option<String>> = Mutex::new(None);
 
 /// With `true`, later exports pass `--strict` to the exporter: what it would
-/// warn about (an unsupported light, a subdivision surface, emission) is an
-/// error instead (`fresco render/inspect --strict`).
+/// warn about (an unsupported light, a subdivision surface, emission, an open
+/// shutter) is an error instead (`fresco render/inspect --strict`).
 pub fn set_strict(strict: bool) {
     STRICT.store(strict, Ordering::Relaxed);
 }
