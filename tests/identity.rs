@@ -7,7 +7,8 @@
 //! alter the output on purpose records new digests with
 //! `FRESCO_BLESS=1 cargo test --release --test identity` and says why in its
 //! commit message. Digests are of the decoded EXR channels (by name), the PNG
-//! bytes and the stats JSON with every timing field removed.
+//! bytes and the stats JSON with every timing field and the code version
+//! (the build's git commit, different at every commit) removed.
 
 mod common;
 
@@ -72,6 +73,9 @@ fn digest_outputs(dir: &Path, prefix: &str, out: &mut BTreeMap<String, String>) 
             Some("json") => {
                 let mut v: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
                 strip_timings(&mut v);
+                if let Some(stats) = v.as_object_mut() {
+                    stats.remove("version");
+                }
                 if name.ends_with(".summary.json") {
                     // the summary's parameter block is laid out as the code
                     // groups its settings; the frames it holds are compared
