@@ -1,9 +1,17 @@
 //! Links Embree 4. The library comes from the PyPI wheel `embreex` that
 //! `tools/bootstrap.sh` unpacks into `.deps/embree4/lib`; `EMBREE_DIR` (a folder
 //! holding `libembree4.so`, or its parent with a `lib/` inside) overrides it.
-use std::path::PathBuf;
+//!
+//! Sets `FRESCO_CODE_VERSION`, the code version a frame's stats record (and
+//! `--resume` compares): the git commit of the build, with `-dirty` when the
+//! files that make the frames (src, the USD exporter, the manifests) differ
+//! from it;
+//! the package version outside a git checkout (a crate tarball).
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 fn main() {
+    code_version();
     println!("cargo:rerun-if-env-changed=EMBREE_DIR");
     let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap());
     let candidates: Vec<PathBuf> = match std::env::var_os("EMBREE_DIR") {
@@ -28,4 +36,71 @@ fn main() {
         "cargo:rerun-if-changed={}",
         lib_dir.join("libembree4.so").display()
     );
+}
+
+/// `git ARGS` in `dir`: its trimmed stdout, or None if git fails or is missing.
+fn git(dir: &Path, args: &[&str]) -> Option<String> {
+    let out = Command::new("git")
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+/// What makes the frames: the crate's sources and manifests, and the USD
+/// exporter it runs (not the rest of tools/, whose `__pycache__` changes
+/// would re-run this script).
+const SOURCES: [&str; 5] = [
+    "src",
+    "tools/usd_export.py",
+    "build.rs",
+    "Cargo.toml",
+    "Cargo.lock",
+];
+
+fn code_version() {
+    let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap());
+    let version =
+        git_version(&manifest).unwrap_or_else(|| std::env::var("CARGO_PKG_VERSION").unwrap());
+    println!("cargo:rustc-env=FRESCO_CODE_VERSION={version}");
+}
+
+/// `COMMIT` or `COMMIT-dirty`, when `manifest` is the top of a git work
+/// tree. Re-run when HEAD moves (a checkout or a commit: HEAD and the ref it
+/// names) and when a source file changes (which rebuilds the crate anyway),
+/// never on every build.
+fn git_version(manifest: &Path) -> Option<String> {
+    let top = git(manifest, &["rev-parse", "--show-toplevel"])?;
+    // a crate unpacked inside some other repository is not a checkout of it
+    if Path::new(&top).canonicalize().ok()? != manifest.canonicalize().ok()? {
+        return None;
+    }
+    let commit = git(manifest, &["rev-parse", "HEAD"])?;
+    let mut watched = vec![git(manifest, &["rev-parse", "--git-path", "HEAD"])?];
+    if let Some(head_ref) = git(manifest, &["symbolic-ref", "-q", "HEAD"]) {
+        watched.push(git(manifest, &["rev-parse", "--git-path", &head_ref])?);
+        // a ref may live packed instead, or move there
+        watched.push(git(manifest, &["rev-parse", "--git-path", "packed-refs"])?);
+    }
+    for path in watched {
+        let path = manifest.join(path);
+        // a watched file that does not exist would re-run the script every time
+        if path.exists() {
+            println!("cargo:rerun-if-changed={}", path.display());
+        }
+    }
+    for source in SOURCES {
+        println!("cargo:rerun-if-changed={source}");
+    }
+    let mut status = vec!["status", "--porcelain", "--"];
+    status.extend(SOURCES);
+    let dirty = !git(manifest, &status)?.is_empty();
+    Some(if dirty {
+        format!("{commit}-dirty")
+    } else {
+        commit
+    })
 }

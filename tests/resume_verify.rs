@@ -218,3 +218,43 @@ fn a_render_killed_while_exporting_leaves_no_export_folder() {
         "an export folder was left behind"
     );
 }
+
+#[test]
+fn a_frame_written_by_other_code_is_rendered_again() {
+    let s = setup(None);
+    run(render_cmd(&s.tmp, &s.shot, &s.out, "320x180", false));
+    let stats_path = s.out.join("f.0002.json");
+    let mut stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats_path).unwrap()).unwrap();
+    let ours = stats["version"].as_str().unwrap().to_string();
+    // the code version is the build's git commit when built from a checkout
+    let head = Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .current_dir(repo())
+        .output()
+        .ok()
+        .filter(|o| o.status.success());
+    if let Some(head) = head {
+        let head = String::from_utf8_lossy(&head.stdout).trim().to_string();
+        assert!(
+            ours == head || ours == format!("{head}-dirty"),
+            "stats version {ours}, HEAD {head}"
+        );
+    }
+    // frame 2 as another build of the code wrote it: same parameters, same files
+    stats["version"] = serde_json::json!(format!("{ours}-other"));
+    std::fs::write(&stats_path, stats.to_string()).unwrap();
+    let stdout = run(render_cmd(&s.tmp, &s.shot, &s.out, "320x180", true));
+    assert!(
+        stdout.contains("resume: 3 of 4 frames already written"),
+        "{stdout}"
+    );
+    let rewritten: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats_path).unwrap()).unwrap();
+    assert_eq!(
+        rewritten["version"],
+        serde_json::json!(ours),
+        "frame 2 kept"
+    );
+    assert_complete_and_identical(&s.out, &s.reference);
+}

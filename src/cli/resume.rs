@@ -16,8 +16,10 @@ use super::frames::frame_path;
 use super::outputs::stats_path;
 use crate::render::{FrameStats, Mode, RenderParams};
 
-/// The version of the code that rendered a frame, written into its stats.
-pub const CODE_VERSION: &str = env!("CARGO_PKG_VERSION");
+/// The version of the code that rendered a frame, written into its stats:
+/// the git commit of the build (`-dirty` if its sources differed from it),
+/// else the package version (`build.rs`).
+pub const CODE_VERSION: &str = env!("FRESCO_CODE_VERSION");
 
 /// A frame's stats JSON: the renderer's stats plus what `--resume` needs to
 /// tell which command wrote them.
