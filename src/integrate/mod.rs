@@ -13,30 +13,58 @@ use glam::{Vec2, Vec3};
 use crate::material::Bsdf;
 use crate::math::frame::Frame;
 use crate::math::luminance;
-use crate::math::sampler::Sampler;
+use crate::math::sampler::{Dimension2D, Sampler};
 use crate::shading::{shading_frame, RayCounts, Surface, World, MAX_MIRROR_DEPTH};
 use crate::trace::Ray;
+
+/// The dimensions a `mis` pixel's samples draw from, with the scrambles of
+/// the first ones (the camera jitter and the first surface's pair, which
+/// every sample uses) hashed once per pixel rather than once per sample.
+pub struct StreamDimensions {
+    sampler: Sampler,
+    first: [Dimension2D; STREAM_PREHASHED],
+}
+
+/// How many leading dimensions [`StreamDimensions`] hashes up front: the
+/// camera jitter and one (light, BSDF) pair.
+const STREAM_PREHASHED: usize = 3;
+
+impl StreamDimensions {
+    pub fn new(sampler: Sampler) -> StreamDimensions {
+        StreamDimensions {
+            sampler,
+            first: std::array::from_fn(|d| sampler.dimension_2d(d as u32)),
+        }
+    }
+
+    fn get_2d(&self, index: u32, dim: u32) -> Vec2 {
+        match self.first.get(dim as usize) {
+            Some(d) => d.get(index),
+            None => self.sampler.get_2d(index, dim),
+        }
+    }
+}
 
 /// Successive 2D sample dimensions of one `mis` pixel sample: the camera
 /// jitter, then one (light, BSDF) pair per surface along the mirror path
 /// (see `shading::dimension` for the sparse modes' fixed dimensions).
 pub struct SampleStream<'a> {
-    sampler: &'a Sampler,
+    dims: &'a StreamDimensions,
     index: u32,
     dim: u32,
 }
 
 impl<'a> SampleStream<'a> {
-    pub fn new(sampler: &'a Sampler, index: u32) -> SampleStream<'a> {
+    pub fn new(dims: &'a StreamDimensions, index: u32) -> SampleStream<'a> {
         SampleStream {
-            sampler,
+            dims,
             index,
             dim: 0,
         }
     }
 
     pub fn next_2d(&mut self) -> Vec2 {
-        let u = self.sampler.get_2d(self.index, self.dim);
+        let u = self.dims.get_2d(self.index, self.dim);
         self.dim += 1;
         u
     }
@@ -118,12 +146,10 @@ pub fn direct_pair_with(
         if !bs.delta && bs.pdf > 0.0 && bs.wi.z > 0.0 && bs.f != Vec3::ZERO {
             let wi = frame.to_world(bs.wi);
             if wi.dot(s.ng) > 0.0 {
-                let radiance = world.env.eval(wi);
+                let (radiance, pdf_env) = world.env.eval_and_pdf(wi);
                 if radiance != Vec3::ZERO {
                     rays.shadow += 1;
-                    let c = bs.f
-                        * radiance
-                        * (bs.wi.z * power_heuristic(bs.pdf, world.env.pdf(wi)) / bs.pdf);
+                    let c = bs.f * radiance * (bs.wi.z * power_heuristic(bs.pdf, pdf_env) / bs.pdf);
                     if !occluded(&s.spawn(wi, f32::INFINITY), bs.pdf, luminance(c)) {
                         l += c;
                     }

@@ -18,6 +18,14 @@ use glam::Vec2;
 pub struct PiecewiseConstant1D {
     func: Vec<f32>,
     cdf: Vec<f64>,
+    /// `pmf[o]`, [`Self::pmf`] of each bin, tabulated once.
+    pmf: Vec<f32>,
+    /// The guide table of the cutpoint method (Chen and Asau 1974):
+    /// `guide[k]` is the bin drawn by `u = k / (guide.len() - 1)`, so the bin
+    /// of any `u` lies between two neighbouring entries and the search is
+    /// over those few bins only. The length less one is a power of two,
+    /// which makes `k / (guide.len() - 1)` exact.
+    guide: Vec<u32>,
     min: f32,
     max: f32,
     integral: f64,
@@ -42,13 +50,21 @@ impl PiecewiseConstant1D {
             integral = cdf[func.len()];
         }
         cdf.iter_mut().for_each(|c| *c /= integral);
-        Self {
+        let mut table = Self {
             func,
             cdf,
+            pmf: Vec::new(),
+            guide: Vec::new(),
             min,
             max,
             integral,
-        }
+        };
+        table.pmf = (0..table.func.len()).map(|o| table.bin_mass(o)).collect();
+        let cells = table.func.len().next_power_of_two();
+        table.guide = (0..=cells)
+            .map(|k| table.search_interval(k as f64 / cells as f64) as u32)
+            .collect();
+        table
     }
 
     fn running_sum(func: &[f32], width: f64) -> Vec<f64> {
@@ -84,7 +100,20 @@ impl PiecewiseConstant1D {
 
     /// Bin whose CDF interval contains `u`: the largest `i` with
     /// `cdf[i] <= u`, so zero-mass bins (flat CDF) are never chosen.
+    /// Searches only between the guide entries around `u`, which hold the
+    /// bins of the cell's ends (the bin is monotone in `u`).
     fn find_interval(&self, u: f64) -> usize {
+        let cells = self.guide.len() - 1;
+        if !(0.0..1.0).contains(&u) {
+            return self.search_interval(u);
+        }
+        let k = (u * cells as f64) as usize;
+        let (lo, hi) = (self.guide[k] as usize, self.guide[k + 1] as usize);
+        lo + self.cdf[lo + 1..=hi].partition_point(|&c| c <= u)
+    }
+
+    /// [`Self::find_interval`] by bisection over the whole CDF.
+    fn search_interval(&self, u: f64) -> usize {
         let n = self.func.len();
         self.cdf
             .partition_point(|&c| c <= u)
@@ -132,11 +161,11 @@ impl PiecewiseConstant1D {
     /// Probability that [`Self::sample_discrete`] draws bin `o` (0 past the
     /// last bin).
     pub fn pmf(&self, o: usize) -> f32 {
-        let n = self.func.len();
-        if o >= n {
-            return 0.0;
-        }
-        let width = (self.max - self.min) as f64 / n as f64;
+        self.pmf.get(o).copied().unwrap_or(0.0)
+    }
+
+    fn bin_mass(&self, o: usize) -> f32 {
+        let width = (self.max - self.min) as f64 / self.func.len() as f64;
         (self.func[o] as f64 * width / self.integral) as f32
     }
 
@@ -347,6 +376,38 @@ mod tests {
             assert!((d.invert(x).unwrap() - u).abs() < 1e-5, "{u} {x}");
         }
         assert!(d.invert(7.0).is_none());
+    }
+
+    #[test]
+    fn guided_search_draws_the_bisection_bin() {
+        // Runs of empty bins, a spike holding nearly all the mass, tiny
+        // bins, sizes on and off powers of two.
+        let mut rng = Rng::new(12, 3);
+        let spiky: Vec<f32> = (0..300)
+            .map(|i| match i % 50 {
+                0 => 1e6,
+                1..=20 => 0.0,
+                _ => 1e-3 * (i % 7) as f32,
+            })
+            .collect();
+        let tables = [
+            vec![1.0],
+            vec![0.0, 0.0, 5.0, 0.0],
+            (0..257).map(|_| rng.next_f32()).collect::<Vec<f32>>(),
+            spiky,
+        ];
+        for f in &tables {
+            let d = PiecewiseConstant1D::new(f, 0.0, 1.0);
+            let edges = d.cdf.clone();
+            let below: Vec<f64> = edges.iter().map(|&c| c - 1e-12).collect();
+            let uniform: Vec<f64> = (0..20_000).map(|_| rng.next_f32() as f64).collect();
+            for u in edges.iter().chain(&below).chain(&uniform).copied() {
+                assert_eq!(d.find_interval(u), d.search_interval(u), "u {u} n {}", f.len());
+            }
+            for u in [-0.5, 1.0, 1.5, f64::NAN] {
+                assert_eq!(d.find_interval(u), d.search_interval(u), "u {u}");
+            }
+        }
     }
 
     #[test]

@@ -257,8 +257,22 @@ impl EnvMap {
         match &self.source {
             Source::Constant(l) => *l,
             Source::LatLong(m) => match (self.light_from_world * dir).try_normalize() {
-                Some(d) => m.bilinear(Self::direction_to_uv(d)),
+                Some(d) => m.bilinear(&m.corners(Self::direction_to_uv(d))),
                 None => Vec3::ZERO,
+            },
+        }
+    }
+
+    /// `(eval(dir), pdf(dir))`, finding the direction's texels once for both.
+    pub fn eval_and_pdf(&self, dir: Vec3) -> (Vec3, f32) {
+        match &self.source {
+            Source::Constant(l) => (*l, uniform_sphere_pdf()),
+            Source::LatLong(m) => match (self.light_from_world * dir).try_normalize() {
+                Some(d) => {
+                    let c = m.corners(Self::direction_to_uv(d));
+                    (m.bilinear(&c), Self::solid_angle_pdf(m, &c, d))
+                }
+                None => (Vec3::ZERO, 0.0),
             },
         }
     }
@@ -281,12 +295,8 @@ impl EnvMap {
             }
         };
         // Recomputed from wi so sample, eval and pdf agree exactly.
-        let pdf = self.pdf(wi);
-        (pdf > 0.0).then(|| EnvSample {
-            wi,
-            radiance: self.eval(wi),
-            pdf,
-        })
+        let (radiance, pdf) = self.eval_and_pdf(wi);
+        (pdf > 0.0).then_some(EnvSample { wi, radiance, pdf })
     }
 
     /// Solid-angle density of [`Self::sample`] for world direction `dir`:
@@ -294,21 +304,24 @@ impl EnvMap {
     pub fn pdf(&self, dir: Vec3) -> f32 {
         match &self.source {
             Source::Constant(_) => uniform_sphere_pdf(),
-            Source::LatLong(m) => {
-                let Some(d) = (self.light_from_world * dir).try_normalize() else {
-                    return 0.0;
-                };
-                let sin_theta = (d.x * d.x + d.z * d.z).sqrt().min(1.0);
-                if sin_theta <= 0.0 {
-                    return 0.0;
-                }
-                let pdf = m.pdf_uv(Self::direction_to_uv(d)) / (2.0 * PI * PI * sin_theta);
-                if pdf.is_finite() {
-                    pdf
-                } else {
-                    0.0
-                }
-            }
+            Source::LatLong(m) => match (self.light_from_world * dir).try_normalize() {
+                Some(d) => Self::solid_angle_pdf(m, &m.corners(Self::direction_to_uv(d)), d),
+                None => 0.0,
+            },
+        }
+    }
+
+    /// The density of unit light-space direction `d`, whose texels are `c`.
+    fn solid_angle_pdf(m: &LatLong, c: &Corners, d: Vec3) -> f32 {
+        let sin_theta = (d.x * d.x + d.z * d.z).sqrt().min(1.0);
+        if sin_theta <= 0.0 {
+            return 0.0;
+        }
+        let pdf = m.pdf_uv(c) / (2.0 * PI * PI * sin_theta);
+        if pdf.is_finite() {
+            pdf
+        } else {
+            0.0
         }
     }
 }
@@ -424,8 +437,7 @@ impl LatLong {
     /// the bilinear density inside it over the cell's area, which is the
     /// bilinear interpolation of the weights over their integral. The cell
     /// and the fractions inside it are found exactly as `bilinear` does.
-    fn pdf_uv(&self, uv: Vec2) -> f32 {
-        let c = self.corners(uv);
+    fn pdf_uv(&self, c: &Corners) -> f32 {
         let w = c.texels.map(|i| self.weights[i]);
         if self.inv_total > 0.0 {
             let (fx, fy) = (c.frac.x, c.frac.y);
@@ -439,8 +451,7 @@ impl LatLong {
         self.cells.pmf(iu, iv) * self.width as f32 / (v1 - v0)
     }
 
-    fn bilinear(&self, uv: Vec2) -> Vec3 {
-        let c = self.corners(uv);
+    fn bilinear(&self, c: &Corners) -> Vec3 {
         let t = c.texels.map(|i| self.texels[i]);
         let top = t[0].lerp(t[1], c.frac.x);
         let bottom = t[2].lerp(t[3], c.frac.x);

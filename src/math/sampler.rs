@@ -27,19 +27,41 @@ const fn sobol_dim1_directions() -> [u32; 32] {
     v
 }
 
+/// `SOBOL_DIM1` folded a byte at a time: `SOBOL_DIM1_BYTES[b][v]` is the
+/// XOR of the columns of the bits set in byte value `v` at byte `b` of the
+/// index, so an index costs four lookups instead of a branch per bit (the
+/// scrambled indices are full 32-bit words).
+const SOBOL_DIM1_BYTES: [[u32; 256]; 4] = sobol_dim1_byte_tables();
+
+const fn sobol_dim1_byte_tables() -> [[u32; 256]; 4] {
+    let mut t = [[0u32; 256]; 4];
+    let mut b = 0;
+    while b < 4 {
+        let mut v = 0;
+        while v < 256 {
+            let mut x = 0u32;
+            let mut k = 0;
+            while k < 8 {
+                if v & (1 << k) != 0 {
+                    x ^= SOBOL_DIM1[8 * b + k];
+                }
+                k += 1;
+            }
+            t[b][v] = x;
+            v += 1;
+        }
+        b += 1;
+    }
+    t
+}
+
 /// Second Sobol dimension of `index`, as a 0.32 fixed-point fraction.
 fn sobol_dim1(index: u32) -> u32 {
-    let mut x = 0u32;
-    let mut i = index;
-    let mut k = 0;
-    while i != 0 {
-        if i & 1 != 0 {
-            x ^= SOBOL_DIM1[k];
-        }
-        i >>= 1;
-        k += 1;
-    }
-    x
+    let [b0, b1, b2, b3] = index.to_le_bytes();
+    SOBOL_DIM1_BYTES[0][b0 as usize]
+        ^ SOBOL_DIM1_BYTES[1][b1 as usize]
+        ^ SOBOL_DIM1_BYTES[2][b2 as usize]
+        ^ SOBOL_DIM1_BYTES[3][b3 as usize]
 }
 
 /// First Sobol dimension (van der Corput in base 2) as a 0.32 fraction.
@@ -104,11 +126,18 @@ impl Sampler {
     /// The 2D point of sample `sample_index` in 2D dimension `dimension`.
     /// 2D dimensions are independent of the 1D ones of [`Self::get_1d`].
     pub fn get_2d(&self, sample_index: u32, dimension: u32) -> Vec2 {
+        self.dimension_2d(dimension).get(sample_index)
+    }
+
+    /// The scrambles of 2D dimension `dimension`, for drawing many of its
+    /// samples without rehashing the key for each.
+    pub fn dimension_2d(&self, dimension: u32) -> Dimension2D {
         let key = hash_combine(hash_combine(self.key, TAG_2D), dimension);
-        let index = nested_uniform_scramble(sample_index, mix32(key));
-        let x = nested_uniform_scramble(sobol_dim0(index), hash_combine(key, 1));
-        let y = nested_uniform_scramble(sobol_dim1(index), hash_combine(key, 2));
-        Vec2::new(to_unit(x), to_unit(y))
+        Dimension2D {
+            shuffle: mix32(key),
+            scramble_x: hash_combine(key, 1),
+            scramble_y: hash_combine(key, 2),
+        }
     }
 
     /// The value of sample `sample_index` in 1D dimension `dimension`
@@ -120,6 +149,25 @@ impl Sampler {
             sobol_dim0(index),
             hash_combine(key, 1),
         ))
+    }
+}
+
+/// One 2D dimension of a [`Sampler`]: the seeds of its index shuffle and of
+/// the scrambles of its two coordinates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Dimension2D {
+    shuffle: u32,
+    scramble_x: u32,
+    scramble_y: u32,
+}
+
+impl Dimension2D {
+    /// The point of sample `sample_index` (equal to [`Sampler::get_2d`]).
+    pub fn get(&self, sample_index: u32) -> Vec2 {
+        let index = nested_uniform_scramble(sample_index, self.shuffle);
+        let x = nested_uniform_scramble(sobol_dim0(index), self.scramble_x);
+        let y = nested_uniform_scramble(sobol_dim1(index), self.scramble_y);
+        Vec2::new(to_unit(x), to_unit(y))
     }
 }
 
@@ -186,6 +234,22 @@ mod tests {
             let c = cell(p, nx, ny) as usize;
             !std::mem::replace(&mut seen[c], true)
         })
+    }
+
+    /// The bit-by-bit product of the generator matrix with `index`.
+    fn sobol_dim1_by_bits(index: u32) -> u32 {
+        (0..32)
+            .filter(|k| index & (1 << k) != 0)
+            .fold(0, |x, k| x ^ SOBOL_DIM1[k])
+    }
+
+    #[test]
+    fn sobol_dim1_tables_match_the_matrix_product() {
+        let mut rng = Rng::new(3, 1);
+        let edges = [0u32, 1, 0xff, 0x100, 0xffff_ffff, 0x8000_0000, 0x00ff_ff00];
+        for i in edges.into_iter().chain((0..10_000).map(|_| rng.next_u32())) {
+            assert_eq!(sobol_dim1(i), sobol_dim1_by_bits(i), "index {i:#x}");
+        }
     }
 
     #[test]

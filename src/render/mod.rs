@@ -18,7 +18,7 @@ use glam::Vec2;
 use crate::cache::Cache;
 use crate::camera::Camera;
 use crate::integrate::point::PointContext;
-use crate::integrate::{shade, SampleStream};
+use crate::integrate::{shade, SampleStream, StreamDimensions};
 use crate::light::bandwidth::EnvBandwidth;
 use crate::math::sampler::Sampler;
 use crate::output::{Aov, FrameImage};
@@ -245,7 +245,7 @@ impl<'s> Renderer<'s> {
     ) -> PixelOut {
         let world = &self.world;
         let pixel = (y * self.params.width + x) as u32;
-        let sampler = Sampler::new(self.params.sampling.seed, frame as u32, pixel);
+        let dims = StreamDimensions::new(Sampler::new(self.params.sampling.seed, frame as u32, pixel));
         let mut sum = glam::Vec3::ZERO;
         let mut out = PixelOut {
             primary: PrimaryHit {
@@ -256,7 +256,7 @@ impl<'s> Renderer<'s> {
             ..Default::default()
         };
         for i in 0..self.params.sampling.spp {
-            let mut stream = SampleStream::new(&sampler, i);
+            let mut stream = SampleStream::new(&dims, i);
             let jitter = stream.next_2d();
             let cr = camera.ray(Vec2::new(x as f32, y as f32) + jitter);
             let ray = Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar);
