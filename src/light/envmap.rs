@@ -66,16 +66,25 @@ enum Source {
 struct LatLong {
     width: usize,
     height: usize,
-    texels: Vec<Vec3>,
-    /// Per texel: luminance x sin(theta of its row centre), the corner
-    /// weights of the bilinear pdf.
-    weights: Vec<f32>,
+    /// Radiance and pdf weight of each texel, side by side: `eval` and
+    /// `pdf` read both at the same texels.
+    texels: Vec<Texel>,
     /// Cell choice: `(height + 1)` rows of `width` cells (see the module
     /// doc), weighted by their integral of the bilinear pdf.
     cells: PiecewiseConstant2D,
     /// 1 / the integral of the bilinear weights over [0, 1]^2, the density
     /// scale; 0 for a map without mass, whose cells are drawn uniformly.
     inv_total: f64,
+}
+
+/// One texel: its radiance and its luminance x sin(theta of its row
+/// centre), the corner weight of the bilinear pdf. Aligned to 16 bytes so a
+/// texel never straddles two cache lines.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+struct Texel {
+    radiance: Vec3,
+    weight: f32,
 }
 
 /// Where a lat-long position falls between texel centres: its cell (see
@@ -328,19 +337,21 @@ impl EnvMap {
 
 impl LatLong {
     fn new(width: usize, height: usize, texels: Vec<Vec3>) -> Self {
-        let weights: Vec<f32> = texels
+        let texels: Vec<Texel> = texels
             .par_chunks(width)
             .enumerate()
             .flat_map_iter(|(y, row)| {
                 let sin_theta = ((y as f32 + 0.5) / height as f32 * PI).sin();
-                row.iter().map(move |&t| luminance(t) * sin_theta)
+                row.iter().map(move |&t| Texel {
+                    radiance: t,
+                    weight: luminance(t) * sin_theta,
+                })
             })
             .collect();
         let mut map = Self {
             width,
             height,
             texels,
-            weights,
             // Replaced below, once the corner weights can be looked up.
             cells: PiecewiseConstant2D::new(&[1.0], 1, 1),
             inv_total: 0.0,
@@ -368,7 +379,7 @@ impl LatLong {
     }
 
     fn texel(&self, x: usize, y: usize) -> Vec3 {
-        self.texels[y * self.width + x]
+        self.texels[y * self.width + x].radiance
     }
 
     /// Texel indices at the corners of cell `(iu, iv)`: columns `iu`,
@@ -384,7 +395,7 @@ impl LatLong {
 
     /// Corner weights `[w(0,0), w(1,0), w(0,1), w(1,1)]` of cell `(iu, iv)`.
     fn cell_corners(&self, iu: usize, iv: usize) -> [f32; 4] {
-        self.cell_texels(iu, iv).map(|i| self.weights[i])
+        self.cell_texels(iu, iv).map(|i| self.texels[i].weight)
     }
 
     /// The cell, corner texels and fractions of `uv` (see [`Corners`]).
@@ -438,7 +449,7 @@ impl LatLong {
     /// bilinear interpolation of the weights over their integral. The cell
     /// and the fractions inside it are found exactly as `bilinear` does.
     fn pdf_uv(&self, c: &Corners) -> f32 {
-        let w = c.texels.map(|i| self.weights[i]);
+        let w = c.texels.map(|i| self.texels[i].weight);
         if self.inv_total > 0.0 {
             let (fx, fy) = (c.frac.x, c.frac.y);
             let top = w[0] + (w[1] - w[0]) * fx;
@@ -452,7 +463,7 @@ impl LatLong {
     }
 
     fn bilinear(&self, c: &Corners) -> Vec3 {
-        let t = c.texels.map(|i| self.texels[i]);
+        let t = c.texels.map(|i| self.texels[i].radiance);
         let top = t[0].lerp(t[1], c.frac.x);
         let bottom = t[2].lerp(t[3], c.frac.x);
         top.lerp(bottom, c.frac.y)
