@@ -402,7 +402,12 @@ mod tests {
             let below: Vec<f64> = edges.iter().map(|&c| c - 1e-12).collect();
             let uniform: Vec<f64> = (0..20_000).map(|_| rng.next_f32() as f64).collect();
             for u in edges.iter().chain(&below).chain(&uniform).copied() {
-                assert_eq!(d.find_interval(u), d.search_interval(u), "u {u} n {}", f.len());
+                assert_eq!(
+                    d.find_interval(u),
+                    d.search_interval(u),
+                    "u {u} n {}",
+                    f.len()
+                );
             }
             for u in [-0.5, 1.0, 1.5, f64::NAN] {
                 assert_eq!(d.find_interval(u), d.search_interval(u), "u {u}");

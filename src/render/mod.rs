@@ -245,7 +245,8 @@ impl<'s> Renderer<'s> {
     ) -> PixelOut {
         let world = &self.world;
         let pixel = (y * self.params.width + x) as u32;
-        let dims = StreamDimensions::new(Sampler::new(self.params.sampling.seed, frame as u32, pixel));
+        let dims =
+            StreamDimensions::new(Sampler::new(self.params.sampling.seed, frame as u32, pixel));
         let mut sum = glam::Vec3::ZERO;
         let mut out = PixelOut {
             primary: PrimaryHit {
