@@ -66,16 +66,25 @@ enum Source {
 struct LatLong {
     width: usize,
     height: usize,
-    texels: Vec<Vec3>,
-    /// Per texel: luminance x sin(theta of its row centre), the corner
-    /// weights of the bilinear pdf.
-    weights: Vec<f32>,
+    /// Radiance and pdf weight of each texel, side by side: `eval` and
+    /// `pdf` read both at the same texels.
+    texels: Vec<Texel>,
     /// Cell choice: `(height + 1)` rows of `width` cells (see the module
     /// doc), weighted by their integral of the bilinear pdf.
     cells: PiecewiseConstant2D,
     /// 1 / the integral of the bilinear weights over [0, 1]^2, the density
     /// scale; 0 for a map without mass, whose cells are drawn uniformly.
     inv_total: f64,
+}
+
+/// One texel: its radiance and its luminance x sin(theta of its row
+/// centre), the corner weight of the bilinear pdf. Aligned to 16 bytes so a
+/// texel never straddles two cache lines.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+struct Texel {
+    radiance: Vec3,
+    weight: f32,
 }
 
 /// Where a lat-long position falls between texel centres: its cell (see
@@ -257,8 +266,22 @@ impl EnvMap {
         match &self.source {
             Source::Constant(l) => *l,
             Source::LatLong(m) => match (self.light_from_world * dir).try_normalize() {
-                Some(d) => m.bilinear(Self::direction_to_uv(d)),
+                Some(d) => m.bilinear(&m.corners(Self::direction_to_uv(d))),
                 None => Vec3::ZERO,
+            },
+        }
+    }
+
+    /// `(eval(dir), pdf(dir))`, finding the direction's texels once for both.
+    pub fn eval_and_pdf(&self, dir: Vec3) -> (Vec3, f32) {
+        match &self.source {
+            Source::Constant(l) => (*l, uniform_sphere_pdf()),
+            Source::LatLong(m) => match (self.light_from_world * dir).try_normalize() {
+                Some(d) => {
+                    let c = m.corners(Self::direction_to_uv(d));
+                    (m.bilinear(&c), Self::solid_angle_pdf(m, &c, d))
+                }
+                None => (Vec3::ZERO, 0.0),
             },
         }
     }
@@ -281,12 +304,8 @@ impl EnvMap {
             }
         };
         // Recomputed from wi so sample, eval and pdf agree exactly.
-        let pdf = self.pdf(wi);
-        (pdf > 0.0).then(|| EnvSample {
-            wi,
-            radiance: self.eval(wi),
-            pdf,
-        })
+        let (radiance, pdf) = self.eval_and_pdf(wi);
+        (pdf > 0.0).then_some(EnvSample { wi, radiance, pdf })
     }
 
     /// Solid-angle density of [`Self::sample`] for world direction `dir`:
@@ -294,40 +313,45 @@ impl EnvMap {
     pub fn pdf(&self, dir: Vec3) -> f32 {
         match &self.source {
             Source::Constant(_) => uniform_sphere_pdf(),
-            Source::LatLong(m) => {
-                let Some(d) = (self.light_from_world * dir).try_normalize() else {
-                    return 0.0;
-                };
-                let sin_theta = (d.x * d.x + d.z * d.z).sqrt().min(1.0);
-                if sin_theta <= 0.0 {
-                    return 0.0;
-                }
-                let pdf = m.pdf_uv(Self::direction_to_uv(d)) / (2.0 * PI * PI * sin_theta);
-                if pdf.is_finite() {
-                    pdf
-                } else {
-                    0.0
-                }
-            }
+            Source::LatLong(m) => match (self.light_from_world * dir).try_normalize() {
+                Some(d) => Self::solid_angle_pdf(m, &m.corners(Self::direction_to_uv(d)), d),
+                None => 0.0,
+            },
+        }
+    }
+
+    /// The density of unit light-space direction `d`, whose texels are `c`.
+    fn solid_angle_pdf(m: &LatLong, c: &Corners, d: Vec3) -> f32 {
+        let sin_theta = (d.x * d.x + d.z * d.z).sqrt().min(1.0);
+        if sin_theta <= 0.0 {
+            return 0.0;
+        }
+        let pdf = m.pdf_uv(c) / (2.0 * PI * PI * sin_theta);
+        if pdf.is_finite() {
+            pdf
+        } else {
+            0.0
         }
     }
 }
 
 impl LatLong {
     fn new(width: usize, height: usize, texels: Vec<Vec3>) -> Self {
-        let weights: Vec<f32> = texels
+        let texels: Vec<Texel> = texels
             .par_chunks(width)
             .enumerate()
             .flat_map_iter(|(y, row)| {
                 let sin_theta = ((y as f32 + 0.5) / height as f32 * PI).sin();
-                row.iter().map(move |&t| luminance(t) * sin_theta)
+                row.iter().map(move |&t| Texel {
+                    radiance: t,
+                    weight: luminance(t) * sin_theta,
+                })
             })
             .collect();
         let mut map = Self {
             width,
             height,
             texels,
-            weights,
             // Replaced below, once the corner weights can be looked up.
             cells: PiecewiseConstant2D::new(&[1.0], 1, 1),
             inv_total: 0.0,
@@ -355,7 +379,7 @@ impl LatLong {
     }
 
     fn texel(&self, x: usize, y: usize) -> Vec3 {
-        self.texels[y * self.width + x]
+        self.texels[y * self.width + x].radiance
     }
 
     /// Texel indices at the corners of cell `(iu, iv)`: columns `iu`,
@@ -371,7 +395,7 @@ impl LatLong {
 
     /// Corner weights `[w(0,0), w(1,0), w(0,1), w(1,1)]` of cell `(iu, iv)`.
     fn cell_corners(&self, iu: usize, iv: usize) -> [f32; 4] {
-        self.cell_texels(iu, iv).map(|i| self.weights[i])
+        self.cell_texels(iu, iv).map(|i| self.texels[i].weight)
     }
 
     /// The cell, corner texels and fractions of `uv` (see [`Corners`]).
@@ -424,9 +448,8 @@ impl LatLong {
     /// the bilinear density inside it over the cell's area, which is the
     /// bilinear interpolation of the weights over their integral. The cell
     /// and the fractions inside it are found exactly as `bilinear` does.
-    fn pdf_uv(&self, uv: Vec2) -> f32 {
-        let c = self.corners(uv);
-        let w = c.texels.map(|i| self.weights[i]);
+    fn pdf_uv(&self, c: &Corners) -> f32 {
+        let w = c.texels.map(|i| self.texels[i].weight);
         if self.inv_total > 0.0 {
             let (fx, fy) = (c.frac.x, c.frac.y);
             let top = w[0] + (w[1] - w[0]) * fx;
@@ -439,9 +462,8 @@ impl LatLong {
         self.cells.pmf(iu, iv) * self.width as f32 / (v1 - v0)
     }
 
-    fn bilinear(&self, uv: Vec2) -> Vec3 {
-        let c = self.corners(uv);
-        let t = c.texels.map(|i| self.texels[i]);
+    fn bilinear(&self, c: &Corners) -> Vec3 {
+        let t = c.texels.map(|i| self.texels[i].radiance);
         let top = t[0].lerp(t[1], c.frac.x);
         let bottom = t[2].lerp(t[3], c.frac.x);
         top.lerp(bottom, c.frac.y)
