@@ -71,11 +71,13 @@ def merge(job, chunks, skipped_chunks, frames_skipped, seconds_total):
     `chunks` are (first, last, warmup) triples in frame order;
     `skipped_chunks` the ones whose frames were all written before the run.
     """
-    per_frame, params, records = [], None, []
+    per_frame, params, records, warnings = [], None, [], []
     for first, last, warmup in chunks:
         summary = _read_json(chunk_task.chunk_summary(job["chunks_dir"], first, last))
         if params is None and summary is not None:
             params = summary.get("params")
+            # every chunk loads the same stage: one chunk's warnings are the shot's
+            warnings = summary.get("warnings", [])
         skipped = (first, last) in skipped_chunks
         attempts = [] if skipped else _attempts(
             chunk_task.read_attempts(chunk_task.attempts_log(job["chunks_dir"], first, last))
@@ -107,6 +109,7 @@ def merge(job, chunks, skipped_chunks, frames_skipped, seconds_total):
         "seconds_per_frame": seconds_total / max(written, 1),
         "rays_total": sum(s.get("rays_total", 0) for s in per_frame),
         "frames_skipped": sorted(frames_skipped),
+        "warnings": warnings,
         "per_frame": per_frame,
         "farm": {
             "scheduler": job.get("scheduler") or "local",

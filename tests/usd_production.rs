@@ -141,6 +141,36 @@ fn unsupported_content_is_warned_by_prim_path_and_refused_with_strict() {
         assert_eq!((prim.as_str(), field.as_str()), (wp, wf), "{got:#?}");
         assert!(message.contains(wm), "{prim}: {message}");
     }
+    // kept by the loaded scene, and listed in a render's shot summary
+    let scene = fresco::scene::Scene::load(&path).unwrap();
+    let kept: Vec<(String, String, String)> = scene
+        .warnings
+        .iter()
+        .map(|w| (w.prim.clone(), w.field.clone(), w.message.clone()))
+        .collect();
+    assert_eq!(kept, got);
+    let out_dir = tempfile::tempdir().unwrap();
+    let exr = out_dir.path().join("u.exr");
+    let mut args: Vec<&std::ffi::OsStr> = vec!["render".as_ref(), path.as_os_str()];
+    for a in "--mode mis --spp 1 --res 16x9 --frames 1 --quiet --no-preview -o".split(' ') {
+        args.push(a.as_ref());
+    }
+    args.push(exr.as_os_str());
+    let out = fresco(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out_dir.path().join("u.summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        summary["warnings"].as_array().map(Vec::len),
+        Some(want.len())
+    );
+    assert_eq!(summary["warnings"][0]["prim"], "/World/Sun");
     // on stderr, by prim path; the shot still renders what it can
     let out = fresco(&["inspect".as_ref(), path.as_os_str(), "--json".as_ref()]);
     let stderr = String::from_utf8_lossy(&out.stderr);

@@ -69,6 +69,7 @@ fn base_frame() -> FrameScene {
             xform: constant(DMat4::IDENTITY),
         },
         render_settings: None,
+        warnings: Vec::new(),
     };
     scene.at(0.0)
 }

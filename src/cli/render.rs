@@ -165,6 +165,8 @@ struct Summary<'a> {
     /// Frames `--resume` found already written and did not write again
     /// (absent from `per_frame`).
     frames_skipped: &'a [i64],
+    /// The scene's export warnings, by prim path and field.
+    warnings: &'a [crate::scene::SceneWarning],
     per_frame: &'a [FrameStats],
 }
 
@@ -393,6 +395,7 @@ fn render_frames(
         seconds_per_frame: total / all_stats.len().max(1) as f64,
         rays_total: all_stats.iter().map(|s| s.rays_total).sum(),
         frames_skipped: &skipped,
+        warnings: &scene.warnings,
         per_frame: &all_stats,
     };
     let summary_file = args

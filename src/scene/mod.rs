@@ -44,6 +44,18 @@ pub struct Scene {
     /// The stage's UsdRenderSettings: the default resolution, and the camera
     /// the exporter picked when no other was asked for.
     pub render_settings: Option<RenderSettings>,
+    /// What the exporter warned about (each already printed on stderr);
+    /// the shot summary lists them.
+    pub warnings: Vec<SceneWarning>,
+}
+
+/// One warning of the USD export: what the stage holds that is not rendered
+/// as authored (an unsupported light, an open shutter, a clamped value).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct SceneWarning {
+    pub prim: String,
+    pub field: String,
+    pub message: String,
 }
 
 /// The largest width or height of an image (`--res`, a render settings' `resolution`).

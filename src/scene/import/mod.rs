@@ -19,7 +19,7 @@ use super::samples::{Interpolate, SamplesError, TimeSamples};
 use super::xform::Xform;
 use super::{
     Camera, Deformation, DomeLight, Material, Mesh, PointSample, Prim, RenderSettings, Scene,
-    SceneError, StageInfo, TextureRef, UpAxis, MAX_RESOLUTION,
+    SceneError, SceneWarning, StageInfo, TextureRef, UpAxis, MAX_RESOLUTION,
 };
 use json::{MaterialFile, ScalarSamplesFile, SceneFile, View, XformSamplesFile};
 
@@ -206,6 +206,15 @@ impl Builder<'_> {
             camera,
             dome,
             render_settings,
+            warnings: f
+                .warnings
+                .iter()
+                .map(|w| SceneWarning {
+                    prim: w.prim.clone(),
+                    field: w.field.clone(),
+                    message: w.message.clone(),
+                })
+                .collect(),
         })
     }
 
