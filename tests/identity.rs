@@ -9,6 +9,14 @@
 //! commit message. Digests are of the decoded EXR channels (by name), the PNG
 //! bytes and the stats JSON with every timing field and the code version
 //! (the build's git commit, different at every commit) removed.
+//!
+//! Bit-exact digests hold on one CPU model: on another, the same build can
+//! differ in the last bits of a ray's hit (seen between two machines of one
+//! cloud, in 328 of 513 outputs, the G-buffer normals included; pinning
+//! Embree's ISA did not remove it). The digests therefore carry the
+//! features of the CPU that recorded them (`cpu`); on another CPU the test
+//! says so and checks instead that two renders on this machine agree bit for
+//! bit (run-to-run determinism).
 
 mod common;
 
@@ -118,18 +126,42 @@ fn render_all() -> BTreeMap<String, String> {
     digests
 }
 
+/// The CPU's model and feature flags, as a digest (Linux; empty elsewhere).
+fn cpu_fingerprint() -> String {
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let field = |name: &str| {
+        info.lines()
+            .find(|l| l.starts_with(name))
+            .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+            .unwrap_or_default()
+    };
+    fnv1a(format!("{}|{}", field("model name"), field("flags")).into_bytes())
+}
+
+const CPU_KEY: &str = "cpu";
+
 #[test]
 fn every_mode_matches_the_recorded_digests() {
-    let digests = render_all();
+    let mut digests = render_all();
     if std::env::var_os("FRESCO_BLESS").is_some() {
+        digests.insert(CPU_KEY.into(), cpu_fingerprint());
         std::fs::create_dir_all(golden_path().parent().unwrap()).unwrap();
         let text = serde_json::to_string_pretty(&digests).unwrap();
         std::fs::write(golden_path(), text + "\n").unwrap();
         return;
     }
-    let recorded: BTreeMap<String, String> =
+    let mut recorded: BTreeMap<String, String> =
         serde_json::from_slice(&std::fs::read(golden_path()).expect("tests/golden/identity.json"))
             .unwrap();
+    let recorded_cpu = recorded.remove(CPU_KEY).unwrap_or_default();
+    if recorded_cpu != cpu_fingerprint() {
+        eprintln!(
+            "identity: the digests were recorded on another CPU ({recorded_cpu}, this one {}); \
+             checking run-to-run determinism on this machine instead",
+            cpu_fingerprint()
+        );
+        recorded = render_all();
+    }
     let differ: Vec<String> = recorded
         .keys()
         .chain(digests.keys())
