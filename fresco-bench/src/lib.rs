@@ -10,7 +10,7 @@
 //!    incoherent closest-hit and occlusion rays, one thread and all threads;
 //! 3. every mode that exists ([`Mode::value_variants`], so new modes join
 //!    without edits): `mis` over the spp ladder, the sparse modes over their
-//!    spherical budget N_max; each run timed over repeats (median), its rays counted and its
+//!    `--quality` (named by its N_max = 64 q); each run timed over repeats (median), its rays counted and its
 //!    errors to the reference measured (`metrics::compare`);
 //! 4. frame sequences (`sequence`): every mode over frames 1-24 (quick:
 //!    1-8) with one renderer per run, so `cached` carries its cache; cumulative
@@ -45,6 +45,7 @@ use serde::Serialize;
 
 use fresco::metrics::compare;
 use fresco::output::exr;
+use fresco::render::params::Quality;
 use fresco::render::{Mode, RenderParams, Renderer};
 use fresco::scene::Scene;
 use record::{BenchRun, Budget, Findings};
@@ -363,19 +364,25 @@ fn render_run(
 }
 
 /// The parameters of a `mode` run at `budget`: the bench's resolution and
-/// ladder seed, every other parameter at its default (N_min follows N_max below 8).
+/// ladder seed; a sparse budget N_max = n is the `--quality` whose N_max it
+/// is (q = n / 64), so every budget setting moves with it as it does for a
+/// user; every other parameter at its default.
 pub fn run_params(cfg: &BenchConfig, mode: Mode, budget: Budget) -> RenderParams {
-    let defaults = RenderParams::default();
-    let (spp, n_max) = match budget {
-        Budget::Spp(n) => (n, defaults.points.n_max),
-        Budget::NMax(n) => (defaults.sampling.spp, n),
-        Budget::Default => (defaults.sampling.spp, defaults.points.n_max),
-    };
     let mut p = RenderParams::new(mode, cfg.width, cfg.height);
-    p.sampling.spp = spp;
+    match budget {
+        Budget::Spp(n) => p.sampling.spp = n,
+        Budget::NMax(n) => {
+            // N_max = 64 q, q in [1/8, 64]
+            let q = Quality::new(n.clamp(8, 4096) as f32 / 64.0)
+                .expect("N_max clamped into the quality range");
+            p.quality = q;
+            p.sampling.spp = q.spp();
+            p.points = q.points();
+            p.refine = q.refine();
+        }
+        Budget::Default => {}
+    }
     p.sampling.seed = cfg.seed;
-    p.points.n_max = n_max;
-    p.points.n_min = defaults.points.n_min.min(n_max);
     p
 }
 
@@ -392,8 +399,8 @@ pub fn mode_runs(
 ) -> Result<Vec<BenchRun>, BenchError> {
     let mut out = Vec::new();
     for &mode in modes {
-        // mis over samples per pixel; the sparse modes over their spherical
-        // budget N_max (N_min follows it below 8)
+        // mis over samples per pixel; the sparse modes over their quality
+        // (named by its N_max)
         let budgets: Vec<Budget> = if mode == Mode::Mis {
             cfg.ladder.iter().map(|&n| Budget::Spp(n)).collect()
         } else {
@@ -467,7 +474,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
     for &mode in modes {
         if mode != Mode::Mis {
             report.findings.notes.push(format!(
-                "mode `{}` runs over its spherical budget N_max (twice each ladder spp from 4 up; every other parameter at its default)",
+                "mode `{}` runs over --quality q = N_max / 64 (N_max twice each ladder spp from 4 up; every budget setting follows q, every other parameter at its default)",
                 mode_name(mode)
             ));
         }

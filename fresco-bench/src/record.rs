@@ -16,7 +16,8 @@ use fresco::metrics::ImageError;
 pub enum Budget {
     /// Samples per pixel.
     Spp(u32),
-    /// The sparse modes' spherical budget N_max per radiance point.
+    /// The sparse modes' spherical budget N_max per radiance point, as the
+    /// `--quality` that gives it (q = N_max / 64, every budget with it).
     NMax(u32),
     /// The mode's own defaults (a mode without a samples-per-pixel knob).
     Default,
