@@ -771,7 +771,6 @@ pub fn render_sparse(
     stats.refine = refine(
         &params.refine,
         unchanged,
-        &gb,
         &filter,
         &all,
         &mut rec,

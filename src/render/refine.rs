@@ -116,7 +116,6 @@ pub type ShadeAt<'a> = dyn FnMut(&[usize]) -> Vec<RadiancePoint> + 'a;
 pub fn refine(
     settings: &RefineSettings,
     held: bool,
-    gb: &GBuffer,
     filter: &Filter,
     points: &[RadiancePoint],
     rec: &mut Reconstruction,
@@ -124,6 +123,7 @@ pub fn refine(
     new_points: &mut Vec<RadiancePoint>,
 ) -> RefineStats {
     let mut stats = RefineStats::default();
+    let gb = filter.gbuffer;
     let (w, h) = (gb.width, gb.height);
     let n = w * h;
     let shadeable = gb.pixels.iter().filter(|p| p.shading.is_some()).count();
