@@ -133,6 +133,47 @@ fn damaged_or_foreign_frames_are_rendered_again() {
     assert_complete_and_identical(&s.out, &s.reference);
 }
 
+#[test]
+fn frames_of_other_settings_are_rendered_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, bin) = minimal_scene();
+    let shot = write_scene(dir.path(), &scene, &bin);
+    let out = dir.path().join("out");
+    let render = |extra: &[&str], resume: bool| {
+        let mut cmd = fresco(dir.path());
+        cmd.arg("render").arg(&shot).args([
+            "--mode", "adaptive", "--frames", "1-2", "--res", "32x18", "--quiet",
+        ]);
+        cmd.args(extra).arg("-o").arg(out.join("f.####.exr"));
+        if resume {
+            cmd.arg("--resume");
+        }
+        cmd.stdout(Stdio::piped()).stderr(Stdio::piped());
+        run(cmd)
+    };
+    render(&["--nmax", "16"], false);
+    // the same settings: both frames are finished
+    let same = render(&["--nmax", "16"], true);
+    assert!(
+        same.contains("resume: 2 of 2 frames already written"),
+        "{same}"
+    );
+    // another --nmax (spp, seed and resolution unchanged): rendered again
+    let other = render(&["--nmax", "32"], true);
+    assert!(
+        other.contains("resume: 0 of 2 frames already written"),
+        "{other}"
+    );
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("f.0001.json")).unwrap()).unwrap();
+    assert_eq!(
+        stats["sparse"]["samples_per_point_max"]
+            .as_u64()
+            .map(|n| n <= 32),
+        Some(true)
+    );
+}
+
 /// The temporary files of atomic writes in `dir`.
 fn temporaries(dir: &Path) -> Vec<String> {
     names(dir)

@@ -29,6 +29,10 @@ pub struct StatsRecord<'a> {
     pub stats: &'a FrameStats,
     pub seed: u32,
     pub version: &'static str,
+    /// Every render setting, as a digest: a frame written with another
+    /// `--quality`, `--nmax`, `--fmax`, refinement or cache setting is not
+    /// this command's.
+    pub params_digest: String,
 }
 
 impl<'a> StatsRecord<'a> {
@@ -37,8 +41,21 @@ impl<'a> StatsRecord<'a> {
             stats,
             seed: params.sampling.seed,
             version: CODE_VERSION,
+            params_digest: params_digest(params),
         }
     }
+}
+
+/// FNV-1a (64 bits, stable across builds and toolchains) of the settings'
+/// JSON.
+pub fn params_digest(params: &RenderParams) -> String {
+    let text = serde_json::to_string(params).unwrap_or_default();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
 }
 
 /// The channels of a frame's EXR in `mode`: beauty and AOVs.
@@ -74,6 +91,7 @@ fn stats_match(path: &Path, frame: i64, p: &RenderParams) -> bool {
         ("spp", serde_json::json!(p.sampling.spp)),
         ("seed", serde_json::json!(p.sampling.seed)),
         ("version", serde_json::json!(CODE_VERSION)),
+        ("params_digest", serde_json::json!(params_digest(p))),
     ];
     expected
         .iter()
