@@ -247,18 +247,7 @@ pub fn resolve(cov: &Coverage, radiance: &[Vec3], own: &[Vec3], rgb: &mut [Vec3]
 /// The pixel of the 3x3 neighbourhood of (x, y) nearest to it whose centre
 /// shows `key` (the pixel itself, then its edge neighbours, then corners).
 fn nearest_showing(gb: &GBuffer, x: usize, y: usize, wanted: Key) -> Option<usize> {
-    const ORDER: [(i64, i64); 9] = [
-        (0, 0),
-        (1, 0),
-        (-1, 0),
-        (0, 1),
-        (0, -1),
-        (1, 1),
-        (-1, 1),
-        (1, -1),
-        (-1, -1),
-    ];
-    ORDER.iter().find_map(|&(dx, dy)| {
+    gbuffer::NEIGHBOURHOOD_3X3.iter().find_map(|&(dx, dy)| {
         let (xx, yy) = (x as i64 + dx, y as i64 + dy);
         if xx < 0 || yy < 0 || xx >= gb.width as i64 || yy >= gb.height as i64 {
             return None;

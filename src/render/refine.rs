@@ -34,6 +34,7 @@ use serde::Serialize;
 use crate::integrate::point::RadiancePoint;
 use crate::math::luminance;
 use crate::reconstruct::{estimate, Filter, PointGrid, Reconstruction};
+use crate::shading::gbuffer::NEIGHBOURHOOD_3X3;
 use crate::shading::GBuffer;
 
 /// How far the refinement goes.
@@ -217,7 +218,7 @@ fn neighbourhoods(gb: &GBuffer, failing: &mut [(f32, usize)], refined: &[bool]) 
     for &(_, i) in failing.iter() {
         let (x, y) = ((i as i64) % w, (i as i64) / w);
         // the pixel itself first, then its neighbours
-        for (dx, dy) in NEIGHBOURHOOD {
+        for (dx, dy) in NEIGHBOURHOOD_3X3 {
             let (nx, ny) = (x + dx, y + dy);
             if nx < 0 || ny < 0 || nx >= w || ny >= h {
                 continue;
@@ -232,18 +233,6 @@ fn neighbourhoods(gb: &GBuffer, failing: &mut [(f32, usize)], refined: &[bool]) 
     }
     out
 }
-
-const NEIGHBOURHOOD: [(i64, i64); 9] = [
-    (0, 0),
-    (1, 0),
-    (-1, 0),
-    (0, 1),
-    (0, -1),
-    (1, 1),
-    (-1, 1),
-    (1, -1),
-    (-1, -1),
-];
 
 /// Unrefined pixels whose filter window may hold one of `fresh`.
 fn within_reach(

@@ -35,6 +35,20 @@ pub struct ShadingPoint {
 /// degrees): the footprint of a grazing pixel is long, not infinite.
 pub const MIN_FORESHORTENING: f32 = 0.2;
 
+/// A pixel's 3x3 neighbourhood as offsets, nearest first: the pixel itself,
+/// its edge neighbours, then its corners.
+pub const NEIGHBOURHOOD_3X3: [(i64, i64); 9] = [
+    (0, 0),
+    (1, 0),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (1, 1),
+    (-1, 1),
+    (1, -1),
+    (-1, -1),
+];
+
 impl ShadingPoint {
     /// World size of one pixel on this surface, foreshortened by
     /// `cos_view` = |n . wo| (at most 1 / [`MIN_FORESHORTENING`] times), an
