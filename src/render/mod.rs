@@ -3,10 +3,10 @@
 //! stats. Modes are a closed set (`mis` now; `adaptive` and `cached` follow
 //! the paper's Algorithm 1).
 
-pub mod adaptive;
 pub mod coverage;
 pub mod params;
 pub mod refine;
+pub mod sparse;
 pub mod stats;
 
 pub use params::{Ablations, Mode, RenderParams};
@@ -27,7 +27,7 @@ use crate::scene::{ChangeTracker, Scene};
 use crate::shading::tiles::map_pixels;
 use crate::shading::{RayCounts, World, WorldError};
 use crate::trace::Ray;
-use adaptive::{render_sparse, reuse_unchanged, CacheStep, SparseFrame, Unchanged};
+use sparse::{render_sparse, CacheStep, Reuse, SparseFrame};
 
 /// Anything that stops a render.
 #[derive(Debug, thiserror::Error)]
@@ -313,52 +313,41 @@ impl<'s> Renderer<'s> {
         let settings = self.params.cache;
         let cached = self.params.mode == Mode::Cached;
         let last = self.last.take();
-        let reusable = last.as_ref().filter(|l| {
-            cached
-                && unchanged
-                && self.ablations.reuse_unchanged
-                && l.is_quiet()
-                && cache.all_alive_at(time, &settings)
+        let reuse = Reuse::decide(
+            cached,
+            unchanged,
+            self.ablations.reuse_unchanged,
+            last.as_ref(),
+            &cache,
+            time,
+            &settings,
+        );
+        let ctx = self.point_context(camera, frame);
+        let step = cached.then_some(CacheStep {
+            cache: &mut cache,
+            settings,
+            time,
         });
-        let sparse = match reusable {
-            Some(prev) => reuse_unchanged(prev),
-            None => {
-                let ctx = self.point_context(camera, frame);
-                let step = cached.then_some(CacheStep {
-                    cache: &mut cache,
-                    settings,
-                    time,
-                    unchanged,
-                });
-                // `cached` is stateful anyway: its held frames keep the
-                // environment jitter (and so the G-buffer) of the last
-                // change; `adaptive` stays a function of the frame alone
-                let env_frame = if cached { self.epoch } else { frame };
-                let previous =
-                    last.as_ref()
-                        .filter(|_| cached && unchanged)
-                        .map(|frame| Unchanged {
-                            frame,
-                            same_gbuffer: self.ablations.reuse_unchanged,
-                        });
-                render_sparse(
-                    &self.world,
-                    camera,
-                    &self.params,
-                    &ctx,
-                    env_frame as u32,
-                    previous,
-                    step,
-                )
-            }
-        };
+        // `cached` is stateful anyway: its held frames keep the environment
+        // jitter (and so the G-buffer) of the last change; `adaptive` stays
+        // a function of the frame alone
+        let env_frame = if cached { self.epoch } else { frame };
+        let sparse = render_sparse(
+            &self.world,
+            camera,
+            &self.params,
+            &ctx,
+            env_frame as u32,
+            reuse,
+            step,
+        );
         drop(last);
         self.cache = cache;
         let (w, h) = (self.params.width, self.params.height);
         let mut image = FrameImage::new(w, h);
         let mut nonfinite = 0;
         image.rgb = sparse
-            .rgb
+            .rgb()
             .iter()
             .map(|c| {
                 if c.is_finite() {
@@ -370,7 +359,7 @@ impl<'s> Renderer<'s> {
             })
             .collect();
         let primary: Vec<PrimaryHit> = sparse
-            .gbuffer
+            .gbuffer()
             .pixels
             .iter()
             .map(|p| PrimaryHit {
@@ -380,17 +369,7 @@ impl<'s> Renderer<'s> {
             })
             .collect();
         push_primary_aovs(&mut image, &primary);
-        image
-            .aovs
-            .push(Aov::scalar("density", sparse.density.clone()));
-        image.aovs.push(Aov::scalar("B_S", sparse.b_s.clone()));
-        image.aovs.push(Aov::scalar("spp", sparse.samples.clone()));
-        image.aovs.push(Aov::scalar("shaded", sparse.mask.clone()));
-        if self.params.mode == Mode::Cached {
-            image
-                .aovs
-                .push(Aov::scalar("discard", sparse.discard.clone()));
-        }
+        image.aovs.extend(sparse.aovs(cached));
         let out = (
             image,
             sparse.rays,

@@ -1,0 +1,365 @@
+//! One frame of the sparse modes, as the stages of the paper's Algorithm 1:
+//!
+//! 1. surfaces: G-buffer, per-pixel inputs, boundary sub-samples ([`surfaces`]);
+//! 2. initial uniform radiance points, one per `init_stride`^2 pixels;
+//! 3. reprojection and validation of the cache (`cached`, [`cache_step`]);
+//! 4. statistics, B_S and density, and where new points go ([`statistics`]);
+//! 5. new points where the density is not covered yet;
+//! 6. reconstruction, holes, refinement and boundary pixels ([`reconstruction`]);
+//! 7. the cache update (`cached`).
+//!
+//! Each stage returns a named value; what a later frame may keep of this
+//! one is decided once, from the change set, by [`Reuse::decide`], and the
+//! stages read it from there. Without a cache this is the Durand et al.
+//! 2005-style `adaptive` baseline.
+
+mod cache_step;
+mod points;
+mod reconstruction;
+mod statistics;
+mod surfaces;
+
+use std::time::Instant;
+
+use glam::Vec3;
+
+pub use cache_step::CacheStep;
+
+use super::params::RenderParams;
+use super::stats::{SkipStats, SparseStats};
+use crate::cache::{Cache, CacheSettings};
+use crate::camera::Camera;
+use crate::integrate::point::{PointContext, RadiancePoint};
+use crate::output::Aov;
+use crate::sampling::initial_pixels;
+use crate::shading::{GBuffer, RayCounts, World};
+use cache_step::Reprojected;
+use points::{shade_pixels, Ledger};
+use reconstruction::{reconstruct_frame, Reconstructed, ReconstructionInputs};
+use statistics::{new_point_pixels, Statistics};
+use surfaces::Surfaces;
+
+/// What a frame keeps of the previous one, decided once from the change
+/// set ([`Reuse::decide`]).
+#[derive(Clone, Copy)]
+pub enum Reuse<'p> {
+    /// Something changed (or `adaptive`, which keeps nothing): every stage
+    /// runs.
+    Nothing,
+    /// Nothing changed but the cache is empty: the previous frame's surfaces
+    /// (same scene, camera and environment jitter) are this frame's; every
+    /// other stage runs.
+    Surfaces(&'p SparseFrame),
+    /// Nothing changed and the cache holds entries: no initial or new
+    /// points, the previous frame's statistics and density, and its
+    /// surfaces too when `surfaces`.
+    Statistics {
+        previous: &'p SparseFrame,
+        surfaces: bool,
+    },
+    /// Nothing changed after a quiet frame ([`SparseFrame::is_quiet`]) with
+    /// every entry still alive: the frame is the previous one.
+    Frame(&'p SparseFrame),
+}
+
+impl<'p> Reuse<'p> {
+    /// `unchanged`: the change set is empty and this is not the first frame;
+    /// `keep_work`: the ablation switch (off: an unchanged frame recomputes
+    /// its surfaces and never reuses a whole frame, for the test that says
+    /// reuse changes nothing).
+    pub fn decide(
+        cached: bool,
+        unchanged: bool,
+        keep_work: bool,
+        previous: Option<&'p SparseFrame>,
+        cache: &Cache,
+        time: f64,
+        settings: &CacheSettings,
+    ) -> Reuse<'p> {
+        let Some(previous) = previous.filter(|_| cached && unchanged) else {
+            return Reuse::Nothing;
+        };
+        if keep_work && previous.is_quiet() && cache.all_alive_at(time, settings) {
+            return Reuse::Frame(previous);
+        }
+        match (cache.is_empty(), keep_work) {
+            (false, surfaces) => Reuse::Statistics { previous, surfaces },
+            (true, true) => Reuse::Surfaces(previous),
+            (true, false) => Reuse::Nothing,
+        }
+    }
+
+    /// The previous frame whose surfaces this frame keeps.
+    fn surfaces(self) -> Option<&'p SparseFrame> {
+        match self {
+            Reuse::Surfaces(p)
+            | Reuse::Statistics {
+                previous: p,
+                surfaces: true,
+            } => Some(p),
+            _ => None,
+        }
+    }
+
+    /// Whether no point is placed anew (stages 2, 4 and 5 keep what the
+    /// cache and the previous frame hold).
+    fn statistics(self) -> Option<&'p SparseFrame> {
+        match self {
+            Reuse::Statistics { previous, .. } => Some(previous),
+            _ => None,
+        }
+    }
+}
+
+/// What a sparse frame produces: every stage's value, and the per-pixel
+/// layers the AOVs show.
+#[derive(Clone)]
+pub struct SparseFrame {
+    surfaces: Surfaces,
+    statistics: Statistics,
+    reconstructed: Reconstructed,
+    /// Spherical sample count at pixels holding a new point (0 elsewhere).
+    samples: Vec<f32>,
+    /// 1 where a new point was shaded, 2 where a reused point sits, 0 elsewhere.
+    mask: Vec<f32>,
+    /// Discard reason code (`DiscardReason::code`, 0 none) where a cached point landed and failed.
+    discard: Vec<f32>,
+    pub rays: RayCounts,
+    pub stats: SparseStats,
+    /// The per-point and per-pixel counters of the frame's `skips`.
+    pub skips: SkipStats,
+}
+
+impl SparseFrame {
+    /// An unchanged `cached` frame that shaded nothing and left the cache
+    /// as it found it (no discard, no merge, no insertion): the next
+    /// unchanged frame would compute everything it did again, bit for bit,
+    /// except the environment pixels' jitter (see [`SparseFrame::again`]).
+    pub fn is_quiet(&self) -> bool {
+        let s = &self.stats;
+        s.points_initial + s.points_new + s.points_holes + s.points_refined == 0
+            && s.cache
+                .as_ref()
+                .is_some_and(|c| c.unchanged_frame && c.discards.total() == 0 && c.merged == 0)
+    }
+
+    /// This frame again, for an unchanged frame after a quiet one
+    /// ([`Reuse::Frame`]): the G-buffer (same scene, same camera,
+    /// environment jitter seeded by the last frame that changed),
+    /// validation, density and reconstruction would repeat it bit for bit,
+    /// so nothing is traced or shaded (a test checks it against the full
+    /// path).
+    pub fn again(&self) -> SparseFrame {
+        let mut out = self.clone();
+        out.rays = RayCounts::default();
+        out.surfaces.gbuffer.rays = RayCounts::default();
+        let s = &mut out.stats;
+        s.seconds_gbuffer = 0.0;
+        s.seconds_initial = 0.0;
+        s.seconds_density = 0.0;
+        s.seconds_shade = 0.0;
+        s.seconds_reconstruct = 0.0;
+        s.seconds_cache = 0.0;
+        out.skips = SkipStats {
+            mirror_pixels: self.skips.mirror_pixels,
+            frame_reused: true,
+            ..SkipStats::default()
+        };
+        out
+    }
+
+    /// The frame's colour (texture factor applied), in scanline order.
+    pub fn rgb(&self) -> &[Vec3] {
+        &self.reconstructed.rgb
+    }
+
+    pub fn gbuffer(&self) -> &GBuffer {
+        &self.surfaces.gbuffer
+    }
+
+    /// The sparse modes' AOVs: `density`, `B_S`, `spp`, `shaded`, and in
+    /// `cached` `discard`.
+    pub fn aovs(&self, cached: bool) -> Vec<Aov> {
+        let mut aovs = vec![
+            Aov::scalar("density", self.statistics.density.clone()),
+            Aov::scalar("B_S", self.statistics.b_s.clone()),
+            Aov::scalar("spp", self.samples.clone()),
+            Aov::scalar("shaded", self.mask.clone()),
+        ];
+        if cached {
+            aovs.push(Aov::scalar("discard", self.discard.clone()));
+        }
+        aovs
+    }
+}
+
+/// Renders one sparse frame (with the cache's step in `cached` mode).
+/// `env_frame` seeds the environment pixels' jitter: the frame, or in
+/// `cached` the last frame whose scene or camera changed, so that a held
+/// frame's sky does not flicker (and an unchanged frame can be reused
+/// whole, [`Reuse::Frame`]).
+pub fn render_sparse(
+    world: &World,
+    camera: &Camera,
+    params: &RenderParams,
+    ctx: &PointContext,
+    env_frame: u32,
+    reuse: Reuse,
+    mut cache: Option<CacheStep>,
+) -> SparseFrame {
+    if let Reuse::Frame(previous) = reuse {
+        return previous.again();
+    }
+    let (w, h) = (camera.width, camera.height);
+    let n = w * h;
+    let mut ledger = Ledger {
+        rays: RayCounts::default(),
+        stats: SparseStats {
+            pixels_total: n,
+            ..Default::default()
+        },
+        skips: SkipStats::default(),
+    };
+
+    // 1. surfaces
+    let t0 = Instant::now();
+    let kept_surfaces = reuse.surfaces();
+    let surfaces = match kept_surfaces {
+        Some(prev) => prev.surfaces.clone(),
+        None => Surfaces::trace(world, camera, params, env_frame, &mut ledger.rays),
+    };
+    let gb = &surfaces.gbuffer;
+    ledger.stats.pixels_shadeable = surfaces.shadeable();
+    ledger.stats.seconds_gbuffer = t0.elapsed().as_secs_f64();
+    ledger.skips.mirror_pixels = gb.pixels.iter().filter(|p| p.through_mirror).count();
+
+    // 2. initial uniform points (density B_min = 1 / stride^2); a frame
+    // that holds its statistics needs none
+    let t1 = Instant::now();
+    let held = reuse.statistics();
+    let stride = params.sampling.init_stride.max(1);
+    let init_density = 1.0 / (stride * stride) as f32;
+    let init: Vec<usize> = match held {
+        Some(_) => Vec::new(),
+        None => initial_pixels(w, h, stride, params.sampling.seed, ctx.frame as i64)
+            .into_iter()
+            .map(|(x, y)| y * w + x)
+            .collect(),
+    };
+    let info = &surfaces.info;
+    let mut points =
+        shade_pixels(ctx, gb, &init, &vec![init_density; n], info, None, 0).account(&mut ledger);
+    ledger.stats.points_initial = points.len();
+    ledger.stats.seconds_initial = t1.elapsed().as_secs_f64();
+
+    // 3. reprojection and validation of the cache
+    let t_cache = Instant::now();
+    let reprojected = match cache.as_mut() {
+        Some(step) => cache_step::reproject(step, world, camera, gb, &points, stride),
+        None => Reprojected::default(),
+    };
+    ledger.skips.angular_tests_skipped = reprojected.angular_tests_skipped;
+    ledger.stats.cache = reprojected.stats.clone();
+    let reused = &reprojected.points[..];
+    ledger.stats.seconds_cache = t_cache.elapsed().as_secs_f64();
+
+    // 4. statistics, bandwidth and density per pixel; a frame that holds
+    // them keeps the previous frame's: nothing they depend on moved, and
+    // recomputing them from the reused points alone (the previous frame had
+    // its initial points) would shift the filter's features and open holes
+    // in a frame that has nothing new to say
+    let t2 = Instant::now();
+    let mut known: Vec<RadiancePoint> = points.clone();
+    known.extend_from_slice(reused);
+    let statistics = match held {
+        Some(prev) => prev.statistics.clone(),
+        None => Statistics::measure(gb, ctx, params, camera, info, &known, stride),
+    };
+    let new_pixels = match held {
+        Some(_) => Vec::new(),
+        None => new_point_pixels(
+            gb,
+            &statistics.density,
+            &known,
+            params.sampling.seed,
+            ctx.frame as i64,
+        ),
+    };
+    ledger.stats.seconds_density = t2.elapsed().as_secs_f64();
+
+    // 5. new points where the density is not covered yet
+    let t3 = Instant::now();
+    let new_points = shade_pixels(
+        ctx,
+        gb,
+        &new_pixels,
+        &statistics.density,
+        info,
+        Some(&statistics.upsampled),
+        0,
+    )
+    .account(&mut ledger);
+    ledger.stats.points_new = new_points.len();
+    points.extend(new_points);
+    ledger.stats.seconds_shade = t3.elapsed().as_secs_f64();
+
+    // 6. reconstruction, holes, refinement, boundary pixels
+    let t4 = Instant::now();
+    let reconstructed = reconstruct_frame(
+        &ReconstructionInputs {
+            ctx,
+            params,
+            surfaces: &surfaces,
+            statistics: &statistics,
+            reused,
+            env_frame,
+            held: held.is_some(),
+            kept_edges: kept_surfaces.map(|p| &p.reconstructed.edge_radiance[..]),
+        },
+        &mut points,
+        &mut ledger,
+    );
+    ledger.stats.seconds_reconstruct = t4.elapsed().as_secs_f64();
+
+    let mut samples = vec![0.0f32; n];
+    let mut mask = vec![0.0f32; n];
+    for p in reused {
+        mask[p.pixel as usize] = 2.0;
+    }
+    for p in &points {
+        samples[p.pixel as usize] = p.samples as f32;
+        mask[p.pixel as usize] = 1.0;
+    }
+    let stats = &mut ledger.stats;
+    let shaded = points.len();
+    stats.points_reused = reused.len();
+    stats.shaded_fraction = (shaded + stats.points_edge) as f64 / n.max(1) as f64;
+    stats.samples_per_point_mean =
+        points.iter().map(|p| p.samples as f64).sum::<f64>() / shaded.max(1) as f64;
+    stats.samples_per_point_max = points.iter().map(|p| p.samples).max().unwrap_or(0);
+    stats.mean_density = statistics.mean_density(gb);
+    let mut discard = vec![0.0f32; n];
+    for (pixel, reason) in &reprojected.discard_map {
+        discard[*pixel as usize] = reason.code() as f32;
+    }
+
+    // 7. the cache update
+    if let Some(step) = cache.as_mut() {
+        let t = Instant::now();
+        if let Some(cs) = stats.cache.as_mut() {
+            cache_step::update(step, world, &points, reused.len(), held.is_some(), cs);
+        }
+        stats.seconds_cache += t.elapsed().as_secs_f64();
+    }
+    SparseFrame {
+        surfaces,
+        statistics,
+        reconstructed,
+        samples,
+        mask,
+        discard,
+        rays: ledger.rays,
+        stats: ledger.stats,
+        skips: ledger.skips,
+    }
+}

@@ -1,0 +1,235 @@
+//! Stage 4 of a sparse frame: the visibility statistics of the known points
+//! (initial and reused) upsampled to every pixel, the screen-space
+//! bandwidth B_S of each pixel (eq. 7-8) and its density (section 7), and
+//! the pixels where rejection sampling asks for a new point because the
+//! known points do not cover the density yet.
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use super::surfaces::PixelInfo;
+use crate::camera::Camera;
+use crate::frequency::{occluded_bandwidths, pixel_density, ChainInputs, ChainParams};
+use crate::integrate::point::{light_bandwidth, PointContext, RadiancePoint};
+use crate::material::cone::brdf_cone;
+use crate::reconstruct::{PixelFeatures, PointGrid};
+use crate::render::params::RenderParams;
+use crate::sampling::{covered_density, rejection_sample};
+use crate::shading::{shading_frame, GBuffer, ShadingPoint};
+
+/// What stage 4 gives per pixel: the upsampled statistics, B_S and the
+/// density (points per pixel asked for).
+#[derive(Clone)]
+pub(super) struct Statistics {
+    pub upsampled: Vec<Upsampled>,
+    pub b_s: Vec<f32>,
+    pub density: Vec<f32>,
+}
+
+impl Statistics {
+    /// Upsamples the statistics of the `known` points and derives B_S and
+    /// the density from them.
+    pub fn measure(
+        gb: &GBuffer,
+        ctx: &PointContext,
+        params: &RenderParams,
+        camera: &Camera,
+        info: &[PixelInfo],
+        known: &[RadiancePoint],
+        stride: usize,
+    ) -> Statistics {
+        let (upsampled, b_s, density) =
+            pixel_statistics(gb, ctx, params, camera, info, known, stride);
+        Statistics {
+            upsampled,
+            b_s,
+            density,
+        }
+    }
+
+    /// Mean density over the pixels with a surface.
+    pub fn mean_density(&self, gb: &GBuffer) -> f64 {
+        let shadeable: Vec<f32> = self
+            .density
+            .iter()
+            .zip(&gb.pixels)
+            .filter(|(_, p)| p.shading.is_some())
+            .map(|(d, _)| *d)
+            .collect();
+        shadeable.iter().map(|&d| d as f64).sum::<f64>() / shadeable.len().max(1) as f64
+    }
+}
+
+/// The pixels (with a surface, holding no known point) where rejection
+/// sampling asks for a new point: the density is not covered yet by the
+/// `known` points, each standing for its own density around its pixel.
+pub(super) fn new_point_pixels(
+    gb: &GBuffer,
+    density: &[f32],
+    known: &[RadiancePoint],
+    seed: u32,
+    frame: i64,
+) -> Vec<usize> {
+    let (w, h) = (gb.width, gb.height);
+    let mut taken = vec![false; w * h];
+    for p in known {
+        taken[p.pixel as usize] = true;
+    }
+    let covered = covered_density(
+        w,
+        h,
+        known.iter().map(|p| {
+            (
+                Vec2::new(
+                    (p.pixel as usize % w) as f32 + 0.5,
+                    (p.pixel as usize / w) as f32 + 0.5,
+                ),
+                p.density,
+            )
+        }),
+    );
+    rejection_sample(density, &covered, seed, frame)
+        .into_iter()
+        .filter(|&i| !taken[i] && gb.pixels[i].shading.is_some())
+        .collect()
+}
+
+/// Visibility statistics at a pixel, bilaterally upsampled from points.
+#[derive(Clone, Copy, Default)]
+pub(super) struct Upsampled {
+    pub features: PixelFeatures,
+    /// Occlusion ratio around the pixel (NaN: no point near).
+    pub occlusion: f32,
+    pub inv_t_min: f32,
+}
+
+pub(super) fn upsample(
+    gb: &GBuffer,
+    grid: &PointGrid,
+    points: &[RadiancePoint],
+    i: usize,
+    radius: usize,
+) -> Upsampled {
+    let none = Upsampled {
+        occlusion: f32::NAN,
+        ..Upsampled::default()
+    };
+    let Some(sp) = &gb.pixels[i].shading else {
+        return none;
+    };
+    let (x, y) = (i % gb.width, i / gb.width);
+    let (mut wsum, mut mu, mut sv, mut inv_t, mut ratio) =
+        (0.0f32, Vec3::ZERO, 0.0f32, 0.0f32, 0.0f32);
+    // relative to the distance from the eye: the world origin is no scale
+    let scale = sp.distance.max(1e-30);
+    for id in grid.around(x, y, radius) {
+        let p = &points[id as usize];
+        if p.group != sp.group() {
+            continue;
+        }
+        let (px, py) = (
+            (p.pixel as usize % gb.width) as f32,
+            (p.pixel as usize / gb.width) as f32,
+        );
+        let d2 = (px - x as f32).powi(2) + (py - y as f32).powi(2);
+        let r = radius as f32 * 0.5;
+        let w_screen = (-0.5 * d2 / (r * r)).exp();
+        let w_normal = p.n.dot(sp.surface.ns).max(0.0).powi(8);
+        let w_depth = (-((p.p - sp.surface.p).length() / scale * 20.0).powi(2)).exp();
+        let w = w_screen * w_normal * w_depth.max(1e-3);
+        wsum += w;
+        mu += p.mu_v * w;
+        sv += p.sigma_v * w;
+        ratio += p.occlusion_ratio * w;
+        // occluders that block little light barely change the radiance:
+        // they count in proportion to the share of light they block
+        inv_t += if p.t_min.is_finite() && p.t_min > 0.0 {
+            w * p.blocked / p.t_min
+        } else {
+            0.0
+        };
+    }
+    if wsum <= 0.0 {
+        return none;
+    }
+    Upsampled {
+        occlusion: ratio / wsum,
+        features: PixelFeatures {
+            mu_v: (mu / wsum).normalize_or_zero(),
+            sigma_v: sv / wsum,
+            spacing: 0.0,
+        },
+        inv_t_min: inv_t / wsum,
+    }
+}
+
+/// The screen-space bandwidth B_S (eq. 7-8) of a pixel's shading point.
+fn screen_bandwidth(ctx: &PointContext, sp: &ShadingPoint, curvature: f32, t_min: f64) -> f64 {
+    let s = &sp.surface;
+    let bsdf = &ctx.world.bsdfs[s.material];
+    let frame = shading_frame(s, sp.wo);
+    let cone = brdf_cone(bsdf, frame.n, sp.wo);
+    let chain = ChainParams::new(ChainInputs {
+        light_bandwidth: light_bandwidth(ctx, &cone),
+        cos_theta_i: frame.n.dot(cone.mu).abs() as f64,
+        cos_theta_v: frame.n.dot(sp.wo).abs() as f64,
+        curvature: curvature as f64,
+        eye_distance: sp.distance as f64,
+        t_min,
+        bandlimit: cone.bandlimit as f64,
+    })
+    .value;
+    occluded_bandwidths(&chain).screen
+}
+
+/// Per pixel: the visibility statistics upsampled from `known` points, the
+/// screen bandwidth B_S (eq. 7-8) and its density (section 7).
+fn pixel_statistics(
+    gb: &GBuffer,
+    ctx: &PointContext,
+    params: &RenderParams,
+    camera: &Camera,
+    info: &[PixelInfo],
+    known: &[RadiancePoint],
+    stride: usize,
+) -> (Vec<Upsampled>, Vec<f32>, Vec<f32>) {
+    let (w, h) = (camera.width, camera.height);
+    let n = w * h;
+    let grid = PointGrid::new(w, h, known);
+    let up: Vec<Upsampled> = (0..n)
+        .into_par_iter()
+        .map(|i| upsample(gb, &grid, known, i, 2 * stride))
+        .collect();
+    let (fov_x, fov_y) = camera.fov();
+    let b_s: Vec<f32> = (0..n)
+        .into_par_iter()
+        .map(|i| match &gb.pixels[i].shading {
+            Some(sp) => {
+                let t_min = if up[i].inv_t_min > 0.0 {
+                    1.0 / up[i].inv_t_min as f64
+                } else {
+                    ctx.t_min_unoccluded
+                };
+                screen_bandwidth(ctx, sp, info[i].curvature, t_min) as f32
+            }
+            None => 0.0,
+        })
+        .collect();
+    let density: Vec<f32> = (0..n)
+        .map(|i| match gb.pixels[i].shading {
+            Some(_) => {
+                pixel_density(
+                    b_s[i] as f64,
+                    fov_x,
+                    fov_y,
+                    w as u32,
+                    h as u32,
+                    params.filter.f_max as f64,
+                )
+                .value as f32
+            }
+            None => 0.0,
+        })
+        .collect();
+    (up, b_s, density)
+}

@@ -1,0 +1,200 @@
+//! Stage 1 of a sparse frame: the surfaces every pixel shows. The G-buffer
+//! (`shading::gbuffer`), the per-pixel frequency inputs read off it
+//! (curvature, area-averaged texture factor, world footprint) and the
+//! boundary pixels' sub-pixel rays (`render::coverage`). They depend on the
+//! scene, the camera and the environment jitter's seed only, so a frame
+//! whose three are the previous frame's keeps them.
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use crate::camera::Camera;
+use crate::math::sampler::Sampler;
+use crate::render::coverage::{self, Coverage};
+use crate::render::params::RenderParams;
+use crate::shading::dimension::AREA_JITTER;
+use crate::shading::{gbuffer, GBuffer, RayCounts, ShadingPoint, World};
+
+/// What stage 1 gives: the G-buffer, the inputs read off it and the
+/// boundary pixels' sub-pixel rays.
+#[derive(Clone)]
+pub(super) struct Surfaces {
+    pub gbuffer: GBuffer,
+    pub info: Vec<PixelInfo>,
+    pub coverage: Coverage,
+}
+
+impl Surfaces {
+    /// Traces the G-buffer, the texture rays and the boundary sub-samples
+    /// (their rays added to `rays`). `env_frame` seeds the environment
+    /// pixels' and the sub-samples' jitter.
+    pub fn trace(
+        world: &World,
+        camera: &Camera,
+        params: &RenderParams,
+        env_frame: u32,
+        rays: &mut RayCounts,
+    ) -> Surfaces {
+        let gbuffer = gbuffer::build(
+            world,
+            camera,
+            params.sampling.spp,
+            params.sampling.seed,
+            env_frame,
+        );
+        rays.add(&gbuffer.rays);
+        let info = pixel_inputs(world, camera, params, env_frame, &gbuffer, rays);
+        let edges = if params.sampling.coverage {
+            coverage::boundary_pixels(&gbuffer)
+        } else {
+            Vec::new()
+        };
+        let coverage = coverage::trace(
+            world,
+            camera,
+            &gbuffer,
+            &edges,
+            params.sampling.spp,
+            params.sampling.seed,
+            env_frame,
+            rays,
+        );
+        Surfaces {
+            gbuffer,
+            info,
+            coverage,
+        }
+    }
+
+    /// Pixels with a surface to shade.
+    pub fn shadeable(&self) -> usize {
+        self.gbuffer
+            .pixels
+            .iter()
+            .filter(|p| p.shading.is_some())
+            .count()
+    }
+}
+
+/// Per-pixel frequency inputs computed once from the G-buffer.
+#[derive(Clone, Copy, Default)]
+pub(super) struct PixelInfo {
+    pub curvature: f32,
+    pub texture: Vec3,
+    /// World size of one pixel at the shading point (for the filter spacing).
+    pub footprint: f32,
+}
+
+/// Screen-space curvature estimate (section 7): the largest |dn| / |dp|
+/// between a pixel and its neighbours of the same group, signed positive
+/// where normals diverge (convex).
+fn curvature(gb: &GBuffer, x: usize, y: usize) -> f32 {
+    let Some(c) = &gb.at(x, y).shading else {
+        return 0.0;
+    };
+    let mut best = 0.0f32;
+    for (dx, dy) in [(1i64, 0i64), (0, 1), (-1, 0), (0, -1)] {
+        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+        if nx < 0 || ny < 0 || nx >= gb.width as i64 || ny >= gb.height as i64 {
+            continue;
+        }
+        let Some(o) = &gb.at(nx as usize, ny as usize).shading else {
+            continue;
+        };
+        if o.group() != c.group() {
+            continue;
+        }
+        let dp = o.surface.p - c.surface.p;
+        let dn = o.surface.ns - c.surface.ns;
+        let len = dp.length();
+        if len > 0.0 {
+            let k = dn.length() / len * dn.dot(dp).signum();
+            if k.abs() > best.abs() && k.is_finite() {
+                best = k;
+            }
+        }
+    }
+    best
+}
+
+/// The texture factor of a pixel (section 6: multiplied after the filter),
+/// averaged over `samples` jittered camera rays that hit the pixel's group,
+/// as `mis` averages texture x radiance per camera sample: the centre's
+/// value alone aliases every texture edge at any budget. Untextured
+/// materials cost nothing.
+fn pixel_texture(
+    world: &World,
+    camera: &Camera,
+    sp: &ShadingPoint,
+    pixel: usize,
+    samples: u32,
+    sampler: Sampler,
+    rays: &mut RayCounts,
+) -> Vec3 {
+    if world.textures[sp.surface.material].is_none() || samples <= 1 {
+        return world.texture(&sp.surface);
+    }
+    let w = camera.width;
+    let corner = Vec2::new((pixel % w) as f32, (pixel / w) as f32);
+    let (mut sum, mut count) = (Vec3::ZERO, 0u32);
+    for k in 0..samples {
+        let raster = corner + sampler.get_2d(k, AREA_JITTER);
+        if let Some(hit) = gbuffer::pixel(world, camera, raster, rays).shading {
+            if hit.group() == sp.group() && hit.surface.material == sp.surface.material {
+                sum += world.texture(&hit.surface);
+                count += 1;
+            }
+        }
+    }
+    if count == 0 {
+        world.texture(&sp.surface)
+    } else {
+        sum / count as f32
+    }
+}
+
+/// Per pixel, from the G-buffer: curvature, the area-averaged texture
+/// factor (its camera rays added to `rays`) and the world footprint.
+fn pixel_inputs(
+    world: &World,
+    camera: &Camera,
+    params: &RenderParams,
+    env_frame: u32,
+    gb: &GBuffer,
+    rays: &mut RayCounts,
+) -> Vec<PixelInfo> {
+    let w = camera.width;
+    let n = w * camera.height;
+    let info_rays: Vec<(PixelInfo, RayCounts)> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let Some(sp) = &gb.pixels[i].shading else {
+                return (PixelInfo::default(), RayCounts::default());
+            };
+            let footprint = camera.pixel_angle() * sp.distance;
+            let mut texture_rays = RayCounts::default();
+            let texture = pixel_texture(
+                world,
+                camera,
+                sp,
+                i,
+                params.sampling.spp,
+                Sampler::new(params.sampling.seed, env_frame, i as u32),
+                &mut texture_rays,
+            );
+            let info = PixelInfo {
+                curvature: curvature(gb, i % w, i / w),
+                texture,
+                footprint,
+            };
+            (info, texture_rays)
+        })
+        .collect();
+    info_rays
+        .iter()
+        .map(|(info, r)| {
+            rays.add(r);
+            *info
+        })
+        .collect()
+}
