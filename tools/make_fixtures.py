@@ -562,8 +562,8 @@ def write(stage, name, written):
 # Shots
 
 
-def shot_helico():
-    stage = new_stage()
+def shot_helico(end=24):
+    stage = new_stage(end=end)
     F = frames(stage)
     ground_diffuse = add_material(stage, "GroundDiffuse", (0.35, 0.42, 0.3), roughness=0.9)
     ground_metal = add_material(stage, "GroundMetal", (0.8, 0.8, 0.82), roughness=0.3, metallic=1.0)
@@ -825,6 +825,9 @@ def shot_glossy():
 
 SHOTS = [
     ("helico.usda", shot_helico),
+    # the rotor spins for 240 frames under a static camera: the long-shot
+    # benchmark of the cache's per-frame cost
+    ("helico_long.usda", lambda: shot_helico(end=240)),
     ("killeroo.usda", shot_killeroo),
     ("car.usda", shot_car),
     ("static.usda", shot_static),

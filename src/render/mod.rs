@@ -10,7 +10,9 @@ pub mod sparse;
 pub mod stats;
 
 pub use params::{Ablations, Mode, RenderParams};
-pub use stats::{CacheFrameStats, CommitReport, FrameStats, SkipStats, SparseStats, StageSeconds};
+pub use stats::{
+    CacheFrameStats, CommitReport, FrameStats, SkipStats, SparseStats, StageReport, StageSeconds,
+};
 
 use std::time::Instant;
 

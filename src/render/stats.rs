@@ -157,6 +157,34 @@ pub struct SparseStats {
     /// The cache's frame (mode `cached` only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cache: Option<CacheFrameStats>,
+    /// Every stage of the frame, in the order it ran (the `seconds_*`
+    /// fields above are their sums, kept for readers of older stats).
+    pub stages: Vec<StageReport>,
+}
+
+/// One stage of a sparse frame: its seconds, the rays it traced and how
+/// much it produced.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct StageReport {
+    pub name: &'static str,
+    pub seconds: f64,
+    pub rays: u64,
+    /// What the stage produced: pixels with a surface (`surfaces`), points
+    /// shaded (`initial`, `new`, `reconstruction`: holes, refinement and
+    /// boundary points), entries reused (`reprojection`), pixels asked for a
+    /// new point (`density`), entries stored (`cache_update`).
+    pub count: usize,
+}
+
+impl SparseStats {
+    /// Seconds of the stages named `names`.
+    pub fn seconds_of(&self, names: &[&str]) -> f64 {
+        self.stages
+            .iter()
+            .filter(|s| names.contains(&s.name))
+            .map(|s| s.seconds)
+            .sum()
+    }
 }
 
 /// What the cache did in one frame.

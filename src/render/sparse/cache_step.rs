@@ -76,7 +76,8 @@ pub(super) fn reproject(
 }
 
 /// Stores the frame's newly shaded `points` and fills in the cache's
-/// stats; `reused`: how many points the frame reused.
+/// stats; `reused`: how many points the frame reused. Returns how many
+/// were stored.
 pub(super) fn update(
     step: &mut CacheStep,
     world: &World,
@@ -84,7 +85,7 @@ pub(super) fn update(
     reused: usize,
     unchanged: bool,
     stats: &mut CacheFrameStats,
-) {
+) -> usize {
     let frame = world
         .frame
         .as_ref()
@@ -98,4 +99,5 @@ pub(super) fn update(
     stats.bytes_per_entry = crate::cache::ENTRY_BYTES;
     stats.per_prim = c.per_prim;
     stats.unchanged_frame = unchanged;
+    stored
 }

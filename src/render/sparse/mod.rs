@@ -26,7 +26,7 @@ use glam::Vec3;
 pub use cache_step::CacheStep;
 
 use super::params::RenderParams;
-use super::stats::{SkipStats, SparseStats};
+use super::stats::{SkipStats, SparseStats, StageReport};
 use crate::cache::{Cache, CacheSettings};
 use crate::camera::Camera;
 use crate::integrate::point::{PointContext, RadiancePoint};
@@ -154,6 +154,7 @@ impl SparseFrame {
         out.rays = RayCounts::default();
         out.surfaces.gbuffer.rays = RayCounts::default();
         let s = &mut out.stats;
+        s.stages.clear();
         s.seconds_gbuffer = 0.0;
         s.seconds_initial = 0.0;
         s.seconds_density = 0.0;
@@ -193,6 +194,74 @@ impl SparseFrame {
     }
 }
 
+/// Times the frame's stages and counts what they traced and produced (the
+/// stats' `stages`): a stage joins the stats by running through
+/// [`StageClock::run`].
+struct StageClock {
+    reports: Vec<StageReport>,
+}
+
+/// How much a stage's value holds, for its [`StageReport::count`].
+trait StageValue {
+    fn count(&self) -> usize;
+}
+
+impl StageValue for Surfaces {
+    fn count(&self) -> usize {
+        self.shadeable()
+    }
+}
+
+impl StageValue for Vec<RadiancePoint> {
+    fn count(&self) -> usize {
+        self.len()
+    }
+}
+
+impl StageValue for (Statistics, Vec<usize>) {
+    fn count(&self) -> usize {
+        self.1.len()
+    }
+}
+
+impl StageValue for Reprojected {
+    fn count(&self) -> usize {
+        self.points.len()
+    }
+}
+
+impl StageValue for Reconstructed {
+    fn count(&self) -> usize {
+        self.shaded
+    }
+}
+
+impl StageValue for usize {
+    fn count(&self) -> usize {
+        *self
+    }
+}
+
+impl StageClock {
+    fn run<T: StageValue>(
+        &mut self,
+        name: &'static str,
+        ledger: &mut Ledger,
+        stage: impl FnOnce(&mut Ledger) -> T,
+    ) -> T {
+        let start = Instant::now();
+        let rays = ledger.rays.total();
+        let value = stage(ledger);
+        self.reports.push(StageReport {
+            name,
+            seconds: start.elapsed().as_secs_f64(),
+            rays: ledger.rays.total() - rays,
+            count: value.count(),
+        });
+        value
+    }
+}
+
 /// Renders one sparse frame (with the cache's step in `cached` mode).
 /// `env_frame` seeds the environment pixels' jitter: the frame, or in
 /// `cached` the last frame whose scene or camera changed, so that a held
@@ -220,106 +289,99 @@ pub fn render_sparse(
         },
         skips: SkipStats::default(),
     };
-
-    // 1. surfaces
-    let t0 = Instant::now();
+    let mut clock = StageClock {
+        reports: Vec::new(),
+    };
+    let held = reuse.statistics();
     let kept_surfaces = reuse.surfaces();
-    let surfaces = match kept_surfaces {
+    let stride = params.sampling.init_stride.max(1);
+
+    let surfaces = clock.run("surfaces", &mut ledger, |ledger| match kept_surfaces {
         Some(prev) => prev.surfaces.clone(),
         None => Surfaces::trace(world, camera, params, env_frame, &mut ledger.rays),
-    };
+    });
     let gb = &surfaces.gbuffer;
+    let info = &surfaces.info;
     ledger.stats.pixels_shadeable = surfaces.shadeable();
-    ledger.stats.seconds_gbuffer = t0.elapsed().as_secs_f64();
     ledger.skips.mirror_pixels = gb.pixels.iter().filter(|p| p.through_mirror).count();
 
-    // 2. initial uniform points (density B_min = 1 / stride^2); a frame
-    // that holds its statistics needs none
-    let t1 = Instant::now();
-    let held = reuse.statistics();
-    let stride = params.sampling.init_stride.max(1);
-    let init_density = 1.0 / (stride * stride) as f32;
-    let init: Vec<usize> = match held {
-        Some(_) => Vec::new(),
-        None => initial_pixels(w, h, stride, params.sampling.seed, ctx.frame as i64)
-            .into_iter()
-            .map(|(x, y)| y * w + x)
-            .collect(),
-    };
-    let info = &surfaces.info;
-    let mut points =
-        shade_pixels(ctx, gb, &init, &vec![init_density; n], info, None, 0).account(&mut ledger);
+    // initial uniform points (density B_min = 1 / stride^2); a frame that
+    // holds its statistics needs none
+    let mut points = clock.run("initial", &mut ledger, |ledger| {
+        let init: Vec<usize> = match held {
+            Some(_) => Vec::new(),
+            None => initial_pixels(w, h, stride, params.sampling.seed, ctx.frame as i64)
+                .into_iter()
+                .map(|(x, y)| y * w + x)
+                .collect(),
+        };
+        let init_density = 1.0 / (stride * stride) as f32;
+        shade_pixels(ctx, gb, &init, &vec![init_density; n], info, None, 0).account(ledger)
+    });
     ledger.stats.points_initial = points.len();
-    ledger.stats.seconds_initial = t1.elapsed().as_secs_f64();
 
-    // 3. reprojection and validation of the cache
-    let t_cache = Instant::now();
-    let reprojected = match cache.as_mut() {
+    let reprojected = clock.run("reprojection", &mut ledger, |_| match cache.as_mut() {
         Some(step) => cache_step::reproject(step, world, camera, gb, &points, stride),
         None => Reprojected::default(),
-    };
+    });
     ledger.skips.angular_tests_skipped = reprojected.angular_tests_skipped;
     ledger.stats.cache = reprojected.stats.clone();
     let reused = &reprojected.points[..];
-    ledger.stats.seconds_cache = t_cache.elapsed().as_secs_f64();
 
-    // 4. statistics, bandwidth and density per pixel; a frame that holds
-    // them keeps the previous frame's: nothing they depend on moved, and
+    // statistics, bandwidth and density per pixel; a frame that holds them
+    // keeps the previous frame's: nothing they depend on moved, and
     // recomputing them from the reused points alone (the previous frame had
     // its initial points) would shift the filter's features and open holes
     // in a frame that has nothing new to say
-    let t2 = Instant::now();
     let mut known: Vec<RadiancePoint> = points.clone();
     known.extend_from_slice(reused);
-    let statistics = match held {
-        Some(prev) => prev.statistics.clone(),
-        None => Statistics::measure(gb, ctx, params, camera, info, &known, stride),
-    };
-    let new_pixels = match held {
-        Some(_) => Vec::new(),
-        None => new_point_pixels(
-            gb,
-            &statistics.density,
-            &known,
-            params.sampling.seed,
-            ctx.frame as i64,
-        ),
-    };
-    ledger.stats.seconds_density = t2.elapsed().as_secs_f64();
+    let (statistics, new_pixels) = clock.run("density", &mut ledger, |_| match held {
+        Some(prev) => (prev.statistics.clone(), Vec::new()),
+        None => {
+            let statistics = Statistics::measure(gb, ctx, params, camera, info, &known, stride);
+            let new_pixels = new_point_pixels(
+                gb,
+                &statistics.density,
+                &known,
+                params.sampling.seed,
+                ctx.frame as i64,
+            );
+            (statistics, new_pixels)
+        }
+    });
 
-    // 5. new points where the density is not covered yet
-    let t3 = Instant::now();
-    let new_points = shade_pixels(
-        ctx,
-        gb,
-        &new_pixels,
-        &statistics.density,
-        info,
-        Some(&statistics.upsampled),
-        0,
-    )
-    .account(&mut ledger);
+    // new points where the density is not covered yet
+    let new_points = clock.run("new", &mut ledger, |ledger| {
+        shade_pixels(
+            ctx,
+            gb,
+            &new_pixels,
+            &statistics.density,
+            info,
+            Some(&statistics.upsampled),
+            0,
+        )
+        .account(ledger)
+    });
     ledger.stats.points_new = new_points.len();
     points.extend(new_points);
-    ledger.stats.seconds_shade = t3.elapsed().as_secs_f64();
 
-    // 6. reconstruction, holes, refinement, boundary pixels
-    let t4 = Instant::now();
-    let reconstructed = reconstruct_frame(
-        &ReconstructionInputs {
-            ctx,
-            params,
-            surfaces: &surfaces,
-            statistics: &statistics,
-            reused,
-            env_frame,
-            held: held.is_some(),
-            kept_edges: kept_surfaces.map(|p| &p.reconstructed.edge_radiance[..]),
-        },
-        &mut points,
-        &mut ledger,
-    );
-    ledger.stats.seconds_reconstruct = t4.elapsed().as_secs_f64();
+    let reconstructed = clock.run("reconstruction", &mut ledger, |ledger| {
+        reconstruct_frame(
+            &ReconstructionInputs {
+                ctx,
+                params,
+                surfaces: &surfaces,
+                statistics: &statistics,
+                reused,
+                env_frame,
+                held: held.is_some(),
+                kept_edges: kept_surfaces.map(|p| &p.reconstructed.edge_radiance[..]),
+            },
+            &mut points,
+            ledger,
+        )
+    });
 
     let mut samples = vec![0.0f32; n];
     let mut mask = vec![0.0f32; n];
@@ -330,6 +392,26 @@ pub fn render_sparse(
         samples[p.pixel as usize] = p.samples as f32;
         mask[p.pixel as usize] = 1.0;
     }
+    let mut discard = vec![0.0f32; n];
+    for (pixel, reason) in &reprojected.discard_map {
+        discard[*pixel as usize] = reason.code() as f32;
+    }
+
+    if let Some(step) = cache.as_mut() {
+        let mut cache_stats = ledger.stats.cache.take().unwrap_or_default();
+        clock.run("cache_update", &mut ledger, |_| {
+            cache_step::update(
+                step,
+                world,
+                &points,
+                reused.len(),
+                held.is_some(),
+                &mut cache_stats,
+            )
+        });
+        ledger.stats.cache = Some(cache_stats);
+    }
+
     let stats = &mut ledger.stats;
     let shaded = points.len();
     stats.points_reused = reused.len();
@@ -338,19 +420,13 @@ pub fn render_sparse(
         points.iter().map(|p| p.samples as f64).sum::<f64>() / shaded.max(1) as f64;
     stats.samples_per_point_max = points.iter().map(|p| p.samples).max().unwrap_or(0);
     stats.mean_density = statistics.mean_density(gb);
-    let mut discard = vec![0.0f32; n];
-    for (pixel, reason) in &reprojected.discard_map {
-        discard[*pixel as usize] = reason.code() as f32;
-    }
-
-    // 7. the cache update
-    if let Some(step) = cache.as_mut() {
-        let t = Instant::now();
-        if let Some(cs) = stats.cache.as_mut() {
-            cache_step::update(step, world, &points, reused.len(), held.is_some(), cs);
-        }
-        stats.seconds_cache += t.elapsed().as_secs_f64();
-    }
+    stats.stages = clock.reports;
+    stats.seconds_gbuffer = stats.seconds_of(&["surfaces"]);
+    stats.seconds_initial = stats.seconds_of(&["initial"]);
+    stats.seconds_cache = stats.seconds_of(&["reprojection", "cache_update"]);
+    stats.seconds_density = stats.seconds_of(&["density"]);
+    stats.seconds_shade = stats.seconds_of(&["new"]);
+    stats.seconds_reconstruct = stats.seconds_of(&["reconstruction"]);
     SparseFrame {
         surfaces,
         statistics,

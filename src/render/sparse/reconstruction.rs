@@ -22,6 +22,8 @@ use crate::render::refine::refine;
 pub(super) struct Reconstructed {
     pub rgb: Vec<Vec3>,
     pub edge_radiance: Vec<Vec3>,
+    /// Points the stage shaded: holes, refinement, boundary pixels.
+    pub shaded: usize,
 }
 
 /// The inputs of stage 6 that come from earlier stages.
@@ -152,8 +154,10 @@ pub(super) fn reconstruct_frame(
     };
     coverage::resolve(coverage, &rec.radiance, &edge_radiance, &mut rec.rgb);
     ledger.stats.edge_pixels = coverage.pixel_count();
+    let stats = &ledger.stats;
     Reconstructed {
         rgb: rec.rgb,
         edge_radiance,
+        shaded: stats.points_holes + stats.points_refined + stats.points_edge,
     }
 }
