@@ -216,7 +216,16 @@ pub struct CacheSettings {
     pub occlusion_threshold: f64,
     /// The B_t (lifespan) test; `false` is the ghosting comparison (Figure 10).
     pub temporal: bool,
+    /// Largest memory the entries may take (bytes, `--cache-mb`): an
+    /// insertion that would pass it evicts the oldest entries first
+    /// ([`Cache::enforce_budget`]).
+    pub budget_bytes: usize,
 }
+
+/// Default cache budget (`--cache-mb`): 4 M entries, about 45 frames' worth
+/// of every pixel at 1920x1080, far above what thinning to the frame's
+/// density keeps.
+pub const DEFAULT_BUDGET_MB: usize = 256;
 
 impl Default for CacheSettings {
     fn default() -> CacheSettings {
@@ -226,6 +235,7 @@ impl Default for CacheSettings {
             q_t: Q_EPS_T,
             occlusion_threshold: OCCLUSION_RATIO_THRESHOLD,
             temporal: true,
+            budget_bytes: DEFAULT_BUDGET_MB << 20,
         }
     }
 }
@@ -236,6 +246,8 @@ pub struct Reprojection {
     /// Valid entries as world-space points, `pixel` the pixel they land on,
     /// sorted by pixel then group; at most one per (pixel, group).
     pub points: Vec<RadiancePoint>,
+    /// The slot and birth of each of `points` (for [`Cache::evict`]).
+    pub entries: Vec<EntryRef>,
     pub discards: DiscardCounts,
     /// Entries folded into (or dropped for) another entry of their pixel.
     pub merged: usize,
@@ -245,6 +257,15 @@ pub struct Reprojection {
     /// Entries that reached the view-cone test (4) and skipped it because
     /// their radiance is view independent (Lambert), kept or not.
     pub angular_tests_skipped: usize,
+}
+
+/// Where a reprojected entry lives, and when it was shaded.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EntryRef {
+    pub prim: u32,
+    pub slot: u32,
+    /// Shading time (seconds).
+    pub birth: f64,
 }
 
 /// Size of the cache.
@@ -319,6 +340,18 @@ impl ObjectCache {
 
     fn bytes(&self) -> usize {
         self.slots.capacity() * ENTRY_BYTES + self.free.capacity() * std::mem::size_of::<u32>()
+    }
+
+    /// Moves the live entries to the front and frees the rest of the
+    /// memory, once fewer than half the slots are live: evictions then give
+    /// memory back. Slots are renumbered, so only between frames.
+    fn compact(&mut self) {
+        if self.live * 2 >= self.slots.len() {
+            return;
+        }
+        self.slots.retain(|e| e.is(LIVE));
+        self.slots.shrink_to_fit();
+        self.free = Vec::new();
     }
 }
 
@@ -859,6 +892,14 @@ impl Cache {
             }
         }
 
+        out.entries = survivors
+            .iter()
+            .map(|c| EntryRef {
+                prim: c.prim,
+                slot: c.slot,
+                birth: c.birth,
+            })
+            .collect();
         out.points = survivors
             .iter()
             .map(|c| {
@@ -891,6 +932,55 @@ impl Cache {
             })
             .collect();
         out
+    }
+
+    /// Frees the given entries (of this frame's reprojection, before any
+    /// insertion); returns how many were live.
+    pub fn evict(&mut self, entries: &[EntryRef]) -> usize {
+        let mut freed = 0;
+        for e in entries {
+            if let Some(obj) = self.objects.get_mut(e.prim as usize) {
+                if obj.slots.get(e.slot as usize).is_some_and(|s| s.is(LIVE)) {
+                    obj.remove(e.slot);
+                    freed += 1;
+                }
+            }
+        }
+        freed
+    }
+
+    /// Keeps the live entries within `budget_bytes` of slots: the oldest
+    /// entries go first (then those with fewer samples, then by prim and
+    /// slot, so that the order is deterministic), and objects whose slots
+    /// are mostly free give their memory back. Returns how many entries
+    /// were evicted.
+    pub fn enforce_budget(&mut self, budget_bytes: usize) -> usize {
+        let allowed = budget_bytes / ENTRY_BYTES;
+        let live = self.len();
+        let mut evicted = 0;
+        if live > allowed {
+            let mut order: Vec<(f64, u16, u32, u32)> = Vec::with_capacity(live);
+            for (prim, o) in self.objects.iter().enumerate() {
+                for (slot, e) in o.slots.iter().enumerate() {
+                    if e.is(LIVE) {
+                        order.push((e.birth, e.samples, prim as u32, slot as u32));
+                    }
+                }
+            }
+            order.sort_unstable_by(|a, b| {
+                a.0.total_cmp(&b.0)
+                    .then(a.1.cmp(&b.1))
+                    .then((a.2, a.3).cmp(&(b.2, b.3)))
+            });
+            for &(_, _, prim, slot) in &order[..live - allowed] {
+                self.objects[prim as usize].remove(slot);
+                evicted += 1;
+            }
+        }
+        for o in &mut self.objects {
+            o.compact();
+        }
+        evicted
     }
 
     /// Whether every live entry passes the lifespan test at `time_seconds`

@@ -966,3 +966,42 @@ fn an_entry_landing_off_a_pixel_centre_keeps_its_patch() {
     assert!(r.points.len() + r.merged + r.discards.off_screen == points.len());
     assert!(r.points.len() > points.len() / 2);
 }
+
+#[test]
+fn evicted_entries_leave_and_the_budget_evicts_the_oldest_first() {
+    let frame = base_frame();
+    let cam = camera(&frame);
+    let gb = gbuffer(&frame, &cam, &[GROUND]);
+    let pts = |range: std::ops::Range<usize>| -> Vec<RadiancePoint> {
+        range.map(|i| point_at(&gb, i, LAMBERT).unwrap()).collect()
+    };
+    let mut cache = Cache::new();
+    cache.insert(&pts(0..40), &frame, 0.0);
+    cache.insert(&pts(40..80), &frame, FRAME);
+    let r = reproject(&mut cache, &frame, &gb, FRAME, &CacheSettings::default());
+    assert_eq!(r.points.len(), 80);
+    assert_eq!(r.entries.len(), 80);
+    // evicting what reprojection returned frees exactly those entries, once
+    let gone: Vec<EntryRef> = r.entries[..10].to_vec();
+    let gone_pixels: Vec<usize> = r.points[..10].iter().map(tag).collect();
+    assert_eq!(cache.evict(&gone), 10);
+    assert_eq!(cache.evict(&gone), 0, "already free");
+    assert_eq!(cache.len(), 70);
+    let r = reproject(&mut cache, &frame, &gb, FRAME, &CacheSettings::default());
+    let left: Vec<usize> = r.points.iter().map(tag).collect();
+    assert_eq!(left.len(), 70);
+    assert!(gone_pixels.iter().all(|p| !left.contains(p)));
+
+    // a budget of 50 entries keeps the 50 youngest: the frame-1 ones first
+    assert_eq!(cache.enforce_budget(50 * ENTRY_BYTES), 20);
+    assert_eq!(cache.len(), 50);
+    let r = reproject(&mut cache, &frame, &gb, FRAME, &CacheSettings::default());
+    let young = r.points.iter().filter(|p| tag(p) >= 40).count();
+    assert_eq!(young, 40, "every frame-1 entry survives the budget");
+    // within budget: nothing is evicted, and memory follows the live entries
+    assert_eq!(cache.enforce_budget(50 * ENTRY_BYTES), 0);
+    assert_eq!(cache.enforce_budget(10 * ENTRY_BYTES), 40);
+    let s = cache.stats();
+    assert_eq!(s.entries, 10);
+    assert!(s.capacity < 20, "slots given back: {}", s.capacity);
+}

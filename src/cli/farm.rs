@@ -254,6 +254,7 @@ fn render_flags(r: &RenderArgs, res: &str, threads: usize) -> Vec<String> {
         ("--motion", name(r.motion.to_possible_value())),
         ("--preview-exposure", r.preview_exposure.to_string()),
         ("--threads", threads.to_string()),
+        ("--cache-mb", r.cache_mb.to_string()),
     ]
     .into_iter()
     .flat_map(|(k, v)| [k.to_string(), v])

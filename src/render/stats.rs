@@ -171,8 +171,9 @@ pub struct StageReport {
     pub rays: u64,
     /// What the stage produced: pixels with a surface (`surfaces`), points
     /// shaded (`initial`, `new`, `reconstruction`: holes, refinement and
-    /// boundary points), entries reused (`reprojection`), pixels asked for a
-    /// new point (`density`), entries stored (`cache_update`).
+    /// boundary points), valid entries (`reprojection`), pixels with a
+    /// density (`density`), entries evicted (`thinning`), entries stored
+    /// (`cache_update`).
     pub count: usize,
 }
 
@@ -207,4 +208,18 @@ pub struct CacheFrameStats {
     pub per_prim: Vec<(u32, usize, usize)>,
     /// Nothing moved since the last frame: initial points were skipped.
     pub unchanged_frame: bool,
+    /// Valid entries after reprojection, before thinning (= `reused` on a
+    /// frame that does not thin).
+    pub entries_before_thinning: usize,
+    /// Reused entries evicted because their cell held more points than the
+    /// frame's density asks for (the best-sampled, youngest are kept).
+    pub thinned: usize,
+    /// Entries evicted, oldest first, to stay within `--cache-mb`.
+    pub evicted_budget: usize,
+    /// The frame's initial points not stored: their cell already held the
+    /// density it asks for.
+    pub initial_not_stored: usize,
+    /// The points the frame's density asks for (its sum over the pixels
+    /// with a surface).
+    pub target_points: usize,
 }

@@ -102,40 +102,84 @@ pub fn covered_density(
 ) -> Vec<f32> {
     let mut covered = vec![0.0f32; width * height];
     for (raster, density) in points {
-        let r = coverage_radius(density).max(0.5);
-        let (x0, x1) = (
-            (raster.x - r).floor().max(0.0) as usize,
-            ((raster.x + r).ceil() as usize).min(width),
-        );
-        let (y0, y1) = (
-            (raster.y - r).floor().max(0.0) as usize,
-            ((raster.y + r).ceil() as usize).min(height),
-        );
-        // count the pixel centres inside the disc so the splat sums to one point
-        let inside = |x: usize, y: usize| {
-            (Vec2::new(x as f32 + 0.5, y as f32 + 0.5) - raster).length_squared() <= r * r
-        };
-        let n = (y0..y1)
-            .flat_map(|y| (x0..x1).map(move |x| (x, y)))
-            .filter(|&(x, y)| inside(x, y))
-            .count();
-        if n == 0 {
-            let (x, y) = (raster.x as usize, raster.y as usize);
-            if x < width && y < height {
-                covered[y * width + x] += 1.0;
-            }
-            continue;
+        splat(&mut covered, width, height, raster, density);
+    }
+    covered
+}
+
+/// Adds one point placed for `density` at `raster`: one unit spread
+/// uniformly over the pixel centres of the disc it covers.
+fn splat(covered: &mut [f32], width: usize, height: usize, raster: Vec2, density: f32) {
+    let r = coverage_radius(density).max(0.5);
+    let (x0, x1) = (
+        (raster.x - r).floor().max(0.0) as usize,
+        ((raster.x + r).ceil() as usize).min(width),
+    );
+    let (y0, y1) = (
+        (raster.y - r).floor().max(0.0) as usize,
+        ((raster.y + r).ceil() as usize).min(height),
+    );
+    // count the pixel centres inside the disc so the splat sums to one point
+    let inside = |x: usize, y: usize| {
+        (Vec2::new(x as f32 + 0.5, y as f32 + 0.5) - raster).length_squared() <= r * r
+    };
+    let n = (y0..y1)
+        .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+        .filter(|&(x, y)| inside(x, y))
+        .count();
+    if n == 0 {
+        let (x, y) = (raster.x as usize, raster.y as usize);
+        if x < width && y < height {
+            covered[y * width + x] += 1.0;
         }
-        let share = 1.0 / n as f32;
-        for y in y0..y1 {
-            for x in x0..x1 {
-                if inside(x, y) {
-                    covered[y * width + x] += share;
-                }
+        return;
+    }
+    let share = 1.0 / n as f32;
+    for y in y0..y1 {
+        for x in x0..x1 {
+            if inside(x, y) {
+                covered[y * width + x] += share;
             }
         }
     }
-    covered
+}
+
+/// Side (pixels) of the cells [`thin_to_density`] counts points in: large
+/// enough that a cell's fractional target rounds up by a few percent, small
+/// enough to follow the density's changes across the screen.
+pub const THINNING_CELL: usize = 8;
+
+/// Thins candidate points to a target density: in each
+/// [`THINNING_CELL`]-square cell of the screen, the candidates are taken in
+/// the given order (best first) until the cell holds the number of points
+/// its density asks for (the sum over its pixels, rounded up); `forced`
+/// candidates are always kept, and count. A cell holding fewer candidates
+/// than it asks for keeps them all. Candidates are (pixel, forced);
+/// returns the keep flags, in the candidates' order.
+pub fn thin_to_density(
+    width: usize,
+    height: usize,
+    density: &[f32],
+    candidates: impl Iterator<Item = (usize, bool)>,
+) -> Vec<bool> {
+    let cells_x = width.div_ceil(THINNING_CELL);
+    let cell_of =
+        |pixel: usize| (pixel / width / THINNING_CELL) * cells_x + (pixel % width) / THINNING_CELL;
+    let mut target = vec![0.0f64; cells_x * height.div_ceil(THINNING_CELL)];
+    for (pixel, &d) in density.iter().enumerate() {
+        target[cell_of(pixel)] += d.max(0.0) as f64;
+    }
+    let mut room: Vec<usize> = target.iter().map(|t| t.ceil() as usize).collect();
+    candidates
+        .map(|(pixel, forced)| {
+            let cell = cell_of(pixel);
+            let keep = forced || room[cell] > 0;
+            if keep {
+                room[cell] = room[cell].saturating_sub(1);
+            }
+            keep
+        })
+        .collect()
 }
 
 /// Rejection sampling of new points: pixel i gets one if a uniform number is
@@ -183,6 +227,33 @@ mod tests {
         assert!(rejection_sample(&[0.0; 100], &[0.0; 100], 1, 1).is_empty());
         // covered density is subtracted
         assert!(rejection_sample(&[1.0; 100], &[1.0; 100], 1, 1).is_empty());
+    }
+
+    #[test]
+    fn thinning_keeps_what_the_density_asks_for() {
+        let (w, h) = (64, 64);
+        // every pixel holds a candidate, the target is 1/4 on the left half
+        // and 1 on the right
+        let density: Vec<f32> = (0..w * h)
+            .map(|i| if i % w < w / 2 { 0.25 } else { 1.0 })
+            .collect();
+        let keep = thin_to_density(w, h, &density, (0..w * h).map(|i| (i, false)));
+        let kept = |left: bool| {
+            (0..w * h)
+                .filter(|&i| keep[i] && ((i % w) < w / 2) == left)
+                .count() as f32
+        };
+        let half = (w * h / 2) as f32;
+        assert_eq!(kept(true) / half, 0.25);
+        assert_eq!(kept(false) / half, 1.0);
+        // the first candidates of a cell are the ones kept
+        assert!(keep[0] && !keep[7 * w + 7]);
+        // forced candidates are always kept, others not where nothing is asked
+        let zero = vec![0.0; w * h];
+        let all = thin_to_density(w, h, &zero, (0..w * h).map(|i| (i, true)));
+        assert!(all.iter().all(|&k| k));
+        let none = thin_to_density(w, h, &zero, (0..w * h).map(|i| (i, false)));
+        assert!(none.iter().all(|&k| !k));
     }
 
     #[test]

@@ -5,11 +5,12 @@
 use rayon::prelude::*;
 
 use super::statistics::upsample;
-use crate::cache::{Cache, CacheSettings, DiscardReason};
+use crate::cache::{Cache, CacheSettings, DiscardReason, EntryRef};
 use crate::camera::Camera;
 use crate::integrate::point::RadiancePoint;
 use crate::reconstruct::PointGrid;
 use crate::render::stats::CacheFrameStats;
+use crate::sampling::thin_to_density;
 use crate::shading::{GBuffer, World};
 
 /// The cache's part of a frame: the cache, its validity settings and the
@@ -25,6 +26,7 @@ pub struct CacheStep<'c> {
 #[derive(Clone, Default)]
 pub(super) struct Reprojected {
     pub points: Vec<RadiancePoint>,
+    pub entries: Vec<EntryRef>,
     pub discard_map: Vec<(u32, DiscardReason)>,
     pub stats: Option<CacheFrameStats>,
     pub angular_tests_skipped: usize,
@@ -63,6 +65,7 @@ pub(super) fn reproject(
         &step.settings,
     );
     Reprojected {
+        entries: rep.entries,
         stats: Some(CacheFrameStats {
             reused: rep.points.len(),
             discards: rep.discards,
@@ -75,14 +78,88 @@ pub(super) fn reproject(
     }
 }
 
-/// Stores the frame's newly shaded `points` and fills in the cache's
-/// stats; `reused`: how many points the frame reused. Returns how many
-/// were stored.
+/// Reused points are thinned to this many times the frame's density.
+pub const KEEP_FACTOR: f32 = 2.0;
+
+/// What thinning the reused points to the frame's density gives.
+pub(super) struct Thinned {
+    /// The reused points kept, in their order.
+    pub points: Vec<RadiancePoint>,
+    /// Pixels whose initial point is not stored: the kept reused points
+    /// already give their cell the density it asks for.
+    pub initial_not_stored: Vec<bool>,
+    /// Reused entries evicted.
+    pub evicted: usize,
+}
+
+/// Thins the reused points to the frame's `density` (`sampling::
+/// thin_to_density`), best first: refinement points always stay (the
+/// refinement chose their pixels), then more samples, then younger. The
+/// others are evicted from the cache. The frame's `initial` points are then
+/// stored only in cells the kept points leave short of their density.
+pub(super) fn thin(
+    step: &mut CacheStep,
+    gb: &GBuffer,
+    density: &[f32],
+    reprojected: &Reprojected,
+    initial: &[RadiancePoint],
+) -> Thinned {
+    let (w, h) = (gb.width, gb.height);
+    let reused = &reprojected.points;
+    let mut order: Vec<usize> = (0..reused.len()).collect();
+    order.sort_by(|&a, &b| {
+        let (p, q) = (&reused[a], &reused[b]);
+        q.refined
+            .cmp(&p.refined)
+            .then(q.samples.cmp(&p.samples))
+            .then(
+                reprojected.entries[b]
+                    .birth
+                    .total_cmp(&reprojected.entries[a].birth),
+            )
+            .then(a.cmp(&b))
+    });
+    // the reused points in their order, then the initial ones
+    let candidates: Vec<(usize, bool)> = order
+        .iter()
+        .map(|&k| (reused[k].pixel as usize, reused[k].refined))
+        .chain(initial.iter().map(|p| (p.pixel as usize, false)))
+        .collect();
+    let ask: Vec<f32> = density.iter().map(|d| d * KEEP_FACTOR).collect();
+    let keep = thin_to_density(w, h, &ask, candidates.iter().copied());
+    let mut kept = vec![false; reused.len()];
+    for (&k, &keep) in order.iter().zip(&keep) {
+        kept[k] = keep;
+    }
+    let mut initial_not_stored = vec![false; w * h];
+    for (p, &keep) in initial.iter().zip(&keep[reused.len()..]) {
+        initial_not_stored[p.pixel as usize] = !keep;
+    }
+    let evict: Vec<EntryRef> = (0..reused.len())
+        .filter(|&k| !kept[k])
+        .map(|k| reprojected.entries[k])
+        .collect();
+    let evicted = step.cache.evict(&evict);
+    Thinned {
+        points: (0..reused.len())
+            .filter(|&k| kept[k])
+            .map(|k| reused[k])
+            .collect(),
+        initial_not_stored,
+        evicted,
+    }
+}
+
+/// Stores `points` (the frame's newly shaded ones worth keeping), keeps
+/// the cache within its byte budget and fills in the cache's stats;
+/// `reused` and `shaded`: how many points the frame reused and shaded.
+/// Returns how many were stored.
 pub(super) fn update(
     step: &mut CacheStep,
     world: &World,
     points: &[RadiancePoint],
     reused: usize,
+    shaded: usize,
     unchanged: bool,
     stats: &mut CacheFrameStats,
 ) -> usize {
@@ -91,8 +168,9 @@ pub(super) fn update(
         .as_ref()
         .expect("a frame is set before rendering");
     let stored = step.cache.insert(points, frame, step.time);
+    stats.evicted_budget = step.cache.enforce_budget(step.settings.budget_bytes);
     let c = step.cache.stats();
-    stats.reuse_ratio = reused as f64 / (reused + points.len()).max(1) as f64;
+    stats.reuse_ratio = reused as f64 / (reused + shaded).max(1) as f64;
     stats.not_stored = points.len() - stored;
     stats.entries = c.entries;
     stats.bytes = c.bytes;

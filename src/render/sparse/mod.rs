@@ -33,7 +33,7 @@ use crate::integrate::point::{PointContext, RadiancePoint};
 use crate::output::Aov;
 use crate::sampling::initial_pixels;
 use crate::shading::{GBuffer, RayCounts, World};
-use cache_step::Reprojected;
+use cache_step::{Reprojected, Thinned};
 use points::{shade_pixels, Ledger};
 use reconstruction::{reconstruct_frame, Reconstructed, ReconstructionInputs};
 use statistics::{new_point_pixels, Statistics};
@@ -218,9 +218,15 @@ impl StageValue for Vec<RadiancePoint> {
     }
 }
 
-impl StageValue for (Statistics, Vec<usize>) {
+impl StageValue for Statistics {
     fn count(&self) -> usize {
-        self.1.len()
+        self.density.iter().filter(|&&d| d > 0.0).count()
+    }
+}
+
+impl StageValue for Thinned {
+    fn count(&self) -> usize {
+        self.evicted
     }
 }
 
@@ -326,32 +332,50 @@ pub fn render_sparse(
     });
     ledger.skips.angular_tests_skipped = reprojected.angular_tests_skipped;
     ledger.stats.cache = reprojected.stats.clone();
-    let reused = &reprojected.points[..];
 
     // statistics, bandwidth and density per pixel; a frame that holds them
     // keeps the previous frame's: nothing they depend on moved, and
     // recomputing them from the reused points alone (the previous frame had
     // its initial points) would shift the filter's features and open holes
     // in a frame that has nothing new to say
-    let mut known: Vec<RadiancePoint> = points.clone();
-    known.extend_from_slice(reused);
-    let (statistics, new_pixels) = clock.run("density", &mut ledger, |_| match held {
-        Some(prev) => (prev.statistics.clone(), Vec::new()),
+    let statistics = clock.run("density", &mut ledger, |_| match held {
+        Some(prev) => prev.statistics.clone(),
         None => {
-            let statistics = Statistics::measure(gb, ctx, params, camera, info, &known, stride);
-            let new_pixels = new_point_pixels(
-                gb,
-                &statistics.density,
-                &known,
-                params.sampling.seed,
-                ctx.frame as i64,
-            );
-            (statistics, new_pixels)
+            let mut known: Vec<RadiancePoint> = points.clone();
+            known.extend_from_slice(&reprojected.points);
+            Statistics::measure(gb, ctx, params, camera, info, &known, stride)
         }
     });
 
+    // the reused points thinned to the density (a frame that holds its
+    // statistics reuses every entry: it places nothing anew)
+    let thinned = match (cache.as_mut(), held) {
+        (Some(step), None) => Some(clock.run("thinning", &mut ledger, |_| {
+            cache_step::thin(step, gb, &statistics.density, &reprojected, &points)
+        })),
+        _ => None,
+    };
+    let reused = match &thinned {
+        Some(t) => &t.points[..],
+        None => &reprojected.points[..],
+    };
+
     // new points where the density is not covered yet
     let new_points = clock.run("new", &mut ledger, |ledger| {
+        let new_pixels = match held {
+            Some(_) => Vec::new(),
+            None => {
+                let mut known: Vec<RadiancePoint> = points.clone();
+                known.extend_from_slice(reused);
+                new_point_pixels(
+                    gb,
+                    &statistics.density,
+                    &known,
+                    params.sampling.seed,
+                    ctx.frame as i64,
+                )
+            }
+        };
         shade_pixels(
             ctx,
             gb,
@@ -399,12 +423,26 @@ pub fn render_sparse(
 
     if let Some(step) = cache.as_mut() {
         let mut cache_stats = ledger.stats.cache.take().unwrap_or_default();
+        cache_stats.entries_before_thinning = cache_stats.reused;
+        if let Some(t) = &thinned {
+            cache_stats.thinned = t.evicted;
+        }
+        cache_stats.target_points = statistics.target_points(gb, points.iter().chain(reused));
+        let stored = |p: &&RadiancePoint| {
+            p.refined
+                || !thinned
+                    .as_ref()
+                    .is_some_and(|t| t.initial_not_stored[p.pixel as usize])
+        };
+        let storing: Vec<RadiancePoint> = points.iter().filter(stored).copied().collect();
+        cache_stats.initial_not_stored = points.len() - storing.len();
         clock.run("cache_update", &mut ledger, |_| {
             cache_step::update(
                 step,
                 world,
-                &points,
+                &storing,
                 reused.len(),
+                points.len(),
                 held.is_some(),
                 &mut cache_stats,
             )

@@ -47,6 +47,26 @@ impl Statistics {
         }
     }
 
+    /// The points the frame asks for: its density summed over the pixels
+    /// with a surface, where a pixel the refinement gave a point of its own
+    /// (among `points`) counts as one.
+    pub fn target_points<'a>(
+        &self,
+        gb: &GBuffer,
+        points: impl Iterator<Item = &'a RadiancePoint>,
+    ) -> usize {
+        let mut ask: Vec<f64> = self.density.iter().map(|&d| d as f64).collect();
+        for p in points.filter(|p| p.refined) {
+            ask[p.pixel as usize] = 1.0;
+        }
+        ask.iter()
+            .zip(&gb.pixels)
+            .filter(|(_, p)| p.shading.is_some())
+            .map(|(d, _)| d)
+            .sum::<f64>()
+            .ceil() as usize
+    }
+
     /// Mean density over the pixels with a surface.
     pub fn mean_density(&self, gb: &GBuffer) -> f64 {
         let shadeable: Vec<f32> = self
