@@ -1,27 +1,29 @@
-//! One cache slot: a radiance point in its object's space, packed into 96
-//! bytes (the paper's entry is about 136), and the octahedral encoding of the
-//! unit vectors that only feed the reconstruction (normal, mean occluder
-//! direction).
+//! One cache slot: a radiance point in its object's space, packed into 64
+//! bytes (the paper's entry is about 136), and the encodings of its fields.
 //!
 //! | bytes | field | type | why this precision |
 //! |---|---|---|---|
-//! | 8 | birth time | f64 seconds | lifespans of 1e-4 s at shot times of 1e4 s |
-//! | 12 | position | f32x3, object space | the spatial test compares it with G-buffer hits |
-//! | 12 | view direction at insertion | f32x3, object space | the angular test needs it exact |
-//! | 12 | radiance | f32x3 | HDR highlights exceed f16's 65504 |
-//! | 12 | B_x, B_theta, B_t | f32 | cycles/unit, cycles/rad, cycles/s |
-//! | 4 | occlusion ratio | f32 | tested against 0.125 |
-//! | 12 | blocked, sigma_v, t_min | f32 | visibility statistics (upsampling, reconstruction) |
-//! | 4 | density | f32 | the screen density the point stands for (splat) |
+//! | 4 | birth time | f32 seconds after the cache's epoch (its first insertion) | an ulp is 1e-6 s at 10 s into a shot, 1e-3 s at 3 hours: far below a frame |
+//! | 12 | position | f32x3, object space | the spatial test compares it with G-buffer hits at f32 ulps |
 //! | 4 | mirror | u32 | the group's mirror id (u32::MAX: seen directly) |
 //! | 4 | pixel | u32 | where it was shaded (the screen anchor of mirror entries) |
-//! | 4 | normal | 2 x u16 octahedral | reconstruction feature only (error < 1e-4 rad) |
+//! | 4 | view direction at insertion | 2 x u16 octahedral | error below [`OCT_ANGLE_ERROR`], which the angular test adds to r_theta |
+//! | 4 | normal | 2 x u16 octahedral | reconstruction feature only |
 //! | 4 | mean occluder direction | 2 x u16 octahedral | reconstruction feature only |
+//! | 7 | radiance | 3 x f16 and a shared power-of-two exponent (i8) | 2^-11 relative (0.05%, far below a point's Monte Carlo noise) on every channel within 1e-4 of the largest, over f32's range |
+//! | 6 | B_x, B_theta, B_t | 3 x bf16 | 2^-8 relative on a radius (0.4%); f32's range, so a scene scaled by 1e-3 or 1e3 keeps its bandwidths |
+//! | 6 | sigma_v, t_min, density | 3 x bf16 | statistics that weight the upsampling and the splat (0.4%) |
+//! | 2 | occlusion ratio | u16 on [0, 1] | 1.5e-5, against the test's 0.125 |
+//! | 2 | blocked | u16 on [0, 1] | 1.5e-5 |
 //! | 2 | samples | u16 (saturating) | N_Omega, weights merges |
-//! | 1 | flags | u8 | live, moving, view-independent, mirror path, has mu_v |
-//! | 1 | padding | | |
+//! | 1 | flags | u8 | live, moving, view-independent, mirror path, has mu_v, refined |
+//! | 2 | padding | | |
+//!
+//! `tests::entry_fields_round_trip_within_their_stated_precision` measures
+//! every field's error against this table.
 
 use glam::{Vec2, Vec3};
+use half::{bf16, f16};
 
 /// The slot holds an entry (else it is on the free list).
 pub(super) const LIVE: u8 = 1;
@@ -36,33 +38,55 @@ pub(super) const HAS_MU_V: u8 = 16;
 /// A refinement point (`render::refine`): its pixel shows it alone.
 pub(super) const REFINED: u8 = 32;
 
+/// Largest angle (radians) between a unit vector and its 2 x 16-bit
+/// octahedral code (the measured worst over the sphere is 6.0e-5).
+pub const OCT_ANGLE_ERROR: f64 = 7e-5;
+
 /// One cache slot (see the module table for the layout).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(super) struct Entry {
-    pub birth: f64,
+    /// Seconds after the cache's epoch.
+    pub birth: f32,
     pub p: [f32; 3],
-    pub wo: [f32; 3],
-    pub radiance: [f32; 3],
-    pub b_x: f32,
-    pub b_theta: f32,
-    pub b_t: f32,
-    pub occlusion_ratio: f32,
-    pub blocked: f32,
-    pub sigma_v: f32,
-    pub t_min: f32,
-    pub density: f32,
     pub mirror: u32,
     pub pixel: u32,
+    pub wo: [u16; 2],
     pub n: [u16; 2],
-    pub mu_v: [u16; 2],
+    mu_v: [u16; 2],
+    radiance: [u16; 3],
+    /// B_x, B_theta, B_t.
+    bandwidths: [u16; 3],
+    /// sigma_v, t_min, density.
+    statistics: [u16; 3],
+    occlusion_ratio: u16,
+    blocked: u16,
     pub samples: u16,
     pub flags: u8,
+    /// The radiance channels are f16 x 2^radiance_exponent.
+    radiance_exponent: i8,
 }
 
-/// Size of one cache entry in bytes (96; the paper's is about 136).
+/// Size of one cache entry in bytes (64; the paper's is about 136).
 pub const ENTRY_BYTES: usize = std::mem::size_of::<Entry>();
-const _: () = assert!(ENTRY_BYTES == 96);
+const _: () = assert!(ENTRY_BYTES == 64);
+
+fn to_bf16(x: f32) -> u16 {
+    bf16::from_f32(x).to_bits()
+}
+
+fn from_bf16(b: u16) -> f32 {
+    bf16::from_bits(b).to_f32()
+}
+
+/// [0, 1] on 16 bits.
+fn to_unorm(x: f32) -> u16 {
+    (x.clamp(0.0, 1.0) * 65535.0).round() as u16
+}
+
+fn from_unorm(b: u16) -> f32 {
+    b as f32 / 65535.0
+}
 
 impl Entry {
     pub fn is(&self, flag: u8) -> bool {
@@ -71,6 +95,66 @@ impl Entry {
 
     pub fn normal(&self) -> Vec3 {
         oct_decode(self.n)
+    }
+
+    pub fn view(&self) -> Vec3 {
+        oct_decode(self.wo)
+    }
+
+    pub fn radiance(&self) -> Vec3 {
+        let scale = 2f32.powi(self.radiance_exponent as i32);
+        Vec3::from_array(self.radiance.map(|b| f16::from_bits(b).to_f32())) * scale
+    }
+
+    /// Stores a finite, non-negative radiance: the exponent brings the
+    /// largest channel to [1, 2), where f16 has its full 11 bits.
+    pub fn set_radiance(&mut self, l: Vec3) {
+        let l = l.max(Vec3::ZERO);
+        let largest = l.max_element();
+        let exponent = if largest > 0.0 && largest.is_finite() {
+            largest.log2().floor().clamp(-126.0, 127.0) as i8
+        } else {
+            0
+        };
+        let scale = 2f32.powi(-(exponent as i32));
+        self.radiance_exponent = exponent;
+        self.radiance = (l * scale)
+            .to_array()
+            .map(|c| f16::from_f32(c.min(f16::MAX.to_f32())).to_bits());
+    }
+
+    /// B_x, B_theta, B_t.
+    pub fn bandwidths(&self) -> [f32; 3] {
+        self.bandwidths.map(from_bf16)
+    }
+
+    pub fn set_bandwidths(&mut self, b: [f32; 3]) {
+        self.bandwidths = b.map(to_bf16);
+    }
+
+    /// sigma_v, t_min, density.
+    pub fn statistics(&self) -> [f32; 3] {
+        self.statistics.map(from_bf16)
+    }
+
+    pub fn set_statistics(&mut self, s: [f32; 3]) {
+        self.statistics = s.map(to_bf16);
+    }
+
+    pub fn occlusion_ratio(&self) -> f32 {
+        from_unorm(self.occlusion_ratio)
+    }
+
+    pub fn set_occlusion_ratio(&mut self, r: f32) {
+        self.occlusion_ratio = to_unorm(r);
+    }
+
+    pub fn blocked(&self) -> f32 {
+        from_unorm(self.blocked)
+    }
+
+    pub fn set_blocked(&mut self, b: f32) {
+        self.blocked = to_unorm(b);
     }
 
     /// Mean occluder direction (zero when nothing occluded the point).

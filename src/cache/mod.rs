@@ -83,9 +83,10 @@ use entry::{oct_encode, Entry, HAS_MU_V, LIVE, MIRROR, MOVING, REFINED, VIEW_IND
 /// frame's round trip costs and far below any motion worth testing.
 pub const POSITION_TOLERANCE: f64 = 1e-6;
 
-/// Absolute slack of the angular test (radians): the f32 object-space round
-/// trip of a unit direction costs about 1e-7.
-pub const ANGLE_TOLERANCE: f64 = 1e-5;
+/// Absolute slack of the angular test (radians): the stored view
+/// direction's octahedral code is off by up to [`entry::OCT_ANGLE_ERROR`]
+/// (the f32 object-space round trip adds about 1e-7).
+pub const ANGLE_TOLERANCE: f64 = entry::OCT_ANGLE_ERROR + 1e-5;
 
 /// Group id of prim `prim` seen through `mirror` (u32::MAX: directly), as
 /// `ShadingPoint::group` builds it.
@@ -461,7 +462,9 @@ struct Validator<'a> {
     camera: &'a Camera,
     gbuffer: &'a GBuffer,
     eye: Vec3,
+    /// The frame's time, in seconds after the cache's epoch.
     time: f64,
+    epoch: f64,
     pixel_occlusion: &'a [f32],
     settings: &'a CacheSettings,
 }
@@ -544,7 +547,8 @@ impl Validator<'_> {
         }
 
         // (3) spatial patch
-        let r_x = spatial_radius(e.b_x as f64, s.q_x);
+        let [b_x, b_theta, b_t] = e.bandwidths();
+        let r_x = spatial_radius(b_x as f64, s.q_x);
         let d = (sp.surface.p - p).length() as f64;
         let inside_patch = d <= r_x + slack_x + sub_pixel * self.pixel_footprint(&sp); // false for NaN
         if !inside_patch {
@@ -553,11 +557,11 @@ impl Validator<'_> {
 
         // (4) angular cone (not for view-independent radiance)
         let view_independent = e.is(VIEW_INDEPENDENT);
-        let wo = xf.dir_to_world(Vec3::from(e.wo));
+        let wo = xf.dir_to_world(e.view());
         let r_theta = if view_independent {
             f64::INFINITY
         } else {
-            angular_radius(e.b_theta as f64, s.q_theta)
+            angular_radius(b_theta as f64, s.q_theta)
         };
         if view_independent {
             *angular_skipped += 1;
@@ -578,8 +582,8 @@ impl Validator<'_> {
 
         // (5) lifespan
         if s.temporal {
-            let age = (self.time - e.birth).abs();
-            let young = age < lifespan(e.b_t as f64, s.q_t);
+            let age = (self.time - e.birth as f64).abs();
+            let young = age < lifespan(b_t as f64, s.q_t);
             if !young {
                 return fail(DiscardReason::Bt);
             }
@@ -588,7 +592,7 @@ impl Validator<'_> {
         // (6) occlusion ratio (unknown at the pixel: NaN or negative, or no data)
         if let Some(&ratio) = self.pixel_occlusion.get(pixel as usize) {
             let known = ratio.is_finite() && ratio >= 0.0;
-            let close = ((e.occlusion_ratio - ratio).abs() as f64) <= s.occlusion_threshold;
+            let close = ((e.occlusion_ratio() - ratio).abs() as f64) <= s.occlusion_threshold;
             if known && !close {
                 return fail(DiscardReason::Occlusion);
             }
@@ -599,7 +603,7 @@ impl Validator<'_> {
             prim,
             slot,
             group,
-            birth: e.birth,
+            birth: self.epoch + e.birth as f64,
             samples: e.samples,
             view_independent,
             p,
@@ -632,19 +636,15 @@ fn overlap(a: &Candidate, b: &Candidate) -> bool {
 fn fold(a: &mut Entry, b: &Entry) {
     let (wa, wb) = (a.samples.max(1) as f32, b.samples.max(1) as f32);
     let mean = |x: f32, y: f32| (x * wa + y * wb) / (wa + wb);
-    for k in 0..3 {
-        a.radiance[k] = mean(a.radiance[k], b.radiance[k]);
-    }
-    a.occlusion_ratio = mean(a.occlusion_ratio, b.occlusion_ratio);
-    a.blocked = mean(a.blocked, b.blocked);
-    a.sigma_v = mean(a.sigma_v, b.sigma_v);
+    a.set_radiance((a.radiance() * wa + b.radiance() * wb) / (wa + wb));
+    a.set_occlusion_ratio(mean(a.occlusion_ratio(), b.occlusion_ratio()));
+    a.set_blocked(mean(a.blocked(), b.blocked()));
+    let ([sa, ta, da], [sb, tb, db]) = (a.statistics(), b.statistics());
+    a.set_statistics([mean(sa, sb), ta.min(tb), da.max(db)]);
     let mu = a.mu_v() * wa + b.mu_v() * wb;
     a.set_mu_v(mu);
-    a.t_min = a.t_min.min(b.t_min);
-    a.b_x = a.b_x.max(b.b_x);
-    a.b_theta = a.b_theta.max(b.b_theta);
-    a.b_t = a.b_t.max(b.b_t);
-    a.density = a.density.max(b.density);
+    let (ba, bb) = (a.bandwidths(), b.bandwidths());
+    a.set_bandwidths([0, 1, 2].map(|k| ba[k].max(bb[k])));
     a.birth = a.birth.min(b.birth);
     a.samples = a.samples.saturating_add(b.samples);
     a.flags |= b.flags & (MOVING | REFINED);
@@ -667,6 +667,9 @@ fn survivor_order(a: &Candidate, b: &Candidate) -> Ordering {
 pub struct Cache {
     /// Indexed by prim id.
     objects: Vec<ObjectCache>,
+    /// The time of the first insertion (seconds): entries store their
+    /// birth after it, in f32.
+    epoch: Option<f64>,
 }
 
 impl Cache {
@@ -686,6 +689,7 @@ impl Cache {
     /// Drops every entry and frees the memory.
     pub fn clear(&mut self) {
         self.objects.clear();
+        self.epoch = None;
     }
 
     /// Stores `points` (world space, shaded at `time_seconds`) in their
@@ -755,26 +759,21 @@ impl Cache {
             if pt.refined {
                 flags |= REFINED;
             }
-            let mut e = Entry {
-                birth: time_seconds,
-                p: xf.point_to_object(pt.p).into(),
-                wo: xf.dir_to_object(pt.wo).into(),
-                radiance: pt.radiance.into(),
-                b_x: pt.b_x,
-                b_theta: pt.b_theta,
-                b_t: pt.b_t,
-                occlusion_ratio: pt.occlusion_ratio,
-                blocked: pt.blocked,
-                sigma_v: pt.sigma_v,
-                t_min: pt.t_min,
-                density: pt.density,
-                mirror,
-                pixel: pt.pixel,
-                n: oct_encode(xf.normal_to_object(pt.n)),
-                mu_v: [0; 2],
-                samples: pt.samples.min(u16::MAX as u32) as u16,
-                flags,
-            };
+            let epoch = *self.epoch.get_or_insert(time_seconds);
+            let mut e = Entry::default();
+            e.birth = (time_seconds - epoch) as f32;
+            e.p = xf.point_to_object(pt.p).into();
+            e.wo = oct_encode(xf.dir_to_object(pt.wo));
+            e.n = oct_encode(xf.normal_to_object(pt.n));
+            e.mirror = mirror;
+            e.pixel = pt.pixel;
+            e.samples = pt.samples.min(u16::MAX as u32) as u16;
+            e.flags = flags;
+            e.set_radiance(pt.radiance);
+            e.set_bandwidths([pt.b_x, pt.b_theta, pt.b_t]);
+            e.set_statistics([pt.sigma_v, pt.t_min, pt.density]);
+            e.set_occlusion_ratio(pt.occlusion_ratio);
+            e.set_blocked(pt.blocked);
             e.set_mu_v(xf.dir_to_object(pt.mu_v));
             self.objects[prim].put(e);
             stored += 1;
@@ -813,7 +812,8 @@ impl Cache {
             camera,
             gbuffer,
             eye: camera.position(),
-            time: time_seconds,
+            time: time_seconds - self.epoch.unwrap_or(0.0),
+            epoch: self.epoch.unwrap_or(0.0),
             pixel_occlusion,
             settings,
         };
@@ -911,20 +911,20 @@ impl Cache {
                     p: c.p,
                     n: xf.normal_to_world(e.normal()),
                     wo: c.wo,
-                    radiance: Vec3::from(e.radiance),
+                    radiance: e.radiance(),
                     mu_v: if e.is(HAS_MU_V) {
                         xf.dir_to_world(e.mu_v())
                     } else {
                         Vec3::ZERO
                     },
-                    sigma_v: e.sigma_v,
-                    occlusion_ratio: e.occlusion_ratio,
-                    blocked: e.blocked,
-                    t_min: e.t_min,
-                    b_x: e.b_x,
-                    b_theta: e.b_theta,
-                    b_t: e.b_t,
-                    density: e.density,
+                    sigma_v: e.statistics()[0],
+                    occlusion_ratio: e.occlusion_ratio(),
+                    blocked: e.blocked(),
+                    t_min: e.statistics()[1],
+                    b_x: e.bandwidths()[0],
+                    b_theta: e.bandwidths()[1],
+                    b_t: e.bandwidths()[2],
+                    density: e.statistics()[2],
                     samples: e.samples as u32,
                     view_independent: e.is(VIEW_INDEPENDENT),
                     refined: e.is(REFINED),
@@ -963,7 +963,7 @@ impl Cache {
             for (prim, o) in self.objects.iter().enumerate() {
                 for (slot, e) in o.slots.iter().enumerate() {
                     if e.is(LIVE) {
-                        order.push((e.birth, e.samples, prim as u32, slot as u32));
+                        order.push((e.birth as f64, e.samples, prim as u32, slot as u32));
                     }
                 }
             }
@@ -990,10 +990,10 @@ impl Cache {
     pub fn all_alive_at(&self, time_seconds: f64, settings: &CacheSettings) -> bool {
         !settings.temporal
             || self.objects.iter().all(|o| {
-                o.slots
-                    .iter()
-                    .filter(|e| e.is(LIVE))
-                    .all(|e| (time_seconds - e.birth).abs() < lifespan(e.b_t as f64, settings.q_t))
+                o.slots.iter().filter(|e| e.is(LIVE)).all(|e| {
+                    let age = (time_seconds - self.epoch.unwrap_or(0.0) - e.birth as f64).abs();
+                    age < lifespan(e.bandwidths()[2] as f64, settings.q_t)
+                })
             })
     }
 

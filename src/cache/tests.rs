@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use glam::{DMat3, DMat4, DQuat, DVec3, Vec2, Vec3};
 
-use super::entry::{oct_decode, oct_encode};
+use super::entry::{oct_decode, oct_encode, OCT_ANGLE_ERROR};
 use super::*;
 use crate::scene::{self, DomeLight, Prim, Scene, StageInfo, TimeSamples, UpAxis, Xform};
 use crate::shading::{GPixel, RayCounts, ShadingPoint, Surface};
@@ -236,10 +236,69 @@ fn reproject(
     cache.reproject(frame, &camera(frame), gb, time, &[], settings)
 }
 
+/// Relative error of a stored radiance channel (f16: 11 significant bits).
+const RADIANCE_PRECISION: f32 = 1.0 / 2048.0;
+/// Relative error of a stored bandwidth or statistic (bf16: 8 bits).
+const BF16_PRECISION: f32 = 1.0 / 256.0;
+
+fn within_f(got: f32, want: f32, relative: f32) -> bool {
+    (got - want).abs() <= relative * want.abs()
+}
+
+fn within(got: Vec3, want: Vec3, relative: f32) -> bool {
+    (0..3).all(|k| within_f(got[k], want[k], relative))
+}
+
 #[test]
-fn entry_is_96_bytes() {
-    assert_eq!(ENTRY_BYTES, 96);
-    assert_eq!(std::mem::size_of::<Entry>(), 96);
+fn entry_fields_round_trip_within_their_stated_precision() {
+    // every field through an entry and back, over the ranges they take
+    let mut worst = [0.0f32; 4];
+    let mut e = Entry::default();
+    for k in 0..4000 {
+        let t = k as f32 / 4000.0;
+        // radiance from 1e-6 to 1e8 (a dark corner to a sun's highlight),
+        // channels within 1e-4 of each other
+        let y = 10f32.powf(-6.0 + 14.0 * t);
+        let l = Vec3::new(y, y * 10f32.powf(-4.0 * t), y * 0.37);
+        e.set_radiance(l);
+        let back = e.radiance();
+        for c in 0..3 {
+            worst[0] = worst[0].max((back[c] - l[c]).abs() / l[c]);
+        }
+        // bandwidths and statistics from 1e-6 to 1e8 (a scene scaled by 1e-3 or 1e3)
+        let b = 10f32.powf(-6.0 + 14.0 * t);
+        e.set_bandwidths([b, 2.0 * b, 3.0 * b]);
+        e.set_statistics([b, 0.5 * b, 0.25 * b]);
+        for (got, want) in e
+            .bandwidths()
+            .into_iter()
+            .zip([b, 2.0 * b, 3.0 * b])
+            .chain(e.statistics().into_iter().zip([b, 0.5 * b, 0.25 * b]))
+        {
+            worst[1] = worst[1].max((got - want).abs() / want);
+        }
+        e.set_occlusion_ratio(t);
+        e.set_blocked(1.0 - t);
+        worst[2] = worst[2]
+            .max((e.occlusion_ratio() - t).abs())
+            .max((e.blocked() - (1.0 - t)).abs());
+    }
+    assert!(worst[0] <= RADIANCE_PRECISION, "radiance {}", worst[0]);
+    assert!(worst[1] <= BF16_PRECISION, "bandwidths {}", worst[1]);
+    assert!(worst[2] <= 1.0 / 65535.0, "occlusion {}", worst[2]);
+    // far below the occlusion test's threshold
+    assert!((worst[2] as f64) < 1e-3 * OCCLUSION_RATIO_THRESHOLD);
+    // t_min of an unoccluded point stays infinite; radiance saturates, never overflows
+    e.set_statistics([0.0, f32::INFINITY, 1.0]);
+    assert_eq!(e.statistics()[1], f32::INFINITY);
+    e.set_radiance(Vec3::splat(1e30));
+    assert!(e.radiance().is_finite());
+}
+
+#[test]
+fn entry_is_64_bytes() {
+    assert_eq!(ENTRY_BYTES, 64);
+    assert_eq!(std::mem::size_of::<Entry>(), 64);
     let frame = base_frame();
     let gb = gbuffer(&frame, &camera(&frame), &[GROUND]);
     let mut cache = Cache::new();
@@ -247,7 +306,7 @@ fn entry_is_96_bytes() {
     let s = cache.stats();
     assert_eq!((s.entries, s.capacity), (W * H, W * H));
     assert!(
-        s.bytes >= W * H * 96 && s.bytes <= W * H * (96 + 4) + 64,
+        s.bytes >= W * H * 64 && s.bytes <= W * H * (64 + 4) + 64,
         "{}",
         s.bytes
     );
@@ -268,7 +327,7 @@ fn octahedral_directions_round_trip() {
     for v in [Vec3::X, Vec3::Y, Vec3::Z, -Vec3::X, -Vec3::Y, -Vec3::Z] {
         worst = worst.max(angle_between(v, oct_decode(oct_encode(v))));
     }
-    assert!(worst < 1e-4, "{worst}");
+    assert!(worst < OCT_ANGLE_ERROR, "{worst}");
     let mut e = Entry::default();
     e.set_mu_v(Vec3::ZERO);
     assert_eq!(e.mu_v(), Vec3::ZERO);
@@ -346,14 +405,19 @@ fn unchanged_frame_reuses_every_entry_even_with_tiny_radii_far_from_the_origin()
                     assert_eq!(q.pixel, orig.pixel);
                     assert_eq!(q.group, orig.group);
                     assert!((q.p - orig.p).length() <= 1e-6 * orig.p.length().max(1.0));
-                    assert!((q.wo - orig.wo).length() < 1e-5);
+                    assert!(angle_between(q.wo, orig.wo) <= OCT_ANGLE_ERROR);
                     assert!((q.n - orig.n).length() < 1e-4);
                     assert!((q.mu_v - orig.mu_v).length() < 1e-4);
-                    assert_eq!(q.radiance, orig.radiance);
-                    assert_eq!(
-                        (q.b_x, q.b_theta, q.b_t, q.density, q.samples),
-                        (orig.b_x, orig.b_theta, orig.b_t, orig.density, orig.samples)
-                    );
+                    assert!(within(q.radiance, orig.radiance, RADIANCE_PRECISION));
+                    for (got, want) in [
+                        (q.b_x, orig.b_x),
+                        (q.b_theta, orig.b_theta),
+                        (q.b_t, orig.b_t),
+                        (q.density, orig.density),
+                    ] {
+                        assert!(within_f(got, want, BF16_PRECISION), "{got} vs {want}");
+                    }
+                    assert_eq!(q.samples, orig.samples);
                     assert_eq!(q.view_independent, orig.view_independent);
                 }
             }
@@ -458,7 +522,7 @@ fn a_rotating_object_carries_position_normal_and_view_direction() {
         assert!((q.p - want).length() < 1e-5);
         assert!((q.n - Vec3::Z).length() < 1e-4);
         let wo = (rot * orig.wo.as_dvec3()).as_vec3();
-        assert!((q.wo - wo).length() < 1e-5);
+        assert!(angle_between(q.wo, wo) <= OCT_ANGLE_ERROR + 1e-6);
         assert_eq!(
             gb1.pixels[q.pixel as usize].shading.unwrap().surface.prim,
             1
@@ -857,12 +921,14 @@ fn two_entries_on_one_pixel_merge() {
     assert_eq!((r.points.len(), r.merged, r.discards.total()), (1, 1, 0));
     let m = r.points[0];
     let want = (a.radiance * 16.0 + b.radiance * 48.0) / 64.0;
+    // two stored values and their stored mean: three roundings
     assert!(
-        (m.radiance - want).length() < 1e-5,
+        within(m.radiance, want, 3.0 * RADIANCE_PRECISION),
         "{} vs {want}",
         m.radiance
     );
-    assert_eq!((m.samples, m.b_t, m.pixel), (64, 1e-3, i as u32));
+    assert_eq!((m.samples, m.pixel), (64, i as u32));
+    assert!(within_f(m.b_t, 1e-3, BF16_PRECISION), "{}", m.b_t);
     assert_eq!(cache.len(), 1);
     let survivor = cache.objects[0].slots.iter().find(|e| e.is(LIVE)).unwrap();
     assert_eq!(survivor.birth, 0.0, "the older birth");
