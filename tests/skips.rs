@@ -126,6 +126,53 @@ fn reusing_unchanged_frames_gives_identical_images() {
     }
 }
 
+/// Prims move under a still camera and dome (helico's rotor): environment
+/// pixels outside the moving prims' screen bounds keep the previous frame's
+/// radiance, and the frames are the ones that trace every pixel again.
+#[test]
+fn keeping_environment_pixels_gives_identical_images() {
+    let scene = Scene::load(shot("helico.usda")).unwrap();
+    let (w, h) = (96, 54);
+    let on = frames(&scene, params(Mode::Cached, w, h), 1..=4);
+    let off = frames_with(
+        &scene,
+        params(Mode::Cached, w, h),
+        Ablations {
+            reuse_unchanged: false,
+            ..Ablations::default()
+        },
+        1..=4,
+    );
+    assert_eq!(
+        on[0].stats.skips.environment_pixels_kept, 0,
+        "frame 1 has no history"
+    );
+    for f in &on[1..] {
+        let kept = f.stats.skips.environment_pixels_kept;
+        let sky = f.image.aovs.iter().find(|a| a.name == "objectId").unwrap();
+        let sky = sky.data.iter().filter(|&&o| o < 0.0).count();
+        assert!(
+            kept > sky / 2,
+            "frame {}: {kept} of {sky} kept",
+            f.stats.frame
+        );
+    }
+    for (a, b) in on.iter().zip(&off) {
+        assert_eq!(b.stats.skips.environment_pixels_kept, 0);
+        assert!(a.stats.rays_total < b.stats.rays_total || a.stats.frame == 1);
+        let f = a.stats.frame;
+        assert!(a.image.rgb == b.image.rgb, "frame {f}: images differ");
+        for (x, y) in a.image.aovs.iter().zip(&b.image.aovs) {
+            let same = x
+                .data
+                .iter()
+                .zip(&y.data)
+                .all(|(u, v)| u.to_bits() == v.to_bits());
+            assert!(same, "frame {f}: AOV {} differs", x.name);
+        }
+    }
+}
+
 #[test]
 fn constant_environment_takes_one_sample_where_nothing_occludes() {
     let scene = Scene::load(shot("constant_env.usda")).unwrap();

@@ -25,7 +25,7 @@ use crate::integrate::{shade, SampleStream, StreamDimensions};
 use crate::light::bandwidth::EnvBandwidth;
 use crate::math::sampler::Sampler;
 use crate::output::{Aov, FrameImage};
-use crate::scene::{ChangeTracker, Scene};
+use crate::scene::{ChangeSet, ChangeTracker, Scene};
 use crate::shading::tiles::map_pixels;
 use crate::shading::{RayCounts, World, WorldError};
 use crate::trace::Ray;
@@ -85,8 +85,11 @@ pub struct Renderer<'s> {
     /// The previous `cached` frame, for an unchanged frame to reuse.
     last: Option<SparseFrame>,
     /// The last frame whose change set was not empty (seeds `cached`'s
-    /// environment pixels).
+    /// boundary and texture rays).
     epoch: i64,
+    /// The stage's first frame when the camera and the dome never change
+    /// (seeds `cached`'s environment pixels).
+    still_view: Option<i64>,
 }
 
 /// What one pixel produces.
@@ -161,6 +164,10 @@ impl<'s> Renderer<'s> {
             cache: Cache::new(),
             last: None,
             epoch: 0,
+            still_view: (scene.camera.xform.is_constant()
+                && scene.camera.focal_length.is_constant()
+                && scene.dome.xform.is_constant())
+            .then_some(scene.stage.start_time_code.floor() as i64),
         })
     }
 
@@ -196,7 +203,7 @@ impl<'s> Renderer<'s> {
             }
             Mode::Adaptive | Mode::Cached => {
                 let (image, rays, nonfinite, stats, skips) =
-                    self.render_adaptive(&camera, frame, unchanged);
+                    self.render_adaptive(&camera, frame, &changes);
                 (image, rays, nonfinite, Some(stats), skips)
             }
         };
@@ -308,16 +315,18 @@ impl<'s> Renderer<'s> {
         &mut self,
         camera: &Camera,
         frame: i64,
-        unchanged: bool,
+        changes: &ChangeSet,
     ) -> (FrameImage, RayCounts, u64, SparseStats, SkipStats) {
         let mut cache = std::mem::take(&mut self.cache);
         let time = frame as f64 * self.world.scene.stage.seconds_per_code();
         let settings = self.params.cache;
         let cached = self.params.mode == Mode::Cached;
         let last = self.last.take();
+        let changed = changes.prims();
         let reuse = Reuse::decide(
             cached,
-            unchanged,
+            changes,
+            &changed,
             self.ablations.reuse_unchanged,
             last.as_ref(),
             &cache,
@@ -334,12 +343,20 @@ impl<'s> Renderer<'s> {
         // jitter (and so the G-buffer) of the last change; `adaptive` stays
         // a function of the frame alone
         let env_frame = if cached { self.epoch } else { frame };
+        // under a camera and environment that never change, `cached` seeds
+        // its environment pixels by the stage's first frame, so that one no
+        // changed prim reaches is the same in every frame (and is kept)
+        let sky_frame = match self.still_view {
+            Some(first) if cached => first,
+            _ => env_frame,
+        };
         let sparse = render_sparse(
             &self.world,
             camera,
             &self.params,
             &ctx,
             env_frame as u32,
+            sky_frame as u32,
             reuse,
             step,
         );

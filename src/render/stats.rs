@@ -81,6 +81,11 @@ pub struct SkipStats {
     /// The change set is empty (not the first frame): in `cached` no
     /// initial and no new points are shaded, every valid entry is reused.
     pub unchanged_frame: bool,
+    /// `cached`, prims changed under a still camera and environment:
+    /// environment pixels that kept the previous frame's radiance (no
+    /// changed prim's screen bounds, then or now, reach them), their
+    /// jittered rays not traced again.
+    pub environment_pixels_kept: usize,
     /// `cached`: validation, density and reconstruction were the previous
     /// frame's (`RenderParams::reuse_unchanged`); only environment pixels
     /// were traced.

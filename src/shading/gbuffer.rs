@@ -112,6 +112,30 @@ impl GBuffer {
 /// radiance is averaged over `env_spp` jittered rays so that tiny bright
 /// lamps, seen or mirrored, are not aliased.
 pub fn build(world: &World, camera: &Camera, env_spp: u32, seed: u32, frame: u32) -> GBuffer {
+    build_keeping(world, camera, env_spp, seed, frame, None)
+}
+
+/// An earlier G-buffer of the same camera and environment, with the pixels
+/// nothing that changed since can reach (`keep`).
+#[derive(Clone, Copy)]
+pub struct KeptEnvironment<'a> {
+    pub gbuffer: &'a GBuffer,
+    pub keep: &'a [bool],
+}
+
+/// [`build`], with the environment pixels of `kept` that still see the
+/// environment directly (their centre ray hits nothing, now and then)
+/// taking its radiance instead of tracing their jittered rays again: with
+/// the same camera, environment and seed, and no changed prim able to
+/// reach the pixel, those rays would give the same mean bit for bit.
+pub fn build_keeping(
+    world: &World,
+    camera: &Camera,
+    env_spp: u32,
+    seed: u32,
+    frame: u32,
+    kept: Option<KeptEnvironment>,
+) -> GBuffer {
     let (pixels, rays) = map_pixels(camera.width, camera.height, |x, y, rays| {
         let mut px = pixel(
             world,
@@ -119,7 +143,15 @@ pub fn build(world: &World, camera: &Camera, env_spp: u32, seed: u32, frame: u32
             Vec2::new(x as f32 + 0.5, y as f32 + 0.5),
             rays,
         );
-        if px.shading.is_none() && env_spp > 1 {
+        let i = y * camera.width + x;
+        let sky = |p: &GPixel| p.shading.is_none() && !p.through_mirror;
+        let before = kept
+            .filter(|k| k.keep[i] && sky(&px))
+            .map(|k| &k.gbuffer.pixels[i])
+            .filter(|p| sky(p));
+        if let Some(before) = before {
+            px.direct = before.direct;
+        } else if px.shading.is_none() && env_spp > 1 {
             px.direct = environment_pixel(world, camera, x, y, env_spp, seed, frame, rays)
                 .unwrap_or(px.direct);
         }

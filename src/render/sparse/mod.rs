@@ -32,12 +32,13 @@ use crate::camera::Camera;
 use crate::integrate::point::{PointContext, RadiancePoint};
 use crate::output::Aov;
 use crate::sampling::initial_pixels;
+use crate::scene::ChangeSet;
 use crate::shading::{GBuffer, RayCounts, World};
 use cache_step::{Reprojected, Thinned};
 use points::{shade_pixels, Ledger};
 use reconstruction::{reconstruct_frame, Reconstructed, ReconstructionInputs};
 use statistics::{new_point_pixels, Statistics};
-use surfaces::Surfaces;
+use surfaces::{EnvironmentHistory, Surfaces};
 
 /// What a frame keeps of the previous one, decided once from the change
 /// set ([`Reuse::decide`]).
@@ -46,6 +47,13 @@ pub enum Reuse<'p> {
     /// Something changed (or `adaptive`, which keeps nothing): every stage
     /// runs.
     Nothing,
+    /// Prims changed under the previous frame's camera and environment:
+    /// every stage runs, and the environment pixels no changed prim can
+    /// reach keep the previous frame's radiance (`changed`: the prims).
+    Environment {
+        previous: &'p SparseFrame,
+        changed: &'p [usize],
+    },
     /// Nothing changed but the cache is empty: the previous frame's surfaces
     /// (same scene, camera and environment jitter) are this frame's; every
     /// other stage runs.
@@ -63,22 +71,29 @@ pub enum Reuse<'p> {
 }
 
 impl<'p> Reuse<'p> {
-    /// `unchanged`: the change set is empty and this is not the first frame;
-    /// `keep_work`: the ablation switch (off: an unchanged frame recomputes
+    /// `changes`: what changed since the previous frame (`changed`: its
+    /// prims, `ChangeSet::prims`); `keep_work`: the ablation switch (off: an unchanged frame recomputes
     /// its surfaces and never reuses a whole frame, for the test that says
     /// reuse changes nothing).
     pub fn decide(
         cached: bool,
-        unchanged: bool,
+        changes: &ChangeSet,
+        changed: &'p [usize],
         keep_work: bool,
         previous: Option<&'p SparseFrame>,
         cache: &Cache,
         time: f64,
         settings: &CacheSettings,
     ) -> Reuse<'p> {
-        let Some(previous) = previous.filter(|_| cached && unchanged) else {
+        let Some(previous) = previous.filter(|_| cached && !changes.initial) else {
             return Reuse::Nothing;
         };
+        if !changes.is_empty() {
+            return match (keep_work, changes.camera || changes.dome) {
+                (true, false) => Reuse::Environment { previous, changed },
+                _ => Reuse::Nothing,
+            };
+        }
         if keep_work && previous.is_quiet() && cache.all_alive_at(time, settings) {
             return Reuse::Frame(previous);
         }
@@ -97,6 +112,18 @@ impl<'p> Reuse<'p> {
                 previous: p,
                 surfaces: true,
             } => Some(p),
+            _ => None,
+        }
+    }
+
+    /// The previous frame's surfaces whose environment pixels this frame
+    /// may keep, and the prims that changed since.
+    fn environment(self) -> Option<EnvironmentHistory<'p>> {
+        match self {
+            Reuse::Environment { previous, changed } => Some(EnvironmentHistory {
+                previous: &previous.surfaces,
+                changed,
+            }),
             _ => None,
         }
     }
@@ -272,13 +299,18 @@ impl StageClock {
 /// `env_frame` seeds the environment pixels' jitter: the frame, or in
 /// `cached` the last frame whose scene or camera changed, so that a held
 /// frame's sky does not flicker (and an unchanged frame can be reused
-/// whole, [`Reuse::Frame`]).
+/// whole, [`Reuse::Frame`]); `sky_frame` seeds the environment pixels
+/// (in `cached` under a camera and environment that never change, the
+/// first frame: then an environment pixel nothing reaches is the same in
+/// every frame, and a frame keeps it).
+#[allow(clippy::too_many_arguments)]
 pub fn render_sparse(
     world: &World,
     camera: &Camera,
     params: &RenderParams,
     ctx: &PointContext,
     env_frame: u32,
+    sky_frame: u32,
     reuse: Reuse,
     mut cache: Option<CacheStep>,
 ) -> SparseFrame {
@@ -304,11 +336,23 @@ pub fn render_sparse(
 
     let surfaces = clock.run("surfaces", &mut ledger, |ledger| match kept_surfaces {
         Some(prev) => prev.surfaces.clone(),
-        None => Surfaces::trace(world, camera, params, env_frame, &mut ledger.rays),
+        None => Surfaces::trace(
+            world,
+            camera,
+            params,
+            env_frame,
+            sky_frame,
+            reuse.environment(),
+            &mut ledger.rays,
+        ),
     });
     let gb = &surfaces.gbuffer;
     let info = &surfaces.info;
     ledger.stats.pixels_shadeable = surfaces.shadeable();
+    ledger.skips.environment_pixels_kept = match kept_surfaces {
+        Some(_) => 0,
+        None => surfaces.environment_kept,
+    };
     ledger.skips.mirror_pixels = gb.pixels.iter().filter(|p| p.through_mirror).count();
 
     // initial uniform points (density B_min = 1 / stride^2); a frame that

@@ -22,26 +22,87 @@ pub(super) struct Surfaces {
     pub gbuffer: GBuffer,
     pub info: Vec<PixelInfo>,
     pub coverage: Coverage,
+    /// The screen rectangle of every animated prim's bounds at this frame
+    /// (the next frame's footprint of what moved).
+    pub rects: Vec<Option<ScreenRect>>,
+    /// Environment pixels that took the previous frame's radiance.
+    pub environment_kept: usize,
+}
+
+/// Pixels `x0..x1` by `y0..y1`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct ScreenRect {
+    pub x0: usize,
+    pub y0: usize,
+    pub x1: usize,
+    pub y1: usize,
+}
+
+/// What a frame under the previous frame's camera and environment keeps
+/// of its environment pixels: the previous surfaces, and the prims that
+/// changed since.
+pub(super) struct EnvironmentHistory<'a> {
+    pub previous: &'a Surfaces,
+    pub changed: &'a [usize],
 }
 
 impl Surfaces {
     /// Traces the G-buffer, the texture rays and the boundary sub-samples
     /// (their rays added to `rays`). `env_frame` seeds the environment
     /// pixels' and the sub-samples' jitter.
+    /// `sky_frame` seeds the environment pixels; `history`: the previous
+    /// frame's surfaces under the same camera and environment (whose
+    /// environment pixels outside the footprint of what changed are kept).
     pub fn trace(
         world: &World,
         camera: &Camera,
         params: &RenderParams,
         env_frame: u32,
+        sky_frame: u32,
+        history: Option<EnvironmentHistory>,
         rays: &mut RayCounts,
     ) -> Surfaces {
-        let gbuffer = gbuffer::build(
+        let rects = prim_rects(world, camera);
+        let keep = history.as_ref().map(|h| {
+            let mut keep = vec![true; camera.width * camera.height];
+            for &prim in h.changed {
+                for r in [rects.get(prim), h.previous.rects.get(prim)]
+                    .into_iter()
+                    .flatten()
+                    .flatten()
+                {
+                    for y in r.y0..r.y1 {
+                        keep[y * camera.width + r.x0..y * camera.width + r.x1].fill(false);
+                    }
+                }
+            }
+            keep
+        });
+        let kept =
+            history
+                .as_ref()
+                .zip(keep.as_deref())
+                .map(|(h, keep)| gbuffer::KeptEnvironment {
+                    gbuffer: &h.previous.gbuffer,
+                    keep,
+                });
+        let gbuffer = gbuffer::build_keeping(
             world,
             camera,
             params.sampling.spp,
             params.sampling.seed,
-            env_frame,
+            sky_frame,
+            kept,
         );
+        let environment_kept = match (&keep, &history) {
+            (Some(keep), Some(h)) => (0..gbuffer.pixels.len())
+                .filter(|&i| {
+                    let sky = |p: &gbuffer::GPixel| p.shading.is_none() && !p.through_mirror;
+                    keep[i] && sky(&gbuffer.pixels[i]) && sky(&h.previous.gbuffer.pixels[i])
+                })
+                .count(),
+            _ => 0,
+        };
         rays.add(&gbuffer.rays);
         let info = pixel_inputs(world, camera, params, env_frame, &gbuffer, rays);
         let edges = if params.sampling.coverage {
@@ -63,6 +124,8 @@ impl Surfaces {
             gbuffer,
             info,
             coverage,
+            rects,
+            environment_kept,
         }
     }
 
@@ -74,6 +137,70 @@ impl Surfaces {
             .filter(|p| p.shading.is_some())
             .count()
     }
+}
+
+/// The screen rectangle (one pixel wider on every side, for the pixels'
+/// jittered rays) of every animated prim's bounding box at this frame;
+/// `None` for static prims and prims off screen, the whole screen for a box
+/// reaching behind the camera.
+fn prim_rects(world: &World, camera: &Camera) -> Vec<Option<ScreenRect>> {
+    let scene = world.scene;
+    let frame = world
+        .frame
+        .as_ref()
+        .expect("a frame is set before rendering");
+    let (w, h) = (camera.width, camera.height);
+    let whole = ScreenRect {
+        x0: 0,
+        y0: 0,
+        x1: w,
+        y1: h,
+    };
+    scene
+        .prims
+        .iter()
+        .zip(&frame.prims)
+        .map(|(prim, state)| {
+            if prim.is_static() {
+                return None;
+            }
+            let points = state
+                .points
+                .as_deref()
+                .unwrap_or(&scene.meshes[prim.mesh].points);
+            let (lo, hi) = points.iter().fold(
+                (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+                |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+            );
+            if !(lo.is_finite() && hi.is_finite()) {
+                return None;
+            }
+            let (mut r0, mut r1) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+            for k in 0..8 {
+                let corner = Vec3::new(
+                    if k & 1 == 0 { lo.x } else { hi.x },
+                    if k & 2 == 0 { lo.y } else { hi.y },
+                    if k & 4 == 0 { lo.z } else { hi.z },
+                );
+                let world_corner = state
+                    .world_from_object
+                    .transform_point3(corner.as_dvec3())
+                    .as_vec3();
+                match camera.project(world_corner) {
+                    Some((raster, _)) if raster.is_finite() => {
+                        r0 = r0.min(raster);
+                        r1 = r1.max(raster);
+                    }
+                    _ => return Some(whole),
+                }
+            }
+            let x0 = (r0.x.floor() - 1.0).clamp(0.0, w as f32) as usize;
+            let y0 = (r0.y.floor() - 1.0).clamp(0.0, h as f32) as usize;
+            let x1 = (r1.x.ceil() + 1.0).clamp(0.0, w as f32) as usize;
+            let y1 = (r1.y.ceil() + 1.0).clamp(0.0, h as f32) as usize;
+            (x0 < x1 && y0 < y1).then_some(ScreenRect { x0, y0, x1, y1 })
+        })
+        .collect()
 }
 
 /// Per-pixel frequency inputs computed once from the G-buffer.
