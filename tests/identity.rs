@@ -44,11 +44,14 @@ fn fnv1a(bytes: impl IntoIterator<Item = u8>) -> String {
     format!("{h:016x}")
 }
 
-/// Removes every timing field (they differ from run to run).
+/// Removes every timing field and the memory high-water mark (they differ
+/// from run to run).
 fn strip_timings(v: &mut Value) {
     match v {
         Value::Object(map) => {
-            map.retain(|k, _| !(k.starts_with("seconds") || k == "rays_per_second"));
+            map.retain(|k, _| {
+                !(k.starts_with("seconds") || k == "rays_per_second" || k == "peak_rss_bytes")
+            });
             map.values_mut().for_each(strip_timings);
         }
         Value::Array(items) => items.iter_mut().for_each(strip_timings),

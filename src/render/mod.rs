@@ -232,6 +232,7 @@ impl<'s> Renderer<'s> {
             changes,
             commit: commit.into(),
             nonfinite_pixels: nonfinite,
+            peak_rss_bytes: stats::peak_rss_bytes(),
             sparse,
             skips,
         };

@@ -11,6 +11,14 @@ use crate::scene::ChangeSet;
 use crate::shading::RayCounts;
 use crate::trace::CommitStats;
 
+/// The process's peak resident set size (bytes), where the system says.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
 /// Seconds spent per stage of a frame.
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct StageSeconds {
@@ -36,6 +44,10 @@ pub struct FrameStats {
     pub commit: CommitReport,
     /// Pixels whose radiance came out non-finite and were zeroed (should be 0).
     pub nonfinite_pixels: u64,
+    /// The process's peak resident memory after the frame (bytes; Linux's
+    /// VmHWM, absent elsewhere): a measurement, like the timings.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_rss_bytes: Option<u64>,
     /// The sparse modes' points, densities and stage times.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sparse: Option<SparseStats>,
