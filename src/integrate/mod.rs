@@ -126,17 +126,22 @@ pub fn direct_pair_with(
 ) -> Vec3 {
     let wo_l = frame.to_local(wo);
     let mut l = Vec3::ZERO;
-    // environment sample
-    if let Some(ls) = world.env.sample(u_light) {
-        let wi_l = frame.to_local(ls.wi);
-        if ls.wi.dot(s.ng) > 0.0 && wi_l.z > 0.0 && ls.pdf > 0.0 {
+    // environment sample: the direction first, its radiance and pdf only
+    // once it is above both horizons and the BSDF reflects it (the same
+    // samples as `EnvMap::sample`, without evaluating discarded ones)
+    if let Some(wi) = world.env.sample_direction(u_light) {
+        let wi_l = frame.to_local(wi);
+        if wi.dot(s.ng) > 0.0 && wi_l.z > 0.0 {
             let f = bsdf.eval(wo_l, wi_l);
-            if f != Vec3::ZERO && ls.radiance != Vec3::ZERO {
-                rays.shadow += 1;
-                let pdf_bsdf = bsdf.pdf(wo_l, wi_l);
-                let c = f * ls.radiance * (wi_l.z * power_heuristic(ls.pdf, pdf_bsdf) / ls.pdf);
-                if !occluded(&s.spawn(ls.wi, f32::INFINITY), pdf_bsdf, luminance(c)) {
-                    l += c;
+            if f != Vec3::ZERO {
+                let (radiance, pdf_env) = world.env.eval_and_pdf(wi);
+                if pdf_env > 0.0 && radiance != Vec3::ZERO {
+                    rays.shadow += 1;
+                    let pdf_bsdf = bsdf.pdf(wo_l, wi_l);
+                    let c = f * radiance * (wi_l.z * power_heuristic(pdf_env, pdf_bsdf) / pdf_env);
+                    if !occluded(&s.spawn(wi, f32::INFINITY), pdf_bsdf, luminance(c)) {
+                        l += c;
+                    }
                 }
             }
         }

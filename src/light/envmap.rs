@@ -289,23 +289,26 @@ impl EnvMap {
     /// Draws a world direction from `u` in [0, 1)^2; `None` only for a
     /// direction the pdf cannot represent (exactly at a pole).
     pub fn sample(&self, u: Vec2) -> Option<EnvSample> {
-        let wi = match &self.source {
-            Source::Constant(l) => {
-                let wi = sample_uniform_sphere(u);
-                let pdf = uniform_sphere_pdf();
-                return Some(EnvSample {
-                    wi,
-                    radiance: *l,
-                    pdf,
-                });
-            }
-            Source::LatLong(m) => {
-                (self.world_from_light * Self::uv_to_direction(m.sample_uv(u))).try_normalize()?
-            }
-        };
-        // Recomputed from wi so sample, eval and pdf agree exactly.
+        let wi = self.sample_direction(u)?;
         let (radiance, pdf) = self.eval_and_pdf(wi);
         (pdf > 0.0).then_some(EnvSample { wi, radiance, pdf })
+    }
+
+    /// The direction [`Self::sample`] draws from `u`, without its radiance
+    /// and pdf: a caller that may discard the direction (below the
+    /// surface's horizon, about half of all draws) calls
+    /// [`Self::eval_and_pdf`] only for the directions it keeps. `sample`
+    /// is exactly this followed by `eval_and_pdf` (which must return a pdf
+    /// > 0 for the sample to count), so both give the same samples; the
+    /// radiance and pdf are recomputed from the world direction so that
+    /// sample, eval and pdf agree bit for bit.
+    pub fn sample_direction(&self, u: Vec2) -> Option<Vec3> {
+        match &self.source {
+            Source::Constant(_) => Some(sample_uniform_sphere(u)),
+            Source::LatLong(m) => {
+                (self.world_from_light * Self::uv_to_direction(m.sample_uv(u))).try_normalize()
+            }
+        }
     }
 
     /// Solid-angle density of [`Self::sample`] for world direction `dir`:
@@ -710,6 +713,24 @@ mod tests {
             assert!(s.pdf > 0.0 && s.pdf.is_finite());
         }
         assert!(hits > 99_990, "{hits}");
+    }
+
+    #[test]
+    fn sample_is_sample_direction_then_eval_and_pdf() {
+        let mut lat_long = spots_map();
+        lat_long.set_world_from_light(rotation());
+        let constant = EnvMap::constant(Vec3::new(0.5, 1.0, 2.0));
+        for map in [lat_long, constant] {
+            let mut rng = Rng::new(8, 1);
+            for _ in 0..20_000 {
+                let u = rng.next_vec2();
+                let split = map.sample_direction(u).and_then(|wi| {
+                    let (radiance, pdf) = map.eval_and_pdf(wi);
+                    (pdf > 0.0).then_some(EnvSample { wi, radiance, pdf })
+                });
+                assert_eq!(map.sample(u), split, "{u}");
+            }
+        }
     }
 
     #[test]
