@@ -302,21 +302,27 @@ pub fn linear_pdf(x: f32, a: f32, b: f32) -> f32 {
 }
 
 /// Inverts the CDF of [`linear_pdf`] at `u` in [0, 1): pbrt-v4's
-/// `SampleLinear`, `u (a + b) / (a + sqrt(lerp(u, a^2, b^2)))`, evaluated in
-/// f64 (no overflow for huge weights, no cancellation for `a >> b`), and
-/// uniform when `a + b == 0`. Returns a value in [0, 1).
+/// `SampleLinear`, `u (a + b) / (a + sqrt(lerp(u, a^2, b^2)))`, uniform
+/// when `a + b == 0`. Returns a value in [0, 1). Every term is a sum of
+/// non-negative ones (no cancellation, also for `a >> b`), so f32 is as
+/// exact as the f32 result; weights whose squares would overflow or
+/// underflow are first divided by the larger one (the density depends only
+/// on their ratio).
 pub fn sample_linear(u: f32, a: f32, b: f32) -> f32 {
-    let (u, a, b) = (u as f64, a as f64, b as f64);
-    let x = if a + b > 0.0 {
-        if u == 0.0 && a == 0.0 {
-            0.0
-        } else {
-            u * (a + b) / (a + (a * a + u * (b * b - a * a)).max(0.0).sqrt())
-        }
+    let m = a.max(b);
+    if !(m > 0.0) {
+        return u.clamp(0.0, ONE_MINUS_EPSILON);
+    }
+    if u == 0.0 && a == 0.0 {
+        return 0.0;
+    }
+    let (a, b) = if (1e-18..=1e18).contains(&m) {
+        (a, b)
     } else {
-        u
+        (a / m, b / m)
     };
-    (x as f32).clamp(0.0, ONE_MINUS_EPSILON)
+    let x = u * (a + b) / (a + ((1.0 - u) * (a * a) + u * (b * b)).sqrt());
+    x.clamp(0.0, ONE_MINUS_EPSILON)
 }
 
 /// Density on [0, 1]^2 proportional to the bilinear interpolation of the
@@ -346,7 +352,7 @@ pub fn bilinear_pdf(p: Vec2, w: [f32; 4]) -> f32 {
 /// bottom and top weights, then `x` from the conditional, linear at that `y`.
 pub fn sample_bilinear(u: Vec2, w: [f32; 4]) -> Vec2 {
     let y = sample_linear(u.y, w[0] + w[1], w[2] + w[3]);
-    let lerp = |a: f32, b: f32| (a as f64 + (b as f64 - a as f64) * y as f64) as f32;
+    let lerp = |a: f32, b: f32| a * (1.0 - y) + b * y;
     let x = sample_linear(u.x, lerp(w[0], w[2]), lerp(w[1], w[3]));
     Vec2::new(x, y)
 }

@@ -30,6 +30,7 @@
 
 use crate::light::distribution::{sample_bilinear, PiecewiseConstant2D};
 use crate::light::LightError;
+use crate::math::trig;
 use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
 use crate::math::{luminance, ONE_MINUS_EPSILON};
 use glam::{Mat3, Vec2, Vec3};
@@ -69,6 +70,9 @@ struct LatLong {
     /// Radiance and pdf weight of each texel, side by side: `eval` and
     /// `pdf` read both at the same texels.
     texels: Vec<Texel>,
+    /// The texels' weights again, packed: sampling reads only weights, a
+    /// quarter of the bytes, so the rows it visits stay in cache.
+    weights: Vec<f32>,
     /// Cell choice: `(height + 1)` rows of `width` cells (see the module
     /// doc), weighted by their integral of the bilinear pdf.
     cells: PiecewiseConstant2D,
@@ -246,18 +250,22 @@ impl EnvMap {
     }
 
     /// Lat-long coordinates in [0, 1]^2 of a unit light-space direction.
+    /// theta is atan2(sin theta, cos theta) rather than acos(y): one
+    /// branch-free routine for both angles, and exact near the poles where
+    /// acos loses digits.
     pub fn direction_to_uv(d: Vec3) -> Vec2 {
-        let u = 0.5 + (-d.x).atan2(d.z) / TAU;
+        let u = 0.5 + trig::atan2(-d.x, d.z) / TAU;
         // atan2 = +pi (exactly -Z) gives u = 1: wrap onto the left edge.
         let u = if u >= 1.0 { u - 1.0 } else { u.max(0.0) };
-        Vec2::new(u, d.y.clamp(-1.0, 1.0).acos() / PI)
+        let sin_theta = (d.x * d.x + d.z * d.z).sqrt();
+        Vec2::new(u, (trig::atan2(sin_theta, d.y) / PI).min(1.0))
     }
 
     /// Unit light-space direction of lat-long coordinates.
     pub fn uv_to_direction(uv: Vec2) -> Vec3 {
-        let phi = (uv.x - 0.5) * TAU;
+        let (sin_p, cos_p) = ((uv.x - 0.5) * TAU).sin_cos();
         let (sin_t, cos_t) = (uv.y * PI).sin_cos();
-        Vec3::new(-sin_t * phi.sin(), cos_t, sin_t * phi.cos())
+        Vec3::new(-sin_t * sin_p, cos_t, sin_t * cos_p)
     }
 
     /// Radiance arriving from world direction `dir` (need not be unit;
@@ -351,10 +359,12 @@ impl LatLong {
                 })
             })
             .collect();
+        let weights = texels.iter().map(|t| t.weight).collect();
         let mut map = Self {
             width,
             height,
             texels,
+            weights,
             // Replaced below, once the corner weights can be looked up.
             cells: PiecewiseConstant2D::new(&[1.0], 1, 1),
             inv_total: 0.0,
@@ -398,7 +408,7 @@ impl LatLong {
 
     /// Corner weights `[w(0,0), w(1,0), w(0,1), w(1,1)]` of cell `(iu, iv)`.
     fn cell_corners(&self, iu: usize, iv: usize) -> [f32; 4] {
-        self.cell_texels(iu, iv).map(|i| self.texels[i].weight)
+        self.cell_texels(iu, iv).map(|i| self.weights[i])
     }
 
     /// The cell, corner texels and fractions of `uv` (see [`Corners`]).

@@ -1,5 +1,6 @@
 //! Small numeric toolbox shared by materials, lights and integrators: local
-//! shading frames, square-to-domain warps, the low-discrepancy sampler and
+//! shading frames, square-to-domain warps, the low-discrepancy sampler, a
+//! branch-free atan2 for the environment's lat-long mapping and
 //! (in tests only) a chi-square harness for directional samplers. It owns no
 //! scene data and knows nothing about materials or lights.
 
@@ -7,6 +8,7 @@
 pub mod chi2;
 pub mod frame;
 pub mod sampler;
+pub mod trig;
 pub mod warp;
 
 /// The largest f32 strictly below 1, used to keep remapped uniforms in [0, 1).
