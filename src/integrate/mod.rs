@@ -10,7 +10,7 @@ pub mod point;
 
 use glam::{Vec2, Vec3};
 
-use crate::material::Bsdf;
+use crate::material::{Bsdf, BsdfSample};
 use crate::math::frame::Frame;
 use crate::math::luminance;
 use crate::math::sampler::{Dimension2D, Sampler};
@@ -125,44 +125,90 @@ pub fn direct_pair_with(
     occluded: &mut dyn FnMut(&Ray, f32, f32) -> bool,
 ) -> Vec3 {
     let wo_l = frame.to_local(wo);
+    // Both directions are drawn, and both contributions evaluated, before
+    // either shadow ray is traced: the environment's table lookups miss the
+    // cache, and the independent work behind them (the BSDF sample, the
+    // other direction's lookups) then overlaps those misses instead of
+    // waiting behind a shadow ray. The rays are traced in the same order.
+    let light_wi = world.env.sample_direction(u_light);
+    let scattered = bsdf.sample(wo_l, u_bsdf);
+    let light = light_wi.and_then(|wi| light_term(world, s, frame, bsdf, wo_l, wi));
+    let scattered = scattered.and_then(|bs| bsdf_term(world, s, frame, &bs));
     let mut l = Vec3::ZERO;
-    // environment sample: the direction first, its radiance and pdf only
-    // once it is above both horizons and the BSDF reflects it (the same
-    // samples as `EnvMap::sample`, without evaluating discarded ones)
-    if let Some(wi) = world.env.sample_direction(u_light) {
-        let wi_l = frame.to_local(wi);
-        if wi.dot(s.ng) > 0.0 && wi_l.z > 0.0 {
-            let f = bsdf.eval(wo_l, wi_l);
-            if f != Vec3::ZERO {
-                let (radiance, pdf_env) = world.env.eval_and_pdf(wi);
-                if pdf_env > 0.0 && radiance != Vec3::ZERO {
-                    rays.shadow += 1;
-                    let pdf_bsdf = bsdf.pdf(wo_l, wi_l);
-                    let c = f * radiance * (wi_l.z * power_heuristic(pdf_env, pdf_bsdf) / pdf_env);
-                    if !occluded(&s.spawn(wi, f32::INFINITY), pdf_bsdf, luminance(c)) {
-                        l += c;
-                    }
-                }
-            }
-        }
-    }
-    // BSDF sample
-    if let Some(bs) = bsdf.sample(wo_l, u_bsdf) {
-        if !bs.delta && bs.pdf > 0.0 && bs.wi.z > 0.0 && bs.f != Vec3::ZERO {
-            let wi = frame.to_world(bs.wi);
-            if wi.dot(s.ng) > 0.0 {
-                let (radiance, pdf_env) = world.env.eval_and_pdf(wi);
-                if radiance != Vec3::ZERO {
-                    rays.shadow += 1;
-                    let c = bs.f * radiance * (bs.wi.z * power_heuristic(bs.pdf, pdf_env) / bs.pdf);
-                    if !occluded(&s.spawn(wi, f32::INFINITY), bs.pdf, luminance(c)) {
-                        l += c;
-                    }
-                }
-            }
+    for t in [light, scattered].into_iter().flatten() {
+        rays.shadow += 1;
+        if !occluded(
+            &s.spawn(t.wi, f32::INFINITY),
+            t.pdf_bsdf,
+            luminance(t.value),
+        ) {
+            l += t.value;
         }
     }
     l
+}
+
+/// One MIS-weighted sample of eq. 1, before its shadow ray.
+struct PairTerm {
+    /// World direction of the shadow ray.
+    wi: Vec3,
+    /// The BSDF's pdf of `wi` (what the adaptive statistics record).
+    pdf_bsdf: f32,
+    /// f L cos / pdf times the power-heuristic weight, if unoccluded.
+    value: Vec3,
+}
+
+/// The environment sample's term: its radiance and pdf are evaluated only
+/// once it is above both horizons and the BSDF reflects it (the same
+/// samples as `EnvMap::sample`, without evaluating discarded ones).
+fn light_term(
+    world: &World,
+    s: &Surface,
+    frame: &Frame,
+    bsdf: &Bsdf,
+    wo_l: Vec3,
+    wi: Vec3,
+) -> Option<PairTerm> {
+    let wi_l = frame.to_local(wi);
+    if !(wi.dot(s.ng) > 0.0 && wi_l.z > 0.0) {
+        return None;
+    }
+    let f = bsdf.eval(wo_l, wi_l);
+    if f == Vec3::ZERO {
+        return None;
+    }
+    let (radiance, pdf_env) = world.env.eval_and_pdf(wi);
+    if !(pdf_env > 0.0 && radiance != Vec3::ZERO) {
+        return None;
+    }
+    let pdf_bsdf = bsdf.pdf(wo_l, wi_l);
+    let value = f * radiance * (wi_l.z * power_heuristic(pdf_env, pdf_bsdf) / pdf_env);
+    Some(PairTerm {
+        wi,
+        pdf_bsdf,
+        value,
+    })
+}
+
+/// The BSDF sample's term (none for a delta lobe, which MIS cannot weigh).
+fn bsdf_term(world: &World, s: &Surface, frame: &Frame, bs: &BsdfSample) -> Option<PairTerm> {
+    if !(!bs.delta && bs.pdf > 0.0 && bs.wi.z > 0.0 && bs.f != Vec3::ZERO) {
+        return None;
+    }
+    let wi = frame.to_world(bs.wi);
+    if !(wi.dot(s.ng) > 0.0) {
+        return None;
+    }
+    let (radiance, pdf_env) = world.env.eval_and_pdf(wi);
+    if radiance == Vec3::ZERO {
+        return None;
+    }
+    let value = bs.f * radiance * (bs.wi.z * power_heuristic(bs.pdf, pdf_env) / bs.pdf);
+    Some(PairTerm {
+        wi,
+        pdf_bsdf: bs.pdf,
+        value,
+    })
 }
 
 /// Radiance leaving surface `s` towards `wo` (unit, pointing away from the
