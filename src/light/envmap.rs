@@ -35,7 +35,7 @@ use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
 use crate::math::{luminance, ONE_MINUS_EPSILON};
 use glam::{Mat3, Vec2, Vec3};
 use rayon::prelude::*;
-use std::f32::consts::{PI, TAU};
+use std::f32::consts::{FRAC_1_PI, PI, TAU};
 use std::path::Path;
 
 /// A direction drawn from the environment.
@@ -254,11 +254,11 @@ impl EnvMap {
     /// branch-free routine for both angles, and exact near the poles where
     /// acos loses digits.
     pub fn direction_to_uv(d: Vec3) -> Vec2 {
-        let u = 0.5 + trig::atan2(-d.x, d.z) / TAU;
+        let u = 0.5 + trig::atan2(-d.x, d.z) * (1.0 / TAU);
         // atan2 = +pi (exactly -Z) gives u = 1: wrap onto the left edge.
         let u = if u >= 1.0 { u - 1.0 } else { u.max(0.0) };
         let sin_theta = (d.x * d.x + d.z * d.z).sqrt();
-        Vec2::new(u, (trig::atan2(sin_theta, d.y) / PI).min(1.0))
+        Vec2::new(u, (trig::atan2(sin_theta, d.y) * FRAC_1_PI).min(1.0))
     }
 
     /// Unit light-space direction of lat-long coordinates.

@@ -13,11 +13,16 @@ use std::f32::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 /// atan((a - 1) / (a + 1)), which lands in [-tan(pi/8), tan(pi/8)].
 const TAN_PI_8: f32 = 0.414_213_57;
 
-/// atan(a) for a in [0, 1]: Cephes' `atanf` minimax polynomial on the
-/// reduced argument |t| <= tan(pi/8).
-fn atan_unit(a: f32) -> f32 {
-    let reduce = a > TAN_PI_8;
-    let t = if reduce { (a - 1.0) / (a + 1.0) } else { a };
+/// atan(lo / hi) for 0 <= lo <= hi: Cephes' `atanf` minimax polynomial on
+/// the reduced argument |t| <= tan(pi/8). The reduction is folded into the
+/// one division, (lo/hi - 1) / (lo/hi + 1) = (lo - hi) / (lo + hi), which
+/// is also exact where lo/hi would round first.
+fn atan_ratio(lo: f32, hi: f32) -> f32 {
+    let reduce = lo > TAN_PI_8 * hi;
+    let (num, den) = if reduce { (lo - hi, lo + hi) } else { (lo, hi) };
+    // den == 0 only at the origin, where the ratio is taken as 0 (and a
+    // NaN fails the test: the sum carries it on).
+    let t = if den > 0.0 { num / den } else { num + den };
     let offset = if reduce { FRAC_PI_4 } else { 0.0 };
     let z = t * t;
     let p = ((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_294_9e-1;
@@ -29,13 +34,11 @@ fn atan_unit(a: f32) -> f32 {
 /// `(0, 0)`; NaN in, NaN out.
 pub fn atan2(y: f32, x: f32) -> f32 {
     let (ax, ay) = (x.abs(), y.abs());
-    let (lo, hi) = if ay > ax { (ax, ay) } else { (ay, ax) };
-    // hi == 0 only at the origin, where the ratio is taken as 0 (and a
-    // NaN hi fails the test: the sum carries it on).
-    let a = if hi > 0.0 { lo / hi } else { lo + hi };
-    let r = atan_unit(a);
+    let swap = ay > ax;
+    let (lo, hi) = if swap { (ax, ay) } else { (ay, ax) };
+    let r = atan_ratio(lo, hi);
     // Undo the octant folding: swap, then mirror in x, then the sign of y.
-    let r = if ay > ax { FRAC_PI_2 - r } else { r };
+    let r = if swap { FRAC_PI_2 - r } else { r };
     let r = if x.is_sign_negative() { PI - r } else { r };
     r.copysign(y)
 }
