@@ -416,15 +416,15 @@ impl LatLong {
         let (w, h) = (self.width as i64, self.height as i64);
         let x = uv.x * self.width as f32 - 0.5;
         let y = uv.y * self.height as f32 - 0.5;
-        let (x0, y0) = (x.floor(), y.floor());
+        let (xi, yi) = (floor_i64(x), floor_i64(y));
+        let (x0, y0) = (xi as f32, yi as f32);
         // x0 is in [-1, w - 1] for u in [0, 1]; anything else wraps too.
-        let xi = x0 as i64;
         let iu = if (0..w).contains(&xi) {
             xi
         } else {
             xi.rem_euclid(w)
         } as usize;
-        let iv = (y0 as i64 + 1).clamp(0, h) as usize;
+        let iv = (yi + 1).clamp(0, h) as usize;
         Corners {
             cell: [iu, iv],
             texels: self.cell_texels(iu, iv),
@@ -480,6 +480,19 @@ impl LatLong {
         let top = t[0].lerp(t[1], c.frac.x);
         let bottom = t[2].lerp(t[3], c.frac.x);
         top.lerp(bottom, c.frac.y)
+    }
+}
+
+/// `x.floor() as i64`, without the libm call `f32::floor` compiles to on
+/// baseline x86-64 (no SSE4.1 rounding instruction): truncate, then step
+/// down where truncation rounded a negative value up. Exact wherever the
+/// cast is (|x| < 2^63); NaN gives 0, as the cast of `floor(NaN)` does.
+fn floor_i64(x: f32) -> i64 {
+    let t = x as i64;
+    if t as f32 > x {
+        t - 1
+    } else {
+        t
     }
 }
 
@@ -687,6 +700,20 @@ mod tests {
                 assert!((c - Vec2::new(x as f32 + 0.5, y as f32 + 0.5)).length() < 1e-3);
             }
         }
+    }
+
+    #[test]
+    fn floor_i64_is_floor() {
+        let mut rng = Rng::new(5, 5);
+        let specials = [-1.0f32, -0.5, -1e-9, -0.0, 0.0, 0.5, 1.0, 511.5, -8e6, 3e9];
+        for x in specials
+            .into_iter()
+            .chain((0..100_000).map(|_| (rng.next_f32() - 0.3) * 1100.0))
+        {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+            assert_eq!(floor_i64(x) as f32, x.floor(), "{x}");
+        }
+        assert_eq!(floor_i64(f32::NAN), 0);
     }
 
     #[test]
