@@ -196,7 +196,9 @@ fn bsdf_term(world: &World, s: &Surface, frame: &Frame, bs: &BsdfSample) -> Opti
         return None;
     }
     let wi = frame.to_world(bs.wi);
-    if !(wi.dot(s.ng) > 0.0) {
+    // (a NaN dot product is below the horizon too)
+    let above = wi.dot(s.ng) > 0.0;
+    if !above {
         return None;
     }
     let (radiance, pdf_env) = world.env.eval_and_pdf(wi);

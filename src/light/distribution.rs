@@ -310,7 +310,8 @@ pub fn linear_pdf(x: f32, a: f32, b: f32) -> f32 {
 /// on their ratio).
 pub fn sample_linear(u: f32, a: f32, b: f32) -> f32 {
     let m = a.max(b);
-    if !(m > 0.0) {
+    let has_mass = m > 0.0;
+    if !has_mass {
         return u.clamp(0.0, ONE_MINUS_EPSILON);
     }
     if u == 0.0 && a == 0.0 {

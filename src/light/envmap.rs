@@ -306,9 +306,9 @@ impl EnvMap {
     /// and pdf: a caller that may discard the direction (below the
     /// surface's horizon, about half of all draws) calls
     /// [`Self::eval_and_pdf`] only for the directions it keeps. `sample`
-    /// is exactly this followed by `eval_and_pdf` (which must return a pdf
-    /// > 0 for the sample to count), so both give the same samples; the
-    /// radiance and pdf are recomputed from the world direction so that
+    /// is exactly this followed by `eval_and_pdf` (whose pdf must be
+    /// positive for the sample to count), so both give the same samples;
+    /// the radiance and pdf are recomputed from the world direction so that
     /// sample, eval and pdf agree bit for bit.
     pub fn sample_direction(&self, u: Vec2) -> Option<Vec3> {
         match &self.source {

@@ -25,7 +25,7 @@ fn atan_ratio(lo: f32, hi: f32) -> f32 {
     let t = if den > 0.0 { num / den } else { num + den };
     let offset = if reduce { FRAC_PI_4 } else { 0.0 };
     let z = t * t;
-    let p = ((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_294_9e-1;
+    let p = ((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_295e-1;
     offset + (p * z * t + t)
 }
 
