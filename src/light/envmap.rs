@@ -30,11 +30,12 @@
 
 use crate::light::distribution::{sample_bilinear, PiecewiseConstant2D};
 use crate::light::LightError;
+use crate::math::trig;
 use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
 use crate::math::{luminance, ONE_MINUS_EPSILON};
 use glam::{Mat3, Vec2, Vec3};
 use rayon::prelude::*;
-use std::f32::consts::{PI, TAU};
+use std::f32::consts::{FRAC_1_PI, PI, TAU};
 use std::path::Path;
 
 /// A direction drawn from the environment.
@@ -69,6 +70,9 @@ struct LatLong {
     /// Radiance and pdf weight of each texel, side by side: `eval` and
     /// `pdf` read both at the same texels.
     texels: Vec<Texel>,
+    /// The texels' weights again, packed: sampling reads only weights, a
+    /// quarter of the bytes, so the rows it visits stay in cache.
+    weights: Vec<f32>,
     /// Cell choice: `(height + 1)` rows of `width` cells (see the module
     /// doc), weighted by their integral of the bilinear pdf.
     cells: PiecewiseConstant2D,
@@ -246,18 +250,22 @@ impl EnvMap {
     }
 
     /// Lat-long coordinates in [0, 1]^2 of a unit light-space direction.
+    /// theta is atan2(sin theta, cos theta) rather than acos(y): one
+    /// branch-free routine for both angles, and exact near the poles where
+    /// acos loses digits.
     pub fn direction_to_uv(d: Vec3) -> Vec2 {
-        let u = 0.5 + (-d.x).atan2(d.z) / TAU;
+        let u = 0.5 + trig::atan2(-d.x, d.z) * (1.0 / TAU);
         // atan2 = +pi (exactly -Z) gives u = 1: wrap onto the left edge.
         let u = if u >= 1.0 { u - 1.0 } else { u.max(0.0) };
-        Vec2::new(u, d.y.clamp(-1.0, 1.0).acos() / PI)
+        let sin_theta = (d.x * d.x + d.z * d.z).sqrt();
+        Vec2::new(u, (trig::atan2(sin_theta, d.y) * FRAC_1_PI).min(1.0))
     }
 
     /// Unit light-space direction of lat-long coordinates.
     pub fn uv_to_direction(uv: Vec2) -> Vec3 {
-        let phi = (uv.x - 0.5) * TAU;
+        let (sin_p, cos_p) = ((uv.x - 0.5) * TAU).sin_cos();
         let (sin_t, cos_t) = (uv.y * PI).sin_cos();
-        Vec3::new(-sin_t * phi.sin(), cos_t, sin_t * phi.cos())
+        Vec3::new(-sin_t * sin_p, cos_t, sin_t * cos_p)
     }
 
     /// Radiance arriving from world direction `dir` (need not be unit;
@@ -289,23 +297,26 @@ impl EnvMap {
     /// Draws a world direction from `u` in [0, 1)^2; `None` only for a
     /// direction the pdf cannot represent (exactly at a pole).
     pub fn sample(&self, u: Vec2) -> Option<EnvSample> {
-        let wi = match &self.source {
-            Source::Constant(l) => {
-                let wi = sample_uniform_sphere(u);
-                let pdf = uniform_sphere_pdf();
-                return Some(EnvSample {
-                    wi,
-                    radiance: *l,
-                    pdf,
-                });
-            }
-            Source::LatLong(m) => {
-                (self.world_from_light * Self::uv_to_direction(m.sample_uv(u))).try_normalize()?
-            }
-        };
-        // Recomputed from wi so sample, eval and pdf agree exactly.
+        let wi = self.sample_direction(u)?;
         let (radiance, pdf) = self.eval_and_pdf(wi);
         (pdf > 0.0).then_some(EnvSample { wi, radiance, pdf })
+    }
+
+    /// The direction [`Self::sample`] draws from `u`, without its radiance
+    /// and pdf: a caller that may discard the direction (below the
+    /// surface's horizon, about half of all draws) calls
+    /// [`Self::eval_and_pdf`] only for the directions it keeps. `sample`
+    /// is exactly this followed by `eval_and_pdf` (whose pdf must be
+    /// positive for the sample to count), so both give the same samples;
+    /// the radiance and pdf are recomputed from the world direction so that
+    /// sample, eval and pdf agree bit for bit.
+    pub fn sample_direction(&self, u: Vec2) -> Option<Vec3> {
+        match &self.source {
+            Source::Constant(_) => Some(sample_uniform_sphere(u)),
+            Source::LatLong(m) => {
+                (self.world_from_light * Self::uv_to_direction(m.sample_uv(u))).try_normalize()
+            }
+        }
     }
 
     /// Solid-angle density of [`Self::sample`] for world direction `dir`:
@@ -348,10 +359,12 @@ impl LatLong {
                 })
             })
             .collect();
+        let weights = texels.iter().map(|t| t.weight).collect();
         let mut map = Self {
             width,
             height,
             texels,
+            weights,
             // Replaced below, once the corner weights can be looked up.
             cells: PiecewiseConstant2D::new(&[1.0], 1, 1),
             inv_total: 0.0,
@@ -395,7 +408,7 @@ impl LatLong {
 
     /// Corner weights `[w(0,0), w(1,0), w(0,1), w(1,1)]` of cell `(iu, iv)`.
     fn cell_corners(&self, iu: usize, iv: usize) -> [f32; 4] {
-        self.cell_texels(iu, iv).map(|i| self.texels[i].weight)
+        self.cell_texels(iu, iv).map(|i| self.weights[i])
     }
 
     /// The cell, corner texels and fractions of `uv` (see [`Corners`]).
@@ -403,15 +416,15 @@ impl LatLong {
         let (w, h) = (self.width as i64, self.height as i64);
         let x = uv.x * self.width as f32 - 0.5;
         let y = uv.y * self.height as f32 - 0.5;
-        let (x0, y0) = (x.floor(), y.floor());
+        let (xi, yi) = (floor_i64(x), floor_i64(y));
+        let (x0, y0) = (xi as f32, yi as f32);
         // x0 is in [-1, w - 1] for u in [0, 1]; anything else wraps too.
-        let xi = x0 as i64;
         let iu = if (0..w).contains(&xi) {
             xi
         } else {
             xi.rem_euclid(w)
         } as usize;
-        let iv = (y0 as i64 + 1).clamp(0, h) as usize;
+        let iv = (yi + 1).clamp(0, h) as usize;
         Corners {
             cell: [iu, iv],
             texels: self.cell_texels(iu, iv),
@@ -467,6 +480,19 @@ impl LatLong {
         let top = t[0].lerp(t[1], c.frac.x);
         let bottom = t[2].lerp(t[3], c.frac.x);
         top.lerp(bottom, c.frac.y)
+    }
+}
+
+/// `x.floor() as i64`, without the libm call `f32::floor` compiles to on
+/// baseline x86-64 (no SSE4.1 rounding instruction): truncate, then step
+/// down where truncation rounded a negative value up. Exact wherever the
+/// cast is (|x| < 2^63); NaN gives 0, as the cast of `floor(NaN)` does.
+fn floor_i64(x: f32) -> i64 {
+    let t = x as i64;
+    if t as f32 > x {
+        t - 1
+    } else {
+        t
     }
 }
 
@@ -677,6 +703,20 @@ mod tests {
     }
 
     #[test]
+    fn floor_i64_is_floor() {
+        let mut rng = Rng::new(5, 5);
+        let specials = [-1.0f32, -0.5, -1e-9, -0.0, 0.0, 0.5, 1.0, 511.5, -8e6, 3e9];
+        for x in specials
+            .into_iter()
+            .chain((0..100_000).map(|_| (rng.next_f32() - 0.3) * 1100.0))
+        {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+            assert_eq!(floor_i64(x) as f32, x.floor(), "{x}");
+        }
+        assert_eq!(floor_i64(f32::NAN), 0);
+    }
+
+    #[test]
     fn chi2_sample_matches_pdf() {
         for (name, map) in [("spots", spots_map()), ("smooth", smooth_map())] {
             for rotated in [false, true] {
@@ -710,6 +750,24 @@ mod tests {
             assert!(s.pdf > 0.0 && s.pdf.is_finite());
         }
         assert!(hits > 99_990, "{hits}");
+    }
+
+    #[test]
+    fn sample_is_sample_direction_then_eval_and_pdf() {
+        let mut lat_long = spots_map();
+        lat_long.set_world_from_light(rotation());
+        let constant = EnvMap::constant(Vec3::new(0.5, 1.0, 2.0));
+        for map in [lat_long, constant] {
+            let mut rng = Rng::new(8, 1);
+            for _ in 0..20_000 {
+                let u = rng.next_vec2();
+                let split = map.sample_direction(u).and_then(|wi| {
+                    let (radiance, pdf) = map.eval_and_pdf(wi);
+                    (pdf > 0.0).then_some(EnvSample { wi, radiance, pdf })
+                });
+                assert_eq!(map.sample(u), split, "{u}");
+            }
+        }
     }
 
     #[test]
