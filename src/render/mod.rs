@@ -29,7 +29,7 @@ use crate::scene::{ChangeSet, ChangeTracker, Scene};
 use crate::shading::tiles::map_pixels;
 use crate::shading::{RayCounts, World, WorldError};
 use crate::trace::Ray;
-use sparse::{render_sparse, CacheStep, Reuse, SparseFrame};
+use sparse::{render_sparse, CacheStep, Reuse, Seeds, SparseFrame};
 
 /// Anything that stops a render.
 #[derive(Debug, thiserror::Error)]
@@ -325,14 +325,11 @@ impl<'s> Renderer<'s> {
         let last = self.last.take();
         let changed = changes.prims();
         let reuse = Reuse::decide(
-            cached,
+            last.as_ref().filter(|_| cached),
             changes,
             &changed,
             self.ablations.reuse_unchanged,
-            last.as_ref(),
-            &cache,
-            time,
-            &settings,
+            (&cache, time, &settings),
         );
         let ctx = self.point_context(camera, frame);
         let step = cached.then_some(CacheStep {
@@ -356,8 +353,10 @@ impl<'s> Renderer<'s> {
             camera,
             &self.params,
             &ctx,
-            env_frame as u32,
-            sky_frame as u32,
+            Seeds {
+                env_frame: env_frame as u32,
+                sky_frame: sky_frame as u32,
+            },
             reuse,
             step,
         );

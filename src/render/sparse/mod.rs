@@ -71,21 +71,20 @@ pub enum Reuse<'p> {
 }
 
 impl<'p> Reuse<'p> {
-    /// `changes`: what changed since the previous frame (`changed`: its
-    /// prims, `ChangeSet::prims`); `keep_work`: the ablation switch (off: an unchanged frame recomputes
-    /// its surfaces and never reuses a whole frame, for the test that says
-    /// reuse changes nothing).
+    /// `previous`: the previous frame in `cached` (`None` in `adaptive`,
+    /// which keeps nothing); `changes`: what changed since (`changed`: its
+    /// prims, `ChangeSet::prims`); `keep_work`: the ablation switch (off: a
+    /// frame recomputes its surfaces and never reuses a whole frame, for the
+    /// tests that say reuse changes nothing); `cache`: the cache, the frame's
+    /// time and the validity settings.
     pub fn decide(
-        cached: bool,
+        previous: Option<&'p SparseFrame>,
         changes: &ChangeSet,
         changed: &'p [usize],
         keep_work: bool,
-        previous: Option<&'p SparseFrame>,
-        cache: &Cache,
-        time: f64,
-        settings: &CacheSettings,
+        (cache, time, settings): (&Cache, f64, &CacheSettings),
     ) -> Reuse<'p> {
-        let Some(previous) = previous.filter(|_| cached && !changes.initial) else {
+        let Some(previous) = previous.filter(|_| !changes.initial) else {
             return Reuse::Nothing;
         };
         if !changes.is_empty() {
@@ -295,25 +294,35 @@ impl StageClock {
     }
 }
 
+/// The frames that seed a sparse frame's rays that are not its points'.
+#[derive(Clone, Copy)]
+pub struct Seeds {
+    /// Boundary sub-samples, texture rays and boundary points: the frame,
+    /// or in `cached` the last frame whose scene or camera changed, so that
+    /// a held frame's silhouettes do not flicker (and an unchanged frame can
+    /// be reused whole, [`Reuse::Frame`]).
+    pub env_frame: u32,
+    /// Environment pixels: `env_frame`, or in `cached` under a camera and
+    /// dome that never change the stage's first frame, so that an
+    /// environment pixel nothing reaches is the same in every frame (and a
+    /// frame keeps it, [`Reuse::Environment`]).
+    pub sky_frame: u32,
+}
+
 /// Renders one sparse frame (with the cache's step in `cached` mode).
-/// `env_frame` seeds the environment pixels' jitter: the frame, or in
-/// `cached` the last frame whose scene or camera changed, so that a held
-/// frame's sky does not flicker (and an unchanged frame can be reused
-/// whole, [`Reuse::Frame`]); `sky_frame` seeds the environment pixels
-/// (in `cached` under a camera and environment that never change, the
-/// first frame: then an environment pixel nothing reaches is the same in
-/// every frame, and a frame keeps it).
-#[allow(clippy::too_many_arguments)]
 pub fn render_sparse(
     world: &World,
     camera: &Camera,
     params: &RenderParams,
     ctx: &PointContext,
-    env_frame: u32,
-    sky_frame: u32,
+    seeds: Seeds,
     reuse: Reuse,
     mut cache: Option<CacheStep>,
 ) -> SparseFrame {
+    let Seeds {
+        env_frame,
+        sky_frame,
+    } = seeds;
     if let Reuse::Frame(previous) = reuse {
         return previous.again();
     }
