@@ -110,7 +110,12 @@ fn reusing_unchanged_frames_gives_identical_images() {
         1..=5,
     );
     assert!(off.iter().all(|f| !f.stats.skips.frame_reused));
-    for (a, b) in on.iter().zip(&off) {
+    assert_same_frames(&on, &off);
+}
+
+/// Each pair of frames has the same image and AOVs, bit for bit.
+fn assert_same_frames(on: &[RenderedFrame], off: &[RenderedFrame]) {
+    for (a, b) in on.iter().zip(off) {
         let f = a.stats.frame;
         assert!(a.image.rgb == b.image.rgb, "frame {f}: images differ");
         assert_eq!(a.image.aovs.len(), b.image.aovs.len());
@@ -160,17 +165,8 @@ fn keeping_environment_pixels_gives_identical_images() {
     for (a, b) in on.iter().zip(&off) {
         assert_eq!(b.stats.skips.environment_pixels_kept, 0);
         assert!(a.stats.rays_total < b.stats.rays_total || a.stats.frame == 1);
-        let f = a.stats.frame;
-        assert!(a.image.rgb == b.image.rgb, "frame {f}: images differ");
-        for (x, y) in a.image.aovs.iter().zip(&b.image.aovs) {
-            let same = x
-                .data
-                .iter()
-                .zip(&y.data)
-                .all(|(u, v)| u.to_bits() == v.to_bits());
-            assert!(same, "frame {f}: AOV {} differs", x.name);
-        }
     }
+    assert_same_frames(&on, &off);
 }
 
 #[test]

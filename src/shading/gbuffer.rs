@@ -101,6 +101,14 @@ impl Default for GPixel {
     }
 }
 
+impl GPixel {
+    /// The pixel's centre ray sees the environment directly (not through a
+    /// mirror): what an environment pixel kept from an earlier frame needs.
+    pub fn sees_environment(&self) -> bool {
+        self.shading.is_none() && !self.through_mirror
+    }
+}
+
 impl GBuffer {
     pub fn at(&self, x: usize, y: usize) -> &GPixel {
         &self.pixels[y * self.width + x]
@@ -144,11 +152,10 @@ pub fn build_keeping(
             rays,
         );
         let i = y * camera.width + x;
-        let sky = |p: &GPixel| p.shading.is_none() && !p.through_mirror;
         let before = kept
-            .filter(|k| k.keep[i] && sky(&px))
+            .filter(|k| k.keep[i] && px.sees_environment())
             .map(|k| &k.gbuffer.pixels[i])
-            .filter(|p| sky(p));
+            .filter(|p| p.sees_environment());
         if let Some(before) = before {
             px.direct = before.direct;
         } else if px.shading.is_none() && env_spp > 1 {

@@ -27,26 +27,6 @@ pub(super) struct Statistics {
 }
 
 impl Statistics {
-    /// Upsamples the statistics of the `known` points and derives B_S and
-    /// the density from them.
-    pub fn measure(
-        gb: &GBuffer,
-        ctx: &PointContext,
-        params: &RenderParams,
-        camera: &Camera,
-        info: &[PixelInfo],
-        known: &[RadiancePoint],
-        stride: usize,
-    ) -> Statistics {
-        let (upsampled, b_s, density) =
-            pixel_statistics(gb, ctx, params, camera, info, known, stride);
-        Statistics {
-            upsampled,
-            b_s,
-            density,
-        }
-    }
-
     /// The points the frame asks for: its density summed over the pixels
     /// with a surface, where a pixel the refinement gave a point of its own
     /// (among `points`) counts as one.
@@ -69,14 +49,17 @@ impl Statistics {
 
     /// Mean density over the pixels with a surface.
     pub fn mean_density(&self, gb: &GBuffer) -> f64 {
-        let shadeable: Vec<f32> = self
+        let (mut sum, mut count) = (0.0f64, 0usize);
+        for (d, _) in self
             .density
             .iter()
             .zip(&gb.pixels)
             .filter(|(_, p)| p.shading.is_some())
-            .map(|(d, _)| *d)
-            .collect();
-        shadeable.iter().map(|&d| d as f64).sum::<f64>() / shadeable.len().max(1) as f64
+        {
+            sum += *d as f64;
+            count += 1;
+        }
+        sum / count.max(1) as f64
     }
 }
 
@@ -202,54 +185,60 @@ fn screen_bandwidth(ctx: &PointContext, sp: &ShadingPoint, curvature: f32, t_min
     occluded_bandwidths(&chain).screen
 }
 
-/// Per pixel: the visibility statistics upsampled from `known` points, the
-/// screen bandwidth B_S (eq. 7-8) and its density (section 7).
-fn pixel_statistics(
-    gb: &GBuffer,
-    ctx: &PointContext,
-    params: &RenderParams,
-    camera: &Camera,
-    info: &[PixelInfo],
-    known: &[RadiancePoint],
-    stride: usize,
-) -> (Vec<Upsampled>, Vec<f32>, Vec<f32>) {
-    let (w, h) = (camera.width, camera.height);
-    let n = w * h;
-    let grid = PointGrid::new(w, h, known);
-    let up: Vec<Upsampled> = (0..n)
-        .into_par_iter()
-        .map(|i| upsample(gb, &grid, known, i, 2 * stride))
-        .collect();
-    let (fov_x, fov_y) = camera.fov();
-    let b_s: Vec<f32> = (0..n)
-        .into_par_iter()
-        .map(|i| match &gb.pixels[i].shading {
-            Some(sp) => {
-                let t_min = if up[i].inv_t_min > 0.0 {
-                    1.0 / up[i].inv_t_min as f64
-                } else {
-                    ctx.t_min_unoccluded
-                };
-                screen_bandwidth(ctx, sp, info[i].curvature, t_min) as f32
-            }
-            None => 0.0,
-        })
-        .collect();
-    let density: Vec<f32> = (0..n)
-        .map(|i| match gb.pixels[i].shading {
-            Some(_) => {
-                pixel_density(
-                    b_s[i] as f64,
-                    fov_x,
-                    fov_y,
-                    w as u32,
-                    h as u32,
-                    params.filter.f_max as f64,
-                )
-                .value as f32
-            }
-            None => 0.0,
-        })
-        .collect();
-    (up, b_s, density)
+impl Statistics {
+    /// Per pixel: the visibility statistics upsampled from the `known`
+    /// points, the screen bandwidth B_S (eq. 7-8) and its density (section 7).
+    pub fn measure(
+        gb: &GBuffer,
+        ctx: &PointContext,
+        params: &RenderParams,
+        camera: &Camera,
+        info: &[PixelInfo],
+        known: &[RadiancePoint],
+        stride: usize,
+    ) -> Statistics {
+        let (w, h) = (camera.width, camera.height);
+        let n = w * h;
+        let grid = PointGrid::new(w, h, known);
+        let up: Vec<Upsampled> = (0..n)
+            .into_par_iter()
+            .map(|i| upsample(gb, &grid, known, i, 2 * stride))
+            .collect();
+        let (fov_x, fov_y) = camera.fov();
+        let b_s: Vec<f32> = (0..n)
+            .into_par_iter()
+            .map(|i| match &gb.pixels[i].shading {
+                Some(sp) => {
+                    let t_min = if up[i].inv_t_min > 0.0 {
+                        1.0 / up[i].inv_t_min as f64
+                    } else {
+                        ctx.t_min_unoccluded
+                    };
+                    screen_bandwidth(ctx, sp, info[i].curvature, t_min) as f32
+                }
+                None => 0.0,
+            })
+            .collect();
+        let density: Vec<f32> = (0..n)
+            .map(|i| match gb.pixels[i].shading {
+                Some(_) => {
+                    pixel_density(
+                        b_s[i] as f64,
+                        fov_x,
+                        fov_y,
+                        w as u32,
+                        h as u32,
+                        params.filter.f_max as f64,
+                    )
+                    .value as f32
+                }
+                None => 0.0,
+            })
+            .collect();
+        Statistics {
+            upsampled: up,
+            b_s,
+            density,
+        }
+    }
 }

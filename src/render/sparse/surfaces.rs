@@ -97,8 +97,9 @@ impl Surfaces {
         let environment_kept = match (&keep, &history) {
             (Some(keep), Some(h)) => (0..gbuffer.pixels.len())
                 .filter(|&i| {
-                    let sky = |p: &gbuffer::GPixel| p.shading.is_none() && !p.through_mirror;
-                    keep[i] && sky(&gbuffer.pixels[i]) && sky(&h.previous.gbuffer.pixels[i])
+                    keep[i]
+                        && gbuffer.pixels[i].sees_environment()
+                        && h.previous.gbuffer.pixels[i].sees_environment()
                 })
                 .count(),
             _ => 0,
