@@ -60,10 +60,21 @@ fn static_shot_reuses_everything_after_its_first_frame() {
 
 #[test]
 fn helico_discards_by_lifespan_and_reuses_the_rest() {
-    // measured at 160x90: reuse 0.38 (frame 2) rising to 0.65 (frame 6); B_t
-    // discards 380-580 a frame, all where the rotor or its shadow is
+    // measured at 160x90: reuse 0.31 (frame 2), 0.41, 0.45, 0.44, 0.47
+    // (frame 6); B_t discards 490-750 a frame, 11 of 488 on the body at
+    // frame 6 (where a blade passes between it and a lamp). Dropping partial
+    // entries once something moves and the key-light probe made it 0.02-0.05
+    // lower than before them (0.33, 0.46, 0.49, 0.47, 0.50), for a mean
+    // linear RMSE over frames 2-6 of 0.051 against 0.063 (512-spp `mis`)
     let fs = frames("helico.usda", params(160, 90), 1..=6);
     let scene = Scene::load(shot("helico.usda")).unwrap();
+    for f in &fs[1..] {
+        let c = cache(f);
+        eprintln!(
+            "frame {}: reuse {:.3}, discards {:?}",
+            f.stats.frame, c.reuse_ratio, c.discards
+        );
+    }
     for f in &fs[1..] {
         let c = cache(f);
         assert!(
@@ -80,7 +91,7 @@ fn helico_discards_by_lifespan_and_reuses_the_rest() {
     }
     for f in &fs[3..] {
         assert!(
-            cache(f).reuse_ratio >= 0.45,
+            cache(f).reuse_ratio >= 0.42,
             "frame {}: reuse {}",
             f.stats.frame,
             cache(f).reuse_ratio
@@ -102,6 +113,7 @@ fn helico_discards_by_lifespan_and_reuses_the_rest() {
         .filter(|(&d, &id)| d == bt && Some(id) == body)
         .count();
     let total = discard.iter().filter(|&&d| d == bt).count();
+    eprintln!("{on_body} of {total} B_t discards on the body");
     assert!(total > 0);
     assert!(
         on_body * 10 <= total,

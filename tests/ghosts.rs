@@ -206,3 +206,116 @@ fn temporal_bandwidth_removes_the_shadow_ghosts() {
     // and the cache still saves work over no cache
     assert!(ray_count[0] < ray_count[3], "{ray_count:?}");
 }
+
+// Arrival ghosts and a still tail (`arrival.usda`): a thin bar slides over a
+// glossy plane through the paths from its points to lamp60 and stops at
+// frame 9. The points a lamp's shadow reaches were shaded before the bar
+// entered their lobe, so eq. 19 gave them B_t = 0; the key-light probe and
+// the lifespan of occluders outside the BRDF cone are what drop them. Frames
+// 10-12 change nothing: the cache must give back what frame 9 showed.
+
+const ARRIVAL_WIDTH: usize = 96;
+const ARRIVAL_HEIGHT: usize = 54;
+const ARRIVAL_LAST: i64 = 12;
+
+fn render_arrival(p: RenderParams) -> Vec<RenderedFrame> {
+    let scene = Scene::load(shot("arrival.usda")).unwrap();
+    let mut r = Renderer::new(&scene, p).unwrap();
+    (1..=ARRIVAL_LAST).map(|f| r.render(f).unwrap()).collect()
+}
+
+fn arrival_params(mode: Mode, seed: u32) -> RenderParams {
+    RenderParams {
+        mode,
+        width: ARRIVAL_WIDTH,
+        height: ARRIVAL_HEIGHT,
+        sampling: fresco::sampling::SamplingSettings {
+            seed,
+            ..Default::default()
+        },
+        ..RenderParams::default()
+    }
+}
+
+/// Squared error per frame (summed over pixels and channels' mean).
+fn squared_errors(run: &[RenderedFrame], refs: &[RenderedFrame]) -> Vec<f64> {
+    run.iter()
+        .zip(refs)
+        .map(|(f, r)| {
+            let e = fresco::metrics::compare(&f.image.rgb, &r.image.rgb, None);
+            e.rmse * e.rmse * e.pixels as f64
+        })
+        .collect()
+}
+
+#[test]
+fn arriving_shadows_and_a_still_tail_keep_the_error_of_rendering_afresh() {
+    let refs = render_arrival({
+        let mut p = arrival_params(Mode::Mis, 7919);
+        p.sampling.spp = 256;
+        p
+    });
+    let names = ["cached", "no key light", "adaptive"];
+    let mut se = [[0.0f64; ARRIVAL_LAST as usize]; 3];
+    for seed in [0, 1] {
+        let runs = [
+            arrival_params(Mode::Cached, seed),
+            {
+                let mut p = arrival_params(Mode::Cached, seed);
+                p.cache.key_light = false;
+                p
+            },
+            arrival_params(Mode::Adaptive, seed),
+        ];
+        for (v, p) in runs.into_iter().enumerate() {
+            let run = render_arrival(p);
+            if v == 0 {
+                let probed: usize = run[1..]
+                    .iter()
+                    .map(|f| {
+                        let s = f.stats.sparse.as_ref().unwrap();
+                        s.cache.as_ref().unwrap().discards.key_light
+                    })
+                    .sum();
+                assert!(probed > 0, "the probe drops entries on this shot");
+            }
+            for (k, e) in squared_errors(&run, &refs).into_iter().enumerate() {
+                se[v][k] += e;
+            }
+        }
+    }
+    let moving = |v: usize| se[v][1..9].iter().sum::<f64>();
+    let still = |v: usize| se[v][9..].iter().sum::<f64>();
+    for (v, name) in names.iter().enumerate() {
+        eprintln!(
+            "{name}: squared error frames 2-9 {:.1}, frames 10-12 {:.1}",
+            moving(v),
+            still(v)
+        );
+    }
+    // measured at 96x54, seeds 0 and 1 pooled: frames 2-9 cached 5326,
+    // key light off 5956, adaptive 6454; frames 10-12 cached 2453, adaptive
+    // 2778. Before this test existed, B_t read occluders inside the BRDF cone
+    // only and there was no probe (seed 0: mean RMSE 0.325 against
+    // adaptive's 0.286, 1.29x the squared error), and a still frame held the
+    // previous frame's statistics whatever its cache could give back (frames
+    // 10-12: 14064, 5x adaptive's)
+    assert!(
+        moving(0) <= 1.1 * moving(2),
+        "cached {} vs adaptive {} while the bar moves",
+        moving(0),
+        moving(2)
+    );
+    assert!(
+        still(0) <= 1.1 * still(2),
+        "cached {} vs adaptive {} once it stops",
+        still(0),
+        still(2)
+    );
+    assert!(
+        moving(1) >= 1.05 * moving(0),
+        "the key light probe must matter: off {} vs on {}",
+        moving(1),
+        moving(0)
+    );
+}

@@ -823,6 +823,28 @@ def shot_glossy():
     return stage
 
 
+def shot_arrival():
+    """A thin bar slides over a glossy plane into the path from the plane's
+    lamp60 highlight to the lamp, and stops there at frame 9: the highlight's
+    points were shaded before the bar entered their lobe (no occluder seen,
+    B_t = 0), and the bar covers too little of the lobe for the
+    occlusion-ratio test, so only the key-light probe can drop them."""
+    stage = new_stage(end=12)
+    F = frames(stage)
+    plane_mat = add_material(stage, "Steel", (0.9, 0.9, 0.92), roughness=0.4, metallic=1.0)
+    bar_mat = add_material(stage, "Bar", (0.15, 0.15, 0.17), roughness=0.7)
+    g, _ = grid_xz(-5, 5, -5, 5, 10, 10)
+    add_mesh(stage, "/World/Plane", g, plane_mat, closed=False)
+    # lamp60 is towards (0.25, 0.866, 0.433): the path from the origin
+    # crosses height 1 at (0.289, 1, 0.5)
+    add_mesh(stage, "/World/Bar", box(0.035, 0.035, 1.0), bar_mat,
+             translate={t: (min(-1.2 + 0.1875 * (t - 1), 0.3), 1.0, 0.5) for t in F})
+    # the camera sees lamp60's reflection at the origin
+    add_camera(stage, eye=(-0.625, 2.165, -1.0825), target=(0.0, 0.0, 0.0))
+    add_dome(stage, SKY_LAMPS)
+    return stage
+
+
 SHOTS = [
     ("helico.usda", shot_helico),
     # the rotor spins for 240 frames under a static camera: the long-shot
@@ -838,6 +860,7 @@ SHOTS = [
     ("sweep.usda", shot_sweep),
     ("keyed.usda", shot_keyed),
     ("glossy.usda", shot_glossy),
+    ("arrival.usda", shot_arrival),
 ]
 
 

@@ -16,8 +16,8 @@
 //! | 2 | occlusion ratio | u16 on [0, 1] | 1.5e-5, against the test's 0.125 |
 //! | 2 | blocked | u16 on [0, 1] | 1.5e-5 |
 //! | 2 | samples | u16 (saturating) | N_Omega, weights merges |
-//! | 1 | flags | u8 | live, moving, view-independent, mirror path, has mu_v, refined |
-//! | 2 | padding | | |
+//! | 1 | flags | u8 | live, moving, view-independent, mirror path, has mu_v, refined, has key light, partial |
+//! | 2 | key light, in the dome's light space | 2 x u8 octahedral | error below [`KEY_LIGHT_ANGLE_ERROR`] (a degree): the probe ray aims at a lamp, and a shadow's edge moves by less than that between frames |
 //!
 //! `tests::entry_fields_round_trip_within_their_stated_precision` measures
 //! every field's error against this table.
@@ -37,10 +37,18 @@ pub(super) const MIRROR: u8 = 8;
 pub(super) const HAS_MU_V: u8 = 16;
 /// A refinement point (`render::refine`): its pixel shows it alone.
 pub(super) const REFINED: u8 = 32;
+/// `key_light` holds a direction.
+pub(super) const HAS_KEY_LIGHT: u8 = 64;
+/// Shaded on a pixel it shared with other surfaces (`RadiancePoint::partial`).
+pub(super) const PARTIAL: u8 = 128;
 
 /// Largest angle (radians) between a unit vector and its 2 x 16-bit
 /// octahedral code (the measured worst over the sphere is 6.0e-5).
 pub const OCT_ANGLE_ERROR: f64 = 7e-5;
+
+/// Largest angle (radians) between a unit vector and its 2 x 8-bit
+/// octahedral code (the measured worst over the sphere is 1.64e-2).
+pub const KEY_LIGHT_ANGLE_ERROR: f64 = 1.75e-2;
 
 /// One cache slot (see the module table for the layout).
 #[repr(C)]
@@ -65,6 +73,7 @@ pub(super) struct Entry {
     pub flags: u8,
     /// The radiance channels are f16 x 2^radiance_exponent.
     radiance_exponent: i8,
+    key_light: [u8; 2],
 }
 
 /// Size of one cache entry in bytes (64; the paper's is about 136).
@@ -166,6 +175,24 @@ impl Entry {
         }
     }
 
+    /// The key light (light space; None when the point has none).
+    pub fn key_light(&self) -> Option<Vec3> {
+        self.is(HAS_KEY_LIGHT)
+            .then(|| square_to_oct(self.key_light.map(|b| dequantize(b as u32, u8::MAX as u32))))
+    }
+
+    /// Stores a key light (light space); a zero or non-finite vector clears it.
+    pub fn set_key_light(&mut self, d: Vec3) {
+        let d = d.normalize_or_zero();
+        if d == Vec3::ZERO {
+            self.key_light = [0; 2];
+            self.flags &= !HAS_KEY_LIGHT;
+        } else {
+            self.key_light = oct_to_square(d).map(|x| quantize(x, u8::MAX as u32) as u8);
+            self.flags |= HAS_KEY_LIGHT;
+        }
+    }
+
     /// Stores `mu` (object space); a zero or non-finite vector clears it.
     pub fn set_mu_v(&mut self, mu: Vec3) {
         let mu = mu.normalize_or_zero();
@@ -187,9 +214,9 @@ fn sign_not_zero(x: f32) -> f32 {
     }
 }
 
-/// Octahedral encoding of a unit vector on 2 x 16 bits (a non-unit input is
-/// normalised; zero or non-finite encodes +Z).
-pub(super) fn oct_encode(v: Vec3) -> [u16; 2] {
+/// A unit vector (normalised here; zero or non-finite gives +Z) on the
+/// octahedron's square [-1, 1]^2.
+fn oct_to_square(v: Vec3) -> [f32; 2] {
     let v = v.normalize_or(Vec3::Z);
     let l1 = v.x.abs() + v.y.abs() + v.z.abs();
     let mut p = Vec2::new(v.x, v.y) / l1;
@@ -199,14 +226,11 @@ pub(super) fn oct_encode(v: Vec3) -> [u16; 2] {
             (1.0 - p.x.abs()) * sign_not_zero(p.y),
         );
     }
-    let q = |x: f32| ((x.clamp(-1.0, 1.0) * 0.5 + 0.5) * 65535.0).round() as u16;
-    [q(p.x), q(p.y)]
+    [p.x, p.y]
 }
 
-/// The unit vector of an octahedral code.
-pub(super) fn oct_decode(c: [u16; 2]) -> Vec3 {
-    let f = |x: u16| x as f32 / 65535.0 * 2.0 - 1.0;
-    let (x, y) = (f(c[0]), f(c[1]));
+/// The unit vector of a point of the octahedron's square.
+fn square_to_oct([x, y]: [f32; 2]) -> Vec3 {
     let z = 1.0 - x.abs() - y.abs();
     let (x, y) = if z < 0.0 {
         (
@@ -217,4 +241,24 @@ pub(super) fn oct_decode(c: [u16; 2]) -> Vec3 {
         (x, y)
     };
     Vec3::new(x, y, z).normalize()
+}
+
+/// [-1, 1] on the integers 0..=max.
+fn quantize(x: f32, max: u32) -> u32 {
+    ((x.clamp(-1.0, 1.0) * 0.5 + 0.5) * max as f32).round() as u32
+}
+
+fn dequantize(q: u32, max: u32) -> f32 {
+    q as f32 / max as f32 * 2.0 - 1.0
+}
+
+/// Octahedral encoding of a unit vector on 2 x 16 bits (a non-unit input is
+/// normalised; zero or non-finite encodes +Z).
+pub(super) fn oct_encode(v: Vec3) -> [u16; 2] {
+    oct_to_square(v).map(|x| quantize(x, u16::MAX as u32) as u16)
+}
+
+/// The unit vector of an octahedral code.
+pub(super) fn oct_decode(c: [u16; 2]) -> Vec3 {
+    square_to_oct(c.map(|b| dequantize(b as u32, u16::MAX as u32)))
 }

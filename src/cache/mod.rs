@@ -75,8 +75,10 @@ use crate::integrate::point::RadiancePoint;
 use crate::scene::FrameScene;
 use crate::shading::{GBuffer, ShadingPoint};
 
-pub use entry::ENTRY_BYTES;
-use entry::{oct_encode, Entry, HAS_MU_V, LIVE, MIRROR, MOVING, REFINED, VIEW_INDEPENDENT};
+use entry::{
+    oct_encode, Entry, HAS_MU_V, LIVE, MIRROR, MOVING, PARTIAL, REFINED, VIEW_INDEPENDENT,
+};
+pub use entry::{ENTRY_BYTES, KEY_LIGHT_ANGLE_ERROR};
 
 /// Relative slack of the spatial test, times the largest coordinate
 /// magnitude involved: about 8 f32 ulps, above the one or two a static
@@ -118,6 +120,10 @@ pub enum DiscardReason {
     /// Occlusion ratio differs from the pixel's by more than the threshold.
     #[serde(rename = "occlusion")]
     Occlusion,
+    /// Something now blocks the key light (beyond the paper: the probe of
+    /// `render::sparse`, after the tests here).
+    #[serde(rename = "key_light")]
+    KeyLight,
 }
 
 /// Colour of reused points in the discard AOV (the paper's Figure 8a: black).
@@ -125,13 +131,14 @@ pub const REUSED_COLOR: [u8; 3] = [0, 0, 0];
 
 impl DiscardReason {
     /// Every reason, in test order.
-    pub const ALL: [DiscardReason; 6] = [
+    pub const ALL: [DiscardReason; 7] = [
         DiscardReason::OffScreen,
         DiscardReason::ZTest,
         DiscardReason::Bx,
         DiscardReason::Btheta,
         DiscardReason::Bt,
         DiscardReason::Occlusion,
+        DiscardReason::KeyLight,
     ];
 
     /// Stable name (stats JSON keys, AOV legends).
@@ -143,11 +150,12 @@ impl DiscardReason {
             DiscardReason::Btheta => "b_theta",
             DiscardReason::Bt => "b_t",
             DiscardReason::Occlusion => "occlusion",
+            DiscardReason::KeyLight => "key_light",
         }
     }
 
     /// Figure 8a colour: B_x blue, B_theta red, B_t orange, occlusion purple;
-    /// ours: z-test green, off-screen grey.
+    /// ours: z-test green, off-screen grey, key light yellow.
     pub fn color(self) -> [u8; 3] {
         match self {
             DiscardReason::OffScreen => [128, 128, 128],
@@ -156,10 +164,11 @@ impl DiscardReason {
             DiscardReason::Btheta => [230, 0, 0],
             DiscardReason::Bt => [255, 150, 0],
             DiscardReason::Occlusion => [150, 0, 200],
+            DiscardReason::KeyLight => [255, 230, 0],
         }
     }
 
-    /// Code for a float AOV layer: 1..=6 in test order (0: no discard).
+    /// Code for a float AOV layer: 1..=7 in test order (0: no discard).
     pub fn code(self) -> u8 {
         self as u8 + 1
     }
@@ -174,6 +183,7 @@ pub struct DiscardCounts {
     pub b_theta: usize,
     pub b_t: usize,
     pub occlusion: usize,
+    pub key_light: usize,
 }
 
 impl DiscardCounts {
@@ -185,10 +195,11 @@ impl DiscardCounts {
             DiscardReason::Btheta => self.b_theta,
             DiscardReason::Bt => self.b_t,
             DiscardReason::Occlusion => self.occlusion,
+            DiscardReason::KeyLight => self.key_light,
         }
     }
 
-    fn add(&mut self, reason: DiscardReason) {
+    pub fn add(&mut self, reason: DiscardReason) {
         *match reason {
             DiscardReason::OffScreen => &mut self.off_screen,
             DiscardReason::ZTest => &mut self.z_test,
@@ -196,6 +207,7 @@ impl DiscardCounts {
             DiscardReason::Btheta => &mut self.b_theta,
             DiscardReason::Bt => &mut self.b_t,
             DiscardReason::Occlusion => &mut self.occlusion,
+            DiscardReason::KeyLight => &mut self.key_light,
         } += 1;
     }
 
@@ -217,6 +229,10 @@ pub struct CacheSettings {
     pub occlusion_threshold: f64,
     /// The B_t (lifespan) test; `false` is the ghosting comparison (Figure 10).
     pub temporal: bool,
+    /// The key-light probe of the reused entries where something moved
+    /// (beyond the paper, `render::sparse`); `false` is the comparison of
+    /// the arrival ghosts.
+    pub key_light: bool,
     /// Largest memory the entries may take (bytes, `--cache-mb`): an
     /// insertion that would pass it evicts the oldest entries first
     /// ([`Cache::enforce_budget`]).
@@ -236,9 +252,23 @@ impl Default for CacheSettings {
             q_t: Q_EPS_T,
             occlusion_threshold: OCCLUSION_RATIO_THRESHOLD,
             temporal: true,
+            key_light: true,
             budget_bytes: DEFAULT_BUDGET_MB << 20,
         }
     }
+}
+
+/// What a frame has seen that the validity tests read: its G-buffer, the
+/// occlusion ratio its initial points measure per pixel (empty, NaN or
+/// negative: unknown, the occlusion test is skipped) and whether anything,
+/// camera included, changed since the previous frame (then an entry shaded
+/// on a pixel it shared with other surfaces fails the z-test: the part of
+/// the pixel it averaged may have changed; beyond the paper).
+#[derive(Clone, Copy)]
+pub struct Observed<'a> {
+    pub gbuffer: &'a GBuffer,
+    pub pixel_occlusion: &'a [f32],
+    pub changed: bool,
 }
 
 /// What one frame's reprojection gives.
@@ -467,6 +497,8 @@ struct Validator<'a> {
     epoch: f64,
     pixel_occlusion: &'a [f32],
     settings: &'a CacheSettings,
+    /// Something, camera included, changed since the previous frame.
+    changed: bool,
 }
 
 impl Validator<'_> {
@@ -518,7 +550,12 @@ impl Validator<'_> {
         // (2) z-buffer: the pixel shows the same object through the same
         // mirror, and (seen directly) at the entry's depth and from the
         // side it was shaded on: a hidden part of the same object (its far
-        // side, a fold behind the visible one) is not what the pixel shows
+        // side, a fold behind the visible one) is not what the pixel shows.
+        // A partial entry averaged the part of its pixel its surface
+        // covered then; once anything changes that part may have
+        if e.is(PARTIAL) && self.changed {
+            return fail(DiscardReason::ZTest);
+        }
         let eye_distance = (self.eye - p).length() as f64;
         let scale = max_abs(p)
             .max(max_abs(p_obj))
@@ -647,7 +684,12 @@ fn fold(a: &mut Entry, b: &Entry) {
     a.set_bandwidths([0, 1, 2].map(|k| ba[k].max(bb[k])));
     a.birth = a.birth.min(b.birth);
     a.samples = a.samples.saturating_add(b.samples);
-    a.flags |= b.flags & (MOVING | REFINED);
+    a.flags |= b.flags & (MOVING | REFINED | PARTIAL);
+    if a.key_light().is_none() {
+        if let Some(d) = b.key_light() {
+            a.set_key_light(d);
+        }
+    }
     if !b.is(VIEW_INDEPENDENT) {
         a.flags &= !VIEW_INDEPENDENT;
     }
@@ -737,6 +779,8 @@ impl Cache {
                 .get(prim)
                 .is_some_and(|s| !s.motion.is_static() || s.point_velocities.is_some())
         };
+        // key lights live in the dome's space, where a distant lamp stays put
+        let light_from_world = frame.dome.world_from_light.transpose().as_mat3();
         let mut stored = 0;
         for pt in points {
             let Some(prim) = prim_of(pt) else {
@@ -759,6 +803,9 @@ impl Cache {
             if pt.refined {
                 flags |= REFINED;
             }
+            if pt.partial {
+                flags |= PARTIAL;
+            }
             let epoch = *self.epoch.get_or_insert(time_seconds);
             let mut e = Entry::default();
             e.birth = (time_seconds - epoch) as f32;
@@ -775,6 +822,7 @@ impl Cache {
             e.set_occlusion_ratio(pt.occlusion_ratio);
             e.set_blocked(pt.blocked);
             e.set_mu_v(xf.dir_to_object(pt.mu_v));
+            e.set_key_light(light_from_world * pt.key_light);
             self.objects[prim].put(e);
             stored += 1;
         }
@@ -782,21 +830,24 @@ impl Cache {
     }
 
     /// Moves every entry with its object's transform at `frame`, projects it
-    /// into `camera` and validates it against `gbuffer` (module doc: on
-    /// screen, z-test, r_x, r_theta, lifespan, occlusion ratio, in order).
-    /// `pixel_occlusion` is the occlusion ratio per pixel (empty, NaN or
-    /// negative: unknown, the test is skipped). Failed entries are freed
-    /// (one batch), entries of one group on one pixel merged, and the valid
-    /// ones returned as world-space points on the pixel they land on.
+    /// into `camera` and validates it against what the frame has `seen`
+    /// (module doc: on screen, z-test, r_x, r_theta, lifespan, occlusion
+    /// ratio, in order). Failed entries are freed (one batch), entries of
+    /// one group on one pixel merged, and the valid ones returned as
+    /// world-space points on the pixel they land on.
     pub fn reproject(
         &mut self,
         frame: &FrameScene,
         camera: &Camera,
-        gbuffer: &GBuffer,
+        seen: &Observed,
         time_seconds: f64,
-        pixel_occlusion: &[f32],
         settings: &CacheSettings,
     ) -> Reprojection {
+        let Observed {
+            gbuffer,
+            pixel_occlusion,
+            changed,
+        } = *seen;
         let xfs: Vec<Option<ObjectXf>> = (0..self.objects.len())
             .map(|prim| {
                 if self.objects[prim].live == 0 {
@@ -816,6 +867,7 @@ impl Cache {
             epoch: self.epoch.unwrap_or(0.0),
             pixel_occlusion,
             settings,
+            changed,
         };
         let tested: Vec<(Vec<Candidate>, Vec<Discard>, usize)> = self
             .objects
@@ -900,6 +952,7 @@ impl Cache {
                 birth: c.birth,
             })
             .collect();
+        let world_from_light = frame.dome.world_from_light.as_mat3();
         out.points = survivors
             .iter()
             .map(|c| {
@@ -928,6 +981,8 @@ impl Cache {
                     samples: e.samples as u32,
                     view_independent: e.is(VIEW_INDEPENDENT),
                     refined: e.is(REFINED),
+                    partial: e.is(PARTIAL),
+                    key_light: e.key_light().map_or(Vec3::ZERO, |d| world_from_light * d),
                 }
             })
             .collect();

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use glam::{DMat3, DMat4, DQuat, DVec3, Vec2, Vec3};
 
-use super::entry::{oct_decode, oct_encode, OCT_ANGLE_ERROR};
+use super::entry::{oct_decode, oct_encode, HAS_KEY_LIGHT, KEY_LIGHT_ANGLE_ERROR, OCT_ANGLE_ERROR};
 use super::*;
 use crate::scene::{self, DomeLight, Prim, Scene, StageInfo, TimeSamples, UpAxis, Xform};
 use crate::shading::{GPixel, RayCounts, ShadingPoint, Surface};
@@ -215,6 +215,8 @@ fn point_at(gb: &GBuffer, i: usize, bw: Bw) -> Option<RadiancePoint> {
         samples: 16,
         view_independent: bw.view_independent,
         refined: false,
+        partial: false,
+        key_light: Vec3::ZERO,
     })
 }
 
@@ -226,6 +228,15 @@ fn tag(p: &RadiancePoint) -> usize {
     p.radiance.x as usize
 }
 
+/// What a frame in which something moved has seen.
+fn seen<'a>(gbuffer: &'a GBuffer, pixel_occlusion: &'a [f32]) -> Observed<'a> {
+    Observed {
+        gbuffer,
+        pixel_occlusion,
+        changed: true,
+    }
+}
+
 fn reproject(
     cache: &mut Cache,
     frame: &FrameScene,
@@ -233,7 +244,7 @@ fn reproject(
     time: f64,
     settings: &CacheSettings,
 ) -> Reprojection {
-    cache.reproject(frame, &camera(frame), gb, time, &[], settings)
+    cache.reproject(frame, &camera(frame), &seen(gb, &[]), time, settings)
 }
 
 /// Relative error of a stored radiance channel (f16: 11 significant bits).
@@ -336,11 +347,101 @@ fn octahedral_directions_round_trip() {
 }
 
 #[test]
+fn key_lights_round_trip_within_their_stated_precision() {
+    let mut worst = 0.0f64;
+    let mut e = Entry::default();
+    for i in 0..4000 {
+        let z = 1.0 - 2.0 * (i as f32 + 0.5) / 4000.0;
+        let phi = i as f32 * 2.399_963;
+        let r = (1.0 - z * z).sqrt();
+        let v = Vec3::new(r * phi.cos(), r * phi.sin(), z);
+        e.set_key_light(v);
+        worst = worst.max(angle_between(v, e.key_light().unwrap()));
+    }
+    assert!(worst < KEY_LIGHT_ANGLE_ERROR, "{worst}");
+    // the measured worst the constant documents
+    assert!(worst > 0.8 * KEY_LIGHT_ANGLE_ERROR, "{worst}");
+    e.set_key_light(Vec3::ZERO);
+    assert_eq!(e.key_light(), None);
+    assert!(!e.is(HAS_KEY_LIGHT));
+}
+
+#[test]
+fn key_lights_and_partial_points_survive_the_cache_as_stated() {
+    let frame = base_frame();
+    let cam = camera(&frame);
+    let gb = gbuffer(&frame, &cam, &[GROUND]);
+    let lamp = Vec3::new(0.25, 0.866, 0.433).normalize();
+    let points: Vec<RadiancePoint> = all_points(&gb, GLOSSY)
+        .into_iter()
+        .enumerate()
+        .map(|(k, mut p)| {
+            p.key_light = if k % 2 == 0 { lamp } else { Vec3::ZERO };
+            p.partial = k % 3 == 0;
+            p
+        })
+        .collect();
+    let partial = points.iter().filter(|p| p.partial).count();
+    let settings = CacheSettings::default();
+    for changed in [false, true] {
+        let mut cache = Cache::new();
+        cache.insert(&points, &frame, 0.0);
+        let observed = Observed {
+            changed,
+            ..seen(&gb, &[])
+        };
+        let r = cache.reproject(&frame, &cam, &observed, FRAME, &settings);
+        // a partial entry holds only while nothing changes
+        let expected = if changed {
+            points.len() - partial
+        } else {
+            points.len()
+        };
+        assert_eq!(r.points.len(), expected, "changed {changed}");
+        assert_eq!(r.discards.z_test, points.len() - expected);
+        for q in &r.points {
+            let orig = &points[tag(q)];
+            assert_eq!(q.partial, orig.partial);
+            if orig.key_light == Vec3::ZERO {
+                assert_eq!(q.key_light, Vec3::ZERO);
+            } else {
+                assert!(angle_between(q.key_light, lamp) <= KEY_LIGHT_ANGLE_ERROR + 1e-6);
+            }
+        }
+    }
+    // key lights live in the dome's space: a turning dome carries them
+    let mut cache = Cache::new();
+    cache.insert(&points, &frame, 0.0);
+    let mut turned = frame.clone();
+    let rotation = DMat3::from_rotation_y(std::f64::consts::FRAC_PI_2);
+    turned.dome.world_from_light = rotation;
+    let r = cache.reproject(&turned, &cam, &seen(&gb, &[]), FRAME, &settings);
+    let want = rotation.as_mat3() * lamp;
+    let with_key: Vec<_> = r
+        .points
+        .iter()
+        .filter(|q| q.key_light != Vec3::ZERO)
+        .collect();
+    assert!(!with_key.is_empty());
+    for q in with_key {
+        assert!(angle_between(q.key_light, want) <= KEY_LIGHT_ANGLE_ERROR + 1e-6);
+    }
+}
+
+#[test]
 fn reasons_have_stable_names_and_distinct_colours() {
     let names: Vec<&str> = DiscardReason::ALL.iter().map(|r| r.as_str()).collect();
     assert_eq!(
         names,
-        ["off_screen", "z_test", "b_x", "b_theta", "b_t", "occlusion"]
+        [
+            "off_screen",
+            "z_test",
+            "b_x",
+            "b_theta",
+            "b_t",
+            "occlusion",
+            "key_light"
+        ]
     );
     for (i, r) in DiscardReason::ALL.iter().enumerate() {
         assert_eq!(r.code() as usize, i + 1);
@@ -391,9 +492,8 @@ fn unchanged_frame_reuses_every_entry_even_with_tiny_radii_far_from_the_origin()
                 let r = cache.reproject(
                     &frame,
                     &cam,
-                    &gb,
+                    &seen(&gb, &[]),
                     frame_index as f64 * FRAME,
-                    &[],
                     &CacheSettings::default(),
                 );
                 assert_eq!(r.discards, DiscardCounts::default(), "{offset} {}", bw.b_x);
@@ -828,7 +928,13 @@ fn occlusion_ratio_must_match_the_pixel() {
     occ[4] = 0.0; // differs by 0.2: discard
     let mut cache = Cache::new();
     cache.insert(&points, &frame, 0.0);
-    let r = cache.reproject(&frame, &cam, &gb, FRAME, &occ, &CacheSettings::default());
+    let r = cache.reproject(
+        &frame,
+        &cam,
+        &seen(&gb, &occ),
+        FRAME,
+        &CacheSettings::default(),
+    );
     assert_eq!(r.discards.occlusion, 2);
     assert_eq!(r.discards.total(), 2);
     assert_eq!(
@@ -836,7 +942,13 @@ fn occlusion_ratio_must_match_the_pixel() {
         vec![(0, DiscardReason::Occlusion), (4, DiscardReason::Occlusion)]
     );
     // no per-pixel data: no test
-    let r = cache.reproject(&frame, &cam, &gb, FRAME, &[], &CacheSettings::default());
+    let r = cache.reproject(
+        &frame,
+        &cam,
+        &seen(&gb, &[]),
+        FRAME,
+        &CacheSettings::default(),
+    );
     assert_eq!(r.discards.total(), 0);
     assert_eq!(r.points.len(), W * H - 2);
 }

@@ -108,6 +108,10 @@ pub struct RenderArgs {
     /// Disable the cache's lifespan test (B_t): the ghosting comparison of the paper's Figure 10.
     #[arg(long)]
     pub no_temporal: bool,
+    /// Disable the key-light probe (beyond the paper): reused entries are no
+    /// longer dropped when something moves in front of the light they saw.
+    #[arg(long)]
+    pub no_key_light: bool,
     /// `cached`: the most memory the cache's entries may take (MiB); past
     /// it the oldest entries are evicted first.
     #[arg(long, default_value_t = crate::cache::DEFAULT_BUDGET_MB as u64, value_parser = clap::value_parser!(u64).range(1..=1 << 20))]
@@ -241,6 +245,7 @@ pub fn run(args: RenderArgs) -> ExitCode {
         },
         cache: CacheSettings {
             temporal: !args.no_temporal,
+            key_light: !args.no_key_light,
             budget_bytes: (args.cache_mb as usize) << 20,
             ..CacheSettings::default()
         },

@@ -2,7 +2,9 @@
 //! speed of an occluder seen from the shading point, eq. 18's single-patch
 //! bound |v_dot| B_L, eq. 19's mean + 3 std over the occluded samples, the
 //! lighting-rotation bandwidth of an animated dome (Egan et al. 2009) and
-//! their maximum, the B_t that sets a cached point's lifespan.
+//! their maximum, the B_t that sets a cached point's lifespan; and the key
+//! light, the direction an occluder that the point's samples never met can
+//! still darken it from (beyond the paper).
 
 use glam::DVec3;
 
@@ -59,6 +61,37 @@ pub fn combined_temporal_bandwidth(b_occluders: f64, b_dome: f64) -> f64 {
     b_occluders.max(b_dome)
 }
 
+/// Smallest concentration |sum c_i w_i| / sum c_i of a point's unoccluded
+/// light (c_i a shadow ray's contribution, w_i its direction) for it to
+/// have a key light: light spread evenly over a cone of half angle a has
+/// concentration (1 + cos a) / 2, so 0.8 is a cone of 53 degrees at most
+/// (a lamp, or a glossy lobe's centre), and one ray towards it stands for
+/// most of the point's radiance. A Lambert point under an even sky sits
+/// near 2/3 (the cosine-weighted hemisphere) and has none.
+pub const KEY_LIGHT_CONCENTRATION: f64 = 0.8;
+
+/// The key light of a radiance point (unit, world space): where its
+/// unoccluded light (`moment` = sum c_i w_i, `energy` = sum c_i over the
+/// unoccluded shadow rays) is concentrated ([`KEY_LIGHT_CONCENTRATION`]),
+/// the direction of the brightest of those rays (`brightest`): a lamp's
+/// disc where there is one, which the mean direction misses by the pull of
+/// the rest of the lobe (2.4 degrees on `arrival.usda`, more than a thin
+/// occluder's width). None elsewhere.
+///
+/// Eq. 19's B_t only knows the occluders a point's samples met. An occluder
+/// that is outside the cone at shading time, such as a rotor blade that
+/// later crosses the lamp a glossy highlight reflects, leaves B_t at 0 and
+/// the point valid for ever: a bright ghost where the reference is in
+/// shadow. The cache traces one ray towards the key light of each reused
+/// point and drops the points whose key light is now blocked.
+pub fn key_light(moment: DVec3, energy: f64, brightest: DVec3) -> Option<DVec3> {
+    let length = moment.length();
+    let concentrated =
+        energy > 0.0 && length.is_finite() && length >= KEY_LIGHT_CONCENTRATION * energy;
+    (concentrated && brightest.is_finite() && brightest != DVec3::ZERO)
+        .then(|| brightest.normalize())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -100,6 +133,26 @@ mod tests {
         );
         assert_eq!(combined_temporal_bandwidth(3.0, 5.0), 5.0);
         assert_eq!(combined_temporal_bandwidth(f64::NAN, 5.0), 5.0);
+    }
+
+    #[test]
+    fn key_light_needs_concentrated_light() {
+        // one lamp: its direction
+        let lamp = DVec3::new(0.0, 0.6, 0.8);
+        assert!((key_light(lamp * 3.0, 3.0, lamp).unwrap() - lamp).length() < 1e-15);
+        // a lamp in a lobe of sky: the brightest ray, not the mean
+        let sky = DVec3::new(0.0, 0.8, 0.6);
+        let got = key_light(lamp * 3.0 + sky, 4.0, lamp * 2.0).unwrap();
+        assert!((got - lamp).length() < 1e-15);
+        // two equal lamps 90 degrees apart: |mean| = cos 45 < 0.8
+        let (a, b) = (DVec3::X, DVec3::Y);
+        assert_eq!(key_light(a + b, 2.0, a), None);
+        // a cosine-weighted hemisphere of light: |mean| = 2/3
+        assert_eq!(key_light(DVec3::Z * 2.0 / 3.0, 1.0, DVec3::Z), None);
+        // no light, non-finite input
+        assert_eq!(key_light(DVec3::ZERO, 0.0, DVec3::ZERO), None);
+        assert_eq!(key_light(DVec3::splat(f64::NAN), 1.0, DVec3::Z), None);
+        assert_eq!(key_light(lamp, 1.0, DVec3::ZERO), None);
     }
 
     proptest! {

@@ -16,7 +16,7 @@ use crate::frequency::sample_count::{
     cone_light_bandwidth, coverage_ratio, n_light_samples, spherical_sample_count,
 };
 use crate::frequency::temporal::{
-    combined_temporal_bandwidth, dome_rotation_bandwidth, relative_angular_speed,
+    combined_temporal_bandwidth, dome_rotation_bandwidth, key_light, relative_angular_speed,
 };
 use crate::frequency::{
     occluded_bandwidths, ChainInputs, ChainParams, ConeFrame, OccluderHit, VisibilityStats,
@@ -65,6 +65,14 @@ pub struct RadiancePoint {
     /// Shaded by the a posteriori refinement (`render::refine`): where it
     /// lands, the pixel shows it alone.
     pub refined: bool,
+    /// Area sampling lost some of its pairs to other surfaces sharing the
+    /// pixel: the radiance averages only the part of the pixel this surface
+    /// covered, which holds only while nothing moves.
+    pub partial: bool,
+    /// Direction (unit, world space) most of its unoccluded light came from
+    /// ([`crate::frequency::temporal::key_light`]); zero where the light is
+    /// not concentrated or nothing in the shot moves.
+    pub key_light: Vec3,
 }
 
 /// How occluder velocities are modelled (eq. 18's v_dot).
@@ -275,6 +283,23 @@ fn lighting_rotation(ctx: &PointContext, prim: u32) -> DVec3 {
     frame.dome.angular_velocity - receiver
 }
 
+/// Adds an unoccluded shadow ray of `contribution` to the key light's
+/// moments and keeps the brightest.
+fn add_light(
+    moment: &mut DVec3,
+    energy: &mut f64,
+    brightest: &mut (f64, DVec3),
+    ray: &Ray,
+    contribution: f32,
+) {
+    let c = contribution as f64;
+    *moment += ray.dir.as_dvec3() * c;
+    *energy += c;
+    if c > brightest.0 {
+        *brightest = (c, ray.dir.as_dvec3());
+    }
+}
+
 /// Shades one radiance point at `sp` for pixel `pixel`; the report says
 /// whether its radiance came out non-finite and was zeroed (a clamp the
 /// stats count) and which work it skipped.
@@ -308,6 +333,11 @@ pub fn shade_point(
     let cos_cone = (3.0 * sigma).min(std::f64::consts::FRAC_PI_2).cos() as f32;
     let mut sum = Vec3::ZERO;
     let (mut energy, mut energy_blocked) = (0.0f64, 0.0f64);
+    // sum c_i w_i and sum c_i over the unoccluded shadow rays of both
+    // batches (the key light's moments)
+    let (mut light_moment, mut light_energy) = (DVec3::ZERO, 0.0f64);
+    // the brightest unoccluded shadow ray: (contribution, direction)
+    let mut brightest = (0.0f64, DVec3::ZERO);
 
     let (px, py) = (
         (pixel as usize % ctx.camera.width) as f32,
@@ -321,6 +351,8 @@ pub fn shade_point(
         rays,
     );
     let mut taken = 0u32;
+    // pairs whose jittered camera ray left the point's group
+    let mut skipped = 0u32;
     if let Some(l) = single {
         sum = l;
         energy = crate::math::luminance(l) as f64;
@@ -336,38 +368,42 @@ pub fn shade_point(
         hit.filter(|h| h.group() == sp.group())
     };
 
-    // the occluder a closest-hit shadow ray found, for the statistics (in
-    // the BRDF cone only), with its angular speed seen from the point
-    let occluder_of = |ray: &Ray, hit: &Option<crate::trace::Hit>| -> Option<Option<OccluderHit>> {
-        let in_cone =
-            ray.dir.dot(cone.mu) >= cos_cone - 1e-6 || cone.sigma as f64 >= MAX_CONE_SIGMA;
-        in_cone.then(|| {
-            hit.map(|h| {
-                let offset = ray.dir * h.t;
-                let speed = if ctx.animated {
-                    let q = ray.org + offset;
-                    relative_angular_speed(
-                        q.as_dvec3(),
-                        velocity(ctx, h.instance, q),
-                        s.p.as_dvec3(),
-                        receiver_velocity,
-                    )
-                } else {
-                    0.0
-                };
-                OccluderHit {
-                    point: offset.as_dvec3(),
-                    angular_speed_times_bl: speed * b_l,
-                }
-            })
+    // eq. 4-6 read the BRDF cone only
+    let in_cone = |ray: &Ray| -> bool {
+        ray.dir.dot(cone.mu) >= cos_cone - 1e-6 || cone.sigma as f64 >= MAX_CONE_SIGMA
+    };
+    // the occluder a closest-hit shadow ray found, with its angular speed
+    // seen from the point
+    let occluder_of = |ray: &Ray, hit: &Option<crate::trace::Hit>| -> Option<OccluderHit> {
+        hit.map(|h| {
+            let offset = ray.dir * h.t;
+            let speed = if ctx.animated {
+                let q = ray.org + offset;
+                relative_angular_speed(
+                    q.as_dvec3(),
+                    velocity(ctx, h.instance, q),
+                    s.p.as_dvec3(),
+                    receiver_velocity,
+                )
+            } else {
+                0.0
+            };
+            OccluderHit {
+                point: offset.as_dvec3(),
+                angular_speed_times_bl: speed * b_l,
+            }
         })
     };
     // eq. 19 over every sample, both batches: a thin moving occluder that the
     // first N_L samples miss but the remaining ones hit darkens the point, so
     // its lifespan must know it (else it stays, a dark dot, after the
-    // occluder has moved on);
+    // occluder has moved on). Beyond the paper, outside the BRDF cone too: a
+    // light sample that finds an occluder blocking a lamp at the lobe's edge
+    // darkens the point as much, and its weight, the BSDF's small pdf
+    // there, is kept above zero so that such an occluder alone still sets B_t;
     // empty on a static shot, whose B_t is 0
     let mut motion = VisibilityStats::new(cone_frame);
+    let motion_weight = |pdf_bsdf: f32| (pdf_bsdf as f64).max(f64::MIN_POSITIVE);
 
     // MIS pair i at sub-point `sub`, every shadow ray through `observe`
     let pair = |sub: &ShadingPoint,
@@ -395,6 +431,7 @@ pub fn shade_point(
     let first_batch = if single.is_some() { 0 } else { n_l };
     for i in 0..first_batch {
         let Some(sub) = subpoint(i, rays) else {
+            skipped += 1;
             continue;
         };
         let mut observe = |ray: &Ray, pdf_bsdf: f32, contribution: f32| -> bool {
@@ -402,12 +439,21 @@ pub fn shade_point(
             energy += contribution as f64;
             if hit.is_some() {
                 energy_blocked += contribution as f64;
+            } else {
+                add_light(
+                    &mut light_moment,
+                    &mut light_energy,
+                    &mut brightest,
+                    ray,
+                    contribution,
+                );
             }
-            if let Some(occluder) = occluder_of(ray, &hit) {
+            let occluder = occluder_of(ray, &hit);
+            if in_cone(ray) {
                 stats.add(pdf_bsdf as f64, occluder);
-                if ctx.animated {
-                    motion.add(pdf_bsdf as f64, occluder);
-                }
+            }
+            if ctx.animated {
+                motion.add(motion_weight(pdf_bsdf), occluder);
             }
             hit.is_some()
         };
@@ -433,13 +479,21 @@ pub fn shade_point(
     let rest = if single.is_some() { 0..0 } else { n_l..n_omega };
     for i in rest {
         let Some(sub) = subpoint(i, rays) else {
+            skipped += 1;
             continue;
         };
         sum += if ctx.animated {
-            pair(&sub, i, rays, &mut |ray, pdf_bsdf, _| {
+            pair(&sub, i, rays, &mut |ray, pdf_bsdf, contribution| {
                 let hit = world.tracer().intersect1(ray);
-                if let Some(occluder) = occluder_of(ray, &hit) {
-                    motion.add(pdf_bsdf as f64, occluder);
+                motion.add(motion_weight(pdf_bsdf), occluder_of(ray, &hit));
+                if hit.is_none() {
+                    add_light(
+                        &mut light_moment,
+                        &mut light_energy,
+                        &mut brightest,
+                        ray,
+                        contribution,
+                    );
                 }
                 hit.is_some()
             })
@@ -513,6 +567,12 @@ pub fn shade_point(
         samples: n_omega,
         view_independent: cone.is_hemisphere(),
         refined: false,
+        partial: skipped > 0,
+        // only a moving shot has occluders that can arrive
+        key_light: match key_light(light_moment, light_energy, brightest.1) {
+            Some(d) if ctx.animated => d.as_vec3(),
+            _ => Vec3::ZERO,
+        },
     };
     let report = PointReport {
         clamped,

@@ -336,6 +336,7 @@ impl<'s> Renderer<'s> {
             cache: &mut cache,
             settings,
             time,
+            scene_changed: changes.initial || !changes.is_empty(),
         });
         // `cached` is stateful anyway: its held frames keep the environment
         // jitter (and so the G-buffer) of the last change; `adaptive` stays

@@ -5,20 +5,24 @@
 use rayon::prelude::*;
 
 use super::statistics::upsample;
-use crate::cache::{Cache, CacheSettings, DiscardReason, EntryRef};
+use glam::Vec3;
+
+use crate::cache::{Cache, CacheSettings, DiscardReason, EntryRef, Observed, Reprojection};
 use crate::camera::Camera;
 use crate::integrate::point::RadiancePoint;
 use crate::reconstruct::PointGrid;
 use crate::render::stats::CacheFrameStats;
 use crate::sampling::thin_to_density;
-use crate::shading::{GBuffer, World};
+use crate::shading::{GBuffer, RayCounts, World};
 
-/// The cache's part of a frame: the cache, its validity settings and the
-/// time (seconds).
+/// The cache's part of a frame: the cache, its validity settings, the
+/// time (seconds) and whether anything (camera included) changed since the
+/// previous frame.
 pub struct CacheStep<'c> {
     pub cache: &'c mut Cache,
     pub settings: CacheSettings,
     pub time: f64,
+    pub scene_changed: bool,
 }
 
 /// What stage 3 gives: the valid entries as points on the pixels they land
@@ -33,7 +37,9 @@ pub(super) struct Reprojected {
 }
 
 /// Reprojects and validates the cache; the occlusion-ratio test compares
-/// with the ratio the `initial` points measure around each pixel.
+/// with the ratio the `initial` points measure around each pixel. Where
+/// something changed since the previous frame, partial entries fail and the
+/// valid entries' key lights are probed ([`probe_key_lights`]).
 pub(super) fn reproject(
     step: &mut CacheStep,
     world: &World,
@@ -41,6 +47,7 @@ pub(super) fn reproject(
     gb: &GBuffer,
     initial: &[RadiancePoint],
     stride: usize,
+    rays: &mut RayCounts,
 ) -> Reprojected {
     let (w, h) = (gb.width, gb.height);
     let frame = world
@@ -56,14 +63,17 @@ pub(super) fn reproject(
             .map(|i| upsample(gb, &grid, initial, i, 2 * stride).occlusion)
             .collect()
     };
-    let rep = step.cache.reproject(
-        frame,
-        camera,
-        gb,
-        step.time,
-        &pixel_occlusion,
-        &step.settings,
-    );
+    let seen = Observed {
+        gbuffer: gb,
+        pixel_occlusion: &pixel_occlusion,
+        changed: step.scene_changed,
+    };
+    let mut rep = step
+        .cache
+        .reproject(frame, camera, &seen, step.time, &step.settings);
+    if step.scene_changed && step.settings.key_light {
+        probe_key_lights(step.cache, world, gb, &mut rep, rays);
+    }
     Reprojected {
         entries: rep.entries,
         stats: Some(CacheFrameStats {
@@ -76,6 +86,49 @@ pub(super) fn reproject(
         angular_tests_skipped: rep.angular_tests_skipped,
         points: rep.points,
     }
+}
+
+/// Drops the valid entries whose key light something now blocks (beyond
+/// the paper, [`crate::frequency::temporal::key_light`]): one shadow ray
+/// per entry that has a key light, from the surface its pixel shows,
+/// counted in `rays`. The entries are evicted and their discards recorded
+/// with the others.
+fn probe_key_lights(
+    cache: &mut Cache,
+    world: &World,
+    gb: &GBuffer,
+    rep: &mut Reprojection,
+    rays: &mut RayCounts,
+) {
+    let blocked: Vec<Option<bool>> = rep
+        .points
+        .par_iter()
+        .map(|p| {
+            let sp = gb.pixels[p.pixel as usize].shading?;
+            let s = &sp.surface;
+            (p.key_light != Vec3::ZERO && p.key_light.dot(s.ng) > 0.0)
+                .then(|| world.occluded(&s.spawn(p.key_light, f32::INFINITY)))
+        })
+        .collect();
+    rays.shadow += blocked.iter().filter(|b| b.is_some()).count() as u64;
+    let mut evict = Vec::new();
+    let (mut points, mut entries) = (Vec::new(), Vec::new());
+    for ((p, e), b) in rep.points.iter().zip(&rep.entries).zip(&blocked) {
+        if *b == Some(true) {
+            evict.push(*e);
+            rep.discards.add(DiscardReason::KeyLight);
+            rep.discard_map.push((p.pixel, DiscardReason::KeyLight));
+        } else {
+            points.push(*p);
+            entries.push(*e);
+        }
+    }
+    if evict.is_empty() {
+        return;
+    }
+    cache.evict(&evict);
+    rep.discard_map.sort_unstable();
+    (rep.points, rep.entries) = (points, entries);
 }
 
 /// Reused points are thinned to this many times the frame's density.

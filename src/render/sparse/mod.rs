@@ -54,13 +54,15 @@ pub enum Reuse<'p> {
         previous: &'p SparseFrame,
         changed: &'p [usize],
     },
-    /// Nothing changed but the cache is empty: the previous frame's surfaces
+    /// Nothing changed, but the cache cannot give back the previous frame's
+    /// points (it is empty, an entry's lifespan ends, or the previous frame
+    /// did not store every point it showed): the previous frame's surfaces
     /// (same scene, camera and environment jitter) are this frame's; every
-    /// other stage runs.
+    /// other stage runs, and the frame stores every point it shades.
     Surfaces(&'p SparseFrame),
-    /// Nothing changed and the cache holds entries: no initial or new
-    /// points, the previous frame's statistics and density, and its
-    /// surfaces too when `surfaces`.
+    /// Nothing changed and the cache holds every point the previous frame
+    /// showed, all alive: no initial or new points, the previous frame's
+    /// statistics and density, and its surfaces too when `surfaces`.
     Statistics {
         previous: &'p SparseFrame,
         surfaces: bool,
@@ -93,13 +95,15 @@ impl<'p> Reuse<'p> {
                 _ => Reuse::Nothing,
             };
         }
-        if keep_work && previous.is_quiet() && cache.all_alive_at(time, settings) {
+        let all_alive = cache.all_alive_at(time, settings);
+        if keep_work && previous.is_quiet() && all_alive {
             return Reuse::Frame(previous);
         }
-        match (cache.is_empty(), keep_work) {
-            (false, surfaces) => Reuse::Statistics { previous, surfaces },
-            (true, true) => Reuse::Surfaces(previous),
-            (true, false) => Reuse::Nothing,
+        let holds_previous = !cache.is_empty() && all_alive && previous.stored_all();
+        match (holds_previous, keep_work) {
+            (true, surfaces) => Reuse::Statistics { previous, surfaces },
+            (false, true) => Reuse::Surfaces(previous),
+            (false, false) => Reuse::Nothing,
         }
     }
 
@@ -167,6 +171,14 @@ impl SparseFrame {
             && s.cache
                 .as_ref()
                 .is_some_and(|c| c.unchanged_frame && c.discards.total() == 0 && c.merged == 0)
+    }
+
+    /// The cache holds every point this `cached` frame showed: it stored
+    /// all it shaded, and the budget evicted nothing.
+    fn stored_all(&self) -> bool {
+        self.stats.cache.as_ref().is_some_and(|c| {
+            c.initial_not_stored == 0 && c.not_stored == 0 && c.evicted_budget == 0
+        })
     }
 
     /// This frame again, for an unchanged frame after a quiet one
@@ -379,8 +391,10 @@ pub fn render_sparse(
     });
     ledger.stats.points_initial = points.len();
 
-    let reprojected = clock.run("reprojection", &mut ledger, |_| match cache.as_mut() {
-        Some(step) => cache_step::reproject(step, world, camera, gb, &points, stride),
+    let reprojected = clock.run("reprojection", &mut ledger, |ledger| match cache.as_mut() {
+        Some(step) => {
+            cache_step::reproject(step, world, camera, gb, &points, stride, &mut ledger.rays)
+        }
         None => Reprojected::default(),
     });
     ledger.skips.angular_tests_skipped = reprojected.angular_tests_skipped;
@@ -481,8 +495,11 @@ pub fn render_sparse(
             cache_stats.thinned = t.evicted;
         }
         cache_stats.target_points = statistics.target_points(gb, points.iter().chain(reused));
+        // a frame that changed nothing stores all it shaded, so that the
+        // next one can hold its statistics and show the same points
         let stored = |p: &&RadiancePoint| {
             p.refined
+                || !step.scene_changed
                 || !thinned
                     .as_ref()
                     .is_some_and(|t| t.initial_not_stored[p.pixel as usize])
