@@ -173,7 +173,7 @@ fn light_term(
     if !(wi.dot(s.ng) > 0.0 && wi_l.z > 0.0) {
         return None;
     }
-    let f = bsdf.eval(wo_l, wi_l);
+    let (f, pdf_bsdf) = bsdf.eval_and_pdf(wo_l, wi_l);
     if f == Vec3::ZERO {
         return None;
     }
@@ -181,7 +181,6 @@ fn light_term(
     if !(pdf_env > 0.0 && radiance != Vec3::ZERO) {
         return None;
     }
-    let pdf_bsdf = bsdf.pdf(wo_l, wi_l);
     let value = f * radiance * (wi_l.z * power_heuristic(pdf_env, pdf_bsdf) / pdf_env);
     Some(PairTerm {
         wi,

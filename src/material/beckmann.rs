@@ -86,12 +86,17 @@ impl Beckmann {
     /// `a = 1 / (alpha tan(theta))`: the normalization of the visible
     /// normals [`Self::sample`] draws (0 at and below the horizon).
     pub fn visible_g1(&self, w: Vec3) -> f32 {
-        let (x, y, z) = (w.x as f64, w.y as f64, w.z as f64);
-        if z <= 0.0 {
+        if w.z <= 0.0 {
             return 0.0;
         }
-        let tan = self.alpha as f64 * (x * x + y * y).sqrt() / z;
-        (1.0 / (1.0 + smith_lambda(tan))) as f32
+        g1_of_total(visible_normalization(self.visible_tan(w)).1)
+    }
+
+    /// `alpha tan(theta)` of `w` (`w.z > 0`): where the unit-roughness
+    /// configuration sees the stretched normals.
+    fn visible_tan(&self, w: Vec3) -> f64 {
+        let (x, y, z) = (w.x as f64, w.y as f64, w.z as f64);
+        self.alpha as f64 * (x * x + y * y).sqrt() / z
     }
 
     /// Height-correlated masking-shadowing (symmetric, so reciprocal).
@@ -113,25 +118,54 @@ impl Beckmann {
         let Some(h) = (wo + wi).try_normalize() else {
             return Vec3::ZERO;
         };
-        let scalar = self.d(h) * self.g(wo, wi) / (4.0 * wo.z * wi.z);
+        self.eval_at(wo, wi, h, self.d(h))
+    }
+
+    /// [`Self::eval`] given the half vector `h` and `D(h)`.
+    fn eval_at(&self, wo: Vec3, wi: Vec3, h: Vec3, d: f32) -> Vec3 {
+        let scalar = d * self.g(wo, wi) / (4.0 * wo.z * wi.z);
         finite_or_zero(self.fresnel(wo.dot(h)) * scalar)
+    }
+
+    /// `(eval(wo, wi), pdf(wo, wi))`, bit for bit, with the half vector and
+    /// `D(h)` found once for both.
+    pub fn eval_and_pdf(&self, wo: Vec3, wi: Vec3) -> (Vec3, f32) {
+        if !same_upper_hemisphere(wo, wi) {
+            return (Vec3::ZERO, 0.0);
+        }
+        self.eval_and_pdf_with(wo, wi, self.visible_g1(wo))
+    }
+
+    /// [`Self::eval_and_pdf`] above the horizon, given `visible_g1(wo)`.
+    fn eval_and_pdf_with(&self, wo: Vec3, wi: Vec3, g1: f32) -> (Vec3, f32) {
+        let Some(h) = (wo + wi).try_normalize() else {
+            return (Vec3::ZERO, 0.0);
+        };
+        let d = self.d(h);
+        (self.eval_at(wo, wi, h, d), self.pdf_at(wo, h, d, g1))
     }
 
     /// Reflects `wo` about `h ~ D_wo(h)`, the visible normals; `None` when
     /// `wo` is below the horizon or the reflection leaves the hemisphere.
+    /// The masking `G1(wo)` that normalizes the slopes also gives the pdf.
     pub fn sample(&self, wo: Vec3, u: Vec2) -> Option<BsdfSample> {
         if wo.z <= 0.0 {
             return None;
         }
-        let h = self.sample_visible_normal(wo, u);
+        let tan = self.visible_tan(wo);
+        let normalization = visible_normalization(tan);
+        let h = self.sample_visible_normal(wo, tan, normalization, u);
         if wo.dot(h) <= 0.0 {
             return None;
         }
         let wi = reflect(wo, h).normalize_or_zero();
-        let pdf = self.pdf(wo, wi);
-        (pdf > 0.0).then(|| BsdfSample {
+        if !same_upper_hemisphere(wo, wi) {
+            return None;
+        }
+        let (f, pdf) = self.eval_and_pdf_with(wo, wi, g1_of_total(normalization.1));
+        (pdf > 0.0).then_some(BsdfSample {
             wi,
-            f: self.eval(wo, wi),
+            f,
             pdf,
             delta: false,
         })
@@ -143,8 +177,14 @@ impl Beckmann {
     /// `x < 1 / tan` and slope `y` is Gaussian; they are rotated to `wo`'s
     /// azimuth and scaled by `alpha`. In f64 throughout: `h` is built from
     /// the slopes, so near-normal lobes keep their full precision.
-    fn sample_visible_normal(&self, wo: Vec3, u: Vec2) -> Vec3 {
-        let (x, y, z) = (wo.x as f64, wo.y as f64, wo.z as f64);
+    fn sample_visible_normal(
+        &self,
+        wo: Vec3,
+        tan: f64,
+        normalization: (f64, f64),
+        u: Vec2,
+    ) -> Vec3 {
+        let (x, y) = (wo.x as f64, wo.y as f64);
         let alpha = self.alpha as f64;
         let sin_o = (x * x + y * y).sqrt();
         let (cos_phi, sin_phi) = if sin_o > 0.0 {
@@ -152,8 +192,8 @@ impl Beckmann {
         } else {
             (1.0, 0.0)
         };
-        let sx = visible_slope(alpha * sin_o / z, u.x as f64);
-        let sy = visible_slope(0.0, u.y as f64);
+        let sx = visible_slope(tan, normalization, u.x as f64);
+        let sy = visible_slope(0.0, (1.0, 2.0), u.y as f64);
         let mx = alpha * (cos_phi * sx - sin_phi * sy);
         let my = alpha * (sin_phi * sx + cos_phi * sy);
         let n = (mx * mx + my * my + 1.0).sqrt();
@@ -170,16 +210,26 @@ impl Beckmann {
         let Some(h) = (wo + wi).try_normalize() else {
             return 0.0;
         };
+        self.pdf_at(wo, h, self.d(h), self.visible_g1(wo))
+    }
+
+    /// [`Self::pdf`] given the half vector, `D(h)` and `G1(wo)`.
+    fn pdf_at(&self, wo: Vec3, h: Vec3, d: f32, g1: f32) -> f32 {
         if wo.dot(h) <= 0.0 {
             return 0.0;
         }
-        let pdf = self.d(h) * self.visible_g1(wo) / (4.0 * wo.z);
+        let pdf = d * g1 / (4.0 * wo.z);
         if pdf.is_finite() {
             pdf
         } else {
             0.0
         }
     }
+}
+
+/// `G1 = 1 / (1 + Lambda)` from the normalization `2 (1 + Lambda)`.
+fn g1_of_total(total: f64) -> f32 {
+    (2.0 / total) as f32
 }
 
 /// Slopes beyond this carry less than 1e-15 of the Beckmann mass.
@@ -190,83 +240,104 @@ const MAX_SLOPE: f64 = 6.0;
 /// for `a >= 2.5` as `exp(-a^2) / (2 sqrt(pi)) (1 / a - K(a))` with
 /// `K(a) = sqrt(pi) exp(a^2) erfc(a)` (no cancellation of `erf(a) - 1`),
 /// 0 (below 1e-18) for `a >= 6`. About 1e-10 relative.
+#[cfg(test)]
 fn smith_lambda(tan: f64) -> f64 {
-    let a = if tan > 0.0 { 1.0 / tan } else { return 0.0 };
+    smith_erf_lambda(tan).1
+}
+
+/// `(erf(cot), Lambda(tan))` with `cot = 1 / tan`: [`smith_lambda`] and the
+/// erf it is made of, which bounds the visible slopes (without the
+/// cancellation of recovering it from `Lambda` when `tan` is large).
+fn smith_erf_lambda(tan: f64) -> (f64, f64) {
+    let a = if tan > 0.0 {
+        1.0 / tan
+    } else {
+        return (1.0, 0.0);
+    };
     if a >= MAX_SLOPE {
-        return 0.0;
+        return (1.0, 0.0);
     }
     let e = (-a * a).exp();
-    let lambda = if a < 2.5 {
-        0.5 * (erf_exp(a, e) - 1.0) + e / (2.0 * a * PI64.sqrt())
+    let (erf, lambda) = if a < 2.5 {
+        let erf = erf_exp(a, e);
+        (erf, 0.5 * (erf - 1.0) + e / (2.0 * a * PI64.sqrt()))
     } else {
-        e / (2.0 * PI64.sqrt()) * (1.0 / a - erfc_scaled(a))
+        let k = erfc_scaled(a);
+        (
+            1.0 - e / PI64.sqrt() * k,
+            e / (2.0 * PI64.sqrt()) * (1.0 / a - k),
+        )
     };
-    lambda.max(0.0)
+    (erf, lambda.max(0.0))
 }
 
 /// Inverts, at `u` in [0, 1), the CDF of the slope `x` of unit-roughness
 /// Beckmann normals visible at `tan` (Jakob 2014):
 /// `F(x) = (1 + erf(x) + tan exp(-x^2) / sqrt(pi)) / (2 (1 + Lambda))` on
 /// `x <= cot = 1 / tan`, whose density is `~ exp(-x^2) (1 - x tan)`;
-/// `tan = 0` gives the Gaussian of the orthogonal slope. Halley's method
-/// bracketed by bisection, in the slope domain, from the initial guess of
-/// Jakob's routine, until the predicted error after the step is below
-/// 1e-12 (far below f32 precision): the density is exact.
-fn visible_slope(tan: f64, u: f64) -> f64 {
-    let cot = if tan > 0.0 { 1.0 / tan } else { f64::INFINITY };
-    let (mut lo, mut hi) = (-MAX_SLOPE, cot.min(MAX_SLOPE));
+/// `tan = 0` gives the Gaussian of the orthogonal slope, `erfinv(2u - 1)`.
+/// `(erf_cot, total)` are `erf(cot)` and the normalization
+/// `2 (1 + Lambda(tan))` (see [`visible_normalization`]).
+///
+/// Solved in the erf domain, as pbrt-v3's `BeckmannSample11`: with
+/// `b = erf(x)`, `F = (1 + b + k exp(-erfinv(b)^2)) / total` needs no erf,
+/// only [`erf_inv`] and one exp per step, and its derivatives are at hand,
+/// `F' = (1 - x tan) / total > 0` below `cot` and
+/// `F'' = -tan sqrt(pi) exp(x^2) / (2 total)`. Halley's method on them,
+/// bracketed by bisection, from Jakob's fit reaches `|F - u| <= 1e-9` in
+/// two or three evaluations. What is left is [`erf_inv`]'s error, at most
+/// 2.4e-8 in the CDF (its test): every slope is within 2.5e-8 of `u` in
+/// probability, below the 6e-8 spacing of the f32 uniforms near 1.
+fn visible_slope(tan: f64, (erf_cot, total): (f64, f64), u: f64) -> f64 {
+    if !(tan > 0.0) {
+        return erf_inv((2.0 * u - 1.0).clamp(ERF_MIN_SLOPE, -ERF_MIN_SLOPE));
+    }
+    let cot = 1.0 / tan;
     let k = tan / PI64.sqrt();
-    // 2 (1 + Lambda) = 1 + erf(cot) + k exp(-cot^2): visible_g1's
-    // normalization, and erf(cot) for the initial guess.
-    let total = 2.0 * (1.0 + smith_lambda(tan));
     let norm = 1.0 / total;
-    let guess = if tan > 0.0 {
-        // Jakob's fit of the inverse, in the erf domain.
-        let c = (total - 1.0 - k * (-hi * hi).exp()).clamp(-1.0, 1.0);
-        let theta = tan.atan();
-        let fit = 1.0 + theta * (-0.876 + theta * (0.4265 - 0.0594 * theta));
-        c - (1.0 + c) * (1.0 - u).powf(fit)
-    } else {
-        2.0 * u - 1.0
-    };
-    let mut x = erf_inv_approx(guess);
+    let (mut lo, mut hi) = (ERF_MIN_SLOPE, erf_cot);
+    // Jakob's fit of the inverse, in the erf domain.
+    let theta = tan.atan();
+    let fit = 1.0 + theta * (-0.876 + theta * (0.4265 - 0.0594 * theta));
+    let mut b = hi - (1.0 + hi) * (1.0 - u).powf(fit);
+    let mut x = 0.0;
     for _ in 0..64 {
-        // Bisect whenever a step leaves the bracket (or lands on its ends,
-        // where the density may be 0).
-        if !(x > lo && x < hi) {
-            x = 0.5 * (lo + hi);
+        if !(b > lo && b < hi) {
+            b = 0.5 * (lo + hi);
         }
+        x = erf_inv(b);
         let e = (-x * x).exp();
-        let f = norm * (1.0 + erf_exp(x, e) + k * e) - u;
-        if f == 0.0 || hi - lo <= 1e-12 {
+        let f = norm * (1.0 + b + k * e) - u;
+        if f.abs() <= 1e-9 || hi - lo <= 1e-15 {
             break;
         }
         if f > 0.0 {
-            hi = x;
+            hi = b;
         } else {
-            lo = x;
+            lo = b;
         }
-        // The density and its derivative.
-        let g = 1.0 - x * tan;
-        let d = norm * FRAC_2_SQRT_PI * e * g;
-        if !(d > 0.0) {
-            x = f64::NAN;
-            continue;
-        }
-        let d2 = norm * FRAC_2_SQRT_PI * e * (-2.0 * x * g - tan);
+        let d = norm * (1.0 - x * tan);
+        let d2 = -norm * tan * (0.5 * PI64.sqrt()) / e;
         let denom = 2.0 * d * d - f * d2;
-        let step = if denom > 0.0 {
+        b -= if denom > 0.0 {
             2.0 * f * d / denom
         } else {
             f / d
         };
-        x -= step;
-        // Newton's error estimate after the step, an upper bound for Halley.
-        if (0.5 * d2 / d * step * step).abs() <= 1e-12 {
-            break;
-        }
     }
     x.clamp(-MAX_SLOPE, cot.min(MAX_SLOPE))
+}
+
+/// `erf(-5.6)`, to within 1e-15 of -1: the slopes below carry less than
+/// 1e-15 of the mass (and [`erf_inv`] would need `ln(0)` at -1).
+const ERF_MIN_SLOPE: f64 = -1.0 + 1e-15;
+
+/// `(erf(cot), 2 (1 + Lambda(tan)))`, where `2 (1 + Lambda) = 1 + erf(cot)
+/// + tan exp(-cot^2) / sqrt(pi)`: the bound and the normalization of the
+/// visible slopes at `tan`, the latter `2 / G1`.
+fn visible_normalization(tan: f64) -> (f64, f64) {
+    let (erf_cot, lambda) = smith_erf_lambda(tan);
+    (erf_cot, 2.0 * (1.0 + lambda))
 }
 
 /// `1 / (2n + 1)!!`: the coefficients of `erf(x) = 2/sqrt(pi) exp(-x^2) x
@@ -331,10 +402,11 @@ fn erfc_scaled(a: f64) -> f64 {
     1.0 / t
 }
 
-/// Giles' (2010) single-precision inverse error function, good to ~1e-7:
-/// only a starting point for [`visible_slope`]'s Newton iteration.
-fn erf_inv_approx(x: f64) -> f64 {
-    let x = x.clamp(-0.99999, 0.99999);
+/// Giles' (2010) single-precision inverse error function for `|x| < 1`:
+/// its error in `x` is 1.3e-7 relative for `|x| < 3`, and in the CDF,
+/// `|erf(erf_inv(y)) - y| / 2`, at most 2.4e-8 everywhere (test); the deep
+/// tail `|erf_inv| > 4`, which holds 1e-8 of the mass, is only that exact.
+fn erf_inv(x: f64) -> f64 {
     let w = -((1.0 - x) * (1.0 + x)).ln();
     let p = if w < 5.0 {
         let w = w - 2.5;
@@ -529,23 +601,47 @@ mod tests {
     }
 
     #[test]
+    fn erf_inv_is_within_its_cdf_bound() {
+        // |erf(erf_inv(y)) - y| / 2 is the error in probability of a slope.
+        let mut worst = 0.0f64;
+        for i in 0..=120_000 {
+            let x = -6.0 + 1e-4 * i as f64;
+            let y = erf(x);
+            if y <= ERF_MIN_SLOPE || y >= -ERF_MIN_SLOPE {
+                continue;
+            }
+            let xi = erf_inv(y);
+            worst = worst.max((erf(xi) - y).abs() / 2.0);
+            if x.abs() < 3.0 && x != 0.0 {
+                assert!(
+                    ((xi - x) / x).abs() < 1.3e-7,
+                    "erf_inv({y}) = {xi}, not {x}"
+                );
+            }
+        }
+        assert!(worst < 2.4e-8, "{worst}");
+    }
+
+    #[test]
     fn visible_slope_inverts_its_cdf() {
         let cdf = |tan: f64, x: f64| {
             let k = tan / PI64.sqrt();
-            (1.0 + erf(x) + k * (-x * x).exp()) / (2.0 * (1.0 + smith_lambda(tan)))
+            (1.0 + erf(x) + k * (-x * x).exp()) / visible_normalization(tan).1
         };
         let one_minus = 1.0 - f32::EPSILON as f64 / 2.0;
         for tan in [0.0, 1e-9, 0.01, 0.3, 1.0, 4.0, 60.0, 1e7, 1e20] {
             let cot = if tan > 0.0 { 1.0 / tan } else { f64::INFINITY };
-            for u in [0.0, 1e-12, 1e-6, 0.01, 0.3, 0.5, 0.77, 0.999_999, one_minus] {
-                let x = visible_slope(tan, u);
+            let mut us = vec![0.0, 1e-12, 1e-6, 0.01, 0.3, 0.5, 0.77, 0.999_999, one_minus];
+            us.extend((0..1000).map(|i| (i as f64 + 0.5) / 1000.0));
+            for u in us {
+                let x = visible_slope(tan, visible_normalization(tan), u);
                 assert!(
                     x.is_finite() && x >= -MAX_SLOPE && x <= cot,
                     "{tan} {u}: {x}"
                 );
+                // erf_inv's bound and the iteration's tolerance.
                 let err = (cdf(tan, x) - u).abs();
-                // The support is cut at -6 (below 1e-15 of the mass).
-                assert!(err < 1e-11 || x == -MAX_SLOPE, "{tan} {u}: {x}, {err}");
+                assert!(err < 2.5e-8, "{tan} {u}: {x}, {err}");
             }
         }
     }

@@ -101,6 +101,15 @@ impl Bsdf {
         }
     }
 
+    /// `(eval(wo, wi), pdf(wo, wi))`, bit for bit; Beckmann finds the half
+    /// vector and `D(h)` once for both.
+    pub fn eval_and_pdf(&self, wo: Vec3, wi: Vec3) -> (Vec3, f32) {
+        match self {
+            Bsdf::Beckmann(b) => b.eval_and_pdf(wo, wi),
+            _ => (self.eval(wo, wi), self.pdf(wo, wi)),
+        }
+    }
+
     /// True when the BSDF is purely a delta lobe (light sampling is useless).
     pub fn is_delta(&self) -> bool {
         matches!(self, Bsdf::Mirror(_))
@@ -248,6 +257,7 @@ pub(crate) mod testing {
             assert!(s.wi.z > 0.0 && (s.wi.length() - 1.0).abs() < 1e-4, "{s:?}");
             assert!(s.pdf > 0.0 && s.pdf.is_finite() && s.f.is_finite(), "{s:?}");
             let (f, pdf) = (bsdf.eval(wo, s.wi), bsdf.pdf(wo, s.wi));
+            assert_eq!(bsdf.eval_and_pdf(wo, s.wi), (f, pdf), "{s:?}");
             assert!(
                 (s.f - f).abs().max_element() <= 1e-5 * f.max_element().max(1.0),
                 "{s:?} {f}"
