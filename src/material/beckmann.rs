@@ -289,7 +289,8 @@ fn smith_erf_lambda(tan: f64) -> (f64, f64) {
 /// 2.4e-8 in the CDF (its test): every slope is within 2.5e-8 of `u` in
 /// probability, below the 6e-8 spacing of the f32 uniforms near 1.
 fn visible_slope(tan: f64, (erf_cot, total): (f64, f64), u: f64) -> f64 {
-    if !(tan > 0.0) {
+    // (a NaN tan, from a NaN wo, is the Gaussian too)
+    if tan.is_nan() || tan <= 0.0 {
         return erf_inv((2.0 * u - 1.0).clamp(ERF_MIN_SLOPE, -ERF_MIN_SLOPE));
     }
     let cot = 1.0 / tan;
