@@ -220,6 +220,11 @@ fn point_at(gb: &GBuffer, i: usize, bw: Bw) -> Option<RadiancePoint> {
     })
 }
 
+/// The Lambert points shaded at pixels `range` (all on the ground).
+fn lambert_points(gb: &GBuffer, range: std::ops::Range<usize>) -> Vec<RadiancePoint> {
+    range.map(|i| point_at(gb, i, LAMBERT).unwrap()).collect()
+}
+
 fn all_points(gb: &GBuffer, bw: Bw) -> Vec<RadiancePoint> {
     (0..W * H).filter_map(|i| point_at(gb, i, bw)).collect()
 }
@@ -958,9 +963,7 @@ fn growth_by_half_at_most_once_per_call_and_slot_reuse() {
     let frame = base_frame();
     let cam = camera(&frame);
     let gb = gbuffer(&frame, &cam, &[GROUND]);
-    let pts = |range: std::ops::Range<usize>| -> Vec<RadiancePoint> {
-        range.map(|i| point_at(&gb, i, LAMBERT).unwrap()).collect()
-    };
+    let pts = |range| lambert_points(&gb, range);
     let mut cache = Cache::new();
     cache.insert(&pts(0..10), &frame, 0.0);
     let s = cache.stats();
@@ -1150,9 +1153,7 @@ fn evicted_entries_leave_and_the_budget_evicts_the_oldest_first() {
     let frame = base_frame();
     let cam = camera(&frame);
     let gb = gbuffer(&frame, &cam, &[GROUND]);
-    let pts = |range: std::ops::Range<usize>| -> Vec<RadiancePoint> {
-        range.map(|i| point_at(&gb, i, LAMBERT).unwrap()).collect()
-    };
+    let pts = |range| lambert_points(&gb, range);
     let mut cache = Cache::new();
     cache.insert(&pts(0..40), &frame, 0.0);
     cache.insert(&pts(40..80), &frame, FRAME);

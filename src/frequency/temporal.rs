@@ -92,6 +92,34 @@ pub fn key_light(moment: DVec3, energy: f64, brightest: DVec3) -> Option<DVec3> 
         .then(|| brightest.normalize())
 }
 
+/// What [`key_light`] reads, gathered over a point's unoccluded shadow rays.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LightMoments {
+    /// sum c_i w_i.
+    moment: DVec3,
+    /// sum c_i.
+    energy: f64,
+    /// The brightest ray: (c, w).
+    brightest: (f64, DVec3),
+}
+
+impl LightMoments {
+    /// Adds an unoccluded shadow ray of direction `dir` (unit) and
+    /// contribution `c`.
+    pub fn add(&mut self, dir: DVec3, c: f64) {
+        self.moment += dir * c;
+        self.energy += c;
+        if c > self.brightest.0 {
+            self.brightest = (c, dir);
+        }
+    }
+
+    /// The key light of the rays added so far.
+    pub fn key_light(&self) -> Option<DVec3> {
+        key_light(self.moment, self.energy, self.brightest.1)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -153,6 +181,13 @@ mod tests {
         assert_eq!(key_light(DVec3::ZERO, 0.0, DVec3::ZERO), None);
         assert_eq!(key_light(DVec3::splat(f64::NAN), 1.0, DVec3::Z), None);
         assert_eq!(key_light(lamp, 1.0, DVec3::ZERO), None);
+        // the accumulator: a lamp's rays among the sky's
+        let mut m = LightMoments::default();
+        for (dir, c) in [(sky, 0.5), (lamp, 2.0), (lamp, 1.5), (sky, 0.2)] {
+            m.add(dir, c);
+        }
+        assert!((m.key_light().unwrap() - lamp).length() < 1e-15);
+        assert_eq!(LightMoments::default().key_light(), None);
     }
 
     proptest! {

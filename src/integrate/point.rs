@@ -16,7 +16,7 @@ use crate::frequency::sample_count::{
     cone_light_bandwidth, coverage_ratio, n_light_samples, spherical_sample_count,
 };
 use crate::frequency::temporal::{
-    combined_temporal_bandwidth, dome_rotation_bandwidth, key_light, relative_angular_speed,
+    combined_temporal_bandwidth, dome_rotation_bandwidth, relative_angular_speed, LightMoments,
 };
 use crate::frequency::{
     occluded_bandwidths, ChainInputs, ChainParams, ConeFrame, OccluderHit, VisibilityStats,
@@ -283,23 +283,6 @@ fn lighting_rotation(ctx: &PointContext, prim: u32) -> DVec3 {
     frame.dome.angular_velocity - receiver
 }
 
-/// Adds an unoccluded shadow ray of `contribution` to the key light's
-/// moments and keeps the brightest.
-fn add_light(
-    moment: &mut DVec3,
-    energy: &mut f64,
-    brightest: &mut (f64, DVec3),
-    ray: &Ray,
-    contribution: f32,
-) {
-    let c = contribution as f64;
-    *moment += ray.dir.as_dvec3() * c;
-    *energy += c;
-    if c > brightest.0 {
-        *brightest = (c, ray.dir.as_dvec3());
-    }
-}
-
 /// Shades one radiance point at `sp` for pixel `pixel`; the report says
 /// whether its radiance came out non-finite and was zeroed (a clamp the
 /// stats count) and which work it skipped.
@@ -333,11 +316,9 @@ pub fn shade_point(
     let cos_cone = (3.0 * sigma).min(std::f64::consts::FRAC_PI_2).cos() as f32;
     let mut sum = Vec3::ZERO;
     let (mut energy, mut energy_blocked) = (0.0f64, 0.0f64);
-    // sum c_i w_i and sum c_i over the unoccluded shadow rays of both
-    // batches (the key light's moments)
-    let (mut light_moment, mut light_energy) = (DVec3::ZERO, 0.0f64);
-    // the brightest unoccluded shadow ray: (contribution, direction)
-    let mut brightest = (0.0f64, DVec3::ZERO);
+    // the key light's moments over the unoccluded shadow rays of both
+    // batches (only a moving shot has occluders that can arrive)
+    let mut light = LightMoments::default();
 
     let (px, py) = (
         (pixel as usize % ctx.camera.width) as f32,
@@ -439,14 +420,8 @@ pub fn shade_point(
             energy += contribution as f64;
             if hit.is_some() {
                 energy_blocked += contribution as f64;
-            } else {
-                add_light(
-                    &mut light_moment,
-                    &mut light_energy,
-                    &mut brightest,
-                    ray,
-                    contribution,
-                );
+            } else if ctx.animated {
+                light.add(ray.dir.as_dvec3(), contribution as f64);
             }
             let occluder = occluder_of(ray, &hit);
             if in_cone(ray) {
@@ -487,13 +462,7 @@ pub fn shade_point(
                 let hit = world.tracer().intersect1(ray);
                 motion.add(motion_weight(pdf_bsdf), occluder_of(ray, &hit));
                 if hit.is_none() {
-                    add_light(
-                        &mut light_moment,
-                        &mut light_energy,
-                        &mut brightest,
-                        ray,
-                        contribution,
-                    );
+                    light.add(ray.dir.as_dvec3(), contribution as f64);
                 }
                 hit.is_some()
             })
@@ -568,11 +537,7 @@ pub fn shade_point(
         view_independent: cone.is_hemisphere(),
         refined: false,
         partial: skipped > 0,
-        // only a moving shot has occluders that can arrive
-        key_light: match key_light(light_moment, light_energy, brightest.1) {
-            Some(d) if ctx.animated => d.as_vec3(),
-            _ => Vec3::ZERO,
-        },
+        key_light: light.key_light().map_or(Vec3::ZERO, |d| d.as_vec3()),
     };
     let report = PointReport {
         clamped,
