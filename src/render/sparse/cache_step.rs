@@ -4,13 +4,12 @@
 
 use rayon::prelude::*;
 
-use super::statistics::upsample;
+use super::statistics::Upsampler;
 use glam::Vec3;
 
 use crate::cache::{Cache, CacheSettings, DiscardReason, EntryRef, Observed, Reprojection};
 use crate::camera::Camera;
 use crate::integrate::point::RadiancePoint;
-use crate::reconstruct::PointGrid;
 use crate::render::stats::CacheFrameStats;
 use crate::sampling::thin_to_density;
 use crate::shading::{GBuffer, RayCounts, World};
@@ -57,10 +56,10 @@ pub(super) fn reproject(
     let pixel_occlusion = if initial.is_empty() {
         Vec::new()
     } else {
-        let grid = PointGrid::new(w, h, initial);
+        let upsampler = Upsampler::new(gb, initial, 2 * stride);
         (0..w * h)
             .into_par_iter()
-            .map(|i| upsample(gb, &grid, initial, i, 2 * stride).occlusion)
+            .map(|i| upsampler.at(gb, i).occlusion)
             .collect()
     };
     let seen = Observed {

@@ -106,63 +106,91 @@ pub(super) struct Upsampled {
     pub inv_t_min: f32,
 }
 
-pub(super) fn upsample(
-    gb: &GBuffer,
-    grid: &PointGrid,
-    points: &[RadiancePoint],
-    i: usize,
+/// The bilateral upsampling of points' visibility statistics to pixels,
+/// over a square window of `radius` pixels whose screen weight is a
+/// Gaussian of standard deviation `radius / 2`.
+pub(super) struct Upsampler {
+    /// The points in pixel order (the order the window visits them in), so
+    /// that a window reads them from contiguous memory.
+    points: Vec<RadiancePoint>,
+    grid: PointGrid,
     radius: usize,
-) -> Upsampled {
-    let none = Upsampled {
-        occlusion: f32::NAN,
-        ..Upsampled::default()
-    };
-    let Some(sp) = &gb.pixels[i].shading else {
-        return none;
-    };
-    let (x, y) = (i % gb.width, i / gb.width);
-    let (mut wsum, mut mu, mut sv, mut inv_t, mut ratio) =
-        (0.0f32, Vec3::ZERO, 0.0f32, 0.0f32, 0.0f32);
-    // relative to the distance from the eye: the world origin is no scale
-    let scale = sp.distance.max(1e-30);
-    for id in grid.around(x, y, radius) {
-        let p = &points[id as usize];
-        if p.group != sp.group() {
-            continue;
-        }
-        let (px, py) = (
-            (p.pixel as usize % gb.width) as f32,
-            (p.pixel as usize / gb.width) as f32,
-        );
-        let d2 = (px - x as f32).powi(2) + (py - y as f32).powi(2);
+    /// The screen weight at each offset (|dx|, |dy|) within the window:
+    /// points sit on pixel centres, so the offsets are whole pixels.
+    screen_weights: Vec<f32>,
+}
+
+impl Upsampler {
+    pub fn new(gb: &GBuffer, points: &[RadiancePoint], radius: usize) -> Upsampler {
+        let mut points = points.to_vec();
+        points.sort_by_key(|p| p.pixel);
+        let grid = PointGrid::new(gb.width, gb.height, &points);
         let r = radius as f32 * 0.5;
-        let w_screen = (-0.5 * d2 / (r * r)).exp();
-        let w_normal = p.n.dot(sp.surface.ns).max(0.0).powi(8);
-        let w_depth = (-((p.p - sp.surface.p).length() / scale * 20.0).powi(2)).exp();
-        let w = w_screen * w_normal * w_depth.max(1e-3);
-        wsum += w;
-        mu += p.mu_v * w;
-        sv += p.sigma_v * w;
-        ratio += p.occlusion_ratio * w;
-        // occluders that block little light barely change the radiance:
-        // they count in proportion to the share of light they block
-        inv_t += if p.t_min.is_finite() && p.t_min > 0.0 {
-            w * p.blocked / p.t_min
-        } else {
-            0.0
+        let side = radius + 1;
+        let screen_weights = (0..side * side)
+            .map(|k| {
+                let (dx, dy) = ((k % side) as f32, (k / side) as f32);
+                let d2 = dx.powi(2) + dy.powi(2);
+                (-0.5 * d2 / (r * r)).exp()
+            })
+            .collect();
+        Upsampler {
+            points,
+            grid,
+            radius,
+            screen_weights,
+        }
+    }
+
+    /// The statistics at pixel `i` of `gb`.
+    pub fn at(&self, gb: &GBuffer, i: usize) -> Upsampled {
+        let none = Upsampled {
+            occlusion: f32::NAN,
+            ..Upsampled::default()
         };
-    }
-    if wsum <= 0.0 {
-        return none;
-    }
-    Upsampled {
-        occlusion: ratio / wsum,
-        features: PixelFeatures {
-            mu_v: (mu / wsum).normalize_or_zero(),
-            sigma_v: sv / wsum,
-            spacing: 0.0,
-        },
-        inv_t_min: inv_t / wsum,
+        let Some(sp) = &gb.pixels[i].shading else {
+            return none;
+        };
+        let (x, y) = (i % gb.width, i / gb.width);
+        let side = self.radius + 1;
+        let (mut wsum, mut mu, mut sv, mut inv_t, mut ratio) =
+            (0.0f32, Vec3::ZERO, 0.0f32, 0.0f32, 0.0f32);
+        // relative to the distance from the eye: the world origin is no scale
+        let scale = sp.distance.max(1e-30);
+        for id in self.grid.around(x, y, self.radius) {
+            let p = &self.points[id as usize];
+            if p.group != sp.group() {
+                continue;
+            }
+            let (px, py) = (p.pixel as usize % gb.width, p.pixel as usize / gb.width);
+            let w_screen = self.screen_weights[py.abs_diff(y) * side + px.abs_diff(x)];
+            let w_normal = p.n.dot(sp.surface.ns).max(0.0).powi(8);
+            let w_depth = (-((p.p - sp.surface.p).length() / scale * 20.0).powi(2)).exp();
+            let w = w_screen * w_normal * w_depth.max(1e-3);
+            wsum += w;
+            mu += p.mu_v * w;
+            sv += p.sigma_v * w;
+            ratio += p.occlusion_ratio * w;
+            // occluders that block little light barely change the radiance:
+            // they count in proportion to the share of light they block
+            inv_t += if p.t_min.is_finite() && p.t_min > 0.0 {
+                w * p.blocked / p.t_min
+            } else {
+                0.0
+            };
+        }
+        if wsum <= 0.0 {
+            return none;
+        }
+        Upsampled {
+            occlusion: ratio / wsum,
+            features: PixelFeatures {
+                mu_v: (mu / wsum).normalize_or_zero(),
+                sigma_v: sv / wsum,
+                spacing: 0.0,
+            },
+            inv_t_min: inv_t / wsum,
+        }
     }
 }
 
@@ -199,10 +227,10 @@ impl Statistics {
     ) -> Statistics {
         let (w, h) = (camera.width, camera.height);
         let n = w * h;
-        let grid = PointGrid::new(w, h, known);
+        let upsampler = Upsampler::new(gb, known, 2 * stride);
         let up: Vec<Upsampled> = (0..n)
             .into_par_iter()
-            .map(|i| upsample(gb, &grid, known, i, 2 * stride))
+            .map(|i| upsampler.at(gb, i))
             .collect();
         let (fov_x, fov_y) = camera.fov();
         let b_s: Vec<f32> = (0..n)
