@@ -101,3 +101,45 @@ fn environment_pixels_sample_until_their_mean_is_known() {
     eprintln!("environment pixels: adaptive {ea:?}\n  mis 8 spp {em:?}");
     assert!(ea.rmse < 0.5 * em.rmse, "{ea:?} vs {em:?}");
 }
+
+/// Boundary pixels take more sub-pixel rays while they see a bright
+/// feature whose share of the pixel is uncertain (`coverage::trace`): the
+/// reflections of the lamps in car's mirror ball straddle a few pixels, and
+/// 16 rays estimate a lamp's share of one to about 12 %, which alone gave
+/// `adaptive` several times `mis`'s linear error. Over frames 2-4 at 160x90
+/// `adaptive` (16 sub-pixel rays a boundary pixel, the CLI's default) must
+/// have a lower linear squared error than `mis` at 64 spp. Measured here:
+/// 0.0101 against 0.0284 for `mis`; with a fixed 16 rays, 0.1052.
+#[test]
+fn boundary_pixels_that_see_a_lamp_sample_until_its_share_is_known() {
+    let scene = Scene::load(shot("car.usda")).unwrap();
+    let (w, h) = (160, 90);
+    let (mut adaptive, mut mis) = (0.0, 0.0);
+    for frame in 2..=4 {
+        let reference = render(
+            &scene,
+            {
+                let mut p = params(Mode::Mis, w, h);
+                p.sampling.spp = 256;
+                p.sampling.seed = 11;
+                p
+            },
+            frame,
+        );
+        let run = |mode: Mode, spp: u32| {
+            let mut p = params(mode, w, h);
+            p.sampling.spp = spp;
+            compare(
+                &render(&scene, p, frame).image.rgb,
+                &reference.image.rgb,
+                None,
+            )
+        };
+        let (a, m) = (run(Mode::Adaptive, 16), run(Mode::Mis, 64));
+        eprintln!("frame {frame}: adaptive {a:?}\n  mis 64 spp {m:?}");
+        adaptive += a.rmse.powi(2) / 3.0;
+        mis += m.rmse.powi(2) / 3.0;
+    }
+    eprintln!("mean squared linear error: adaptive {adaptive:.4}, mis {mis:.4}");
+    assert!(adaptive < mis, "adaptive {adaptive} against mis {mis}");
+}

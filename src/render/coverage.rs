@@ -30,8 +30,10 @@ use rayon::prelude::*;
 
 use crate::camera::Camera;
 use crate::material::cone::brdf_cone;
+use crate::math::luminance;
 use crate::math::sampler::Sampler;
 use crate::shading::dimension::AREA_JITTER;
+use crate::shading::gbuffer::{ENV_RELATIVE_ERROR, ENV_SPP_GROWTH};
 use crate::shading::{gbuffer, shading_frame, GBuffer, GPixel, RayCounts, ShadingPoint, World};
 
 /// What a camera ray ends on, for telling surfaces apart: the filter's
@@ -123,75 +125,110 @@ fn view_independent(world: &World, sp: &ShadingPoint) -> bool {
     brdf_cone(bsdf, frame.n, sp.wo).is_hemisphere()
 }
 
-/// Traces `count` jittered camera rays through each of `pixels` (sorted), at
-/// the sub-pixel positions the pixel's texture average and its radiance
-/// point's area samples use, and decides where each reads its radiance:
-/// the sky; the pixel's own reconstruction; a neighbour's for a
-/// view-independent surface a neighbouring centre shows; else a point of
-/// its own, one per surface of the pixel (see the module doc).
-#[allow(clippy::too_many_arguments)]
+/// How many sub-pixel rays a boundary pixel takes.
+#[derive(Clone, Copy, Debug)]
+pub struct SubPixelRays {
+    /// Rays every boundary pixel takes (the sparse modes' `--spp`).
+    pub count: u32,
+    /// Luminance above which the environment a sub-pixel ray sees (directly
+    /// or in a mirror) is a bright feature, a lamp: [`BRIGHT_FEATURE`]
+    /// times the environment's mean luminance.
+    pub bright: f32,
+    pub seed: u32,
+    pub frame: u32,
+}
+
+/// A sub-pixel ray that sees environment this many times brighter than the
+/// environment's mean sees a lamp (or the sun). The sky near the horizon,
+/// whose radiance is about the mean, never is one.
+pub const BRIGHT_FEATURE: f32 = 8.0;
+
+/// Traces jittered camera rays through each of `pixels` (sorted), at the
+/// sub-pixel positions the pixel's texture average and its radiance point's
+/// area samples use, and decides where each reads its radiance: the sky;
+/// the pixel's own reconstruction; a neighbour's for a view-independent
+/// surface a neighbouring centre shows; else a point of its own, one per
+/// surface of the pixel (see the module doc).
+///
+/// A pixel takes `rays.count` rays, and more, doubling up to `count` x
+/// [`ENV_SPP_GROWTH`] as the environment pixels do, while it sees a bright
+/// feature ([`SubPixelRays::bright`]) and the environment's share of its
+/// mean is uncertain: a lamp's edge, or a lamp a curved mirror shrinks to a
+/// few pixels, covers a fraction of the pixel that 16 rays estimate to
+/// about 12 %, and those few pixels would otherwise hold most of the image's
+/// linear error (beyond the paper).
 pub fn trace(
     world: &World,
     camera: &Camera,
     gb: &GBuffer,
     pixels: &[usize],
-    count: u32,
-    seed: u32,
-    frame: u32,
+    sub_rays: SubPixelRays,
     rays: &mut RayCounts,
 ) -> Coverage {
     let w = camera.width;
+    let count = sub_rays.count.max(1);
     let traced: Vec<(Vec<SubSample>, Vec<EdgePoint>, RayCounts)> = pixels
         .par_iter()
         .map(|&i| {
             let mut r = RayCounts::default();
-            let sampler = Sampler::new(seed, frame, i as u32);
+            let sampler = Sampler::new(sub_rays.seed, sub_rays.frame, i as u32);
             let corner = Vec2::new((i % w) as f32, (i / w) as f32);
             let (x, y) = (i % w, i / w);
             let centre = key(&gb.pixels[i]);
             let mut own: Vec<(Key, EdgePoint)> = Vec::new();
-            let subs = (0..count.max(1))
-                .map(|k| {
-                    let raster = corner + sampler.get_2d(k, AREA_JITTER);
-                    let px = gbuffer::pixel(world, camera, raster, &mut r);
-                    let Some(sp) = px.shading else {
-                        return SubSample {
-                            value: px.direct,
-                            read: Read::Environment,
-                        };
+            let mut sub_sample = |k: u32, r: &mut RayCounts| {
+                let raster = corner + sampler.get_2d(k, AREA_JITTER);
+                let px = gbuffer::pixel(world, camera, raster, r);
+                let Some(sp) = px.shading else {
+                    return SubSample {
+                        value: px.direct,
+                        read: Read::Environment,
                     };
-                    let value = world.texture(&sp.surface);
-                    let surface = key(&px);
-                    if surface == centre {
-                        return SubSample {
-                            value,
-                            read: Read::Pixel(i as u32),
-                        };
+                };
+                let value = world.texture(&sp.surface);
+                let surface = key(&px);
+                if surface == centre {
+                    return SubSample {
+                        value,
+                        read: Read::Pixel(i as u32),
+                    };
+                }
+                let near = nearest_showing(gb, x, y, surface);
+                let read = match near {
+                    Some(j) if view_independent(world, &sp) => Read::Pixel(j as u32),
+                    _ => {
+                        let slot =
+                            own.iter()
+                                .position(|(k, _)| *k == surface)
+                                .unwrap_or_else(|| {
+                                    own.push((
+                                        surface,
+                                        EdgePoint {
+                                            pixel: i,
+                                            shading: sp,
+                                            near,
+                                        },
+                                    ));
+                                    own.len() - 1
+                                });
+                        Read::Own(slot as u32)
                     }
-                    let near = nearest_showing(gb, x, y, surface);
-                    let read = match near {
-                        Some(j) if view_independent(world, &sp) => Read::Pixel(j as u32),
-                        _ => {
-                            let slot =
-                                own.iter()
-                                    .position(|(k, _)| *k == surface)
-                                    .unwrap_or_else(|| {
-                                        own.push((
-                                            surface,
-                                            EdgePoint {
-                                                pixel: i,
-                                                shading: sp,
-                                                near,
-                                            },
-                                        ));
-                                        own.len() - 1
-                                    });
-                            Read::Own(slot as u32)
-                        }
-                    };
-                    SubSample { value, read }
-                })
-                .collect();
+                };
+                SubSample { value, read }
+            };
+            let mut subs: Vec<SubSample> = Vec::with_capacity(count as usize);
+            let mut target = count;
+            loop {
+                for k in subs.len() as u32..target {
+                    subs.push(sub_sample(k, &mut r));
+                }
+                if target >= count * ENV_SPP_GROWTH
+                    || !bright_share_uncertain(&subs, sub_rays.bright)
+                {
+                    break;
+                }
+                target *= 2;
+            }
             (subs, own.into_iter().map(|(_, e)| e).collect(), r)
         })
         .collect();
@@ -215,6 +252,31 @@ pub fn trace(
         cov.start.push(cov.samples.len() as u32);
     }
     cov
+}
+
+/// Whether `subs` see a bright feature (environment luminance above
+/// `bright`) whose share of the pixel's mean is uncertain: the standard
+/// error of the mean of the rays' environment luminance (0 for a ray on a
+/// surface, whose radiance the bright feature dwarfs) is above
+/// [`ENV_RELATIVE_ERROR`] of that mean.
+fn bright_share_uncertain(subs: &[SubSample], bright: f32) -> bool {
+    let environment = subs.iter().map(|s| match s.read {
+        Read::Environment => luminance(s.value) as f64,
+        _ => 0.0,
+    });
+    let (mut sum, mut sum_sq, mut brightest) = (0.0f64, 0.0f64, 0.0f64);
+    for l in environment {
+        sum += l;
+        sum_sq += l * l;
+        brightest = brightest.max(l);
+    }
+    let n = subs.len() as f64;
+    if !(brightest > bright as f64) || n < 2.0 {
+        return false;
+    }
+    let mean = sum / n;
+    let standard_error = ((sum_sq / n - mean * mean).max(0.0) / n).sqrt();
+    standard_error > ENV_RELATIVE_ERROR as f64 * mean
 }
 
 /// Replaces each boundary pixel of `rgb` by the mean of its sub-pixel rays:

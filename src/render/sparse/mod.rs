@@ -358,8 +358,7 @@ pub fn render_sparse(
     let surfaces = clock.run("surfaces", &mut ledger, |ledger| match kept_surfaces {
         Some(prev) => prev.surfaces.clone(),
         None => Surfaces::trace(
-            world,
-            camera,
+            ctx,
             params,
             env_frame,
             sky_frame,

@@ -9,8 +9,9 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::camera::Camera;
+use crate::integrate::point::PointContext;
 use crate::math::sampler::Sampler;
-use crate::render::coverage::{self, Coverage};
+use crate::render::coverage::{self, Coverage, SubPixelRays, BRIGHT_FEATURE};
 use crate::render::params::RenderParams;
 use crate::shading::dimension::AREA_JITTER;
 use crate::shading::{gbuffer, GBuffer, RayCounts, ShadingPoint, World};
@@ -54,14 +55,14 @@ impl Surfaces {
     /// frame's surfaces under the same camera and environment (whose
     /// environment pixels outside the footprint of what changed are kept).
     pub fn trace(
-        world: &World,
-        camera: &Camera,
+        ctx: &PointContext,
         params: &RenderParams,
         env_frame: u32,
         sky_frame: u32,
         history: Option<EnvironmentHistory>,
         rays: &mut RayCounts,
     ) -> Surfaces {
+        let (world, camera) = (ctx.world, ctx.camera);
         let rects = prim_rects(world, camera);
         let keep = history.as_ref().map(|h| {
             let mut keep = vec![true; camera.width * camera.height];
@@ -111,16 +112,13 @@ impl Surfaces {
         } else {
             Vec::new()
         };
-        let coverage = coverage::trace(
-            world,
-            camera,
-            &gbuffer,
-            &edges,
-            params.sampling.spp,
-            params.sampling.seed,
-            env_frame,
-            rays,
-        );
+        let sub_rays = SubPixelRays {
+            count: params.sampling.spp,
+            bright: BRIGHT_FEATURE * ctx.mean_radiance as f32,
+            seed: params.sampling.seed,
+            frame: env_frame,
+        };
+        let coverage = coverage::trace(world, camera, &gbuffer, &edges, sub_rays, rays);
         Surfaces {
             gbuffer,
             info,
