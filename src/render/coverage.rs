@@ -271,7 +271,8 @@ fn bright_share_uncertain(subs: &[SubSample], bright: f32) -> bool {
         brightest = brightest.max(l);
     }
     let n = subs.len() as f64;
-    if !(brightest > bright as f64) || n < 2.0 {
+    let sees_bright = brightest > bright as f64;
+    if !sees_bright || n < 2.0 {
         return false;
     }
     let mean = sum / n;
