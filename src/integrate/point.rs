@@ -24,7 +24,7 @@ use crate::frequency::{
 use crate::material::cone::{brdf_cone, BrdfCone};
 use crate::math::sampler::Sampler;
 use crate::shading::dimension::{AREA_JITTER, PAIR_BSDF, PAIR_LIGHT};
-use crate::shading::{gbuffer, shading_frame, RayCounts, ShadingPoint, World};
+use crate::shading::{gbuffer, shading_frame, RayCounts, ShadingPoint, Surface, World};
 use crate::trace::Ray;
 
 /// One shaded radiance point.
@@ -283,6 +283,97 @@ fn lighting_rotation(ctx: &PointContext, prim: u32) -> DVec3 {
     frame.dome.angular_velocity - receiver
 }
 
+/// The MIS pairs of a radiance point's pixel: pair i starts from the
+/// pixel's centre, or with area sampling from the hit of the pixel's i-th
+/// jittered camera ray where it stays in the point's group. The sequence is
+/// the pixel's, so a point with more pairs takes the same first ones.
+struct PixelPairs<'a> {
+    ctx: &'a PointContext<'a>,
+    sp: &'a ShadingPoint,
+    sampler: Sampler,
+    corner: glam::Vec2,
+}
+
+impl<'a> PixelPairs<'a> {
+    fn new(ctx: &'a PointContext<'a>, sp: &'a ShadingPoint, pixel: u32) -> PixelPairs<'a> {
+        let w = ctx.camera.width;
+        PixelPairs {
+            ctx,
+            sp,
+            sampler: Sampler::new(ctx.seed, ctx.frame, pixel),
+            corner: glam::Vec2::new((pixel as usize % w) as f32, (pixel as usize / w) as f32),
+        }
+    }
+
+    /// The shading point of pair `i` (None: its ray left the point's group).
+    fn subpoint(&self, i: u32, rays: &mut RayCounts) -> Option<ShadingPoint> {
+        if !self.ctx.area_sampling {
+            return Some(*self.sp);
+        }
+        let raster = self.corner + self.sampler.get_2d(i, AREA_JITTER);
+        let hit = gbuffer::pixel(self.ctx.world, self.ctx.camera, raster, rays).shading;
+        hit.filter(|h| h.group() == self.sp.group())
+    }
+
+    /// MIS pair `i` at `sub`, every shadow ray through `observe`.
+    fn pair(
+        &self,
+        sub: &ShadingPoint,
+        i: u32,
+        rays: &mut RayCounts,
+        observe: &mut dyn FnMut(&Ray, f32, f32) -> bool,
+    ) -> Vec3 {
+        let world = self.ctx.world;
+        let (ul, ub) = (
+            self.sampler.get_2d(i, PAIR_LIGHT),
+            self.sampler.get_2d(i, PAIR_BSDF),
+        );
+        let sub_frame = shading_frame(&sub.surface, sub.wo);
+        let sub_bsdf = &world.bsdfs[sub.surface.material];
+        direct_pair_with(
+            world,
+            &sub.surface,
+            &sub_frame,
+            sub_bsdf,
+            sub.wo,
+            ul,
+            ub,
+            rays,
+            observe,
+        ) * sub.throughput
+    }
+}
+
+/// The occluder a closest-hit shadow ray from `s` found, with its angular
+/// speed seen from `s` (moving at `receiver_velocity`) times B_L (eq. 18).
+fn occluder_hit(
+    ctx: &PointContext,
+    s: &Surface,
+    receiver_velocity: DVec3,
+    b_l: f64,
+    ray: &Ray,
+    hit: &Option<crate::trace::Hit>,
+) -> Option<OccluderHit> {
+    hit.map(|h| {
+        let offset = ray.dir * h.t;
+        let speed = if ctx.animated {
+            let q = ray.org + offset;
+            relative_angular_speed(
+                q.as_dvec3(),
+                velocity(ctx, h.instance, q),
+                s.p.as_dvec3(),
+                receiver_velocity,
+            )
+        } else {
+            0.0
+        };
+        OccluderHit {
+            point: offset.as_dvec3(),
+            angular_speed_times_bl: speed * b_l,
+        }
+    })
+}
+
 /// Shades one radiance point at `sp` for pixel `pixel`; the report says
 /// whether its radiance came out non-finite and was zeroed (a clamp the
 /// stats count) and which work it skipped.
@@ -305,7 +396,8 @@ pub fn shade_point(
     let swing = footprint_swing(ctx, sp, frame.n.dot(sp.wo).abs(), geom.curvature);
     let b_l_pixel = light_bandwidth_widened(ctx, &cone, swing).max(b_l);
     let n_l = n_light_samples(cone_light_bandwidth(b_l_pixel, sigma), ctx.settings.n_max).value;
-    let sampler = Sampler::new(ctx.seed, ctx.frame, pixel);
+    let pairs = PixelPairs::new(ctx, sp, pixel);
+    let sampler = &pairs.sampler;
     let cone_frame = ConeFrame::from_axis(cone.mu.as_dvec3());
     let mut stats = VisibilityStats::new(cone_frame);
     let receiver_velocity = if ctx.animated {
@@ -320,10 +412,6 @@ pub fn shade_point(
     // batches (only a moving shot has occluders that can arrive)
     let mut light = LightMoments::default();
 
-    let (px, py) = (
-        (pixel as usize % ctx.camera.width) as f32,
-        (pixel as usize / ctx.camera.width) as f32,
-    );
     let single = constant_environment_sample(
         ctx,
         sp,
@@ -339,41 +427,12 @@ pub fn shade_point(
         energy = crate::math::luminance(l) as f64;
         taken = 1;
     }
-    // the shading point of pair i: the centre, or a jittered ray's hit in the same group
-    let subpoint = |i: u32, rays: &mut RayCounts| -> Option<ShadingPoint> {
-        if !ctx.area_sampling {
-            return Some(*sp);
-        }
-        let raster = glam::Vec2::new(px, py) + sampler.get_2d(i, AREA_JITTER);
-        let hit = gbuffer::pixel(world, ctx.camera, raster, rays).shading;
-        hit.filter(|h| h.group() == sp.group())
-    };
-
     // eq. 4-6 read the BRDF cone only
     let in_cone = |ray: &Ray| -> bool {
         ray.dir.dot(cone.mu) >= cos_cone - 1e-6 || cone.sigma as f64 >= MAX_CONE_SIGMA
     };
-    // the occluder a closest-hit shadow ray found, with its angular speed
-    // seen from the point
-    let occluder_of = |ray: &Ray, hit: &Option<crate::trace::Hit>| -> Option<OccluderHit> {
-        hit.map(|h| {
-            let offset = ray.dir * h.t;
-            let speed = if ctx.animated {
-                let q = ray.org + offset;
-                relative_angular_speed(
-                    q.as_dvec3(),
-                    velocity(ctx, h.instance, q),
-                    s.p.as_dvec3(),
-                    receiver_velocity,
-                )
-            } else {
-                0.0
-            };
-            OccluderHit {
-                point: offset.as_dvec3(),
-                angular_speed_times_bl: speed * b_l,
-            }
-        })
+    let occluder_of = |ray: &Ray, hit: &Option<crate::trace::Hit>| {
+        occluder_hit(ctx, s, receiver_velocity, b_l, ray, hit)
     };
     // eq. 19 over every sample, both batches: a thin moving occluder that the
     // first N_L samples miss but the remaining ones hit darkens the point, so
@@ -386,32 +445,10 @@ pub fn shade_point(
     let mut motion = VisibilityStats::new(cone_frame);
     let motion_weight = |pdf_bsdf: f32| (pdf_bsdf as f64).max(f64::MIN_POSITIVE);
 
-    // MIS pair i at sub-point `sub`, every shadow ray through `observe`
-    let pair = |sub: &ShadingPoint,
-                i: u32,
-                rays: &mut RayCounts,
-                observe: &mut dyn FnMut(&Ray, f32, f32) -> bool|
-     -> Vec3 {
-        let (ul, ub) = (sampler.get_2d(i, PAIR_LIGHT), sampler.get_2d(i, PAIR_BSDF));
-        let sub_frame = shading_frame(&sub.surface, sub.wo);
-        let sub_bsdf = &world.bsdfs[sub.surface.material];
-        direct_pair_with(
-            world,
-            &sub.surface,
-            &sub_frame,
-            sub_bsdf,
-            sub.wo,
-            ul,
-            ub,
-            rays,
-            observe,
-        ) * sub.throughput
-    };
-
     // first batch: closest-hit shadow rays that feed eq. 4-6 (and eq. 19)
     let first_batch = if single.is_some() { 0 } else { n_l };
     for i in 0..first_batch {
-        let Some(sub) = subpoint(i, rays) else {
+        let Some(sub) = pairs.subpoint(i, rays) else {
             skipped += 1;
             continue;
         };
@@ -432,7 +469,7 @@ pub fn shade_point(
             }
             hit.is_some()
         };
-        sum += pair(&sub, i, rays, &mut observe);
+        sum += pairs.pair(&sub, i, rays, &mut observe);
         taken += 1;
     }
     let first_pairs = taken.max(1);
@@ -453,12 +490,12 @@ pub fn shade_point(
     // a static shot and closest hits feeding eq. 19 on an animated one
     let rest = if single.is_some() { 0..0 } else { n_l..n_omega };
     for i in rest {
-        let Some(sub) = subpoint(i, rays) else {
+        let Some(sub) = pairs.subpoint(i, rays) else {
             skipped += 1;
             continue;
         };
         sum += if ctx.animated {
-            pair(&sub, i, rays, &mut |ray, pdf_bsdf, contribution| {
+            pairs.pair(&sub, i, rays, &mut |ray, pdf_bsdf, contribution| {
                 let hit = world.tracer().intersect1(ray);
                 motion.add(motion_weight(pdf_bsdf), occluder_of(ray, &hit));
                 if hit.is_none() {
@@ -467,7 +504,7 @@ pub fn shade_point(
                 hit.is_some()
             })
         } else {
-            pair(&sub, i, rays, &mut |ray, _, _| world.occluded(ray))
+            pairs.pair(&sub, i, rays, &mut |ray, _, _| world.occluded(ray))
         };
         taken += 1;
     }
