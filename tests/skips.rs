@@ -242,3 +242,46 @@ fn animated_shot_does_velocity_work() {
         "the rotor moved"
     );
 }
+
+/// The refinement continues the points a frame shaded on the pixels it
+/// refines to the full sample count (`integrate::point::continue_point`)
+/// instead of shading them anew: the same estimate, since a fresh point
+/// takes the same first pairs of the pixel's sequence, for fewer rays.
+/// `adaptive` keeps nothing across frames, so the two images differ only by
+/// the rounding of the continued sums. Measured here (helico frame 2 at
+/// 128x72): 14% fewer rays, largest pixel difference 4e-7 of the pixel.
+#[test]
+fn refinement_continues_the_frames_points_for_the_same_image() {
+    let scene = Scene::load(shot("helico.usda")).unwrap();
+    let p = {
+        let mut p = params(Mode::Adaptive, 128, 72);
+        p.sampling.spp = 16;
+        p
+    };
+    let anew = Ablations {
+        continue_points: false,
+        ..Ablations::default()
+    };
+    let fresh = &frames_with(&scene, p.clone(), anew, 2..=2)[0];
+    let continued = &frames(&scene, p, 2..=2)[0];
+    let refine = continued.stats.sparse.as_ref().unwrap().refine;
+    assert!(refine.continued > 0, "{refine:?}");
+    assert_eq!(fresh.stats.sparse.as_ref().unwrap().refine.continued, 0);
+    let worst = fresh
+        .image
+        .rgb
+        .iter()
+        .zip(&continued.image.rgb)
+        .map(|(a, b)| {
+            let (a, b) = (glam::Vec3::from(*a), glam::Vec3::from(*b));
+            (a - b).abs().max_element() / a.abs().max_element().max(1e-3)
+        })
+        .fold(0.0f32, f32::max);
+    let (rays_fresh, rays) = (fresh.stats.rays_total, continued.stats.rays_total);
+    eprintln!(
+        "continued {} points: rays {rays} against {rays_fresh}, worst relative difference {worst:e}",
+        refine.continued
+    );
+    assert!(worst < 1e-4, "{worst}");
+    assert!((rays as f64) < 0.97 * rays_fresh as f64);
+}

@@ -132,6 +132,9 @@ pub struct PointContext<'a> {
     /// pixel (pairs whose ray leaves the point's group are skipped), so a
     /// point is the pixel's area average rather than its centre's value.
     pub area_sampling: bool,
+    /// The refinement continues the points this frame shaded on its pixels
+    /// ([`continue_point`]) rather than shading them anew.
+    pub continue_points: bool,
     pub bandwidth: &'a crate::light::bandwidth::EnvBandwidth,
     pub seed: u32,
     pub frame: u32,
@@ -344,6 +347,13 @@ impl<'a> PixelPairs<'a> {
     }
 }
 
+/// The weight of an occluded shadow ray in eq. 19's statistics: its BSDF
+/// pdf, kept above zero so that an occluder only light samples meet (at
+/// the lobe's edge) still sets B_t.
+fn motion_weight(pdf_bsdf: f32) -> f64 {
+    (pdf_bsdf as f64).max(f64::MIN_POSITIVE)
+}
+
 /// The occluder a closest-hit shadow ray from `s` found, with its angular
 /// speed seen from `s` (moving at `receiver_velocity`) times B_L (eq. 18).
 fn occluder_hit(
@@ -439,11 +449,9 @@ pub fn shade_point(
     // its lifespan must know it (else it stays, a dark dot, after the
     // occluder has moved on). Beyond the paper, outside the BRDF cone too: a
     // light sample that finds an occluder blocking a lamp at the lobe's edge
-    // darkens the point as much, and its weight, the BSDF's small pdf
-    // there, is kept above zero so that such an occluder alone still sets B_t;
-    // empty on a static shot, whose B_t is 0
+    // darkens the point as much ([`motion_weight`]); empty on a static
+    // shot, whose B_t is 0
     let mut motion = VisibilityStats::new(cone_frame);
-    let motion_weight = |pdf_bsdf: f32| (pdf_bsdf as f64).max(f64::MIN_POSITIVE);
 
     // first batch: closest-hit shadow rays that feed eq. 4-6 (and eq. 19)
     let first_batch = if single.is_some() { 0 } else { n_l };
@@ -583,4 +591,76 @@ pub fn shade_point(
         single_sample: single.is_some(),
     };
     (point, report)
+}
+/// `existing`, a point this frame shaded at `sp` for `pixel`, continued to
+/// `n_target` pairs: a fresh point with `n_target` pairs takes the same
+/// first pairs of the pixel's sequence ([`PixelPairs`]), so only pairs
+/// `existing.samples..n_target` are traced and added to its sum. The first
+/// batch's statistics, and so the bandwidths, stay the existing point's;
+/// the new pairs' moving occluders raise its B_t (eq. 19 over them) where
+/// they are faster. None where the existing sum is not known: an
+/// area-sampled point that lost pairs to another surface (its radiance
+/// averages the pairs it kept), a single-sample one, or a point of another
+/// pixel or group.
+pub fn continue_point(
+    ctx: &PointContext,
+    sp: &ShadingPoint,
+    pixel: u32,
+    existing: &RadiancePoint,
+    n_target: u32,
+    rays: &mut RayCounts,
+) -> Option<RadiancePoint> {
+    let first = existing.samples;
+    let continuable = !existing.partial
+        && first > 1
+        && existing.pixel == pixel
+        && existing.group == sp.group()
+        && existing.radiance.is_finite();
+    if !continuable {
+        return None;
+    }
+    if first >= n_target {
+        return Some(*existing);
+    }
+    let world = ctx.world;
+    let s = &sp.surface;
+    let pairs = PixelPairs::new(ctx, sp, pixel);
+    let frame = shading_frame(s, sp.wo);
+    let cone = brdf_cone(&world.bsdfs[s.material], frame.n, sp.wo);
+    let mut motion = VisibilityStats::new(ConeFrame::from_axis(cone.mu.as_dvec3()));
+    let (b_l, receiver_velocity) = if ctx.animated {
+        (light_bandwidth(ctx, &cone), velocity(ctx, s.prim, s.p))
+    } else {
+        (0.0, DVec3::ZERO)
+    };
+    let (mut sum, mut taken) = (Vec3::ZERO, 0u32);
+    for i in first..n_target {
+        let Some(sub) = pairs.subpoint(i, rays) else {
+            continue;
+        };
+        sum += if ctx.animated {
+            pairs.pair(&sub, i, rays, &mut |ray, pdf_bsdf, _| {
+                let hit = world.tracer().intersect1(ray);
+                let occluder = occluder_hit(ctx, s, receiver_velocity, b_l, ray, &hit);
+                motion.add(motion_weight(pdf_bsdf), occluder);
+                hit.is_some()
+            })
+        } else {
+            pairs.pair(&sub, i, rays, &mut |ray, _, _| world.occluded(ray))
+        };
+        taken += 1;
+    }
+    let radiance = (existing.radiance * first as f32 + sum) / (first + taken) as f32;
+    let b_occ = motion.finish().map_or(0.0, |o| o.temporal_bandwidth()) as f32;
+    Some(RadiancePoint {
+        radiance: if radiance.is_finite() {
+            radiance
+        } else {
+            existing.radiance
+        },
+        b_t: existing.b_t.max(b_occ),
+        samples: n_target,
+        partial: taken < n_target - first,
+        ..*existing
+    })
 }

@@ -302,6 +302,7 @@ impl<'s> Renderer<'s> {
             world: &self.world,
             camera,
             area_sampling: self.ablations.area_sampling,
+            continue_points: self.ablations.continue_points,
             bandwidth: &self.bandwidth,
             seed: self.params.sampling.seed,
             frame: frame as u32,

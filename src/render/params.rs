@@ -157,6 +157,10 @@ pub struct Ablations {
     /// environment pixels (the same image; off: the full path, for the test
     /// that says so).
     pub reuse_unchanged: bool,
+    /// The refinement continues the points this frame shaded on its pixels
+    /// to the full sample count (off: it shades them anew, the same
+    /// estimate at more cost, for the test that says so).
+    pub continue_points: bool,
 }
 
 impl Default for Ablations {
@@ -164,6 +168,7 @@ impl Default for Ablations {
         Ablations {
             area_sampling: true,
             reuse_unchanged: true,
+            continue_points: true,
         }
     }
 }

@@ -94,6 +94,9 @@ pub struct RefineStats {
     pub budget_exhausted: bool,
     /// The frame's earlier points on refined pixels, dropped (not cached).
     pub superseded: usize,
+    /// Refined pixels whose point this frame shaded was continued to the
+    /// full count rather than shaded anew (`integrate::point::continue_point`).
+    pub continued: usize,
 }
 
 /// Relative squared error of the filter's `predicted` luminance against a

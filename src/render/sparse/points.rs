@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use super::statistics::Upsampled;
 use super::surfaces::PixelInfo;
 use crate::integrate::point::{
-    shade_point, PixelGeometry, PointContext, PointReport, RadiancePoint,
+    continue_point, shade_point, PixelGeometry, PointContext, PointReport, RadiancePoint,
 };
 use crate::render::coverage::EdgePoint;
 use crate::render::stats::{SkipStats, SparseStats};
@@ -96,6 +96,56 @@ pub(super) fn shade_pixels(
 
 /// A shaded point with the shading point it was shaded at, its report and rays.
 type ShadedPoint = (ShadingPoint, RadiancePoint, PointReport, RayCounts);
+
+/// Shades the refinement's points at `pixels`, each with `n_max` pairs and
+/// a density of 1 (`shade_pixels` with the budget's full count), except that
+/// a pixel holding a point this frame shaded (`this_frame`, by pixel)
+/// continues it ([`continue_point`]): the fresh point would take the same
+/// first pairs. Returns the points and how many were continued.
+pub(super) fn refine_pixels(
+    ctx: &PointContext,
+    gb: &GBuffer,
+    pixels: &[usize],
+    this_frame: &[Option<RadiancePoint>],
+    info: &[PixelInfo],
+    up: &[Upsampled],
+) -> (Shaded, usize) {
+    let n_max = ctx.settings.n_max;
+    let results: Vec<(ShadedPoint, bool)> = pixels
+        .par_iter()
+        .filter_map(|&i| {
+            let sp = gb.pixels[i].shading?;
+            let mut rays = RayCounts::default();
+            let continued = this_frame[i]
+                .as_ref()
+                .and_then(|q| continue_point(ctx, &sp, i as u32, q, n_max, &mut rays));
+            if let Some(point) = continued {
+                let point = RadiancePoint {
+                    density: 1.0,
+                    ..point
+                };
+                let report = PointReport {
+                    velocity_work: ctx.animated,
+                    ..PointReport::default()
+                };
+                return Some(((sp, point, report, rays), true));
+            }
+            let geom = PixelGeometry {
+                curvature: info[i].curvature,
+                density: 1.0,
+                unoccluded_neighbourhood: up[i].occlusion == 0.0,
+                min_samples: n_max,
+            };
+            let (point, report) = shade_point(ctx, &sp, i as u32, geom, &mut rays);
+            Some(((sp, point, report, rays), false))
+        })
+        .collect();
+    let continued = results.iter().filter(|(_, c)| *c).count();
+    (
+        gather(ctx, results.into_iter().map(|(r, _)| r).collect()),
+        continued,
+    )
+}
 
 /// The points in order, with their rays, clamps and skips summed.
 fn gather(ctx: &PointContext, results: Vec<ShadedPoint>) -> Shaded {

@@ -6,14 +6,14 @@
 
 use glam::Vec3;
 
-use super::points::{shade_edge_points, shade_pixels, Ledger};
+use super::points::{refine_pixels, shade_edge_points, shade_pixels, Ledger};
 use super::statistics::Statistics;
 use super::surfaces::Surfaces;
 use crate::integrate::point::{PointContext, RadiancePoint};
 use crate::reconstruct::{reconstruct, Filter, PixelFeatures, PointGrid};
 use crate::render::coverage;
 use crate::render::params::RenderParams;
-use crate::render::refine::refine;
+use crate::render::refine::{refine, RefineStats};
 
 /// What stage 6 gives: the frame's colour, and the radiance of the boundary
 /// pixels' points of their own (kept with the surfaces by a frame that
@@ -109,12 +109,22 @@ pub(super) fn reconstruct_frame(
         points.extend(fill);
     }
     // pixels the filter does not predict get points of their own
-    let full = vec![1.0f32; n];
     let mut refined = Vec::new();
     let t_refine = std::time::Instant::now();
+    // the refinement continues the points this frame shaded on its pixels
+    let mut this_frame: Vec<Option<RadiancePoint>> = vec![None; n];
+    for p in points.iter().filter(|_| ctx.continue_points) {
+        let slot = &mut this_frame[p.pixel as usize];
+        if slot.is_none_or(|q| p.samples > q.samples) {
+            *slot = Some(*p);
+        }
+    }
+    let mut continued = 0;
     let refine_stats = {
         let mut shade_refined = |pixels: &[usize]| {
-            shade_pixels(ctx, gb, pixels, &full, info, Some(up), ctx.settings.n_max).account(ledger)
+            let (shaded, c) = refine_pixels(ctx, gb, pixels, &this_frame, info, up);
+            continued += c;
+            shaded.account(ledger)
         };
         refine(
             &input.params.refine,
@@ -126,7 +136,10 @@ pub(super) fn reconstruct_frame(
             &mut refined,
         )
     };
-    ledger.stats.refine = refine_stats;
+    ledger.stats.refine = RefineStats {
+        continued,
+        ..refine_stats
+    };
     ledger.stats.points_refined = refined.len();
     // a refined pixel's earlier point is redundant (the refinement point
     // has more samples on the same pixel); stored too, the two would merge
