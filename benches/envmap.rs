@@ -1,0 +1,109 @@
+//! Throughput of the environment light's sampler and lookups on the fixture
+//! sky (`fixtures/envmaps/sky_lamps.exr`, rotated as the helico dome is), one
+//! thread, the way a `mis` frame calls them:
+//! - `sample`: `EnvMap::sample` of scrambled Sobol points (the light sample:
+//!   the cell choice, the warp inside the cell, eval and pdf);
+//! - `sample_direction`: the draw alone (the integrator's first step);
+//! - `eval_and_pdf`: random directions over the sphere (a BSDF sample's MIS
+//!   term: texel lookup without the sampler's cache lines);
+//! - `mixed`: one of each in turn, the pattern of a pixel sample.
+//!
+//! A test with the default harness (the bench target has no manifest entry
+//! of its own), ignored unless asked for:
+//!
+//! ```sh
+//! cargo bench --bench envmap -- --ignored --nocapture
+//! ```
+//!
+//! Prints `envmap bench: CASE NS ns` per case, the best of `FRESCO_BENCH_REPS`
+//! (default 5) passes of `FRESCO_BENCH_POINTS` (default 2^22) points.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use fresco::light::EnvMap;
+use fresco::math::sampler::{Rng, Sampler};
+use glam::{Mat3, Vec2, Vec3};
+
+fn env_usize(name: &str, default: usize) -> usize {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn fixture_sky() -> EnvMap {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/envmaps/sky_lamps.exr"
+    );
+    let mut map = EnvMap::load(path, Vec3::ONE, 1.0, 0.0).expect("fixture sky");
+    map.set_world_from_light(Mat3::from_rotation_y(120f32.to_radians()));
+    map
+}
+
+fn uniform_direction(u: Vec2) -> Vec3 {
+    let z = 1.0 - 2.0 * u.x;
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
+    Vec3::new(r * c, r * s, z)
+}
+
+/// Best nanoseconds per call of `f` over `reps` passes of `n` calls.
+fn best_ns(reps: usize, n: usize, mut f: impl FnMut(usize) -> f32) -> f64 {
+    (0..reps)
+        .map(|_| {
+            let start = Instant::now();
+            let mut acc = 0.0f32;
+            for i in 0..n {
+                acc += f(i);
+            }
+            black_box(acc);
+            start.elapsed().as_secs_f64() * 1e9 / n as f64
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+#[ignore]
+fn envmap_throughput() {
+    let map = fixture_sky();
+    let reps = env_usize("FRESCO_BENCH_REPS", 5);
+    let n = env_usize("FRESCO_BENCH_POINTS", 1 << 22);
+    let sampler = Sampler::new(7, 0, 0);
+    let mut rng = Rng::new(3, 1);
+    let sobol: Vec<Vec2> = (0..n).map(|i| sampler.get_2d(i as u32, 2)).collect();
+    let random: Vec<Vec3> = (0..n).map(|_| uniform_direction(rng.next_vec2())).collect();
+    // Pixel after pixel, as the renderer draws them: 64 points of each
+    // pixel's own scrambled sequence.
+    let pixels: Vec<Vec2> = (0..n)
+        .map(|i| Sampler::new(7, 0, (i / 64) as u32).get_2d((i % 64) as u32, 2))
+        .collect();
+
+    let cases: [(&str, Box<dyn Fn(usize) -> f32>); 5] = [
+        (
+            "sample",
+            Box::new(|i| map.sample(sobol[i]).map_or(0.0, |s| s.pdf)),
+        ),
+        (
+            "sample_pixels",
+            Box::new(|i| map.sample(pixels[i]).map_or(0.0, |s| s.pdf)),
+        ),
+        (
+            "sample_direction",
+            Box::new(|i| map.sample_direction(sobol[i]).map_or(0.0, |w| w.x)),
+        ),
+        ("eval_and_pdf", Box::new(|i| map.eval_and_pdf(random[i]).1)),
+        (
+            "mixed",
+            Box::new(|i| {
+                let light = map.sample(pixels[i]).map_or(0.0, |s| s.pdf);
+                light + map.eval_and_pdf(random[i]).1
+            }),
+        ),
+    ];
+    for (name, f) in &cases {
+        let ns = best_ns(reps, n, f);
+        println!("envmap bench: {name} {ns:.1} ns");
+    }
+}
