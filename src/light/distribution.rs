@@ -201,17 +201,36 @@ impl PiecewiseConstant1D {
 /// A piecewise-constant density on [0, 1]^2 over an `nu x nv` table stored
 /// row by row (`func[v * nu + u]`), sampled as marginal in v then
 /// conditional in u.
+///
+/// The conditionals are the large part (one CDF per row) and are looked up
+/// at random rows, so they are kept compact and flat, row after row in one
+/// array each: the CDF values in f32 and the guide tables in u16, with no
+/// per-row table to load first. Each f32 CDF value is the f64 one rounded
+/// up, which picks the same bin for every f32 `u` as the f64 values would
+/// (`u >= c` exactly when `u >= ceil_f32(c)`); a bin with mass keeps at
+/// least one f32 step, so it can still be drawn. Every probability and
+/// density is derived from these stored values, so they are exactly those of
+/// the draws. The marginal (one small table) stays in f64.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PiecewiseConstant2D {
-    conditional: Vec<PiecewiseConstant1D>,
+    nu: usize,
+    /// Row `iv`'s CDF at `[iv * (nu + 1), (iv + 1) * (nu + 1))`: from 0 to
+    /// exactly 1, flat over the bins without mass.
+    cdf: Vec<f32>,
+    /// Row `iv`'s guide table (see [`PiecewiseConstant1D`]) at
+    /// `[iv * (cells + 1), (iv + 1) * (cells + 1))`, `cells` =
+    /// `nu.next_power_of_two()`.
+    guide: Vec<u16>,
     marginal: PiecewiseConstant1D,
 }
 
 impl PiecewiseConstant2D {
-    /// Tabulates `func` (`nu * nv` values, rows of constant v).
+    /// Tabulates `func` (`nu * nv` values, rows of constant v). Rows have at
+    /// most 2^16 bins (the guide's bin indices are 16-bit).
     pub fn new(func: &[f32], nu: usize, nv: usize) -> Self {
         assert_eq!(func.len(), nu * nv, "table size must be nu * nv");
         assert!(nu > 0 && nv > 0, "table must not be empty");
+        assert!(nu <= 1 << 16, "rows must have at most 2^16 bins");
         let conditional: Vec<PiecewiseConstant1D> = func
             .chunks_exact(nu)
             .map(|row| PiecewiseConstant1D::new(row, 0.0, 1.0))
@@ -229,15 +248,28 @@ impl PiecewiseConstant2D {
             })
             .collect();
         let marginal = PiecewiseConstant1D::new(&row_mass, 0.0, 1.0);
+        let cells = nu.next_power_of_two();
+        let mut cdf = Vec::with_capacity((nu + 1) * nv);
+        let mut guide = Vec::with_capacity((cells + 1) * nv);
+        for row in &conditional {
+            let row_cdf = quantized_cdf(&row.func, &row.cdf);
+            guide.extend((0..=cells).map(|k| {
+                let u = k as f32 / cells as f32;
+                search_cdf(&row_cdf, u) as u16
+            }));
+            cdf.extend(row_cdf);
+        }
         Self {
-            conditional,
+            nu,
+            cdf,
+            guide,
             marginal,
         }
     }
 
     /// Table resolution `(nu, nv)`.
     pub fn resolution(&self) -> (usize, usize) {
-        (self.conditional[0].len(), self.marginal.len())
+        (self.nu, self.marginal.len())
     }
 
     /// Integral of the table over [0, 1]^2.
@@ -245,10 +277,55 @@ impl PiecewiseConstant2D {
         self.marginal.integral()
     }
 
+    /// The stored CDF of row `iv`, `nu + 1` values.
+    fn row_cdf(&self, iv: usize) -> &[f32] {
+        let n = self.nu + 1;
+        &self.cdf[iv * n..(iv + 1) * n]
+    }
+
+    /// Bin of row `iv` whose CDF interval contains `u`: the largest `i` with
+    /// `cdf[i] <= u`, searched only between the guide entries around `u`
+    /// (as [`PiecewiseConstant1D`] does).
+    fn find_in_row(&self, iv: usize, u: f32) -> usize {
+        let cdf = self.row_cdf(iv);
+        if !(0.0..1.0).contains(&u) {
+            return search_cdf(cdf, u);
+        }
+        let cells = self.nu.next_power_of_two();
+        let guide = &self.guide[iv * (cells + 1)..(iv + 1) * (cells + 1)];
+        // Exact: cells is a power of two.
+        let k = (u * cells as f32) as usize;
+        let (lo, hi) = (guide[k] as usize, guide[k + 1] as usize);
+        lo + cdf[lo + 1..=hi].partition_point(|&c| c <= u)
+    }
+
+    /// Probability of bin `iu` within row `iv`, from the stored CDF.
+    fn conditional_mass(cdf: &[f32], iu: usize) -> f64 {
+        cdf[iu + 1] as f64 - cdf[iu] as f64
+    }
+
+    /// Draws bin `iu` of row `iv`; returns it, its conditional probability
+    /// and the position of `u` inside its CDF interval (the remapped `u`).
+    fn sample_row(&self, iv: usize, u: f32) -> (usize, f64, f64) {
+        let iu = self.find_in_row(iv, u);
+        let cdf = self.row_cdf(iv);
+        let mass = Self::conditional_mass(cdf, iu);
+        let remapped = if mass > 0.0 {
+            ((u as f64 - cdf[iu] as f64) / mass).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (iu, mass, remapped)
+    }
+
     /// Maps `u` in [0, 1)^2 to `(p, pdf(p), [iu, iv])`.
     pub fn sample_continuous(&self, u: Vec2) -> (Vec2, f32, [usize; 2]) {
         let (v, pdf_v, iv) = self.marginal.sample_continuous(u.y);
-        let (x, pdf_u, iu) = self.conditional[iv].sample_continuous(u.x);
+        let (iu, mass, du) = self.sample_row(iv, u.x);
+        let x = ((iu as f64 + du) / self.nu as f64) as f32;
+        // Round-off must not push x onto the next bin's edge.
+        let x = x.clamp(0.0, 1.0);
+        let pdf_u = (mass * self.nu as f64) as f32;
         (Vec2::new(x, v), pdf_u * pdf_v, [iu, iv])
     }
 
@@ -257,34 +334,107 @@ impl PiecewiseConstant2D {
     /// and independent of the choice), for sampling within the bin.
     pub fn sample_discrete(&self, u: Vec2) -> ([usize; 2], f32, Vec2) {
         let (iv, pmf_v, rv) = self.marginal.sample_discrete(u.y);
-        let (iu, pmf_u, ru) = self.conditional[iv].sample_discrete(u.x);
-        ([iu, iv], pmf_u * pmf_v, Vec2::new(ru, rv))
+        let (iu, mass, ru) = self.sample_row(iv, u.x);
+        let pmf = (mass * pmf_v as f64) as f32;
+        let ru = (ru as f32).min(ONE_MINUS_EPSILON);
+        ([iu, iv], pmf, Vec2::new(ru, rv))
     }
 
-    /// Probability that [`Self::sample_discrete`] draws bin `(iu, iv)`: its
-    /// value over the table's sum (0 outside the table).
+    /// Probability that [`Self::sample_discrete`] draws bin `(iu, iv)` (0
+    /// outside the table): [`Self::conditional_pmf`] times
+    /// [`Self::marginal_pmf`].
     pub fn pmf(&self, iu: usize, iv: usize) -> f32 {
-        match self.conditional.get(iv) {
-            Some(row) => row.pmf(iu) * self.marginal.pmf(iv),
-            None => 0.0,
+        (self.conditional_pmf(iu, iv) * self.marginal_pmf(iv) as f64) as f32
+    }
+
+    /// Probability that [`Self::sample_discrete`] draws row `iv` (0 outside
+    /// the table).
+    pub fn marginal_pmf(&self, iv: usize) -> f32 {
+        self.marginal.pmf(iv)
+    }
+
+    /// Probability that [`Self::sample_discrete`] draws bin `iu` once it
+    /// has drawn row `iv` (0 outside the table), in f64 as stored.
+    pub fn conditional_pmf(&self, iu: usize, iv: usize) -> f64 {
+        if iu >= self.nu || iv >= self.marginal.len() {
+            return 0.0;
         }
+        Self::conditional_mass(self.row_cdf(iv), iu)
+    }
+
+    /// Bin of row `iv` containing `x` (clamped to [0, 1]).
+    fn bin_u(&self, x: f32) -> usize {
+        ((x * self.nu as f32).max(0.0) as usize).min(self.nu - 1)
     }
 
     /// Density at `p` (0 outside [0, 1]^2).
     pub fn pdf(&self, p: Vec2) -> f32 {
-        if !(p.y >= 0.0 && p.y <= 1.0) {
+        if !((0.0..=1.0).contains(&p.x) && (0.0..=1.0).contains(&p.y)) {
             return 0.0;
         }
         let iv = self.marginal.bin(p.y);
-        self.conditional[iv].pdf(p.x) * self.marginal.pdf(p.y)
+        let mass = Self::conditional_mass(self.row_cdf(iv), self.bin_u(p.x));
+        (mass * self.nu as f64) as f32 * self.marginal.pdf(p.y)
     }
 
     /// The `u` that [`Self::sample_continuous`] maps to `p`.
     pub fn invert(&self, p: Vec2) -> Option<Vec2> {
         let uy = self.marginal.invert(p.y)?;
-        let ux = self.conditional[self.marginal.bin(p.y)].invert(p.x)?;
-        Some(Vec2::new(ux, uy))
+        if !(0.0..=1.0).contains(&p.x) {
+            return None;
+        }
+        let cdf = self.row_cdf(self.marginal.bin(p.y));
+        let iu = self.bin_u(p.x);
+        let du = (p.x as f64 * self.nu as f64 - iu as f64).clamp(0.0, 1.0);
+        let ux = cdf[iu] as f64 + du * Self::conditional_mass(cdf, iu);
+        Some(Vec2::new(ux as f32, uy))
     }
+}
+
+/// The smallest f32 not below `x` (`x` in [0, 1]).
+fn ceil_to_f32(x: f64) -> f32 {
+    let f = x as f32;
+    if (f as f64) < x {
+        f.next_up()
+    } else {
+        f
+    }
+}
+
+/// A normalized f64 CDF over bins of values `func` (`func.len() + 1`
+/// entries, 0 to 1), rounded up to f32 (see [`PiecewiseConstant2D`]), with
+/// a step of at least one f32 over every bin with mass and none over the
+/// others, and still ending at exactly 1. Tiny bins are widened forward;
+/// should that pass 1, they are narrowed from the end.
+fn quantized_cdf(func: &[f32], cdf: &[f64]) -> Vec<f32> {
+    let n = func.len();
+    let mut q: Vec<f32> = cdf.iter().map(|&c| ceil_to_f32(c)).collect();
+    for i in 0..n {
+        let least = if func[i] > 0.0 { q[i].next_up() } else { q[i] };
+        q[i + 1] = if func[i] > 0.0 {
+            q[i + 1].max(least)
+        } else {
+            least
+        };
+    }
+    q[n] = 1.0;
+    for i in (0..n).rev() {
+        let most = if func[i] > 0.0 {
+            q[i + 1].next_down()
+        } else {
+            q[i + 1]
+        };
+        q[i] = q[i].min(most);
+    }
+    q[0] = 0.0;
+    q
+}
+
+/// The largest `i < cdf.len() - 1` with `cdf[i] <= u`, by bisection.
+fn search_cdf(cdf: &[f32], u: f32) -> usize {
+    cdf.partition_point(|&c| c <= u)
+        .saturating_sub(1)
+        .min(cdf.len() - 2)
 }
 
 /// Density on [0, 1] proportional to `lerp(x, a, b)` (`a, b >= 0`):
@@ -488,6 +638,83 @@ mod tests {
             .iter()
             .map(|&v| (v / total) as f64 * n as f64 / (nu * nv) as f64)
             .collect();
+        let out = chi2_test(&obs, &exp, 5.0);
+        assert!(out.passed(), "{out:?}");
+    }
+
+    #[test]
+    fn compact_rows_draw_the_f64_bins_and_claim_what_they_draw() {
+        // Rows: smooth random, runs of empty bins around a spike, and two
+        // whose dim bins after a bright start are far below the f32 spacing
+        // of their CDF values (the last one with empty bins between them).
+        let mut rng = Rng::new(14, 2);
+        let nu = 300;
+        let mut f = Vec::new();
+        f.extend((0..nu).map(|_| rng.next_f32()));
+        f.extend((0..nu).map(|i| match i % 50 {
+            0 => 1e6,
+            1..=20 => 0.0,
+            _ => 1e-3 * (i % 7) as f32,
+        }));
+        let class = |i: usize| match i {
+            0..20 => 0,
+            _ if i % 3 == 0 => 2,
+            _ => 1,
+        };
+        f.extend((0..nu).map(|i| if i < 20 { 1e3 } else { 1e-12 }));
+        f.extend((0..nu).map(|i| [1e3, 1e-12, 0.0][class(i)]));
+        let nv = f.len() / nu;
+        let d = PiecewiseConstant2D::new(&f, nu, nv);
+        for iv in 0..nv {
+            let row = &f[iv * nu..(iv + 1) * nu];
+            let exact = PiecewiseConstant1D::new(row, 0.0, 1.0);
+            let cdf = d.row_cdf(iv);
+            assert_eq!((cdf[0], cdf[nu]), (0.0, 1.0), "row {iv}");
+            let total: f64 = (0..nu).map(|iu| d.conditional_pmf(iu, iv)).sum();
+            assert!((total - 1.0).abs() < 1e-12, "row {iv}: {total}");
+            for (iu, &v) in row.iter().enumerate() {
+                let p = d.conditional_pmf(iu, iv);
+                assert_eq!(p > 0.0, v > 0.0, "row {iv} bin {iu}: {v} -> {p}");
+            }
+            // The guided search is the bisection; with no bin widened, an
+            // f32 u draws the bin of the f64 CDF.
+            let widened = (0..nu).any(|iu| {
+                ceil_to_f32(exact.cdf[iu + 1]) == ceil_to_f32(exact.cdf[iu]) && row[iu] > 0.0
+            });
+            let edges = cdf.iter().flat_map(|&c| [c, c.next_down(), c.next_up()]);
+            let uniform = (0..20_000).map(|_| rng.next_f32());
+            for u in edges.chain(uniform).filter(|u| (0.0..1.0).contains(u)) {
+                let iu = d.find_in_row(iv, u);
+                assert_eq!(iu, search_cdf(cdf, u), "row {iv} u {u}");
+                if !widened {
+                    assert_eq!(iu, exact.find_interval(u as f64), "row {iv} u {u}");
+                }
+                assert!(d.conditional_pmf(iu, iv) > 0.0, "row {iv} u {u}");
+            }
+            assert!(widened == (iv >= 2) || iv == 1, "row {iv}");
+        }
+        // The draws follow the claimed pmf, widened bins included:
+        // chi-square over the bright bins and the pooled tiny ones of the
+        // last row; its empty bins are never drawn.
+        let (iv, n) = (3, 4_000_000);
+        let bucket = |iu: usize| {
+            if class(iu) == 0 {
+                iu % 2
+            } else {
+                class(iu) + 1
+            }
+        };
+        let mut obs = [0.0f64; 4];
+        for _ in 0..n {
+            let (iu, _, r) = d.sample_row(iv, rng.next_f32());
+            assert!((0.0..=1.0).contains(&r));
+            obs[bucket(iu)] += 1.0;
+        }
+        let mut exp = [0.0f64; 4];
+        for iu in 0..nu {
+            exp[bucket(iu)] += d.conditional_pmf(iu, iv) * n as f64;
+        }
+        assert!(exp[2] > 20.0 && exp[3] == 0.0 && obs[3] == 0.0, "{exp:?}");
         let out = chi2_test(&obs, &exp, 5.0);
         assert!(out.passed(), "{out:?}");
     }

@@ -28,7 +28,7 @@
 //!
 //! This module does not own visibility, MIS or the USD parsing of the dome.
 
-use crate::light::distribution::{sample_bilinear, PiecewiseConstant2D};
+use crate::light::distribution::{bilinear_pdf, sample_bilinear, PiecewiseConstant2D};
 use crate::light::LightError;
 use crate::math::trig;
 use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
@@ -73,11 +73,13 @@ struct LatLong {
     /// next, so those find them in cache.
     texels: Vec<Texel>,
     /// Cell choice: `(height + 1)` rows of `width` cells (see the module
-    /// doc), weighted by their integral of the bilinear pdf.
+    /// doc), weighted by their integral of the bilinear pdf. The pdf takes
+    /// a cell's probability from here, as drawn.
     cells: PiecewiseConstant2D,
-    /// 1 / the integral of the bilinear weights over [0, 1]^2, the density
-    /// scale; 0 for a map without mass, whose cells are drawn uniformly.
-    inv_total: f64,
+    /// Per cell row `iv`: the probability of drawing the row over a cell's
+    /// area in it (`1 / width` by `v1 - v0`), the pdf's factor shared by
+    /// the row's cells.
+    row_density: Vec<f64>,
 }
 
 /// One texel: its radiance and its luminance x sin(theta of its row
@@ -364,7 +366,7 @@ impl LatLong {
             texels,
             // Replaced below, once the corner weights can be looked up.
             cells: PiecewiseConstant2D::new(&[1.0], 1, 1),
-            inv_total: 0.0,
+            row_density: Vec::new(),
         };
         let integrals: Vec<f32> = (0..width * (height + 1))
             .into_par_iter()
@@ -382,9 +384,12 @@ impl LatLong {
             })
             .collect();
         map.cells = PiecewiseConstant2D::new(&integrals, width, height + 1);
-        // The integrals are in units of a texel's area, 1 / (width height).
-        let total = integrals.iter().map(|&i| i as f64).sum::<f64>() / (width * height) as f64;
-        map.inv_total = if total > 0.0 { 1.0 / total } else { 0.0 };
+        map.row_density = (0..=height)
+            .map(|iv| {
+                let (v0, v1) = map.cell_rows(iv);
+                map.cells.marginal_pmf(iv) as f64 * width as f64 / (v1 - v0) as f64
+            })
+            .collect();
         map
     }
 
@@ -454,22 +459,17 @@ impl LatLong {
         )
     }
 
-    /// Density in uv of [`Self::sample_uv`]: the cell's probability times
-    /// the bilinear density inside it over the cell's area, which is the
-    /// bilinear interpolation of the weights over their integral. The cell
-    /// and the fractions inside it are found exactly as `bilinear` does.
+    /// Density in uv of [`Self::sample_uv`]: the cell's probability (its
+    /// row's, then its own in the row) times the bilinear density inside it
+    /// over the cell's area. The cell and the fractions inside it are found
+    /// exactly as `bilinear` does. A cell without mass has probability 0;
+    /// in a map without any, every cell is drawn uniformly and the bilinear
+    /// density is 1.
     fn pdf_uv(&self, c: &Corners) -> f32 {
         let w = c.texels.map(|i| self.texels[i].weight);
-        if self.inv_total > 0.0 {
-            let (fx, fy) = (c.frac.x, c.frac.y);
-            let top = w[0] + (w[1] - w[0]) * fx;
-            let bottom = w[2] + (w[3] - w[2]) * fx;
-            return ((top + (bottom - top) * fy).max(0.0) as f64 * self.inv_total) as f32;
-        }
-        // No mass: cells are drawn uniformly, uniform inside.
         let [iu, iv] = c.cell;
-        let (v0, v1) = self.cell_rows(iv);
-        self.cells.pmf(iu, iv) * self.width as f32 / (v1 - v0)
+        let row = self.cells.conditional_pmf(iu, iv) * self.row_density[iv];
+        (row * bilinear_pdf(c.frac, w) as f64) as f32
     }
 
     fn bilinear(&self, c: &Corners) -> Vec3 {
