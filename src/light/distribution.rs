@@ -7,8 +7,11 @@
 //! Owns the CDF tables and the exact densities of what they sample; it does
 //! not know what the tabulated function means (see the environment map).
 //!
-//! CDFs are accumulated and stored in f64 so that a bin's sampled mass
-//! matches its claimed density even for large, high-dynamic-range tables.
+//! CDFs are accumulated in f64 so that a bin's sampled mass matches its
+//! claimed density even for large, high-dynamic-range tables. The 1D tables
+//! keep them in f64; the 2D table's conditional rows, its bulk, keep them in
+//! f32 (see [`PiecewiseConstant2D`]) and derive every probability from the
+//! stored values.
 
 use crate::math::ONE_MINUS_EPSILON;
 use glam::Vec2;
@@ -219,7 +222,7 @@ pub struct PiecewiseConstant2D {
     cdf: Vec<f32>,
     /// Row `iv`'s guide table (see [`PiecewiseConstant1D`]) at
     /// `[iv * (cells + 1), (iv + 1) * (cells + 1))`, `cells` =
-    /// `nu.next_power_of_two()`.
+    /// [`guide_cells`]`(nu)`.
     guide: Vec<u16>,
     marginal: PiecewiseConstant1D,
 }
@@ -248,7 +251,7 @@ impl PiecewiseConstant2D {
             })
             .collect();
         let marginal = PiecewiseConstant1D::new(&row_mass, 0.0, 1.0);
-        let cells = nu.next_power_of_two();
+        let cells = guide_cells(nu);
         let mut cdf = Vec::with_capacity((nu + 1) * nv);
         let mut guide = Vec::with_capacity((cells + 1) * nv);
         for row in &conditional {
@@ -291,7 +294,7 @@ impl PiecewiseConstant2D {
         if !(0.0..1.0).contains(&u) {
             return search_cdf(cdf, u);
         }
-        let cells = self.nu.next_power_of_two();
+        let cells = guide_cells(self.nu);
         let guide = &self.guide[iv * (cells + 1)..(iv + 1) * (cells + 1)];
         // Exact: cells is a power of two.
         let k = (u * cells as f32) as usize;
@@ -390,6 +393,17 @@ impl PiecewiseConstant2D {
         Some(Vec2::new(ux as f32, uy))
     }
 }
+
+/// Guide cells of a row of `nu` bins: a power of two, one per
+/// [`GUIDE_BINS`] bins.
+fn guide_cells(nu: usize) -> usize {
+    (nu.next_power_of_two() / GUIDE_BINS).max(1)
+}
+
+/// Bins per guide cell of a conditional row. Sixteen f32 CDF values share a
+/// cache line, so searching four bins costs little more than one, while the
+/// guide, a quarter the size, stays in a core's cache.
+const GUIDE_BINS: usize = 4;
 
 /// The smallest f32 not below `x` (`x` in [0, 1]).
 fn ceil_to_f32(x: f64) -> f32 {

@@ -60,7 +60,8 @@ pub struct EnvMap {
 #[derive(Clone, Debug)]
 enum Source {
     Constant(Vec3),
-    LatLong(LatLong),
+    /// Boxed: the map's tables are a few hundred bytes of handles.
+    LatLong(Box<LatLong>),
 }
 
 #[derive(Clone, Debug)]
@@ -182,9 +183,9 @@ impl EnvMap {
         // Scaling finite texels may still overflow: saturate instead.
         rgb.par_iter_mut()
             .for_each(|t| *t = (*t * scale).min(Vec3::splat(f32::MAX)));
-        Ok(Self::with_source(Source::LatLong(LatLong::new(
+        Ok(Self::with_source(Source::LatLong(Box::new(LatLong::new(
             width, height, rgb,
-        ))))
+        )))))
     }
 
     fn with_source(source: Source) -> Self {
