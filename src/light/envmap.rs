@@ -69,10 +69,11 @@ struct LatLong {
     width: usize,
     height: usize,
     /// Radiance and pdf weight of each texel, side by side: `eval` and
-    /// `pdf` read both at the same texels, and the sampler reads the
-    /// weights of the very texels its direction's `eval` and `pdf` look up
-    /// next, so those find them in cache.
+    /// `pdf` read both at the same texels.
     texels: Vec<Texel>,
+    /// The texels' weights again, packed: sampling reads only weights, a
+    /// quarter of the bytes, so the rows it visits stay in cache.
+    weights: Vec<f32>,
     /// Cell choice: `(height + 1)` rows of `width` cells (see the module
     /// doc), weighted by their integral of the bilinear pdf. The pdf takes
     /// a cell's probability from here, as drawn.
@@ -361,10 +362,12 @@ impl LatLong {
                 })
             })
             .collect();
+        let weights = texels.iter().map(|t| t.weight).collect();
         let mut map = Self {
             width,
             height,
             texels,
+            weights,
             // Replaced below, once the corner weights can be looked up.
             cells: PiecewiseConstant2D::new(&[1.0], 1, 1),
             row_density: Vec::new(),
@@ -411,7 +414,7 @@ impl LatLong {
 
     /// Corner weights `[w(0,0), w(1,0), w(0,1), w(1,1)]` of cell `(iu, iv)`.
     fn cell_corners(&self, iu: usize, iv: usize) -> [f32; 4] {
-        self.cell_texels(iu, iv).map(|i| self.texels[i].weight)
+        self.cell_texels(iu, iv).map(|i| self.weights[i])
     }
 
     /// The cell, corner texels and fractions of `uv` (see [`Corners`]).
