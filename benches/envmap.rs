@@ -12,7 +12,7 @@
 //! of its own), ignored unless asked for:
 //!
 //! ```sh
-//! cargo bench --bench envmap -- --ignored --nocapture
+//! cargo test --release --bench envmap -- --ignored --nocapture
 //! ```
 //!
 //! Prints `envmap bench: CASE NS ns` per case, the best of `FRESCO_BENCH_REPS`
@@ -49,6 +49,9 @@ fn uniform_direction(u: Vec2) -> Vec3 {
     Vec3::new(r * c, r * s, z)
 }
 
+/// A named case: the call for point `i`, returning something to sum.
+type Case<'a> = (&'static str, Box<dyn Fn(usize) -> f32 + 'a>);
+
 /// Best nanoseconds per call of `f` over `reps` passes of `n` calls.
 fn best_ns(reps: usize, n: usize, mut f: impl FnMut(usize) -> f32) -> f64 {
     (0..reps)
@@ -80,7 +83,7 @@ fn envmap_throughput() {
         .map(|i| Sampler::new(7, 0, (i / 64) as u32).get_2d((i % 64) as u32, 2))
         .collect();
 
-    let cases: [(&str, Box<dyn Fn(usize) -> f32>); 5] = [
+    let cases: [Case; 5] = [
         (
             "sample",
             Box::new(|i| map.sample(sobol[i]).map_or(0.0, |s| s.pdf)),
