@@ -150,7 +150,7 @@ pub const BRIGHT_FEATURE: f32 = 8.0;
 /// surface a neighbouring centre shows; else a point of its own, one per
 /// surface of the pixel (see the module doc).
 ///
-/// A pixel takes `rays.count` rays, and more, doubling up to `count` x
+/// A pixel takes `sub_rays.count` rays, and more, doubling up to `count` x
 /// [`ENV_SPP_GROWTH`] as the environment pixels do, while it sees a bright
 /// feature ([`SubPixelRays::bright`]) and the environment's share of its
 /// mean is uncertain: a lamp's edge, or a lamp a curved mirror shrinks to a
