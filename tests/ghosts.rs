@@ -23,10 +23,15 @@ const WIDTH: usize = 128;
 const HEIGHT: usize = 72;
 const LAST: i64 = 10;
 
-fn render(p: RenderParams) -> Vec<RenderedFrame> {
-    let scene = Scene::load(shot("sweep.usda")).unwrap();
+/// Frames 1..=`last` of the fixture shot `name`, by one renderer.
+fn render_shot(name: &str, last: i64, p: RenderParams) -> Vec<RenderedFrame> {
+    let scene = Scene::load(shot(name)).unwrap();
     let mut r = Renderer::new(&scene, p).unwrap();
-    (1..=LAST).map(|f| r.render(f).unwrap()).collect()
+    (1..=last).map(|f| r.render(f).unwrap()).collect()
+}
+
+fn render(p: RenderParams) -> Vec<RenderedFrame> {
+    render_shot("sweep.usda", LAST, p)
 }
 
 fn params(mode: Mode) -> RenderParams {
@@ -219,9 +224,7 @@ const ARRIVAL_HEIGHT: usize = 54;
 const ARRIVAL_LAST: i64 = 12;
 
 fn render_arrival(p: RenderParams) -> Vec<RenderedFrame> {
-    let scene = Scene::load(shot("arrival.usda")).unwrap();
-    let mut r = Renderer::new(&scene, p).unwrap();
-    (1..=ARRIVAL_LAST).map(|f| r.render(f).unwrap()).collect()
+    render_shot("arrival.usda", ARRIVAL_LAST, p)
 }
 
 fn arrival_params(mode: Mode, seed: u32) -> RenderParams {

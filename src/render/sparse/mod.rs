@@ -409,7 +409,7 @@ pub fn render_sparse(
         None => {
             let mut known: Vec<RadiancePoint> = points.clone();
             known.extend_from_slice(&reprojected.points);
-            Statistics::measure(gb, ctx, params, camera, info, &known, stride)
+            Statistics::measure(gb, ctx, params, camera, info, known, stride)
         }
     });
 

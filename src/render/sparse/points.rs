@@ -81,17 +81,29 @@ pub(super) fn shade_pixels(
         .filter_map(|&i| {
             let sp = gb.pixels[i].shading?;
             let mut rays = RayCounts::default();
-            let geom = PixelGeometry {
-                curvature: info[i].curvature,
-                density: densities[i],
-                unoccluded_neighbourhood: up.is_some_and(|u| u[i].occlusion == 0.0),
-                min_samples,
-            };
+            let geom = pixel_geometry(info, up, i, densities[i], min_samples);
             let (point, report) = shade_point(ctx, &sp, i as u32, geom, &mut rays);
             Some((sp, point, report, rays))
         })
         .collect();
     gather(ctx, results)
+}
+
+/// The frequency inputs of a point at pixel `i` asking for `density`:
+/// `up`, the frame's upsampled statistics where known.
+fn pixel_geometry(
+    info: &[PixelInfo],
+    up: Option<&[Upsampled]>,
+    i: usize,
+    density: f32,
+    min_samples: u32,
+) -> PixelGeometry {
+    PixelGeometry {
+        curvature: info[i].curvature,
+        density,
+        unoccluded_neighbourhood: up.is_some_and(|u| u[i].occlusion == 0.0),
+        min_samples,
+    }
 }
 
 /// A shaded point with the shading point it was shaded at, its report and rays.
@@ -130,12 +142,7 @@ pub(super) fn refine_pixels(
                 };
                 return Some(((sp, point, report, rays), true));
             }
-            let geom = PixelGeometry {
-                curvature: info[i].curvature,
-                density: 1.0,
-                unoccluded_neighbourhood: up[i].occlusion == 0.0,
-                min_samples: n_max,
-            };
+            let geom = pixel_geometry(info, Some(up), i, 1.0, n_max);
             let (point, report) = shade_point(ctx, &sp, i as u32, geom, &mut rays);
             Some(((sp, point, report, rays), false))
         })

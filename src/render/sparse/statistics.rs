@@ -121,8 +121,7 @@ pub(super) struct Upsampler {
 }
 
 impl Upsampler {
-    pub fn new(gb: &GBuffer, points: &[RadiancePoint], radius: usize) -> Upsampler {
-        let mut points = points.to_vec();
+    pub fn new(gb: &GBuffer, mut points: Vec<RadiancePoint>, radius: usize) -> Upsampler {
         points.sort_by_key(|p| p.pixel);
         let grid = PointGrid::new(gb.width, gb.height, &points);
         let r = radius as f32 * 0.5;
@@ -222,7 +221,7 @@ impl Statistics {
         params: &RenderParams,
         camera: &Camera,
         info: &[PixelInfo],
-        known: &[RadiancePoint],
+        known: Vec<RadiancePoint>,
         stride: usize,
     ) -> Statistics {
         let (w, h) = (camera.width, camera.height);
