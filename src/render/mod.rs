@@ -178,6 +178,7 @@ impl<'s> Renderer<'s> {
     /// Renders time code `frame`.
     pub fn render(&mut self, frame: i64) -> Result<RenderedFrame, RenderError> {
         let start = Instant::now();
+        let cpu_start = stats::process_cpu_seconds();
         let scene = self.world.scene;
         let state = scene.at(frame as f64);
         let changes = self.tracker.observe(scene, &state);
@@ -228,6 +229,9 @@ impl<'s> Renderer<'s> {
                 commit: t_commit,
                 render: t_render,
                 total,
+                cpu: cpu_start
+                    .zip(stats::process_cpu_seconds())
+                    .map(|(a, b)| (b - a).max(0.0)),
             },
             changes,
             commit: commit.into(),

@@ -19,6 +19,22 @@ pub fn peak_rss_bytes() -> Option<u64> {
     Some(kib * 1024)
 }
 
+/// CPU seconds the process has used so far, all threads, user and system
+/// (Linux's `/proc/self/stat`, in clock ticks of 10 ms; absent elsewhere).
+pub fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // the fields after the command name, which is in parentheses and may
+    // itself hold spaces: utime and stime are the 12th and 13th of them
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let mut fields = rest.split_whitespace().skip(11);
+    let utime: u64 = fields.next()?.parse().ok()?;
+    let stime: u64 = fields.next()?.parse().ok()?;
+    Some((utime + stime) as f64 / CLOCK_TICKS_PER_SECOND)
+}
+
+/// `sysconf(_SC_CLK_TCK)`, 100 on every Linux target Rust supports.
+const CLOCK_TICKS_PER_SECOND: f64 = 100.0;
+
 /// Seconds spent per stage of a frame.
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct StageSeconds {
@@ -26,6 +42,11 @@ pub struct StageSeconds {
     pub commit: f64,
     pub render: f64,
     pub total: f64,
+    /// CPU seconds of the frame, all threads (see [`process_cpu_seconds`]):
+    /// what a farm bills, and less sensitive than wall time to other work
+    /// sharing the cores.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu: Option<f64>,
 }
 
 /// Per-frame statistics (the stats JSON).
