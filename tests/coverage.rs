@@ -143,3 +143,47 @@ fn boundary_pixels_that_see_a_lamp_sample_until_its_share_is_known() {
     eprintln!("mean squared linear error: adaptive {adaptive:.4}, mis {mis:.4}");
     assert!(adaptive < mis, "adaptive {adaptive} against mis {mis}");
 }
+
+/// A radiance point averages its own surface only, group and material:
+/// helico's ground is one object with a diffuse and a metal half, and a
+/// point on a pixel across the seam used to take the pairs of both halves
+/// with each half's BSDF and then stand for one of them, while the other
+/// half's rays of the boundary pixel read the other side again. With every
+/// pixel refined (each a 64-pair area-sampled point shown alone, the
+/// estimator `mis` uses), the ground's relative MSE against 256-spp `mis`
+/// must be near `mis` 64 spp's; the boundary pixels' 16 sub-pixel rays and
+/// their Lambert neighbours keep it a little above. Measured here: 1.10x
+/// `mis`'s (seeds 1-3 of the CLI: 1.10-1.17x); sampling both halves, 1.35x
+/// (1.30-1.42x).
+#[test]
+fn points_average_their_own_material_only() {
+    let scene = Scene::load(shot("helico.usda")).unwrap();
+    let (w, h) = (160, 90);
+    let reference = reference(&scene, w, h, 256);
+    let ground: Vec<bool> = aov(&reference, "objectId")
+        .iter()
+        .map(|&id| id == 0.0)
+        .collect();
+    let error = |p: RenderParams| {
+        compare(
+            &render(&scene, p, 1).image.rgb,
+            &reference.image.rgb,
+            Some(&ground),
+        )
+    };
+    let mis = error({
+        let mut p = params(Mode::Mis, w, h);
+        p.sampling.spp = 64;
+        p
+    });
+    let refined = error({
+        let mut p = params(Mode::Adaptive, w, h);
+        p.sampling.spp = 16;
+        p.refine.tolerance = 1e-9;
+        p.refine.max_fraction = 1.0;
+        p
+    });
+    let ratio = refined.rel_mse / mis.rel_mse;
+    eprintln!("ground: every pixel refined {refined:?}\n  mis 64 spp {mis:?}\n  ratio {ratio:.3}");
+    assert!(ratio < 1.25, "relative MSE {ratio:.3}x mis 64 spp's");
+}

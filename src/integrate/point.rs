@@ -288,7 +288,12 @@ fn lighting_rotation(ctx: &PointContext, prim: u32) -> DVec3 {
 
 /// The MIS pairs of a radiance point's pixel: pair i starts from the
 /// pixel's centre, or with area sampling from the hit of the pixel's i-th
-/// jittered camera ray where it stays in the point's group. The sequence is
+/// jittered camera ray where it stays on the point's surface (its group and
+/// material). A point's radiance is read before the texture and with its
+/// own material's BSDF: a pixel across a material seam of one object
+/// averages each side in a point of its own (`render::coverage`), so a
+/// point that took the other side's pairs would count them twice, with
+/// the wrong BSDF. The sequence is
 /// the pixel's, so a point with more pairs takes the same first ones.
 struct PixelPairs<'a> {
     ctx: &'a PointContext<'a>,
@@ -308,14 +313,14 @@ impl<'a> PixelPairs<'a> {
         }
     }
 
-    /// The shading point of pair `i` (None: its ray left the point's group).
+    /// The shading point of pair `i` (None: its ray left the point's surface).
     fn subpoint(&self, i: u32, rays: &mut RayCounts) -> Option<ShadingPoint> {
         if !self.ctx.area_sampling {
             return Some(*self.sp);
         }
         let raster = self.corner + self.sampler.get_2d(i, AREA_JITTER);
         let hit = gbuffer::pixel(self.ctx.world, self.ctx.camera, raster, rays).shading;
-        hit.filter(|h| h.group() == self.sp.group())
+        hit.filter(|h| h.same_surface(self.sp))
     }
 
     /// MIS pair `i` at `sub`, every shadow ray through `observe`.
@@ -430,7 +435,7 @@ pub fn shade_point(
         rays,
     );
     let mut taken = 0u32;
-    // pairs whose jittered camera ray left the point's group
+    // pairs whose jittered camera ray left the point's surface
     let mut skipped = 0u32;
     if let Some(l) = single {
         sum = l;
@@ -517,7 +522,7 @@ pub fn shade_point(
         taken += 1;
     }
     if taken == 0 {
-        // every jittered ray left the group: fall back to the centre
+        // every jittered ray left the surface: fall back to the centre
         let (ul, ub) = (sampler.get_2d(0, PAIR_LIGHT), sampler.get_2d(0, PAIR_BSDF));
         sum = direct_pair(world, s, &frame, bsdf, sp.wo, ul, ub, rays) * sp.throughput;
         taken = 1;

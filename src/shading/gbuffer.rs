@@ -62,6 +62,12 @@ impl ShadingPoint {
     pub fn group(&self) -> u64 {
         ((self.via_mirror.map_or(u32::MAX, |m| m) as u64) << 32) | self.surface.prim as u64
     }
+
+    /// The same group and material: the surface a radiance point stands
+    /// for (the key boundary pixels tell surfaces apart by).
+    pub fn same_surface(&self, other: &ShadingPoint) -> bool {
+        self.group() == other.group() && self.surface.material == other.surface.material
+    }
 }
 
 /// One pixel of the G-buffer.
