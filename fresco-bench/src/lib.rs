@@ -15,8 +15,12 @@
 //! 4. frame sequences (`sequence`): every mode over frames 1-24 (quick:
 //!    1-8) with one renderer per run, so `cached` carries its cache; cumulative
 //!    time at near-equal error, equal-error speed-ups, per-frame reuse and flicker;
-//! 5. the Mitsuba 3 curve on helico's white-metal override (`mitsuba`);
-//! 6. read-outs (equal error, equal time: `readout`), plots (`plot`) and the
+//! 5. Mitsuba 3 on every shot (`mitsuba`): each shot's variant that both
+//!    renderers shade alike (white metals, textures replaced by their
+//!    fallback colour, mirror pixels masked), with its own reference, every
+//!    fresco mode's ladder and Mitsuba's spp ladder;
+//! 6. read-outs (equal error, equal time: `readout`; seconds to error
+//!    thresholds against Mitsuba: `time_to_error`), plots (`plot`) and the
 //!    report (`report`: `bench.json`, `bench.md`).
 //!
 //! Reproducibility: ladders use seed 0, references seed 7919, so a ladder
@@ -36,6 +40,7 @@ pub mod report;
 pub mod scene_export;
 pub mod sequence;
 pub mod throughput;
+pub mod time_to_error;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -105,6 +110,8 @@ pub struct BenchConfig {
     pub seed: u32,
     pub reference_seed: u32,
     pub mitsuba: bool,
+    /// Mitsuba 3's spp ladder (its time-to-error curve on every shot).
+    pub mitsuba_ladder: Vec<u32>,
     /// The frame-sequence stage (`None`: skipped).
     pub sequence: Option<sequence::SequenceConfig>,
     /// Time floor of each throughput measurement.
@@ -203,6 +210,11 @@ impl BenchConfig {
             seed: 0,
             reference_seed: 7919,
             mitsuba: true,
+            mitsuba_ladder: if quick {
+                vec![4, 16, 64, 256]
+            } else {
+                vec![4, 16, 64, 256, 1024]
+            },
             sequence: Some(sequence::SequenceConfig::preset(quick, reference_spp)),
             throughput_seconds: if quick { 0.25 } else { 1.0 },
             root,
@@ -224,6 +236,7 @@ impl BenchConfig {
             seed: self.seed,
             reference_seed: self.reference_seed,
             mitsuba: self.mitsuba,
+            mitsuba_ladder: self.mitsuba_ladder.clone(),
         }
     }
 }
@@ -446,6 +459,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         throughput: Vec::new(),
         findings: Findings::default(),
         readouts: Vec::new(),
+        time_to_error: Vec::new(),
         mitsuba: None,
         sequence: None,
         plots: Vec::new(),
@@ -486,7 +500,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         report
             .findings
             .notes
-            .push("Mitsuba curve skipped: --no-mitsuba".into());
+            .push("Mitsuba curves skipped: --no-mitsuba".into());
     }
     report.findings.notes.push(format!(
         "errors include the reference's own noise: at ladder spp n against a reference of {} spp the measured MSE is about (1 + n/{}) times the true one",

@@ -1,24 +1,31 @@
-//! The Mitsuba 3 curve: Mitsuba's `direct` integrator on helico's white-metal
-//! override (`tools/white_metals.py`: with F0 = 1 our Schlick Fresnel equals
-//! Mitsuba's `roughconductor` with `material: none`), timed by
-//! `tools/mitsuba_bench.py` at the same spp ladder for each variant that loads
-//! (`scalar_rgb`, `llvm_ad_rgb`) and each sampler (`multijitter`, the strong
-//! one, and `independent`). The bench renders our `mis` ladder and reference
-//! on the same white-metal shot, and every error (ours and Mitsuba's) is
-//! measured with [`fresco::metrics::compare`] against our reference. Pixels
+//! Mitsuba 3 on every bench shot: Mitsuba's `direct` integrator, timed by
+//! `tools/mitsuba_bench.py` over its own spp ladder for each variant that
+//! loads (`scalar_rgb`, `llvm_ad_rgb`) and each sampler (`multijitter`, the
+//! strong one, and `independent`), a warmed-up render per point.
+//!
+//! Both renderers must converge to the same image, so each shot is compared
+//! as `SHOT_mitsuba`, an override layer (`tools/white_metals.py
+//! --untextured`) that changes what Mitsuba cannot reproduce: metals become
+//! white (with F0 = 1 our Schlick Fresnel equals Mitsuba's `roughconductor`
+//! with `material: none`), and texture-driven diffuse colours become the
+//! texture's fallback colour (the export writes constant colours). Pixels
 //! whose camera ray hits a mirror (which `direct` does not follow) are masked
-//! out of every comparison of this stage, with a one-pixel border; helico has
-//! none.
+//! out, with a one-pixel border. On that variant the bench renders its own
+//! reference and every fresco mode's ladder, and every error (ours and
+//! Mitsuba's) is measured with [`fresco::metrics::compare`] against that
+//! reference on the same unmasked pixels. A shot that cannot be exported
+//! (a Phong material, a tinted dome) or overridden is skipped with a note.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
 
 use serde::{Deserialize, Serialize};
 
 use super::record::{BenchRun, Budget, Findings};
-use super::{median, mode_runs, reference_for, BenchConfig, BenchError};
+use super::{median, mode_runs, reference_for, BenchConfig, BenchError, ShotSpec};
 use crate::scene_export::{write_scene, MitsubaOptions};
+use clap::ValueEnum;
 use fresco::metrics::compare;
 use fresco::output::exr;
 use fresco::render::Mode;
@@ -74,13 +81,45 @@ pub struct Sanity {
     pub rmse: f64,
 }
 
+/// What `tools/white_metals.py` changed (its stdout).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Overrides {
+    /// Shaders whose metal colour became white.
+    #[serde(default)]
+    pub white_metals: Vec<String>,
+    /// Shaders whose texture-driven diffuse colour became the texture's fallback.
+    #[serde(default)]
+    pub untextured: Vec<String>,
+}
+
+/// The comparison on one bench shot.
 #[derive(Clone, Debug, Serialize)]
-pub struct MitsubaSummary {
+pub struct MitsubaShot {
+    /// The bench shot (`helico`).
     pub shot: String,
-    pub script: PathBuf,
+    /// The name its runs and reference carry (`helico_mitsuba`).
+    pub compared_as: String,
+    pub frame: i64,
+    pub overrides: Overrides,
+    /// Prims with a mirror material, whose pixels are masked.
+    pub mirror_prims: Vec<String>,
     pub masked_pixels: usize,
+    pub pixels: usize,
     pub variants: Vec<VariantResult>,
     pub sanity: Vec<Sanity>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct MitsubaSummary {
+    pub script: PathBuf,
+    /// Mitsuba's spp ladder.
+    pub ladder: Vec<u32>,
+    pub shots: Vec<MitsubaShot>,
+}
+
+/// The name a bench shot's Mitsuba comparison runs under.
+pub fn compared_name(shot: &str) -> String {
+    format!("{shot}_mitsuba")
 }
 
 /// Prims-hit mask: false where the camera ray hits one of `mirrors`, grown by one pixel.
@@ -111,68 +150,111 @@ fn note(findings: &mut Findings, text: String) {
     findings.notes.push(text);
 }
 
-/// Runs the Mitsuba stage, adding its runs and reference to `findings`, and
-/// returns its summary; a missing piece (no helico, no venv) becomes a note
-/// and no summary, not an error.
+/// The tools the stage runs.
+struct Tools {
+    mitsuba_python: PathBuf,
+    usd_python: PathBuf,
+    script: PathBuf,
+    white_metals: PathBuf,
+}
+
+/// Runs the Mitsuba stage on every shot, adding its runs and references to
+/// `findings`, and returns its summary; a missing tool (no venv) becomes a
+/// note and no summary, a shot that cannot be compared a note, not an error.
 pub fn stage(
     cfg: &BenchConfig,
     findings: &mut Findings,
 ) -> Result<Option<MitsubaSummary>, BenchError> {
-    let Some(helico) = cfg.shots.iter().find(|s| s.name == "helico") else {
-        note(
-            findings,
-            "Mitsuba curve skipped: it runs on helico, which is not in --shots".into(),
-        );
-        return Ok(None);
-    };
     let root = &cfg.root;
-    let mitsuba_python = root.join(".venv-mitsuba/bin/python");
-    let usd_python = root.join(".venv/bin/python");
-    let script = root.join("tools/mitsuba_bench.py");
-    let white_metals = root.join("tools/white_metals.py");
+    let tools = Tools {
+        mitsuba_python: root.join(".venv-mitsuba/bin/python"),
+        usd_python: root.join(".venv/bin/python"),
+        script: root.join("tools/mitsuba_bench.py"),
+        white_metals: root.join("tools/white_metals.py"),
+    };
     for (p, what) in [
         (
-            &mitsuba_python,
+            &tools.mitsuba_python,
             "the Mitsuba venv (make it with tools/mitsuba_check.sh)",
         ),
-        (&usd_python, "the usd-core venv (tools/bootstrap.sh)"),
-        (&script, "tools/mitsuba_bench.py"),
-        (&white_metals, "tools/white_metals.py"),
+        (&tools.usd_python, "the usd-core venv (tools/bootstrap.sh)"),
+        (&tools.script, "tools/mitsuba_bench.py"),
+        (&tools.white_metals, "tools/white_metals.py"),
     ] {
         if !p.exists() {
             note(
                 findings,
-                format!("Mitsuba curve skipped: {} is missing ({what})", p.display()),
+                format!(
+                    "Mitsuba curves skipped: {} is missing ({what})",
+                    p.display()
+                ),
             );
             return Ok(None);
         }
     }
-    let dir = cfg.out_dir.join("mitsuba");
-    std::fs::create_dir_all(&dir).map_err(|e| BenchError(format!("{}: {e}", dir.display())))?;
-    let name = "helico_white_metals";
-    let white = dir.join(format!("{name}.usda"));
-    eprintln!(
-        "bench: mitsuba: white-metal override of {}",
-        helico.path.display()
-    );
-    let status = Command::new(&usd_python)
-        .arg(&white_metals)
-        .arg(&helico.path)
-        .arg(&white)
-        .status()
-        .map_err(|e| BenchError(format!("{}: {e}", usd_python.display())))?;
-    if !status.success() {
-        return Err(BenchError(format!(
-            "tools/white_metals.py failed ({status})"
-        )));
+    let mut summary = MitsubaSummary {
+        script: tools.script.clone(),
+        ladder: cfg.mitsuba_ladder.clone(),
+        shots: Vec::new(),
+    };
+    for shot in &cfg.shots {
+        match compare_shot(cfg, &tools, shot, findings)? {
+            Ok(done) => summary.shots.push(done),
+            Err(why) => note(
+                findings,
+                format!("Mitsuba comparison of {} skipped: {why}", shot.name),
+            ),
+        }
     }
-    let scene = Scene::load(&white)?;
-    let frame = cfg.frames[0];
-    let reference = reference_for(cfg, &scene, name, frame)?;
-    findings.references.push(reference.info.clone());
+    Ok(Some(summary))
+}
 
+/// Writes the override layer of `shot` to `out` and says what it changed.
+fn write_override(tools: &Tools, shot: &Path, out: &Path) -> Result<Overrides, String> {
+    let output = Command::new(&tools.usd_python)
+        .arg(&tools.white_metals)
+        .arg(shot)
+        .arg(out)
+        .arg("--untextured")
+        .stderr(Stdio::inherit())
+        .output()
+        .map_err(|e| format!("{}: {e}", tools.usd_python.display()))?;
+    if !output.status.success() {
+        return Err(format!("tools/white_metals.py failed ({})", output.status));
+    }
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let last = stdout.lines().last().unwrap_or_default();
+    serde_json::from_str(last)
+        .map_err(|e| format!("tools/white_metals.py printed no summary ({e}): {last}"))
+}
+
+/// The comparison on one shot: `Ok(Err(why))` when the shot cannot be
+/// compared (the report says why), `Err` when the bench itself fails.
+fn compare_shot(
+    cfg: &BenchConfig,
+    tools: &Tools,
+    shot: &ShotSpec,
+    findings: &mut Findings,
+) -> Result<Result<MitsubaShot, String>, BenchError> {
+    let name = compared_name(&shot.name);
+    let dir = cfg.out_dir.join("mitsuba").join(&shot.name);
+    std::fs::create_dir_all(&dir).map_err(|e| BenchError(format!("{}: {e}", dir.display())))?;
+    let layer = dir.join(format!("{name}.usda"));
+    eprintln!(
+        "bench: mitsuba: {}: override layer (white metals, no textures)",
+        shot.name
+    );
+    let overrides = match write_override(tools, &shot.path, &layer) {
+        Ok(o) => o,
+        Err(why) => return Ok(Err(why)),
+    };
+    let scene = match Scene::load(&layer) {
+        Ok(s) => s,
+        Err(e) => return Ok(Err(format!("the override layer does not load: {e}"))),
+    };
+    let frame = cfg.frames[0];
     let (w, h) = (cfg.width, cfg.height);
-    let max_spp = *cfg.ladder.iter().max().unwrap_or(&1);
+    let max_spp = cfg.mitsuba_ladder.iter().copied().max().unwrap_or(1);
     let mut scenes = Vec::new();
     let mut mirrors = Vec::new();
     for sampler in SAMPLERS {
@@ -182,45 +264,62 @@ pub fn stage(
             spp: max_spp,
             sampler: sampler.to_string(),
         };
-        let export = write_scene(&scene, frame, &dir.join(format!("scene_{sampler}")), &opts)?;
-        mirrors = export.mirror_prims.clone();
-        scenes.push((sampler, export.xml));
+        match write_scene(&scene, frame, &dir.join(format!("scene_{sampler}")), &opts) {
+            Ok(export) => {
+                mirrors = export.mirror_prims.clone();
+                scenes.push((sampler, export.xml));
+            }
+            Err(e) => return Ok(Err(format!("no Mitsuba 3 export: {e}"))),
+        }
     }
+    let reference = reference_for(cfg, &scene, &name, frame)?;
+    findings.references.push(reference.info.clone());
     let mask = (!mirrors.is_empty()).then(|| mirror_mask(&reference.object_id, w, h, &mirrors));
     let masked_pixels = mask
         .as_ref()
         .map_or(0, |m| m.iter().filter(|k| !**k).count());
 
-    // our side on the same shot: mis only
+    // fresco on the same variant of the shot, every mode, same mask
     let ours = mode_runs(
         cfg,
         &scene,
-        name,
+        &name,
         frame,
         &reference,
         mask.as_deref(),
-        &[Mode::Mis],
+        Mode::value_variants(),
     )?;
     findings.runs.extend(ours);
 
+    let mut done = MitsubaShot {
+        shot: shot.name.clone(),
+        compared_as: name.clone(),
+        frame,
+        overrides,
+        mirror_prims: mirrors
+            .iter()
+            .map(|&id| scene.prims[id].path.clone())
+            .collect(),
+        masked_pixels,
+        pixels: w * h,
+        variants: Vec::new(),
+        sanity: Vec::new(),
+    };
     let runs_dir = dir.join("runs");
     let ladder = cfg
-        .ladder
+        .mitsuba_ladder
         .iter()
         .map(|n| n.to_string())
         .collect::<Vec<_>>()
         .join(",");
-    let mut summary = MitsubaSummary {
-        shot: name.to_string(),
-        script: script.clone(),
-        masked_pixels,
-        variants: Vec::new(),
-        sanity: Vec::new(),
-    };
     for variant in VARIANTS {
-        eprintln!("bench: mitsuba: {variant}: running {}", script.display());
-        let mut cmd = Command::new(&mitsuba_python);
-        cmd.arg(&script)
+        eprintln!(
+            "bench: mitsuba: {}: {variant}: running {}",
+            shot.name,
+            tools.script.display()
+        );
+        let mut cmd = Command::new(&tools.mitsuba_python);
+        cmd.arg(&tools.script)
             .arg("--variant")
             .arg(variant)
             .arg("--spp")
@@ -256,9 +355,18 @@ pub fn stage(
                 warmup_seconds_total: 0.0,
                 runs: Vec::new(),
             },
-            (Err(e), None) => return Err(BenchError(format!("{}: {e}", mitsuba_python.display()))),
+            (Err(e), None) => {
+                return Err(BenchError(format!(
+                    "{}: {e}",
+                    tools.mitsuba_python.display()
+                )))
+            }
         };
-        eprintln!("bench: mitsuba: {variant}: {}", status_string(&result));
+        eprintln!(
+            "bench: mitsuba: {}: {variant}: {}",
+            shot.name,
+            status_string(&result)
+        );
         let mut top: BTreeMap<String, (u32, f64, f64)> = BTreeMap::new();
         for run in &result.runs {
             let channels = exr::read_channels(&run.exr)?;
@@ -277,7 +385,7 @@ pub fn stage(
                 *entry = (run.spp, error.mean_relative_difference, error.rmse);
             }
             findings.runs.push(BenchRun {
-                shot: name.to_string(),
+                shot: name.clone(),
                 frame,
                 width: w,
                 height: h,
@@ -300,7 +408,7 @@ pub fn stage(
             });
         }
         for (sampler, (spp, mrd, rmse)) in top {
-            summary.sanity.push(Sanity {
+            done.sanity.push(Sanity {
                 variant: variant.to_string(),
                 sampler,
                 spp,
@@ -310,9 +418,9 @@ pub fn stage(
         }
         result.warmup_seconds_total = result.runs.iter().filter_map(|r| r.warmup_seconds).sum();
         result.runs.clear();
-        summary.variants.push(result);
+        done.variants.push(result);
     }
-    Ok(Some(summary))
+    Ok(Ok(done))
 }
 
 fn status_string(r: &VariantResult) -> String {

@@ -19,6 +19,8 @@ pub enum Readout {
     AtMost(f64),
     /// The true value is more than this (the target lies past the curve's last point).
     MoreThan(f64),
+    /// The true value is at least this (a ratio whose denominator is an upper bound).
+    AtLeast(f64),
     /// The curve has no usable points (empty, or non-positive values).
     Unknown,
 }
@@ -31,14 +33,53 @@ impl Readout {
         }
     }
 
-    /// Formats with `fmt` for the number: `1.23`, `<= 1.23`, `> 1.23`, `n/a`.
+    /// Formats with `fmt` for the number: `1.23`, `<= 1.23`, `> 1.23`, `>= 1.23`, `n/a`.
     pub fn display(&self, fmt: impl Fn(f64) -> String) -> String {
         match *self {
             Readout::Exact(v) => fmt(v),
             Readout::AtMost(v) => format!("<= {}", fmt(v)),
             Readout::MoreThan(v) => format!("> {}", fmt(v)),
+            Readout::AtLeast(v) => format!(">= {}", fmt(v)),
             Readout::Unknown => "n/a".into(),
         }
+    }
+
+    /// The interval of positive values the read-out allows: (lower bound and
+    /// whether it is strict, upper bound).
+    fn bounds(&self) -> Option<(Option<(f64, bool)>, Option<f64>)> {
+        match *self {
+            Readout::Exact(v) => Some((Some((v, false)), Some(v))),
+            Readout::AtMost(v) => Some((None, Some(v))),
+            Readout::MoreThan(v) => Some((Some((v, true)), None)),
+            Readout::AtLeast(v) => Some((Some((v, false)), None)),
+            Readout::Unknown => None,
+        }
+    }
+}
+
+/// `a / b` of two positive read-outs, as tight as their bounds allow: exact
+/// over exact is exact; a bound over an exact value (or an exact value over
+/// a bound the other way) is a bound; two bounds that pull the same way say
+/// nothing. An upper bound is reported as `<=` even where it is strict.
+pub fn ratio(a: Readout, b: Readout) -> Readout {
+    let (Some((a_lo, a_hi)), Some((b_lo, b_hi))) = (a.bounds(), b.bounds()) else {
+        return Readout::Unknown;
+    };
+    // lower bound of a/b: a's lower over b's upper; upper: a's upper over b's lower
+    let lo = match (a_lo, b_hi) {
+        (Some((x, strict)), Some(y)) if y > 0.0 => Some((x / y, strict)),
+        _ => None,
+    };
+    let hi = match (a_hi, b_lo) {
+        (Some(x), Some((y, _))) if y > 0.0 => Some(x / y),
+        _ => None,
+    };
+    match (lo, hi) {
+        (Some((l, false)), Some(h)) if l == h => Readout::Exact(l),
+        (Some((l, true)), _) => Readout::MoreThan(l),
+        (Some((l, false)), _) => Readout::AtLeast(l),
+        (None, Some(h)) => Readout::AtMost(h),
+        (None, None) => Readout::Unknown,
     }
 }
 
@@ -189,11 +230,31 @@ mod tests {
     }
 
     #[test]
+    fn ratios_of_bounds_keep_their_direction() {
+        use Readout::*;
+        assert_eq!(ratio(Exact(1.0), Exact(4.0)), Exact(0.25));
+        // a faster than some bound, b exact: a/b below that bound's ratio
+        assert_eq!(ratio(AtMost(1.0), Exact(4.0)), AtMost(0.25));
+        assert_eq!(ratio(MoreThan(8.0), Exact(4.0)), MoreThan(2.0));
+        // b reached before its first point: b at most 2, so a/b at least a/2
+        assert_eq!(ratio(Exact(1.0), AtMost(2.0)), AtLeast(0.5));
+        assert_eq!(ratio(Exact(1.0), MoreThan(2.0)), AtMost(0.5));
+        assert_eq!(ratio(MoreThan(3.0), AtMost(2.0)), MoreThan(1.5));
+        assert_eq!(ratio(AtMost(3.0), MoreThan(2.0)), AtMost(1.5));
+        // both bounds the same way: nothing follows
+        assert_eq!(ratio(MoreThan(3.0), MoreThan(2.0)), Unknown);
+        assert_eq!(ratio(AtMost(3.0), AtMost(2.0)), Unknown);
+        assert_eq!(ratio(Unknown, Exact(1.0)), Unknown);
+        assert_eq!(ratio(Exact(1.0), Unknown), Unknown);
+    }
+
+    #[test]
     fn display_of_bounds() {
         let f = |v: f64| format!("{v:.1}");
         assert_eq!(Readout::Exact(1.25).display(f), "1.2");
         assert_eq!(Readout::AtMost(2.0).display(f), "<= 2.0");
         assert_eq!(Readout::MoreThan(2.0).display(f), "> 2.0");
+        assert_eq!(Readout::AtLeast(2.0).display(f), ">= 2.0");
         assert_eq!(Readout::Unknown.display(f), "n/a");
     }
 }

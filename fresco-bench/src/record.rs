@@ -45,7 +45,7 @@ impl Budget {
 /// One render of one frame, timed over repeats, compared to the reference.
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchRun {
-    /// Shot name (`helico`, or `helico_white_metals` for the Mitsuba comparison).
+    /// Shot name (`helico`, or `helico_mitsuba` for its Mitsuba comparison).
     pub shot: String,
     pub frame: i64,
     pub width: usize,

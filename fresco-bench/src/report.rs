@@ -13,6 +13,7 @@ use super::plot;
 use super::readout::{error_at_time, time_to_reach, Readout};
 use super::record::{curves, BenchRun, Budget, Findings, ThroughputRun};
 use super::sequence::SequenceReport;
+use super::time_to_error::{self, TimeToErrorRow, TARGET_RATIO, THRESHOLDS};
 use super::BenchError;
 
 /// The parameters of a bench run, as reported.
@@ -30,6 +31,7 @@ pub struct ConfigSummary {
     pub seed: u32,
     pub reference_seed: u32,
     pub mitsuba: bool,
+    pub mitsuba_ladder: Vec<u32>,
 }
 
 /// Equal-error and equal-time read-outs of one curve against the target
@@ -66,6 +68,8 @@ pub struct Report {
     #[serde(flatten)]
     pub findings: Findings,
     pub readouts: Vec<ReadoutRow>,
+    /// Seconds to error thresholds, fresco against Mitsuba 3, per shot.
+    pub time_to_error: Vec<TimeToErrorRow>,
     pub mitsuba: Option<MitsubaSummary>,
     /// The frame sequences (`None`: stage skipped).
     pub sequence: Option<SequenceReport>,
@@ -118,6 +122,18 @@ impl Report {
     pub fn derive(&mut self, dir: &Path) -> Result<(), BenchError> {
         self.readouts.clear();
         self.plots.clear();
+        self.time_to_error.clear();
+        if let Some(m) = &self.mitsuba {
+            for s in &m.shots {
+                self.time_to_error.extend(time_to_error::rows(
+                    &self.findings.runs,
+                    &s.shot,
+                    &s.compared_as,
+                    s.frame,
+                    self.config.reference_spp,
+                ));
+            }
+        }
         let multi_frame = self.config.frames.len() > 1;
         for (shot, frame) in shot_frames(&self.findings.runs) {
             let runs: Vec<&BenchRun> = self
@@ -394,78 +410,7 @@ impl Report {
         }
 
         if let Some(m) = &self.mitsuba {
-            md += "## Mitsuba 3\n\n";
-            md += &format!(
-                "`direct` integrator on `{}` (white metals: Mitsuba's `roughconductor` with `material: none` equals our Schlick Fresnel only for F0 = 1), errors against our reference of that shot{}.\n\n",
-                m.shot,
-                if m.masked_pixels > 0 {
-                    format!(", {} mirror pixels masked", m.masked_pixels)
-                } else {
-                    String::new()
-                }
-            );
-            let rows: Vec<Vec<String>> = m
-                .variants
-                .iter()
-                .map(|v| {
-                    let mut firsts = v
-                        .scenes
-                        .iter()
-                        .map(|(s, t)| {
-                            format!(
-                                "{s}: load {} s, first render {} s",
-                                sig(t.load_seconds, 3),
-                                sig(t.first_render_seconds, 3)
-                            )
-                        })
-                        .collect::<Vec<_>>()
-                        .join("; ");
-                    if v.warmup_seconds_total > 0.0 {
-                        firsts += &format!(
-                            "; untimed per-spp warm-ups {} s in all",
-                            sig(v.warmup_seconds_total, 3)
-                        );
-                    }
-                    vec![
-                        v.variant.clone(),
-                        if v.available {
-                            "yes".into()
-                        } else {
-                            "no".into()
-                        },
-                        v.threads.map_or("-".into(), |t| t.to_string()),
-                        if firsts.is_empty() {
-                            "-".into()
-                        } else {
-                            firsts
-                        },
-                        v.error.clone().unwrap_or_default(),
-                    ]
-                })
-                .collect();
-            md += &md_table(
-                &[
-                    "variant",
-                    "ran",
-                    "threads",
-                    "load, first (untimed, JIT) render",
-                    "error",
-                ],
-                &[L, L, R, L, L],
-                &rows,
-            );
-            md += "\n";
-            for s in &m.sanity {
-                md += &format!(
-                    "- sanity: Mitsuba {} {} at {} spp vs our reference: mean relative difference {:+.3}%, RMSE {}\n",
-                    s.variant,
-                    s.sampler,
-                    s.spp,
-                    100.0 * s.mean_relative_difference,
-                    sig(s.rmse, 4)
-                );
-            }
-            md += "\n";
+            md += &self.mitsuba_markdown(m);
         }
 
         if !self.plots.is_empty() {
@@ -482,6 +427,155 @@ impl Report {
             }
             md += "\n";
         }
+        md
+    }
+}
+
+impl Report {
+    /// The Mitsuba 3 section: what each shot's comparison changed and
+    /// masked, the seconds to each error threshold, and how each variant ran.
+    fn mitsuba_markdown(&self, m: &MitsubaSummary) -> String {
+        use Align::{Left as L, Right as R};
+        let mut md = String::from("## Mitsuba 3\n\n");
+        md += &format!(
+            "`direct` integrator (one emitter and one BSDF sample, like our `mis`), spp ladder {}, each point a warmed-up render. Each shot is compared as `SHOT_mitsuba`, the variant both renderers shade alike: metals white (Mitsuba's `roughconductor` with `material: none` equals our Schlick Fresnel only for F0 = 1), texture-driven diffuse colours replaced by the texture's fallback colour (the export writes constant colours), and pixels whose camera ray hits a mirror (which `direct` does not follow) masked with a one-pixel border. Both renderers' errors are against the bench's reference of that variant (`mis` at {} spp), on the same unmasked pixels; fresco's runs of it are the `SHOT_mitsuba` sections above.\n\n",
+            m.ladder.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(","),
+            self.config.reference_spp,
+        );
+        let list = |v: &[String]| {
+            if v.is_empty() {
+                "none".to_string()
+            } else {
+                v.iter()
+                    .map(|s| format!("`{s}`"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            }
+        };
+        let rows: Vec<Vec<String>> = m
+            .shots
+            .iter()
+            .map(|s| {
+                vec![
+                    s.shot.clone(),
+                    s.compared_as.clone(),
+                    list(&s.overrides.white_metals),
+                    list(&s.overrides.untextured),
+                    list(&s.mirror_prims),
+                    format!(
+                        "{} of {} ({:.1}%)",
+                        s.masked_pixels,
+                        s.pixels,
+                        100.0 * s.masked_pixels as f64 / s.pixels.max(1) as f64
+                    ),
+                ]
+            })
+            .collect();
+        md += &md_table(
+            &[
+                "shot",
+                "compared as",
+                "metals made white",
+                "textures replaced by their fallback",
+                "mirror prims",
+                "masked pixels",
+            ],
+            &[L, L, L, L, L, R],
+            &rows,
+        );
+        md += "\n";
+
+        if !self.time_to_error.is_empty() {
+            md += "### Seconds to an error threshold\n\n";
+            let thresholds = THRESHOLDS
+                .iter()
+                .map(|t| {
+                    format!(
+                        "{} {}",
+                        t.metric,
+                        t.values.map(|v| v.to_string()).join(" and ")
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ");
+            let mitsuba_curve = self
+                .time_to_error
+                .iter()
+                .find_map(|r| r.mitsuba_curve.clone())
+                .unwrap_or_else(|| "no Mitsuba curve".into());
+            md += &format!(
+                "Seconds per frame each curve needs to reach the threshold ({thresholds}; relMSE, a squared error, moves by 4x where RMSE moves by 2x), read off its ladder by log-log interpolation (first downward crossing), and fresco's seconds over Mitsuba's (`{mitsuba_curve}`); the project's target is {TARGET_RATIO}x. `<= t`: the curve's cheapest point is already below the threshold; `> t`: its dearest point is not; a ratio of such a bound is a bound (`n/a` when both bounds point the same way). \"reference's own\" estimates the reference's own error in the metric from the dearest `mis` run (errors ~ spp^-1/2): thresholds near or below it cannot be reached against this reference by either renderer. `cached` on a single frame starts with an empty cache.\n\n"
+            );
+            md += &time_to_error::markdown(&self.time_to_error);
+        }
+
+        md += "### Variants\n\n";
+        let mut rows = Vec::new();
+        for s in &m.shots {
+            for v in &s.variants {
+                let mut firsts = v
+                    .scenes
+                    .iter()
+                    .map(|(sampler, t)| {
+                        format!(
+                            "{sampler}: load {} s, first render {} s",
+                            sig(t.load_seconds, 3),
+                            sig(t.first_render_seconds, 3)
+                        )
+                    })
+                    .collect::<Vec<_>>()
+                    .join("; ");
+                if v.warmup_seconds_total > 0.0 {
+                    firsts += &format!(
+                        "; untimed per-spp warm-ups {} s in all",
+                        sig(v.warmup_seconds_total, 3)
+                    );
+                }
+                rows.push(vec![
+                    s.shot.clone(),
+                    v.variant.clone(),
+                    if v.available {
+                        "yes".into()
+                    } else {
+                        "no".into()
+                    },
+                    v.threads.map_or("-".into(), |t| t.to_string()),
+                    if firsts.is_empty() {
+                        "-".into()
+                    } else {
+                        firsts
+                    },
+                    v.error.clone().unwrap_or_default(),
+                ]);
+            }
+        }
+        md += &md_table(
+            &[
+                "shot",
+                "variant",
+                "ran",
+                "threads",
+                "load, first (untimed, JIT) render",
+                "error",
+            ],
+            &[L, L, L, R, L, L],
+            &rows,
+        );
+        md += "\n";
+        for s in &m.shots {
+            for c in &s.sanity {
+                md += &format!(
+                    "- sanity, {}: Mitsuba {} {} at {} spp vs our reference: mean relative difference {:+.3}%, RMSE {}\n",
+                    s.shot,
+                    c.variant,
+                    c.sampler,
+                    c.spp,
+                    100.0 * c.mean_relative_difference,
+                    sig(c.rmse, 4)
+                );
+            }
+        }
+        md += "\n";
         md
     }
 }
@@ -536,6 +630,7 @@ mod tests {
                 seed: 0,
                 reference_seed: 7919,
                 mitsuba: false,
+                mitsuba_ladder: vec![4, 16],
             },
             wall_seconds: 1.0,
             throughput: Vec::new(),
@@ -544,6 +639,7 @@ mod tests {
                 ..Findings::default()
             },
             readouts: Vec::new(),
+            time_to_error: Vec::new(),
             mitsuba: None,
             sequence: None,
             plots: Vec::new(),

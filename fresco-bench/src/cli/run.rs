@@ -43,9 +43,12 @@ pub struct BenchArgs {
     /// Reference spp (default 4096; --quick 512).
     #[arg(long)]
     pub ref_spp: Option<u32>,
-    /// Leave out the Mitsuba 3 curve.
+    /// Leave out the Mitsuba 3 curves.
     #[arg(long)]
     pub no_mitsuba: bool,
+    /// Mitsuba 3's spp ladder, comma-separated (default 4,16,64,256,1024; --quick 4,16,64,256).
+    #[arg(long)]
+    pub mitsuba_spp: Option<String>,
     /// Frames of the sequence stage, rendered in order by one renderer per
     /// run, e.g. `1-24` (default 1-24; --quick 1-8).
     #[arg(long)]
@@ -100,6 +103,9 @@ fn config(args: &BenchArgs) -> Result<BenchConfig, String> {
         cfg.reference_spp = r;
     }
     cfg.mitsuba = !args.no_mitsuba;
+    if let Some(list) = &args.mitsuba_spp {
+        cfg.mitsuba_ladder = parse_spp_list(list)?;
+    }
     cfg.sequence = if args.no_sequence {
         None
     } else {
@@ -107,6 +113,26 @@ fn config(args: &BenchArgs) -> Result<BenchConfig, String> {
     };
     cfg.command = std::env::args().collect::<Vec<_>>().join(" ");
     Ok(cfg)
+}
+
+/// `4,16,64`: positive, ascending, no repeats.
+fn parse_spp_list(list: &str) -> Result<Vec<u32>, String> {
+    let mut out: Vec<u32> = Vec::new();
+    for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let n: u32 = item
+            .parse()
+            .ok()
+            .filter(|&n| n > 0)
+            .ok_or_else(|| format!("--mitsuba-spp: '{item}' is not a positive integer"))?;
+        if out.last().is_some_and(|&last| n <= last) {
+            return Err("--mitsuba-spp: the ladder must be ascending".into());
+        }
+        out.push(n);
+    }
+    if out.is_empty() {
+        return Err("--mitsuba-spp: no spp given".into());
+    }
+    Ok(out)
 }
 
 /// The sequence stage's preset for the (already parsed) stills' settings,
