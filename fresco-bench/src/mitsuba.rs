@@ -115,6 +115,14 @@ pub struct MitsubaSummary {
     /// Mitsuba's spp ladder.
     pub ladder: Vec<u32>,
     pub shots: Vec<MitsubaShot>,
+    /// Shots that could not be compared, and why.
+    pub skipped: Vec<SkippedShot>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct SkippedShot {
+    pub shot: String,
+    pub reason: String,
 }
 
 /// The name a bench shot's Mitsuba comparison runs under.
@@ -196,14 +204,21 @@ pub fn stage(
         script: tools.script.clone(),
         ladder: cfg.mitsuba_ladder.clone(),
         shots: Vec::new(),
+        skipped: Vec::new(),
     };
     for shot in &cfg.shots {
         match compare_shot(cfg, &tools, shot, findings)? {
             Ok(done) => summary.shots.push(done),
-            Err(why) => note(
-                findings,
-                format!("Mitsuba comparison of {} skipped: {why}", shot.name),
-            ),
+            Err(reason) => {
+                note(
+                    findings,
+                    format!("Mitsuba comparison of {} skipped: {reason}", shot.name),
+                );
+                summary.skipped.push(SkippedShot {
+                    shot: shot.name.clone(),
+                    reason,
+                });
+            }
         }
     }
     Ok(Some(summary))

@@ -452,6 +452,15 @@ impl Report {
                     .join(", ")
             }
         };
+        for s in &m.skipped {
+            md += &format!("- not compared: {}: {}\n", s.shot, s.reason);
+        }
+        if !m.skipped.is_empty() {
+            md += "\n";
+        }
+        if m.shots.is_empty() {
+            return md;
+        }
         let rows: Vec<Vec<String>> = m
             .shots
             .iter()
@@ -682,6 +691,83 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("### mis\n\n| spp | seconds |"), "{md}");
+    }
+
+    #[test]
+    fn mitsuba_section_reads_every_compared_shot() {
+        use crate::mitsuba::{MitsubaShot, MitsubaSummary, Overrides, SkippedShot};
+        let mitsuba = |spp: u32, seconds: f64, rmse: f64| BenchRun {
+            renderer: "mitsuba".into(),
+            mode: "direct".into(),
+            variant: Some("llvm_ad_rgb".into()),
+            sampler: Some("multijitter".into()),
+            ..run("direct", Budget::Spp(spp), seconds, rmse)
+        };
+        let mut runs = vec![
+            run("mis", Budget::Spp(16), 1.0, 0.04),
+            run("mis", Budget::Spp(64), 4.0, 0.02),
+            run("cached", Budget::NMax(32), 0.5, 0.03),
+            run("cached", Budget::NMax(128), 2.0, 0.015),
+            mitsuba(16, 0.25, 0.04),
+            mitsuba(64, 1.0, 0.02),
+            mitsuba(256, 4.0, 0.01),
+        ];
+        for r in &mut runs {
+            r.shot = "s_mitsuba".into();
+        }
+        let mut r = report(runs);
+        r.mitsuba = Some(MitsubaSummary {
+            script: "tools/mitsuba_bench.py".into(),
+            ladder: vec![16, 64, 256],
+            shots: vec![MitsubaShot {
+                shot: "s".into(),
+                compared_as: "s_mitsuba".into(),
+                frame: 1,
+                overrides: Overrides {
+                    white_metals: vec!["/Looks/Metal/Shader".into()],
+                    untextured: Vec::new(),
+                },
+                mirror_prims: vec!["/World/Ball".into()],
+                masked_pixels: 2,
+                pixels: 8,
+                variants: Vec::new(),
+                sanity: Vec::new(),
+            }],
+            skipped: vec![SkippedShot {
+                shot: "t".into(),
+                reason: "no Mitsuba 3 export: a tinted dome".into(),
+            }],
+        });
+        let dir = tempfile::tempdir().unwrap();
+        r.derive(dir.path()).unwrap();
+        // 3 metrics x 2 thresholds x 2 fresco curves
+        assert_eq!(r.time_to_error.len(), 12);
+        let mis = r
+            .time_to_error
+            .iter()
+            .find(|x| x.metric == "RMSE" && x.threshold == 0.02 && x.curve == "mis")
+            .unwrap();
+        assert_eq!(mis.seconds, Readout::Exact(4.0));
+        assert_eq!(mis.mitsuba_seconds, Readout::Exact(1.0));
+        assert_eq!(mis.ratio, Readout::Exact(4.0));
+        let md = r.markdown(dir.path());
+        assert!(
+            md.contains("| s    | s_mitsuba   | `/Looks/Metal/Shader` | none"),
+            "{md}"
+        );
+        assert!(md.contains("| `/World/Ball` | 2 of 8 (25.0%) |"), "{md}");
+        assert!(
+            md.contains("- not compared: t: no Mitsuba 3 export: a tinted dome\n"),
+            "{md}"
+        );
+        assert!(md.contains("### Seconds to an error threshold"), "{md}");
+        assert!(md.contains("`mitsuba llvm_ad_rgb multijitter`"), "{md}");
+        // the ratio column of mis at RMSE 0.02 and 0.01 (Mitsuba at 1 and 4 s)
+        let line = md
+            .lines()
+            .find(|l| l.starts_with("| s ") && l.contains(" 0.01 |"))
+            .unwrap_or_else(|| panic!("{md}"));
+        assert!(line.contains("| > 4.00 |"), "{line}");
     }
 
     #[test]

@@ -177,3 +177,17 @@ pub fn run(args: BenchArgs) -> ExitCode {
         Err(e) => fail(format!("bench: {e}")),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::parse_spp_list;
+
+    #[test]
+    fn mitsuba_ladders() {
+        assert_eq!(parse_spp_list("4,16, 64").unwrap(), vec![4, 16, 64]);
+        assert!(parse_spp_list("").is_err());
+        assert!(parse_spp_list("0,4").is_err());
+        assert!(parse_spp_list("16,4").is_err());
+        assert!(parse_spp_list("4,x").is_err());
+    }
+}
