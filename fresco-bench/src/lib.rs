@@ -314,12 +314,15 @@ pub fn reference_at(
     Ok(r)
 }
 
-/// One timed run: `cfg.repeats` renders of `frame`, each with a fresh renderer.
+/// One timed run: `cfg.repeats` renders of `frame`, each with a fresh
+/// renderer, which first renders `after_frame` untimed when given.
+#[allow(clippy::too_many_arguments)]
 fn render_run(
     cfg: &BenchConfig,
     scene: &Scene,
     name: &str,
     frame: i64,
+    after_frame: Option<i64>,
     params: RenderParams,
     budget: Budget,
     reference: &cache::Reference,
@@ -331,6 +334,9 @@ fn render_run(
     let mut first = None;
     for _ in 0..cfg.repeats.max(1) {
         let mut renderer = Renderer::new(scene, params.clone())?;
+        if let Some(before) = after_frame {
+            renderer.render(before)?;
+        }
         let rendered = renderer.render(frame)?;
         seconds.push(rendered.stats.seconds.render);
         totals.push(rendered.stats.seconds.total);
@@ -360,12 +366,14 @@ fn render_run(
         seconds_repeats: seconds,
         seconds_total: Some(median(&totals)),
         rays: Some(rendered.stats.rays_total),
+        after_frame,
         error,
         image: Some(image),
         stats: serde_json::to_value(&rendered.stats).ok(),
     };
     eprintln!(
-        "bench: {name} frame {frame}: {mode} {}: {} s, {} rays, RMSE {}, display RMSE {}, relMSE {}",
+        "bench: {name} frame {frame}{}: {mode} {}: {} s, {} rays, RMSE {}, display RMSE {}, relMSE {}",
+        after_frame.map_or(String::new(), |f| format!(" (after frame {f})")),
         budget.label(),
         format::sig(run.seconds, 4),
         format::fmt_count(rendered.stats.rays_total),
@@ -400,12 +408,16 @@ pub fn run_params(cfg: &BenchConfig, mode: Mode, budget: Budget) -> RenderParams
 }
 
 /// The runs of every mode in `modes` on one frame: `mis` over the spp
-/// ladder, any other mode once at its defaults.
+/// ladder, the sparse modes over their quality. With `cache_after`,
+/// `cached` renders that frame first (untimed), so that the frame timed
+/// starts from a warm cache.
+#[allow(clippy::too_many_arguments)]
 pub fn mode_runs(
     cfg: &BenchConfig,
     scene: &Scene,
     name: &str,
     frame: i64,
+    cache_after: Option<i64>,
     reference: &cache::Reference,
     mask: Option<&[bool]>,
     modes: &[Mode],
@@ -425,8 +437,9 @@ pub fn mode_runs(
         };
         for budget in budgets {
             let params = run_params(cfg, mode, budget);
+            let after = cache_after.filter(|_| mode == Mode::Cached);
             out.push(render_run(
-                cfg, scene, name, frame, params, budget, reference, mask,
+                cfg, scene, name, frame, after, params, budget, reference, mask,
             )?);
         }
     }
@@ -481,7 +494,9 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
                     cfg.throughput_seconds,
                 )?);
             }
-            let runs = mode_runs(cfg, &scene, &shot.name, frame, &reference, None, modes)?;
+            let runs = mode_runs(
+                cfg, &scene, &shot.name, frame, None, &reference, None, modes,
+            )?;
             report.findings.runs.extend(runs);
         }
     }

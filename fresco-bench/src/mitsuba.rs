@@ -13,7 +13,9 @@
 //! out, with a one-pixel border. On that variant the bench renders its own
 //! reference and every fresco mode's ladder, and every error (ours and
 //! Mitsuba's) is measured with [`fresco::metrics::compare`] against that
-//! reference on the same unmasked pixels. A shot that cannot be exported
+//! reference on the same unmasked pixels. The frame compared has a frame
+//! before it, which `cached` renders untimed first so that the frame timed
+//! starts from a warm cache, as it does in a shot. A shot that cannot be exported
 //! (a Phong material, a tinted dome) or overridden is skipped with a note.
 
 use std::collections::BTreeMap;
@@ -100,6 +102,9 @@ pub struct MitsubaShot {
     /// The name its runs and reference carry (`helico_mitsuba`).
     pub compared_as: String,
     pub frame: i64,
+    /// The frame `cached` renders (untimed) before `frame`, so that its
+    /// cache is warm as in a shot (`None`: a one-frame shot, cold cache).
+    pub cache_after: Option<i64>,
     pub overrides: Overrides,
     /// Prims with a mirror material, whose pixels are masked.
     pub mirror_prims: Vec<String>,
@@ -224,6 +229,18 @@ pub fn stage(
     Ok(Some(summary))
 }
 
+/// The frame to compare, and the frame `cached` renders before it: the
+/// bench's first still frame when the shot has a frame before it, else the
+/// next one (a one-frame shot: that frame, with a cold cache).
+pub fn compared_frame(still: i64, (first, last): (i64, i64)) -> (i64, Option<i64>) {
+    let frame = if still > first {
+        still
+    } else {
+        (first + 1).min(last.max(first))
+    };
+    (frame, (frame > first).then_some(frame - 1))
+}
+
 /// Writes the override layer of `shot` to `out` and says what it changed.
 fn write_override(tools: &Tools, shot: &Path, out: &Path) -> Result<Overrides, String> {
     let output = Command::new(&tools.usd_python)
@@ -267,7 +284,7 @@ fn compare_shot(
         Ok(s) => s,
         Err(e) => return Ok(Err(format!("the override layer does not load: {e}"))),
     };
-    let frame = cfg.frames[0];
+    let (frame, cache_after) = compared_frame(cfg.frames[0], scene.frame_range());
     let (w, h) = (cfg.width, cfg.height);
     let max_spp = cfg.mitsuba_ladder.iter().copied().max().unwrap_or(1);
     let mut scenes = Vec::new();
@@ -300,6 +317,7 @@ fn compare_shot(
         &scene,
         &name,
         frame,
+        cache_after,
         &reference,
         mask.as_deref(),
         Mode::value_variants(),
@@ -310,6 +328,7 @@ fn compare_shot(
         shot: shot.name.clone(),
         compared_as: name.clone(),
         frame,
+        cache_after,
         overrides,
         mirror_prims: mirrors
             .iter()
@@ -414,6 +433,7 @@ fn compare_shot(
                 seconds_repeats: run.seconds.clone(),
                 seconds_total: None,
                 rays: None,
+                after_frame: None,
                 error,
                 image: Some(run.exr.clone()),
                 stats: Some(serde_json::json!({
@@ -454,6 +474,15 @@ fn status_string(r: &VariantResult) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn compared_frame_has_a_frame_before_it() {
+        assert_eq!(compared_frame(1, (1, 24)), (2, Some(1)));
+        assert_eq!(compared_frame(12, (1, 24)), (12, Some(11)));
+        assert_eq!(compared_frame(1, (1, 1)), (1, None));
+        // a still frame before the shot's range: its second frame
+        assert_eq!(compared_frame(0, (1, 24)), (2, Some(1)));
+    }
 
     #[test]
     fn mirror_mask_grows_by_one_pixel() {

@@ -70,6 +70,9 @@ pub struct BenchRun {
     pub seconds_total: Option<f64>,
     /// Rays traced (fresco counts them; Mitsuba does not report them).
     pub rays: Option<u64>,
+    /// The frame the same renderer rendered, untimed, just before this one
+    /// (`cached` in the Mitsuba comparison: its cache warm, as in a shot).
+    pub after_frame: Option<i64>,
     /// Errors to the reference of the same shot, frame and resolution.
     pub error: ImageError,
     /// The rendered image.

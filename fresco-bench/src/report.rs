@@ -438,7 +438,7 @@ impl Report {
         use Align::{Left as L, Right as R};
         let mut md = String::from("## Mitsuba 3\n\n");
         md += &format!(
-            "`direct` integrator (one emitter and one BSDF sample, like our `mis`), spp ladder {}, each point a warmed-up render. Each shot is compared as `SHOT_mitsuba`, the variant both renderers shade alike: metals white (Mitsuba's `roughconductor` with `material: none` equals our Schlick Fresnel only for F0 = 1), texture-driven diffuse colours replaced by the texture's fallback colour (the export writes constant colours), and pixels whose camera ray hits a mirror (which `direct` does not follow) masked with a one-pixel border. Both renderers' errors are against the bench's reference of that variant (`mis` at {} spp), on the same unmasked pixels; fresco's runs of it are the `SHOT_mitsuba` sections above.\n\n",
+            "`direct` integrator (one emitter and one BSDF sample, like our `mis`), spp ladder {}, each point a warmed-up render. Each shot is compared as `SHOT_mitsuba`, the variant both renderers shade alike: metals white (Mitsuba's `roughconductor` with `material: none` equals our Schlick Fresnel only for F0 = 1), texture-driven diffuse colours replaced by the texture's fallback colour (the export writes constant colours), and pixels whose camera ray hits a mirror (which `direct` does not follow) masked with a one-pixel border. Both renderers' errors are against the bench's reference of that variant (`mis` at {} spp), on the same unmasked pixels; fresco's runs of it are the `SHOT_mitsuba` sections above. The frame compared has a frame before it, which `cached` renders untimed first, so that the frame timed starts from a warm cache as in a shot (`mis` and `adaptive` start cold, as they do in a shot).\n\n",
             m.ladder.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(","),
             self.config.reference_spp,
         );
@@ -477,6 +477,9 @@ impl Report {
                         s.pixels,
                         100.0 * s.masked_pixels as f64 / s.pixels.max(1) as f64
                     ),
+                    s.frame.to_string(),
+                    s.cache_after
+                        .map_or("none (cold cache)".into(), |f| format!("frame {f}")),
                 ]
             })
             .collect();
@@ -488,8 +491,10 @@ impl Report {
                 "textures replaced by their fallback",
                 "mirror prims",
                 "masked pixels",
+                "frame",
+                "`cached` renders first",
             ],
-            &[L, L, L, L, L, R],
+            &[L, L, L, L, L, R, R, L],
             &rows,
         );
         md += "\n";
@@ -513,7 +518,7 @@ impl Report {
                 .find_map(|r| r.mitsuba_curve.clone())
                 .unwrap_or_else(|| "no Mitsuba curve".into());
             md += &format!(
-                "Seconds per frame each curve needs to reach the threshold ({thresholds}; relMSE, a squared error, moves by 4x where RMSE moves by 2x), read off its ladder by log-log interpolation (first downward crossing), and fresco's seconds over Mitsuba's (`{mitsuba_curve}`); the project's target is {TARGET_RATIO}x. `<= t`: the curve's cheapest point is already below the threshold; `> t`: its dearest point is not; a ratio of such a bound is a bound (`n/a` when both bounds point the same way). \"reference's own\" estimates the reference's own error in the metric from the dearest `mis` run (errors ~ spp^-1/2): thresholds near or below it cannot be reached against this reference by either renderer. `cached` on a single frame starts with an empty cache.\n\n"
+                "Seconds per frame each curve needs to reach the threshold ({thresholds}; relMSE, a squared error, moves by 4x where RMSE moves by 2x), read off its ladder by log-log interpolation (first downward crossing), and fresco's seconds over Mitsuba's (`{mitsuba_curve}`); the project's target is {TARGET_RATIO}x. `<= t`: the curve's cheapest point is already below the threshold; `> t`: its dearest point is not; a ratio of such a bound is a bound (`n/a` when both bounds point the same way). \"reference's own\" estimates the reference's own error in the metric from the dearest `mis` run (errors ~ spp^-1/2): thresholds near or below it cannot be reached against this reference by either renderer.\n\n"
             );
             md += &time_to_error::markdown(&self.time_to_error);
         }
@@ -610,6 +615,7 @@ mod tests {
             seconds_repeats: vec![seconds],
             seconds_total: None,
             rays: Some(100),
+            after_frame: None,
             error: ImageError {
                 rmse,
                 display_rmse: rmse / 2.0,
@@ -727,6 +733,7 @@ mod tests {
                     white_metals: vec!["/Looks/Metal/Shader".into()],
                     untextured: Vec::new(),
                 },
+                cache_after: None,
                 mirror_prims: vec!["/World/Ball".into()],
                 masked_pixels: 2,
                 pixels: 8,
@@ -755,7 +762,10 @@ mod tests {
             md.contains("| s    | s_mitsuba   | `/Looks/Metal/Shader` | none"),
             "{md}"
         );
-        assert!(md.contains("| `/World/Ball` | 2 of 8 (25.0%) |"), "{md}");
+        assert!(
+            md.contains("| `/World/Ball` | 2 of 8 (25.0%) |     1 | none (cold cache) "),
+            "{md}"
+        );
         assert!(
             md.contains("- not compared: t: no Mitsuba 3 export: a tinted dome\n"),
             "{md}"

@@ -263,6 +263,7 @@ mod tests {
             seconds_repeats: vec![seconds],
             seconds_total: None,
             rays: None,
+            after_frame: None,
             error: ImageError {
                 rmse,
                 display_rmse: rmse / 2.0,
