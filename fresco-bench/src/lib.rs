@@ -112,6 +112,9 @@ pub struct BenchConfig {
     pub mitsuba: bool,
     /// Mitsuba 3's spp ladder (its time-to-error curve on every shot).
     pub mitsuba_ladder: Vec<u32>,
+    /// Every Mitsuba variant that loads (else only the first that does:
+    /// `llvm_ad_rgb`, or `scalar_rgb` without it).
+    pub mitsuba_all_variants: bool,
     /// The frame-sequence stage (`None`: skipped).
     pub sequence: Option<sequence::SequenceConfig>,
     /// Time floor of each throughput measurement.
@@ -215,6 +218,7 @@ impl BenchConfig {
             } else {
                 vec![4, 16, 64, 256, 1024]
             },
+            mitsuba_all_variants: !quick,
             sequence: Some(sequence::SequenceConfig::preset(quick, reference_spp)),
             throughput_seconds: if quick { 0.25 } else { 1.0 },
             root,

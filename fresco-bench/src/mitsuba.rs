@@ -1,7 +1,8 @@
 //! Mitsuba 3 on every bench shot: Mitsuba's `direct` integrator, timed by
 //! `tools/mitsuba_bench.py` over its own spp ladder for each variant that
-//! loads (`scalar_rgb`, `llvm_ad_rgb`) and each sampler (`multijitter`, the
-//! strong one, and `independent`), a warmed-up render per point.
+//! loads (`llvm_ad_rgb`, `scalar_rgb`; the quick preset only the first that
+//! does) and each sampler (`multijitter`, the strong one, and
+//! `independent`), a warmed-up render per point.
 //!
 //! Both renderers must converge to the same image, so each shot is compared
 //! as `SHOT_mitsuba`, an override layer (`tools/white_metals.py
@@ -11,7 +12,8 @@
 //! texture's fallback colour (the export writes constant colours). Pixels
 //! whose camera ray hits a mirror (which `direct` does not follow) are masked
 //! out, with a one-pixel border. On that variant the bench renders its own
-//! reference and every fresco mode's ladder, and every error (ours and
+//! reference and every fresco mode's ladder (`mis` up to Mitsuba's highest
+//! spp at least, the sparse modes' quality with it), and every error (ours and
 //! Mitsuba's) is measured with [`fresco::metrics::compare`] against that
 //! reference on the same unmasked pixels. The frame compared has a frame
 //! before it, which `cached` renders untimed first so that the frame timed
@@ -25,7 +27,7 @@ use std::process::{Command, Stdio};
 use serde::{Deserialize, Serialize};
 
 use super::record::{BenchRun, Budget, Findings};
-use super::{median, mode_runs, reference_for, BenchConfig, BenchError, ShotSpec};
+use super::{median, mode_runs, reference_for, spp_ladder, BenchConfig, BenchError, ShotSpec};
 use crate::scene_export::{write_scene, MitsubaOptions};
 use clap::ValueEnum;
 use fresco::metrics::compare;
@@ -33,7 +35,8 @@ use fresco::output::exr;
 use fresco::render::Mode;
 use fresco::scene::Scene;
 
-pub const VARIANTS: [&str; 2] = ["scalar_rgb", "llvm_ad_rgb"];
+/// Mitsuba's variants, the one the comparison reads first.
+pub const VARIANTS: [&str; 2] = ["llvm_ad_rgb", "scalar_rgb"];
 pub const SAMPLERS: [&str; 2] = ["multijitter", "independent"];
 const LIBLLVM: &str = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so";
 
@@ -311,9 +314,22 @@ fn compare_shot(
         .as_ref()
         .map_or(0, |m| m.iter().filter(|k| !**k).count());
 
-    // fresco on the same variant of the shot, every mode, same mask
+    // fresco on the same variant of the shot, every mode, same mask, its
+    // mis ladder up to Mitsuba's highest spp at least (the sparse modes'
+    // quality follows the ladder)
+    let ladder_max = cfg
+        .ladder
+        .iter()
+        .chain(&cfg.mitsuba_ladder)
+        .copied()
+        .max()
+        .unwrap_or(1);
+    let ours_cfg = BenchConfig {
+        ladder: spp_ladder(ladder_max),
+        ..cfg.clone()
+    };
     let ours = mode_runs(
-        cfg,
+        &ours_cfg,
         &scene,
         &name,
         frame,
@@ -347,6 +363,9 @@ fn compare_shot(
         .collect::<Vec<_>>()
         .join(",");
     for variant in VARIANTS {
+        if !cfg.mitsuba_all_variants && done.variants.iter().any(|v| v.available) {
+            break;
+        }
         eprintln!(
             "bench: mitsuba: {}: {variant}: running {}",
             shot.name,
