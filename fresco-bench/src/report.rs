@@ -518,7 +518,7 @@ impl Report {
                 .find_map(|r| r.mitsuba_curve.clone())
                 .unwrap_or_else(|| "no Mitsuba curve".into());
             md += &format!(
-                "Seconds per frame each curve needs to reach the threshold ({thresholds}; relMSE, a squared error, moves by 4x where RMSE moves by 2x), read off its ladder by log-log interpolation (first downward crossing), and fresco's seconds over Mitsuba's (`{mitsuba_curve}`); the project's target is {TARGET_RATIO}x. `<= t`: the curve's cheapest point is already below the threshold; `> t`: its dearest point is not; a ratio of such a bound is a bound (`n/a` when both bounds point the same way). \"reference's own\" estimates the reference's own error in the metric from the dearest `mis` run (errors ~ spp^-1/2): thresholds near or below it cannot be reached against this reference by either renderer.\n\n"
+                "Seconds per frame each curve needs to reach the threshold ({thresholds}; relMSE, a squared error, moves by 4x where RMSE moves by 2x), read off its ladder by log-log interpolation (first downward crossing), and fresco's seconds over Mitsuba's (`{mitsuba_curve}`); the project's target is {TARGET_RATIO}x. `<= t`: the curve's cheapest point is already below the threshold; `> t`: its dearest point is not; a ratio of such a bound is a bound (`n/a` when both bounds point the same way). \"reference's own\" estimates the reference's own error in the metric from the dearest `mis` run (errors ~ spp^-1/2): thresholds near or below it (flagged \"above the threshold\") cannot be reached against this reference by either renderer.\n\n"
             );
             md += &time_to_error::markdown(&self.time_to_error);
         }

@@ -207,7 +207,14 @@ pub fn markdown(rows: &[TimeToErrorRow]) -> String {
                     format!("{shot} frame {frame}")
                 },
                 format!("{}", first.threshold),
-                first.reference_noise.map_or("-".into(), |v| sig(v, 3)),
+                match first.reference_noise {
+                    // neither renderer can get below the reference's own error
+                    Some(v) if v >= first.threshold => {
+                        format!("{} (above the threshold)", sig(v, 3))
+                    }
+                    Some(v) => sig(v, 3),
+                    None => "-".into(),
+                },
                 first.mitsuba_seconds.display(seconds),
             ];
             for c in &curves {
@@ -450,5 +457,38 @@ mod tests {
         );
         // 3 metrics x 2 thresholds
         assert_eq!(md.lines().filter(|l| l.starts_with("| s ")).count(), 6);
+    }
+
+    #[test]
+    fn a_threshold_below_the_reference_noise_is_flagged() {
+        let line = |noise: f64, threshold: f64| TimeToErrorRow {
+            shot: format!("n{noise}"),
+            compared_as: "x_mitsuba".into(),
+            frame: 1,
+            metric: "RMSE".into(),
+            threshold,
+            curve: "mis".into(),
+            seconds: Readout::Exact(1.0),
+            mitsuba_curve: Some(MITSUBA_CURVES[0].into()),
+            mitsuba_seconds: Readout::Exact(2.0),
+            ratio: Readout::Exact(0.5),
+            reference_noise: Some(noise),
+        };
+        let md = markdown(&[line(0.015, 0.02), line(0.015, 0.01), line(0.01, 0.01)]);
+        let noise_cell = |shot: &str, threshold: &str| -> String {
+            md.lines()
+                .find(|l| {
+                    l.starts_with(&format!("| {shot} ")) && l.contains(&format!(" {threshold} |"))
+                })
+                .unwrap_or_else(|| panic!("{md}"))
+                .split('|')
+                .nth(3)
+                .unwrap()
+                .trim()
+                .to_string()
+        };
+        assert_eq!(noise_cell("n0.015", "0.02"), "0.0150");
+        assert_eq!(noise_cell("n0.015", "0.01"), "0.0150 (above the threshold)");
+        assert_eq!(noise_cell("n0.01", "0.01"), "0.0100 (above the threshold)");
     }
 }
