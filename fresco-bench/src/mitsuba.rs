@@ -17,8 +17,9 @@
 //! Mitsuba's) is measured with [`fresco::metrics::compare`] against that
 //! reference on the same unmasked pixels. The frame compared has a frame
 //! before it, which `cached` renders untimed first so that the frame timed
-//! starts from a warm cache, as it does in a shot. A shot that cannot be exported
-//! (a Phong material, a tinted dome) or overridden is skipped with a note.
+//! starts from a warm cache, as it does in a shot. A shot that cannot be
+//! exported (a Phong material, a tinted dome) or overridden is skipped with
+//! a note.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
