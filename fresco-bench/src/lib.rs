@@ -15,8 +15,12 @@
 //! 4. frame sequences (`sequence`): every mode over frames 1-24 (quick:
 //!    1-8) with one renderer per run, so `cached` carries its cache; cumulative
 //!    time at near-equal error, equal-error speed-ups, per-frame reuse and flicker;
-//! 5. the Mitsuba 3 curve on helico's white-metal override (`mitsuba`);
-//! 6. read-outs (equal error, equal time: `readout`), plots (`plot`) and the
+//! 5. Mitsuba 3 on every shot (`mitsuba`): each shot's variant that both
+//!    renderers shade alike (white metals, textures replaced by their
+//!    fallback colour, mirror pixels masked), with its own reference, every
+//!    fresco mode's ladder and Mitsuba's spp ladder;
+//! 6. read-outs (equal error, equal time: `readout`; seconds to error
+//!    thresholds against Mitsuba: `time_to_error`), plots (`plot`) and the
 //!    report (`report`: `bench.json`, `bench.md`).
 //!
 //! Reproducibility: ladders use seed 0, references seed 7919, so a ladder
@@ -36,6 +40,7 @@ pub mod report;
 pub mod scene_export;
 pub mod sequence;
 pub mod throughput;
+pub mod time_to_error;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -105,6 +110,11 @@ pub struct BenchConfig {
     pub seed: u32,
     pub reference_seed: u32,
     pub mitsuba: bool,
+    /// Mitsuba 3's spp ladder (its time-to-error curve on every shot).
+    pub mitsuba_ladder: Vec<u32>,
+    /// Every Mitsuba variant that loads (else only the first that does:
+    /// `llvm_ad_rgb`, or `scalar_rgb` without it).
+    pub mitsuba_all_variants: bool,
     /// The frame-sequence stage (`None`: skipped).
     pub sequence: Option<sequence::SequenceConfig>,
     /// Time floor of each throughput measurement.
@@ -203,6 +213,12 @@ impl BenchConfig {
             seed: 0,
             reference_seed: 7919,
             mitsuba: true,
+            mitsuba_ladder: if quick {
+                vec![4, 16, 64, 256]
+            } else {
+                vec![4, 16, 64, 256, 1024]
+            },
+            mitsuba_all_variants: !quick,
             sequence: Some(sequence::SequenceConfig::preset(quick, reference_spp)),
             throughput_seconds: if quick { 0.25 } else { 1.0 },
             root,
@@ -224,6 +240,7 @@ impl BenchConfig {
             seed: self.seed,
             reference_seed: self.reference_seed,
             mitsuba: self.mitsuba,
+            mitsuba_ladder: self.mitsuba_ladder.clone(),
         }
     }
 }
@@ -301,12 +318,15 @@ pub fn reference_at(
     Ok(r)
 }
 
-/// One timed run: `cfg.repeats` renders of `frame`, each with a fresh renderer.
+/// One timed run: `cfg.repeats` renders of `frame`, each with a fresh
+/// renderer, which first renders `after_frame` untimed when given.
+#[allow(clippy::too_many_arguments)]
 fn render_run(
     cfg: &BenchConfig,
     scene: &Scene,
     name: &str,
     frame: i64,
+    after_frame: Option<i64>,
     params: RenderParams,
     budget: Budget,
     reference: &cache::Reference,
@@ -318,6 +338,9 @@ fn render_run(
     let mut first = None;
     for _ in 0..cfg.repeats.max(1) {
         let mut renderer = Renderer::new(scene, params.clone())?;
+        if let Some(before) = after_frame {
+            renderer.render(before)?;
+        }
         let rendered = renderer.render(frame)?;
         seconds.push(rendered.stats.seconds.render);
         totals.push(rendered.stats.seconds.total);
@@ -347,12 +370,14 @@ fn render_run(
         seconds_repeats: seconds,
         seconds_total: Some(median(&totals)),
         rays: Some(rendered.stats.rays_total),
+        after_frame,
         error,
         image: Some(image),
         stats: serde_json::to_value(&rendered.stats).ok(),
     };
     eprintln!(
-        "bench: {name} frame {frame}: {mode} {}: {} s, {} rays, RMSE {}, display RMSE {}, relMSE {}",
+        "bench: {name} frame {frame}{}: {mode} {}: {} s, {} rays, RMSE {}, display RMSE {}, relMSE {}",
+        after_frame.map_or(String::new(), |f| format!(" (after frame {f})")),
         budget.label(),
         format::sig(run.seconds, 4),
         format::fmt_count(rendered.stats.rays_total),
@@ -387,12 +412,16 @@ pub fn run_params(cfg: &BenchConfig, mode: Mode, budget: Budget) -> RenderParams
 }
 
 /// The runs of every mode in `modes` on one frame: `mis` over the spp
-/// ladder, any other mode once at its defaults.
+/// ladder, the sparse modes over their quality. With `cache_after`,
+/// `cached` renders that frame first (untimed), so that the frame timed
+/// starts from a warm cache.
+#[allow(clippy::too_many_arguments)]
 pub fn mode_runs(
     cfg: &BenchConfig,
     scene: &Scene,
     name: &str,
     frame: i64,
+    cache_after: Option<i64>,
     reference: &cache::Reference,
     mask: Option<&[bool]>,
     modes: &[Mode],
@@ -412,8 +441,9 @@ pub fn mode_runs(
         };
         for budget in budgets {
             let params = run_params(cfg, mode, budget);
+            let after = cache_after.filter(|_| mode == Mode::Cached);
             out.push(render_run(
-                cfg, scene, name, frame, params, budget, reference, mask,
+                cfg, scene, name, frame, after, params, budget, reference, mask,
             )?);
         }
     }
@@ -446,6 +476,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         throughput: Vec::new(),
         findings: Findings::default(),
         readouts: Vec::new(),
+        time_to_error: Vec::new(),
         mitsuba: None,
         sequence: None,
         plots: Vec::new(),
@@ -467,7 +498,9 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
                     cfg.throughput_seconds,
                 )?);
             }
-            let runs = mode_runs(cfg, &scene, &shot.name, frame, &reference, None, modes)?;
+            let runs = mode_runs(
+                cfg, &scene, &shot.name, frame, None, &reference, None, modes,
+            )?;
             report.findings.runs.extend(runs);
         }
     }
@@ -486,7 +519,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         report
             .findings
             .notes
-            .push("Mitsuba curve skipped: --no-mitsuba".into());
+            .push("Mitsuba curves skipped: --no-mitsuba".into());
     }
     report.findings.notes.push(format!(
         "errors include the reference's own noise: at ladder spp n against a reference of {} spp the measured MSE is about (1 + n/{}) times the true one",

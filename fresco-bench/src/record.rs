@@ -45,7 +45,7 @@ impl Budget {
 /// One render of one frame, timed over repeats, compared to the reference.
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchRun {
-    /// Shot name (`helico`, or `helico_white_metals` for the Mitsuba comparison).
+    /// Shot name (`helico`, or `helico_mitsuba` for its Mitsuba comparison).
     pub shot: String,
     pub frame: i64,
     pub width: usize,
@@ -70,6 +70,9 @@ pub struct BenchRun {
     pub seconds_total: Option<f64>,
     /// Rays traced (fresco counts them; Mitsuba does not report them).
     pub rays: Option<u64>,
+    /// The frame the same renderer rendered, untimed, just before this one
+    /// (`cached` in the Mitsuba comparison: its cache warm, as in a shot).
+    pub after_frame: Option<i64>,
     /// Errors to the reference of the same shot, frame and resolution.
     pub error: ImageError,
     /// The rendered image.
