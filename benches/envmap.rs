@@ -3,7 +3,6 @@
 //! thread, the way a `mis` frame calls them:
 //! - `sample`: `EnvMap::sample` of scrambled Sobol points (the light sample:
 //!   the cell choice, the warp inside the cell, eval and pdf);
-//! - `sample_direction`: the draw alone (the integrator's first step);
 //! - `eval_and_pdf`: random directions over the sphere (a BSDF sample's MIS
 //!   term: texel lookup without the sampler's cache lines);
 //! - `mixed`: one of each in turn, the pattern of a pixel sample.
@@ -83,7 +82,7 @@ fn envmap_throughput() {
         .map(|i| Sampler::new(7, 0, (i / 64) as u32).get_2d((i % 64) as u32, 2))
         .collect();
 
-    let cases: [Case; 5] = [
+    let cases: [Case; 4] = [
         (
             "sample",
             Box::new(|i| map.sample(sobol[i]).map_or(0.0, |s| s.pdf)),
@@ -91,10 +90,6 @@ fn envmap_throughput() {
         (
             "sample_pixels",
             Box::new(|i| map.sample(pixels[i]).map_or(0.0, |s| s.pdf)),
-        ),
-        (
-            "sample_direction",
-            Box::new(|i| map.sample_direction(sobol[i]).map_or(0.0, |w| w.x)),
         ),
         ("eval_and_pdf", Box::new(|i| map.eval_and_pdf(random[i]).1)),
         (

@@ -29,14 +29,43 @@ pub struct Camera {
     focal: f64,
     aperture: (f64, f64),
     offset: (f64, f64),
-    near: f64,
-    far: f64,
+    rays: RasterRays,
+}
+
+/// What [`Camera::ray`] needs, in f32 and folded per frame: film position
+/// `film_origin + raster * film_per_raster` (x right, y up, at `-focal`
+/// along z), turned into world space by the camera's axes.
+#[derive(Clone, Copy, Debug)]
+struct RasterRays {
+    origin: Vec3,
+    axes: [Vec3; 3],
+    film_origin: Vec2,
+    film_per_raster: Vec2,
+    focal: f32,
+    /// Clipping depths over the focal length: a ray's distances are these
+    /// times the length of its film vector.
+    near_per_focal: f32,
+    far_per_focal: f32,
 }
 
 impl Camera {
     pub fn new(state: &CameraState, width: usize, height: usize) -> Camera {
         let h = state.horizontal_aperture;
         let v = h * height as f64 / (width as f64 * state.pixel_aspect_ratio);
+        let m = state.world_from_camera;
+        let offset = (
+            state.horizontal_aperture_offset,
+            state.vertical_aperture_offset,
+        );
+        let rays = RasterRays {
+            origin: m.transform_point3(DVec3::ZERO).as_vec3(),
+            axes: [m.x_axis, m.y_axis, m.z_axis].map(|a| a.truncate().as_vec3()),
+            film_origin: Vec2::new((offset.0 - 0.5 * h) as f32, (offset.1 + 0.5 * v) as f32),
+            film_per_raster: Vec2::new((h / width as f64) as f32, (-v / height as f64) as f32),
+            focal: state.focal_length as f32,
+            near_per_focal: (state.clipping_range.0 / state.focal_length) as f32,
+            far_per_focal: (state.clipping_range.1 / state.focal_length) as f32,
+        };
         Camera {
             width,
             height,
@@ -45,12 +74,8 @@ impl Camera {
             origin: state.world_from_camera.transform_point3(DVec3::ZERO),
             focal: state.focal_length,
             aperture: (h, v),
-            offset: (
-                state.horizontal_aperture_offset,
-                state.vertical_aperture_offset,
-            ),
-            near: state.clipping_range.0,
-            far: state.clipping_range.1,
+            offset,
+            rays,
         }
     }
 
@@ -92,22 +117,17 @@ impl Camera {
 
     /// The ray through raster position `raster` (pixel x + 0.5 is a pixel centre).
     pub fn ray(&self, raster: Vec2) -> CameraRay {
-        let u = raster.x as f64 / self.width as f64;
-        let v = raster.y as f64 / self.height as f64;
-        let film = DVec3::new(
-            (u - 0.5) * self.aperture.0 + self.offset.0,
-            (0.5 - v) * self.aperture.1 + self.offset.1,
-            -self.focal,
-        );
-        let d_cam = film.normalize();
-        let dir = self.world_from_camera.transform_vector3(d_cam).normalize();
-        // clipping planes are depths along -Z: convert to distances along the ray
-        let cos = -d_cam.z;
+        let r = &self.rays;
+        let film = r.film_origin + raster * r.film_per_raster;
+        let world = r.axes[0] * film.x + r.axes[1] * film.y - r.axes[2] * r.focal;
+        // clipping planes are depths along -Z: along the ray they lie
+        // 1 / cos = |film| / focal farther
+        let length = (film.length_squared() + r.focal * r.focal).sqrt();
         CameraRay {
-            origin: self.origin.as_vec3(),
-            dir: dir.as_vec3(),
-            tnear: (self.near / cos) as f32,
-            tfar: (self.far / cos) as f32,
+            origin: r.origin,
+            dir: world.normalize(),
+            tnear: r.near_per_focal * length,
+            tfar: r.far_per_focal * length,
         }
     }
 

@@ -10,6 +10,7 @@ pub mod point;
 
 use glam::{Vec2, Vec3};
 
+use crate::light::envmap::EnvSample;
 use crate::material::{Bsdf, BsdfSample};
 use crate::math::frame::Frame;
 use crate::math::luminance;
@@ -130,9 +131,9 @@ pub fn direct_pair_with(
     // cache, and the independent work behind them (the BSDF sample, the
     // other direction's lookups) then overlaps those misses instead of
     // waiting behind a shadow ray. The rays are traced in the same order.
-    let light_wi = world.env.sample_direction(u_light);
+    let light_sample = world.env.sample(u_light);
     let scattered = bsdf.sample(wo_l, u_bsdf);
-    let light = light_wi.and_then(|wi| light_term(world, s, frame, bsdf, wo_l, wi));
+    let light = light_sample.and_then(|e| light_term(s, frame, bsdf, wo_l, &e));
     let scattered = scattered.and_then(|bs| bsdf_term(world, s, frame, &bs));
     let mut l = Vec3::ZERO;
     for t in [light, scattered].into_iter().flatten() {
@@ -158,32 +159,26 @@ struct PairTerm {
     value: Vec3,
 }
 
-/// The environment sample's term: its radiance and pdf are evaluated only
-/// once it is above both horizons and the BSDF reflects it (the same
-/// samples as `EnvMap::sample`, without evaluating discarded ones).
+/// The environment sample's term, once it is above both horizons and the
+/// BSDF reflects it.
 fn light_term(
-    world: &World,
     s: &Surface,
     frame: &Frame,
     bsdf: &Bsdf,
     wo_l: Vec3,
-    wi: Vec3,
+    e: &EnvSample,
 ) -> Option<PairTerm> {
-    let wi_l = frame.to_local(wi);
-    if !(wi.dot(s.ng) > 0.0 && wi_l.z > 0.0) {
+    let wi_l = frame.to_local(e.wi);
+    if !(e.wi.dot(s.ng) > 0.0 && wi_l.z > 0.0) {
         return None;
     }
     let (f, pdf_bsdf) = bsdf.eval_and_pdf(wo_l, wi_l);
-    if f == Vec3::ZERO {
+    if f == Vec3::ZERO || e.radiance == Vec3::ZERO {
         return None;
     }
-    let (radiance, pdf_env) = world.env.eval_and_pdf(wi);
-    if !(pdf_env > 0.0 && radiance != Vec3::ZERO) {
-        return None;
-    }
-    let value = f * radiance * (wi_l.z * power_heuristic(pdf_env, pdf_bsdf) / pdf_env);
+    let value = f * e.radiance * (wi_l.z * power_heuristic(e.pdf, pdf_bsdf) / e.pdf);
     Some(PairTerm {
-        wi,
+        wi: e.wi,
         pdf_bsdf,
         value,
     })

@@ -266,9 +266,14 @@ impl EnvMap {
 
     /// Unit light-space direction of lat-long coordinates.
     pub fn uv_to_direction(uv: Vec2) -> Vec3 {
+        Self::uv_to_direction_and_sin_theta(uv).0
+    }
+
+    /// [`Self::uv_to_direction`] and the sine of the polar angle it used.
+    fn uv_to_direction_and_sin_theta(uv: Vec2) -> (Vec3, f32) {
         let (sin_p, cos_p) = ((uv.x - 0.5) * TAU).sin_cos();
         let (sin_t, cos_t) = (uv.y * PI).sin_cos();
-        Vec3::new(-sin_t * sin_p, cos_t, sin_t * cos_p)
+        (Vec3::new(-sin_t * sin_p, cos_t, sin_t * cos_p), sin_t)
     }
 
     /// Radiance arriving from world direction `dir` (need not be unit;
@@ -297,27 +302,28 @@ impl EnvMap {
         }
     }
 
-    /// Draws a world direction from `u` in [0, 1)^2; `None` only for a
-    /// direction the pdf cannot represent (exactly at a pole).
+    /// Draws a world direction from `u` in [0, 1)^2, with its radiance
+    /// and density read off the cell it was drawn in (the texels and the
+    /// fractions `eval` and `pdf` find again from the direction, up to
+    /// rounding); `None` only for a direction the pdf cannot represent
+    /// (exactly at a pole).
     pub fn sample(&self, u: Vec2) -> Option<EnvSample> {
-        let wi = self.sample_direction(u)?;
-        let (radiance, pdf) = self.eval_and_pdf(wi);
-        (pdf > 0.0).then_some(EnvSample { wi, radiance, pdf })
-    }
-
-    /// The direction [`Self::sample`] draws from `u`, without its radiance
-    /// and pdf: a caller that may discard the direction (below the
-    /// surface's horizon, about half of all draws) calls
-    /// [`Self::eval_and_pdf`] only for the directions it keeps. `sample`
-    /// is exactly this followed by `eval_and_pdf` (whose pdf must be
-    /// positive for the sample to count), so both give the same samples;
-    /// the radiance and pdf are recomputed from the world direction so that
-    /// sample, eval and pdf agree bit for bit.
-    pub fn sample_direction(&self, u: Vec2) -> Option<Vec3> {
         match &self.source {
-            Source::Constant(_) => Some(sample_uniform_sphere(u)),
+            Source::Constant(l) => Some(EnvSample {
+                wi: sample_uniform_sphere(u),
+                radiance: *l,
+                pdf: uniform_sphere_pdf(),
+            }),
             Source::LatLong(m) => {
-                (self.world_from_light * Self::uv_to_direction(m.sample_uv(u))).try_normalize()
+                let (uv, c) = m.sample_uv(u);
+                let (d, sin_theta) = Self::uv_to_direction_and_sin_theta(uv);
+                let wi = (self.world_from_light * d).try_normalize()?;
+                let pdf = Self::pdf_at(m, &c, sin_theta.min(1.0));
+                (pdf > 0.0).then(|| EnvSample {
+                    wi,
+                    radiance: m.bilinear(&c),
+                    pdf,
+                })
             }
         }
     }
@@ -336,7 +342,13 @@ impl EnvMap {
 
     /// The density of unit light-space direction `d`, whose texels are `c`.
     fn solid_angle_pdf(m: &LatLong, c: &Corners, d: Vec3) -> f32 {
-        let sin_theta = (d.x * d.x + d.z * d.z).sqrt().min(1.0);
+        Self::pdf_at(m, c, (d.x * d.x + d.z * d.z).sqrt().min(1.0))
+    }
+
+    /// The solid-angle density at the direction whose texels are `c` and
+    /// whose polar angle has sine `sin_theta`: the uv density over the
+    /// Jacobian `2 pi^2 sin theta`, 0 at the poles.
+    fn pdf_at(m: &LatLong, c: &Corners, sin_theta: f32) -> f32 {
         if sin_theta <= 0.0 {
             return 0.0;
         }
@@ -448,19 +460,29 @@ impl LatLong {
         )
     }
 
-    /// Draws lat-long coordinates from the piecewise-bilinear density.
-    fn sample_uv(&self, u: Vec2) -> Vec2 {
+    /// Draws lat-long coordinates from the piecewise-bilinear density, with
+    /// the cell, corner texels and fractions they were drawn at.
+    fn sample_uv(&self, u: Vec2) -> (Vec2, Corners) {
         let ([iu, iv], _, r) = self.cells.sample_discrete(u);
-        let p = sample_bilinear(r, self.cell_corners(iu, iv));
+        let texels = self.cell_texels(iu, iv);
+        let p = sample_bilinear(r, texels.map(|i| self.weights[i]));
         // f64: at large widths f32 would quantize the offset in the cell.
         let x = (iu as f64 + 0.5 + p.x as f64) / self.width as f64;
         let x = if x >= 1.0 { x - 1.0 } else { x };
         let (v0, v1) = self.cell_rows(iv);
         let y = v0 as f64 + p.y as f64 * (v1 - v0) as f64;
-        Vec2::new(
+        let uv = Vec2::new(
             (x as f32).min(ONE_MINUS_EPSILON),
             (y as f32).clamp(0.0, 1.0),
-        )
+        );
+        // in a half row at a pole both texel rows are the same, so the
+        // fraction along v changes neither the radiance nor the pdf
+        let c = Corners {
+            cell: [iu, iv],
+            texels,
+            frac: p,
+        };
+        (uv, c)
     }
 
     /// Density in uv of [`Self::sample_uv`]: the cell's probability (its
@@ -746,29 +768,20 @@ mod tests {
             };
             hits += 1;
             assert!((s.wi.length() - 1.0).abs() < 1e-5);
-            assert_eq!(s.pdf, map.pdf(s.wi));
-            assert_eq!(s.radiance, map.eval(s.wi));
+            // the same texels and fractions, found again from the direction
+            // (to the rounding of the f32 direction: sin theta from it is
+            // within 1e-3 relative of the sampled one over these draws)
+            let (pdf, radiance) = (map.pdf(s.wi), map.eval(s.wi));
+            assert!((s.pdf - pdf).abs() <= 1e-3 * pdf, "{} {pdf}", s.pdf);
+            let tolerance = 1e-3 * radiance.max_element();
+            assert!(
+                (s.radiance - radiance).abs().max_element() <= tolerance,
+                "{} {radiance}",
+                s.radiance
+            );
             assert!(s.pdf > 0.0 && s.pdf.is_finite());
         }
         assert!(hits > 99_990, "{hits}");
-    }
-
-    #[test]
-    fn sample_is_sample_direction_then_eval_and_pdf() {
-        let mut lat_long = spots_map();
-        lat_long.set_world_from_light(rotation());
-        let constant = EnvMap::constant(Vec3::new(0.5, 1.0, 2.0));
-        for map in [lat_long, constant] {
-            let mut rng = Rng::new(8, 1);
-            for _ in 0..20_000 {
-                let u = rng.next_vec2();
-                let split = map.sample_direction(u).and_then(|wi| {
-                    let (radiance, pdf) = map.eval_and_pdf(wi);
-                    (pdf > 0.0).then_some(EnvSample { wi, radiance, pdf })
-                });
-                assert_eq!(map.sample(u), split, "{u}");
-            }
-        }
     }
 
     #[test]
@@ -908,7 +921,8 @@ mod tests {
         for _ in 0..10_000 {
             let s = map.sample(rng.next_vec2()).unwrap();
             assert_eq!(s.radiance, Vec3::ZERO);
-            assert!(s.pdf > 0.0 && s.pdf == map.pdf(s.wi), "{s:?}");
+            let pdf = map.pdf(s.wi);
+            assert!(s.pdf > 0.0 && (s.pdf - pdf).abs() <= 1e-3 * pdf, "{s:?}");
         }
         let total = integrate_sphere(Vec3::Z, ThetaSpacing::Cosine, (64, 128), 1e-7, |w| {
             map.pdf(w) as f64
