@@ -230,7 +230,7 @@ pub fn markdown(rows: &[TimeToErrorRow]) -> String {
         }
         let header_refs: Vec<&str> = header.iter().map(String::as_str).collect();
         let mut align = vec![L, R, R, R];
-        align.extend(std::iter::repeat(R).take(2 * curves.len()));
+        align.extend(std::iter::repeat_n(R, 2 * curves.len()));
         md += &format!("### {}\n\n", t.metric);
         md += &md_table(&header_refs, &align, &table);
         md += "\n";
