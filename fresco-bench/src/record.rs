@@ -162,3 +162,10 @@ pub struct Findings {
     pub runs: Vec<BenchRun>,
     pub notes: Vec<String>,
 }
+
+/// The errors read-outs are made for.
+pub const METRICS: [(&str, fn(&BenchRun) -> f64); 3] = [
+    ("RMSE", |r| r.error.rmse),
+    ("display RMSE", |r| r.error.display_rmse),
+    ("relMSE", |r| r.error.rel_mse),
+];

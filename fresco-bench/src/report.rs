@@ -11,7 +11,7 @@ use super::format::{fmt_count, md_table, sig, Align};
 use super::mitsuba::MitsubaSummary;
 use super::plot;
 use super::readout::{error_at_time, time_to_reach, Readout};
-use super::record::{curves, BenchRun, Budget, Findings, ThroughputRun};
+use super::record::{curves, BenchRun, Budget, Findings, ThroughputRun, METRICS};
 use super::sequence::SequenceReport;
 use super::time_to_error::{self, TimeToErrorRow, TARGET_RATIO, THRESHOLDS};
 use super::BenchError;
@@ -90,13 +90,6 @@ fn shot_frames(runs: &[BenchRun]) -> Vec<(String, i64)> {
     }
     out
 }
-
-/// The errors read-outs are made for.
-pub const METRICS: [(&str, fn(&BenchRun) -> f64); 3] = [
-    ("RMSE", |r| r.error.rmse),
-    ("display RMSE", |r| r.error.display_rmse),
-    ("relMSE", |r| r.error.rel_mse),
-];
 
 /// The run the read-outs are measured against: `mis` at 64 spp, else the
 /// largest `mis` ladder point below it, else the largest one.

@@ -14,7 +14,7 @@ use serde::Serialize;
 
 use super::format::{md_table, sig, Align};
 use super::readout::{ratio, time_to_reach, Readout};
-use super::record::{curves, BenchRun, Budget};
+use super::record::{curves, BenchRun, Budget, METRICS};
 
 /// fresco's seconds over Mitsuba's at equal error that the project aims for.
 pub const TARGET_RATIO: f64 = 0.5;
@@ -26,29 +26,35 @@ pub const MITSUBA_CURVES: [&str; 2] = [
     "mitsuba scalar_rgb multijitter",
 ];
 
-/// An error metric and the two thresholds it is read at. Linear and display
-/// RMSE at 0.02 and 0.01; relative MSE, a squared error, at 2e-3 and 5e-4
-/// (the same factor 4 in squared error as RMSE's factor 2).
+/// An error metric of the read-outs ([`METRICS`]) and the two thresholds
+/// it is read at. Linear and display RMSE at 0.02 and 0.01; relative MSE, a
+/// squared error, at 2e-3 and 5e-4 (the same factor 4 in squared error as
+/// RMSE's factor 2).
 pub struct Threshold {
     pub metric: &'static str,
     pub of: fn(&BenchRun) -> f64,
+    /// The metric is a squared error (it scales as 1 / spp, not its root).
+    pub squared: bool,
     pub values: [f64; 2],
 }
 
 pub const THRESHOLDS: [Threshold; 3] = [
     Threshold {
-        metric: "RMSE",
-        of: |r| r.error.rmse,
+        metric: METRICS[0].0,
+        of: METRICS[0].1,
+        squared: false,
         values: [0.02, 0.01],
     },
     Threshold {
-        metric: "display RMSE",
-        of: |r| r.error.display_rmse,
+        metric: METRICS[1].0,
+        of: METRICS[1].1,
+        squared: false,
         values: [0.02, 0.01],
     },
     Threshold {
-        metric: "relMSE",
-        of: |r| r.error.rel_mse,
+        metric: METRICS[2].0,
+        of: METRICS[2].1,
+        squared: true,
         values: [2e-3, 5e-4],
     },
 ];
@@ -126,8 +132,8 @@ pub fn rows(
             .into_iter()
             .filter(|c| MITSUBA_CURVES.contains(&c.label.as_str()))
             .min_by_key(|c| MITSUBA_CURVES.iter().position(|m| *m == c.label));
-        let noise = dearest_mis
-            .map(|(n, r)| reference_noise((t.of)(r), n, reference_spp, t.metric == "relMSE"));
+        let noise =
+            dearest_mis.map(|(n, r)| reference_noise((t.of)(r), n, reference_spp, t.squared));
         for &threshold in &t.values {
             let mitsuba_seconds = mitsuba
                 .as_ref()

@@ -320,7 +320,7 @@ impl<'a> PixelPairs<'a> {
         }
         let raster = self.corner + self.sampler.get_2d(i, AREA_JITTER);
         let hit = gbuffer::pixel(self.ctx.world, self.ctx.camera, raster, rays).shading;
-        hit.filter(|h| h.same_surface(self.sp))
+        hit.filter(|h| h.surface_key() == self.sp.surface_key())
     }
 
     /// MIS pair `i` at `sub`, every shadow ray through `observe`.

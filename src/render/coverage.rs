@@ -42,7 +42,7 @@ pub type Key = Option<(u64, usize)>;
 
 /// The key of a G-buffer entry.
 pub fn key(px: &GPixel) -> Key {
-    px.shading.map(|sp| (sp.group(), sp.surface.material))
+    px.shading.map(|sp| sp.surface_key())
 }
 
 /// One sub-pixel camera ray of a boundary pixel, and where its radiance

@@ -32,7 +32,8 @@ pub fn process_cpu_seconds() -> Option<f64> {
     Some((utime + stime) as f64 / CLOCK_TICKS_PER_SECOND)
 }
 
-/// `sysconf(_SC_CLK_TCK)`, 100 on every Linux target Rust supports.
+/// `sysconf(_SC_CLK_TCK)`: Linux reports `/proc` times in USER_HZ, which is
+/// 100 on x86 and ARM.
 const CLOCK_TICKS_PER_SECOND: f64 = 100.0;
 
 /// Seconds spent per stage of a frame.

@@ -63,10 +63,10 @@ impl ShadingPoint {
         ((self.via_mirror.map_or(u32::MAX, |m| m) as u64) << 32) | self.surface.prim as u64
     }
 
-    /// The same group and material: the surface a radiance point stands
-    /// for (the key boundary pixels tell surfaces apart by).
-    pub fn same_surface(&self, other: &ShadingPoint) -> bool {
-        self.group() == other.group() && self.surface.material == other.surface.material
+    /// Group and material: the surface a radiance point stands for, and
+    /// the key boundary pixels tell surfaces apart by.
+    pub fn surface_key(&self) -> (u64, usize) {
+        (self.group(), self.surface.material)
     }
 }
 
