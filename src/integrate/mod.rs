@@ -6,6 +6,7 @@
 //! multiplies the reflected radiance after shading, in every mode, so that
 //! `mis` and the reconstructed modes render the same image.
 
+pub mod batch;
 pub mod point;
 
 use glam::{Vec2, Vec3};
@@ -150,6 +151,7 @@ pub fn direct_pair_with(
 }
 
 /// One MIS-weighted sample of eq. 1, before its shadow ray.
+#[derive(Clone, Copy)]
 struct PairTerm {
     /// World direction of the shadow ray.
     wi: Vec3,

@@ -21,7 +21,8 @@ use glam::Vec2;
 use crate::cache::Cache;
 use crate::camera::Camera;
 use crate::integrate::point::PointContext;
-use crate::integrate::{shade, SampleStream, StreamDimensions};
+use crate::integrate::batch::{camera_samples, LANES};
+use crate::integrate::{SampleStream, StreamDimensions};
 use crate::light::bandwidth::EnvBandwidth;
 use crate::math::sampler::Sampler;
 use crate::output::{Aov, FrameImage};
@@ -271,29 +272,36 @@ impl<'s> Renderer<'s> {
             },
             ..Default::default()
         };
-        for i in 0..self.params.sampling.spp {
-            let mut stream = SampleStream::new(&dims, i);
-            let jitter = stream.next_2d();
-            let cr = camera.ray(Vec2::new(x as f32, y as f32) + jitter);
-            let ray = Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar);
-            rays.camera += 1;
-            let l = match world.intersect(&ray) {
-                Some(s) => {
-                    if i == 0 {
-                        out.primary = PrimaryHit {
-                            depth: s.t * cr.dir.dot(camera.forward()),
-                            normal: s.ns.to_array(),
-                            object: s.prim as f32,
-                        };
-                    }
-                    shade(world, &s, -cr.dir, &mut stream, 0, rays)
+        let spp = self.params.sampling.spp;
+        for start in (0..spp).step_by(LANES) {
+            let n = (spp - start).min(LANES as u32) as usize;
+            let mut streams: Vec<SampleStream> = (0..n)
+                .map(|k| SampleStream::new(&dims, start + k as u32))
+                .collect();
+            let mut camera_rays = [Ray::new(glam::Vec3::ZERO, glam::Vec3::ZERO); LANES];
+            let mut dirs = [glam::Vec3::ZERO; LANES];
+            for (k, stream) in streams.iter_mut().enumerate() {
+                let jitter = stream.next_2d();
+                let cr = camera.ray(Vec2::new(x as f32, y as f32) + jitter);
+                camera_rays[k] = Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar);
+                dirs[k] = cr.dir;
+            }
+            let samples = camera_samples(world, &camera_rays[..n], &mut streams, rays);
+            if start == 0 {
+                if let Some(s) = samples.first_hit {
+                    out.primary = PrimaryHit {
+                        depth: s.t * dirs[0].dot(camera.forward()),
+                        normal: s.ns.to_array(),
+                        object: s.prim as f32,
+                    };
                 }
-                None => world.env.eval(cr.dir),
-            };
-            if l.is_finite() {
-                sum += l;
-            } else {
-                out.nonfinite = true;
+            }
+            for l in &samples.radiance[..n] {
+                if l.is_finite() {
+                    sum += *l;
+                } else {
+                    out.nonfinite = true;
+                }
             }
         }
         out.rgb = (sum / self.params.sampling.spp as f32).to_array();

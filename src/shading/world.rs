@@ -207,6 +207,21 @@ impl<'s> World<'s> {
             .map(|hit| self.surface(&hit, ray))
     }
 
+    /// [`Self::intersect`] of each of `rays` into `out` (same length), the
+    /// rays traced as packets.
+    pub fn intersect_many(&self, rays: &[Ray], out: &mut [Option<Surface>]) {
+        assert_eq!(rays.len(), out.len(), "intersect_many: lengths differ");
+        const CHUNK: usize = 16;
+        let mut hits = [None; CHUNK];
+        for (rc, oc) in rays.chunks(CHUNK).zip(out.chunks_mut(CHUNK)) {
+            let hits = &mut hits[..rc.len()];
+            self.tracer.intersect(rc, hits);
+            for ((o, h), r) in oc.iter_mut().zip(hits.iter()).zip(rc) {
+                *o = h.map(|hit| self.surface(&hit, r));
+            }
+        }
+    }
+
     /// World position of a prim's local vertex `i` at the current frame.
     fn vertex(&self, prim: usize, i: u32) -> Vec3 {
         self.xforms[prim]

@@ -1,0 +1,163 @@
+//! Eq. 1 for many samples at once: the same estimator as
+//! [`direct_pair`](super::direct_pair) and [`shade`](super::shade), bit for
+//! bit, computed in stages over a batch of samples instead of one sample
+//! after another.
+//!
+//! A sample's work is a chain of dependent steps (the environment's table
+//! lookups, the BSDF's sampling, the shadow rays' traversal), each waiting
+//! on the one before. One sample at a time, the core idles on those waits;
+//! a stage that runs the same step for every sample of a batch has the
+//! batch's independent work to fill them with, and the batch's rays go to
+//! the tracer as 16-wide packets (the samples of one pixel start from
+//! nearly the same point towards nearly the same lamps, so their rays are
+//! coherent). Each sample's arithmetic is exactly the one-at-a-time
+//! estimator's, and its terms are added in the same order, so images do
+//! not change.
+
+use glam::{Vec2, Vec3};
+
+use super::{bsdf_term, light_term, mirror, PairTerm, SampleStream};
+use crate::light::envmap::EnvSample;
+use crate::material::{Bsdf, BsdfSample};
+use crate::math::frame::Frame;
+use crate::shading::{shading_frame, RayCounts, Surface, World};
+use crate::trace::Ray;
+
+/// Most samples a stage runs over at once: four 16-wide packets of rays.
+pub const LANES: usize = 64;
+
+/// One MIS pair to estimate: where, with which BSDF, and its two uniforms.
+#[derive(Clone, Copy)]
+pub struct PairLane<'w> {
+    pub surface: Surface,
+    pub frame: Frame,
+    pub bsdf: &'w Bsdf,
+    /// Towards the viewer, world space.
+    pub wo: Vec3,
+    pub u_light: Vec2,
+    pub u_bsdf: Vec2,
+}
+
+/// The pairs' estimates of eq. 1 into `out` (`out.len() == lanes.len() <=
+/// LANES`): `direct_pair` of each, bit for bit. `occluded` answers each
+/// batch of shadow rays.
+pub fn direct_pairs(
+    world: &World,
+    lanes: &[PairLane],
+    rays: &mut RayCounts,
+    out: &mut [Vec3],
+) {
+    assert!(lanes.len() <= LANES && lanes.len() == out.len());
+    let n = lanes.len();
+    let mut wo_l = [Vec3::ZERO; LANES];
+    for (w, l) in wo_l.iter_mut().zip(lanes) {
+        *w = l.frame.to_local(l.wo);
+    }
+    let mut light_samples: [Option<EnvSample>; LANES] = [None; LANES];
+    for (e, l) in light_samples.iter_mut().zip(lanes) {
+        *e = world.env.sample(l.u_light);
+    }
+    let mut scattered: [Option<BsdfSample>; LANES] = [None; LANES];
+    for ((b, l), w) in scattered.iter_mut().zip(lanes).zip(&wo_l) {
+        *b = l.bsdf.sample(*w, l.u_bsdf);
+    }
+    // the terms in the order the one-at-a-time estimator traces and adds
+    // them: each lane's light term, then its BSDF term
+    let mut terms: [[Option<PairTerm>; 2]; LANES] = [[None, None]; LANES];
+    for k in 0..n {
+        let l = &lanes[k];
+        terms[k] = [
+            light_samples[k].and_then(|e| light_term(&l.surface, &l.frame, l.bsdf, wo_l[k], &e)),
+            scattered[k].and_then(|bs| bsdf_term(world, &l.surface, &l.frame, &bs)),
+        ];
+    }
+    let mut shadow = [Ray::new(Vec3::ZERO, Vec3::ZERO); 2 * LANES];
+    let mut count = 0;
+    for (k, t) in terms[..n].iter().enumerate() {
+        for t in t.iter().flatten() {
+            shadow[count] = lanes[k].surface.spawn(t.wi, f32::INFINITY);
+            count += 1;
+        }
+    }
+    let mut blocked = [false; 2 * LANES];
+    world
+        .tracer()
+        .occluded(&shadow[..count], &mut blocked[..count]);
+    rays.shadow += count as u64;
+    let mut next = 0;
+    for (o, t) in out.iter_mut().zip(&terms[..n]) {
+        let mut l = Vec3::ZERO;
+        for t in t.iter().flatten() {
+            if !blocked[next] {
+                l += t.value;
+            }
+            next += 1;
+        }
+        *o = l;
+    }
+}
+
+/// What a batch of camera samples of one pixel returns.
+pub struct CameraSamples {
+    /// The radiance of each sample (environment where the ray escapes,
+    /// texture applied).
+    pub radiance: [Vec3; LANES],
+    /// The surface the first ray hit, if any.
+    pub first_hit: Option<Surface>,
+}
+
+/// The radiance along each of `camera` (at most [`LANES`] rays) with one
+/// MIS pair per surface and mirrors followed: [`shade`](super::shade) of
+/// each hit, or the environment, bit for bit. `streams` are the samples'
+/// dimensions, past the camera jitter.
+pub fn camera_samples(
+    world: &World,
+    camera: &[Ray],
+    streams: &mut [SampleStream],
+    rays: &mut RayCounts,
+) -> CameraSamples {
+    let n = camera.len();
+    assert!(n <= LANES && streams.len() == n);
+    let mut hits = [None; LANES];
+    world.intersect_many(camera, &mut hits[..n]);
+    rays.camera += n as u64;
+    let mut out = CameraSamples {
+        radiance: [Vec3::ZERO; LANES],
+        first_hit: hits[0],
+    };
+    let mut lanes: Vec<PairLane> = Vec::with_capacity(n);
+    let mut lane_of = [0usize; LANES];
+    let mut tex = [Vec3::ONE; LANES];
+    for k in 0..n {
+        let ray = &camera[k];
+        let Some(s) = hits[k] else {
+            out.radiance[k] = world.env.eval(ray.dir);
+            continue;
+        };
+        let wo = -ray.dir;
+        let bsdf = &world.bsdfs[s.material];
+        tex[k] = world.texture(&s);
+        if let Bsdf::Mirror(_) = bsdf {
+            out.radiance[k] = mirror(world, &s, wo, bsdf, &mut streams[k], 0, rays) * tex[k];
+            continue;
+        }
+        let frame = shading_frame(&s, wo);
+        let (u_light, u_bsdf) = (streams[k].next_2d(), streams[k].next_2d());
+        lane_of[lanes.len()] = k;
+        lanes.push(PairLane {
+            surface: s,
+            frame,
+            bsdf,
+            wo,
+            u_light,
+            u_bsdf,
+        });
+    }
+    let mut direct = [Vec3::ZERO; LANES];
+    direct_pairs(world, &lanes, rays, &mut direct[..lanes.len()]);
+    for (j, l) in direct[..lanes.len()].iter().enumerate() {
+        let k = lane_of[j];
+        out.radiance[k] = *l * tex[k];
+    }
+    out
+}
