@@ -20,6 +20,7 @@ use super::{bsdf_term, light_term, mirror, PairTerm, SampleStream};
 use crate::light::envmap::EnvSample;
 use crate::material::{Bsdf, BsdfSample};
 use crate::math::frame::Frame;
+use crate::math::luminance;
 use crate::shading::{shading_frame, RayCounts, Surface, World};
 use crate::trace::Ray;
 
@@ -38,14 +39,37 @@ pub struct PairLane<'w> {
     pub u_bsdf: Vec2,
 }
 
+/// What a shadow ray of a pair stands for, beside the ray itself.
+#[derive(Clone, Copy, Default)]
+pub struct ShadowTerm {
+    /// The BSDF's pdf of the ray's direction.
+    pub pdf_bsdf: f32,
+    /// The luminance the term adds if the ray is unoccluded.
+    pub contribution: f32,
+}
+
+/// Answers a batch of shadow rays: `blocked[j]` for `rays[j]`, in order
+/// (the statistics of the sparse modes are gathered here, ray by ray).
+pub type ShadowResolve<'a> = dyn FnMut(&[Ray], &[ShadowTerm], &mut [bool]) + 'a;
+
 /// The pairs' estimates of eq. 1 into `out` (`out.len() == lanes.len() <=
-/// LANES`): `direct_pair` of each, bit for bit. `occluded` answers each
-/// batch of shadow rays.
-pub fn direct_pairs(
+/// LANES`): `direct_pair` of each, bit for bit, the shadow rays traced as
+/// occlusion packets.
+pub fn direct_pairs(world: &World, lanes: &[PairLane], rays: &mut RayCounts, out: &mut [Vec3]) {
+    direct_pairs_with(world, lanes, rays, out, &mut |shadow, _, blocked| {
+        world.tracer().occluded(shadow, blocked)
+    })
+}
+
+/// [`direct_pairs`] with the shadow rays answered by `resolve`:
+/// `direct_pair_with` of each pair, bit for bit, `resolve` seeing the rays
+/// in the order `direct_pair_with` passes them to its `occluded`.
+pub fn direct_pairs_with(
     world: &World,
     lanes: &[PairLane],
     rays: &mut RayCounts,
     out: &mut [Vec3],
+    resolve: &mut ShadowResolve,
 ) {
     assert!(lanes.len() <= LANES && lanes.len() == out.len());
     let n = lanes.len();
@@ -72,17 +96,24 @@ pub fn direct_pairs(
         ];
     }
     let mut shadow = [Ray::new(Vec3::ZERO, Vec3::ZERO); 2 * LANES];
+    let mut shadow_terms = [ShadowTerm::default(); 2 * LANES];
     let mut count = 0;
     for (k, t) in terms[..n].iter().enumerate() {
         for t in t.iter().flatten() {
             shadow[count] = lanes[k].surface.spawn(t.wi, f32::INFINITY);
+            shadow_terms[count] = ShadowTerm {
+                pdf_bsdf: t.pdf_bsdf,
+                contribution: luminance(t.value),
+            };
             count += 1;
         }
     }
     let mut blocked = [false; 2 * LANES];
-    world
-        .tracer()
-        .occluded(&shadow[..count], &mut blocked[..count]);
+    resolve(
+        &shadow[..count],
+        &shadow_terms[..count],
+        &mut blocked[..count],
+    );
     rays.shadow += count as u64;
     let mut next = 0;
     for (o, t) in out.iter_mut().zip(&terms[..n]) {

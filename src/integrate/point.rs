@@ -10,7 +10,8 @@
 
 use glam::{DVec3, Vec3};
 
-use super::{direct_pair, direct_pair_with};
+use super::batch::{direct_pairs_with, PairLane, ShadowResolve, LANES};
+use super::direct_pair;
 use crate::frequency::brdf_cone::MAX_CONE_SIGMA;
 use crate::frequency::sample_count::{
     cone_light_bandwidth, coverage_ratio, n_light_samples, spherical_sample_count,
@@ -323,33 +324,65 @@ impl<'a> PixelPairs<'a> {
         hit.filter(|h| h.surface_key() == self.sp.surface_key())
     }
 
-    /// MIS pair `i` at `sub`, every shadow ray through `observe`.
-    fn pair(
+    /// Pairs `range` of the point, added to `acc` in order (each times its
+    /// subpoint's throughput), their shadow rays answered by `resolve` a
+    /// batch at a time: [`Self::pair`] of each, bit for bit
+    /// (`integrate::batch`).
+    fn add_pairs(
         &self,
-        sub: &ShadingPoint,
-        i: u32,
+        range: std::ops::Range<u32>,
         rays: &mut RayCounts,
-        observe: &mut dyn FnMut(&Ray, f32, f32) -> bool,
-    ) -> Vec3 {
+        acc: &mut PairSum,
+        resolve: &mut ShadowResolve,
+    ) {
         let world = self.ctx.world;
-        let (ul, ub) = (
-            self.sampler.get_2d(i, PAIR_LIGHT),
-            self.sampler.get_2d(i, PAIR_BSDF),
-        );
-        let sub_frame = shading_frame(&sub.surface, sub.wo);
-        let sub_bsdf = &world.bsdfs[sub.surface.material];
-        direct_pair_with(
-            world,
-            &sub.surface,
-            &sub_frame,
-            sub_bsdf,
-            sub.wo,
-            ul,
-            ub,
-            rays,
-            observe,
-        ) * sub.throughput
+        let mut lanes: Vec<PairLane> = Vec::with_capacity(LANES);
+        let mut throughput = [Vec3::ZERO; LANES];
+        let mut out = [Vec3::ZERO; LANES];
+        let mut start = range.start;
+        while start < range.end {
+            let end = range.end.min(start + LANES as u32);
+            lanes.clear();
+            for i in start..end {
+                let Some(sub) = self.subpoint(i, rays) else {
+                    acc.skipped += 1;
+                    continue;
+                };
+                throughput[lanes.len()] = sub.throughput;
+                lanes.push(PairLane {
+                    surface: sub.surface,
+                    frame: shading_frame(&sub.surface, sub.wo),
+                    bsdf: &world.bsdfs[sub.surface.material],
+                    wo: sub.wo,
+                    u_light: self.sampler.get_2d(i, PAIR_LIGHT),
+                    u_bsdf: self.sampler.get_2d(i, PAIR_BSDF),
+                });
+            }
+            let out = &mut out[..lanes.len()];
+            direct_pairs_with(world, &lanes, rays, out, resolve);
+            for (l, t) in out.iter().zip(&throughput) {
+                acc.sum += *l * *t;
+                acc.taken += 1;
+            }
+            start = end;
+        }
     }
+}
+
+/// A point's running sum of pairs, and how many it took and skipped (their
+/// jittered camera ray left the point's surface).
+#[derive(Default)]
+struct PairSum {
+    sum: Vec3,
+    taken: u32,
+    skipped: u32,
+}
+
+/// Closest hits of a batch of shadow rays.
+fn closest_hits(ctx: &PointContext, shadow: &[Ray]) -> [Option<crate::trace::Hit>; 2 * LANES] {
+    let mut hits = [None; 2 * LANES];
+    ctx.world.tracer().intersect(shadow, &mut hits[..shadow.len()]);
+    hits
 }
 
 /// The weight of an occluded shadow ray in eq. 19's statistics: its BSDF
@@ -435,8 +468,6 @@ pub fn shade_point(
         rays,
     );
     let mut taken = 0u32;
-    // pairs whose jittered camera ray left the point's surface
-    let mut skipped = 0u32;
     if let Some(l) = single {
         sum = l;
         energy = crate::math::luminance(l) as f64;
@@ -460,32 +491,31 @@ pub fn shade_point(
 
     // first batch: closest-hit shadow rays that feed eq. 4-6 (and eq. 19)
     let first_batch = if single.is_some() { 0 } else { n_l };
-    for i in 0..first_batch {
-        let Some(sub) = pairs.subpoint(i, rays) else {
-            skipped += 1;
-            continue;
-        };
-        let mut observe = |ray: &Ray, pdf_bsdf: f32, contribution: f32| -> bool {
-            let hit = world.tracer().intersect1(ray);
-            energy += contribution as f64;
+    let mut acc = PairSum {
+        sum,
+        taken,
+        skipped: 0,
+    };
+    pairs.add_pairs(0..first_batch, rays, &mut acc, &mut |shadow, terms, blocked| {
+        let hits = closest_hits(ctx, shadow);
+        for (((ray, t), hit), b) in shadow.iter().zip(terms).zip(&hits).zip(blocked) {
+            energy += t.contribution as f64;
             if hit.is_some() {
-                energy_blocked += contribution as f64;
+                energy_blocked += t.contribution as f64;
             } else if ctx.animated {
-                light.add(ray.dir.as_dvec3(), contribution as f64);
+                light.add(ray.dir.as_dvec3(), t.contribution as f64);
             }
-            let occluder = occluder_of(ray, &hit);
+            let occluder = occluder_of(ray, hit);
             if in_cone(ray) {
-                stats.add(pdf_bsdf as f64, occluder);
+                stats.add(t.pdf_bsdf as f64, occluder);
             }
             if ctx.animated {
-                motion.add(motion_weight(pdf_bsdf), occluder);
+                motion.add(motion_weight(t.pdf_bsdf), occluder);
             }
-            hit.is_some()
-        };
-        sum += pairs.pair(&sub, i, rays, &mut observe);
-        taken += 1;
-    }
-    let first_pairs = taken.max(1);
+            *b = hit.is_some();
+        }
+    });
+    let first_pairs = acc.taken.max(1);
     let occlusion = stats.finish();
     let coverage = occlusion
         .as_ref()
@@ -502,25 +532,27 @@ pub fn shade_point(
     // remaining samples: the same estimator, with plain occlusion queries on
     // a static shot and closest hits feeding eq. 19 on an animated one
     let rest = if single.is_some() { 0..0 } else { n_l..n_omega };
-    for i in rest {
-        let Some(sub) = pairs.subpoint(i, rays) else {
-            skipped += 1;
-            continue;
-        };
-        sum += if ctx.animated {
-            pairs.pair(&sub, i, rays, &mut |ray, pdf_bsdf, contribution| {
-                let hit = world.tracer().intersect1(ray);
-                motion.add(motion_weight(pdf_bsdf), occluder_of(ray, &hit));
+    if ctx.animated {
+        pairs.add_pairs(rest, rays, &mut acc, &mut |shadow, terms, blocked| {
+            let hits = closest_hits(ctx, shadow);
+            for (((ray, t), hit), b) in shadow.iter().zip(terms).zip(&hits).zip(blocked) {
+                motion.add(motion_weight(t.pdf_bsdf), occluder_of(ray, hit));
                 if hit.is_none() {
-                    light.add(ray.dir.as_dvec3(), contribution as f64);
+                    light.add(ray.dir.as_dvec3(), t.contribution as f64);
                 }
-                hit.is_some()
-            })
-        } else {
-            pairs.pair(&sub, i, rays, &mut |ray, _, _| world.occluded(ray))
-        };
-        taken += 1;
+                *b = hit.is_some();
+            }
+        });
+    } else {
+        pairs.add_pairs(rest, rays, &mut acc, &mut |shadow, _, blocked| {
+            world.tracer().occluded(shadow, blocked)
+        });
     }
+    let PairSum {
+        mut sum,
+        mut taken,
+        skipped,
+    } = acc;
     if taken == 0 {
         // every jittered ray left the surface: fall back to the centre
         let (ul, ub) = (sampler.get_2d(0, PAIR_LIGHT), sampler.get_2d(0, PAIR_BSDF));
@@ -638,23 +670,22 @@ pub fn continue_point(
     } else {
         (0.0, DVec3::ZERO)
     };
-    let (mut sum, mut taken) = (Vec3::ZERO, 0u32);
-    for i in first..n_target {
-        let Some(sub) = pairs.subpoint(i, rays) else {
-            continue;
-        };
-        sum += if ctx.animated {
-            pairs.pair(&sub, i, rays, &mut |ray, pdf_bsdf, _| {
-                let hit = world.tracer().intersect1(ray);
-                let occluder = occluder_hit(ctx, s, receiver_velocity, b_l, ray, &hit);
-                motion.add(motion_weight(pdf_bsdf), occluder);
-                hit.is_some()
-            })
-        } else {
-            pairs.pair(&sub, i, rays, &mut |ray, _, _| world.occluded(ray))
-        };
-        taken += 1;
+    let mut acc = PairSum::default();
+    if ctx.animated {
+        pairs.add_pairs(first..n_target, rays, &mut acc, &mut |shadow, terms, blocked| {
+            let hits = closest_hits(ctx, shadow);
+            for (((ray, t), hit), b) in shadow.iter().zip(terms).zip(&hits).zip(blocked) {
+                let occluder = occluder_hit(ctx, s, receiver_velocity, b_l, ray, hit);
+                motion.add(motion_weight(t.pdf_bsdf), occluder);
+                *b = hit.is_some();
+            }
+        });
+    } else {
+        pairs.add_pairs(first..n_target, rays, &mut acc, &mut |shadow, _, blocked| {
+            world.tracer().occluded(shadow, blocked)
+        });
     }
+    let (sum, taken) = (acc.sum, acc.taken);
     let radiance = (existing.radiance * first as f32 + sum) / (first + taken) as f32;
     let b_occ = motion.finish().map_or(0.0, |o| o.temporal_bandwidth()) as f32;
     Some(RadiancePoint {
