@@ -18,7 +18,7 @@ use glam::{Vec2, Vec3};
 
 use super::{bsdf_term, light_term, mirror, PairTerm, SampleStream};
 use crate::light::envmap::EnvSample;
-use crate::material::{Bsdf, BsdfSample};
+use crate::material::{Bsdf, BsdfSample, ViewedBsdf};
 use crate::math::frame::Frame;
 use crate::math::luminance;
 use crate::shading::{shading_frame, RayCounts, Surface, World};
@@ -73,17 +73,18 @@ pub fn direct_pairs_with(
 ) {
     assert!(lanes.len() <= LANES && lanes.len() == out.len());
     let n = lanes.len();
-    let mut wo_l = [Vec3::ZERO; LANES];
-    for (w, l) in wo_l.iter_mut().zip(lanes) {
-        *w = l.frame.to_local(l.wo);
+    let mut viewed: [Option<ViewedBsdf>; LANES] = [None; LANES];
+    for (v, l) in viewed.iter_mut().zip(lanes) {
+        *v = Some(l.bsdf.at_view(l.frame.to_local(l.wo)));
     }
+
     let mut light_samples: [Option<EnvSample>; LANES] = [None; LANES];
     for (e, l) in light_samples.iter_mut().zip(lanes) {
         *e = world.env.sample(l.u_light);
     }
     let mut scattered: [Option<BsdfSample>; LANES] = [None; LANES];
-    for ((b, l), w) in scattered.iter_mut().zip(lanes).zip(&wo_l) {
-        *b = l.bsdf.sample(*w, l.u_bsdf);
+    for ((b, l), v) in scattered.iter_mut().zip(lanes).zip(viewed.iter().flatten()) {
+        *b = v.sample(l.u_bsdf);
     }
     // the terms in the order the one-at-a-time estimator traces and adds
     // them: each lane's light term, then its BSDF term
@@ -91,7 +92,7 @@ pub fn direct_pairs_with(
     for k in 0..n {
         let l = &lanes[k];
         terms[k] = [
-            light_samples[k].and_then(|e| light_term(&l.surface, &l.frame, l.bsdf, wo_l[k], &e)),
+            light_samples[k].zip(viewed[k]).and_then(|(e, v)| light_term(&l.surface, &l.frame, &v, &e)),
             scattered[k].and_then(|bs| bsdf_term(world, &l.surface, &l.frame, &bs)),
         ];
     }

@@ -12,7 +12,7 @@ pub mod point;
 use glam::{Vec2, Vec3};
 
 use crate::light::envmap::EnvSample;
-use crate::material::{Bsdf, BsdfSample};
+use crate::material::{Bsdf, BsdfSample, ViewedBsdf};
 use crate::math::frame::Frame;
 use crate::math::luminance;
 use crate::math::sampler::{Dimension2D, Sampler};
@@ -126,15 +126,15 @@ pub fn direct_pair_with(
     rays: &mut RayCounts,
     occluded: &mut dyn FnMut(&Ray, f32, f32) -> bool,
 ) -> Vec3 {
-    let wo_l = frame.to_local(wo);
+    let viewed = bsdf.at_view(frame.to_local(wo));
     // Both directions are drawn, and both contributions evaluated, before
     // either shadow ray is traced: the environment's table lookups miss the
     // cache, and the independent work behind them (the BSDF sample, the
     // other direction's lookups) then overlaps those misses instead of
     // waiting behind a shadow ray. The rays are traced in the same order.
     let light_sample = world.env.sample(u_light);
-    let scattered = bsdf.sample(wo_l, u_bsdf);
-    let light = light_sample.and_then(|e| light_term(s, frame, bsdf, wo_l, &e));
+    let scattered = viewed.sample(u_bsdf);
+    let light = light_sample.and_then(|e| light_term(s, frame, &viewed, &e));
     let scattered = scattered.and_then(|bs| bsdf_term(world, s, frame, &bs));
     let mut l = Vec3::ZERO;
     for t in [light, scattered].into_iter().flatten() {
@@ -163,18 +163,12 @@ struct PairTerm {
 
 /// The environment sample's term, once it is above both horizons and the
 /// BSDF reflects it.
-fn light_term(
-    s: &Surface,
-    frame: &Frame,
-    bsdf: &Bsdf,
-    wo_l: Vec3,
-    e: &EnvSample,
-) -> Option<PairTerm> {
+fn light_term(s: &Surface, frame: &Frame, bsdf: &ViewedBsdf, e: &EnvSample) -> Option<PairTerm> {
     let wi_l = frame.to_local(e.wi);
     if !(e.wi.dot(s.ng) > 0.0 && wi_l.z > 0.0) {
         return None;
     }
-    let (f, pdf_bsdf) = bsdf.eval_and_pdf(wo_l, wi_l);
+    let (f, pdf_bsdf) = bsdf.eval_and_pdf(wi_l);
     if f == Vec3::ZERO || e.radiance == Vec3::ZERO {
         return None;
     }

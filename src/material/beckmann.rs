@@ -24,6 +24,15 @@ use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
 use std::f64::consts::{FRAC_2_SQRT_PI, PI as PI64};
 
+/// What a view direction `wo` above the horizon fixes of the sampling and
+/// the pdf: `alpha tan(theta_o)` and the visible slopes' normalization
+/// ([`Beckmann::view`]).
+#[derive(Clone, Copy, Debug)]
+pub struct BeckmannView {
+    tan: f64,
+    normalization: (f64, f64),
+}
+
 /// Beckmann microfacet reflector.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Beckmann {
@@ -136,6 +145,22 @@ impl Beckmann {
         self.eval_and_pdf_with(wo, wi, self.visible_g1(wo))
     }
 
+    /// [`Self::eval_and_pdf`] given [`Self::view`] of `wo` (`None`: `wo`
+    /// is below the horizon), bit for bit.
+    pub fn eval_and_pdf_viewed(
+        &self,
+        wo: Vec3,
+        wi: Vec3,
+        view: Option<&BeckmannView>,
+    ) -> (Vec3, f32) {
+        match view {
+            Some(v) if same_upper_hemisphere(wo, wi) => {
+                self.eval_and_pdf_with(wo, wi, g1_of_total(v.normalization.1))
+            }
+            _ => (Vec3::ZERO, 0.0),
+        }
+    }
+
     /// [`Self::eval_and_pdf`] above the horizon, given `visible_g1(wo)`.
     fn eval_and_pdf_with(&self, wo: Vec3, wi: Vec3, g1: f32) -> (Vec3, f32) {
         let Some(h) = (wo + wi).try_normalize() else {
@@ -145,15 +170,29 @@ impl Beckmann {
         (self.eval_at(wo, wi, h, d), self.pdf_at(wo, h, d, g1))
     }
 
-    /// Reflects `wo` about `h ~ D_wo(h)`, the visible normals; `None` when
-    /// `wo` is below the horizon or the reflection leaves the hemisphere.
-    /// The masking `G1(wo)` that normalizes the slopes also gives the pdf.
-    pub fn sample(&self, wo: Vec3, u: Vec2) -> Option<BsdfSample> {
+    /// What sampling and the pdf need of `wo` alone (`None` at and below
+    /// the horizon): a direction's pairs share it.
+    pub fn view(&self, wo: Vec3) -> Option<BeckmannView> {
         if wo.z <= 0.0 {
             return None;
         }
         let tan = self.visible_tan(wo);
-        let normalization = visible_normalization(tan);
+        Some(BeckmannView {
+            tan,
+            normalization: visible_normalization(tan),
+        })
+    }
+
+    /// Reflects `wo` about `h ~ D_wo(h)`, the visible normals; `None` when
+    /// `wo` is below the horizon or the reflection leaves the hemisphere.
+    /// The masking `G1(wo)` that normalizes the slopes also gives the pdf.
+    pub fn sample(&self, wo: Vec3, u: Vec2) -> Option<BsdfSample> {
+        self.sample_viewed(wo, &self.view(wo)?, u)
+    }
+
+    /// [`Self::sample`] given [`Self::view`] of `wo`.
+    pub fn sample_viewed(&self, wo: Vec3, view: &BeckmannView, u: Vec2) -> Option<BsdfSample> {
+        let (tan, normalization) = (view.tan, view.normalization);
         let h = self.sample_visible_normal(wo, tan, normalization, u);
         if wo.dot(h) <= 0.0 {
             return None;

@@ -54,6 +54,33 @@ impl BsdfSample {
     }
 }
 
+/// A BSDF for one view direction ([`Bsdf::at_view`]).
+#[derive(Clone, Copy, Debug)]
+pub struct ViewedBsdf<'b> {
+    pub bsdf: &'b Bsdf,
+    /// The view direction, local frame.
+    pub wo: Vec3,
+    beckmann: Option<beckmann::BeckmannView>,
+}
+
+impl ViewedBsdf<'_> {
+    /// [`Bsdf::sample`] at this view.
+    pub fn sample(&self, u: Vec2) -> Option<BsdfSample> {
+        match self.bsdf {
+            Bsdf::Beckmann(b) => b.sample_viewed(self.wo, self.beckmann.as_ref()?, u),
+            other => other.sample(self.wo, u),
+        }
+    }
+
+    /// [`Bsdf::eval_and_pdf`] at this view.
+    pub fn eval_and_pdf(&self, wi: Vec3) -> (Vec3, f32) {
+        match self.bsdf {
+            Bsdf::Beckmann(b) => b.eval_and_pdf_viewed(self.wo, wi, self.beckmann.as_ref()),
+            other => other.eval_and_pdf(self.wo, wi),
+        }
+    }
+}
+
 /// The closed set of reflectance models.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Bsdf {
@@ -107,6 +134,21 @@ impl Bsdf {
         match self {
             Bsdf::Beckmann(b) => b.eval_and_pdf(wo, wi),
             _ => (self.eval(wo, wi), self.pdf(wo, wi)),
+        }
+    }
+
+    /// The BSDF seen from `wo`: [`Self::sample`] and [`Self::eval_and_pdf`]
+    /// for that `wo`, bit for bit, with what they need of `wo` alone found
+    /// once (a Beckmann lobe's visible-slope normalization, an erf and an
+    /// exp, which both would otherwise find again).
+    pub fn at_view(&self, wo: Vec3) -> ViewedBsdf<'_> {
+        ViewedBsdf {
+            bsdf: self,
+            wo,
+            beckmann: match self {
+                Bsdf::Beckmann(b) => b.view(wo),
+                _ => None,
+            },
         }
     }
 
@@ -316,6 +358,39 @@ pub(crate) mod testing {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_viewed_bsdf_samples_and_evaluates_as_the_bsdf_does() {
+        let mut rng = crate::math::sampler::Rng::new(8, 1);
+        let bsdfs: [Bsdf; 5] = [
+            Lambert::new(Vec3::splat(0.5)).into(),
+            Phong::new(Vec3::splat(0.3), Vec3::splat(0.4), 40.0).into(),
+            Beckmann::new(0.05, Vec3::new(0.9, 0.6, 0.3)).into(),
+            Beckmann::new(0.35, Vec3::splat(0.95)).into(),
+            Mirror::new(Vec3::ONE).into(),
+        ];
+        let sphere = |u: Vec2| {
+            let z = 1.0 - 2.0 * u.x;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
+            Vec3::new(r * c, r * s, z)
+        };
+        for bsdf in &bsdfs {
+            for _ in 0..20_000 {
+                // views on both sides of the horizon, grazing ones included
+                let wo = sphere(rng.next_vec2());
+                let (wi, u) = (sphere(rng.next_vec2()), rng.next_vec2());
+                let viewed = bsdf.at_view(wo);
+                assert_eq!(viewed.sample(u), bsdf.sample(wo, u), "{bsdf:?} {wo} {u}");
+                let (a, b) = (viewed.eval_and_pdf(wi), bsdf.eval_and_pdf(wo, wi));
+                assert!(
+                    a.0.to_array().map(f32::to_bits) == b.0.to_array().map(f32::to_bits)
+                        && a.1.to_bits() == b.1.to_bits(),
+                    "{bsdf:?} {wo} {wi}: {a:?} {b:?}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn preview_surface_mapping_follows_the_documented_rule() {

@@ -1,0 +1,80 @@
+//! Throughput of the BSDFs' sampling and evaluation, one thread, the way a
+//! pixel sample calls them: `sample` of a scrambled Sobol point for a view
+//! direction over the upper hemisphere, then `eval_and_pdf` of another
+//! direction (the light sample's MIS term), and the same through
+//! `Bsdf::at_view`, which finds what both need of the view once.
+//!
+//! A test with the default harness, ignored unless asked for:
+//!
+//! ```sh
+//! cargo test --release --bench bsdf -- --ignored --nocapture
+//! ```
+//!
+//! Prints `bsdf bench: MATERIAL CASE NS ns`, the best of
+//! `FRESCO_BENCH_REPS` (default 5) passes of `FRESCO_BENCH_POINTS`
+//! (default 2^20) calls.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use fresco::material::beckmann::Beckmann;
+use fresco::material::lambert::Lambert;
+use fresco::material::Bsdf;
+use fresco::math::sampler::{Rng, Sampler};
+use glam::{Vec2, Vec3};
+
+fn env_usize(name: &str, default: usize) -> usize {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn upper_hemisphere(u: Vec2) -> Vec3 {
+    let z = u.x.max(1e-3);
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
+    Vec3::new(r * c, r * s, z)
+}
+
+fn best_ns(reps: usize, n: usize, mut f: impl FnMut(usize) -> f32) -> f64 {
+    (0..reps)
+        .map(|_| {
+            let start = Instant::now();
+            let mut acc = 0.0f32;
+            for i in 0..n {
+                acc += f(i);
+            }
+            black_box(acc);
+            start.elapsed().as_secs_f64() * 1e9 / n as f64
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+#[ignore]
+fn bsdf_throughput() {
+    let reps = env_usize("FRESCO_BENCH_REPS", 5);
+    let n = env_usize("FRESCO_BENCH_POINTS", 1 << 20);
+    let sampler = Sampler::new(7, 0, 0);
+    let mut rng = Rng::new(5, 2);
+    let us: Vec<Vec2> = (0..n).map(|i| sampler.get_2d(i as u32, 3)).collect();
+    let wos: Vec<Vec3> = (0..n).map(|_| upper_hemisphere(rng.next_vec2())).collect();
+    let wis: Vec<Vec3> = (0..n).map(|_| upper_hemisphere(rng.next_vec2())).collect();
+    let materials: [(&str, Bsdf); 3] = [
+        ("beckmann_0.1", Beckmann::new(0.1, Vec3::splat(0.9)).into()),
+        ("beckmann_0.3", Beckmann::new(0.3, Vec3::splat(0.9)).into()),
+        ("lambert", Lambert::new(Vec3::splat(0.5)).into()),
+    ];
+    for (name, bsdf) in &materials {
+        let sample = best_ns(reps, n, |i| bsdf.sample(wos[i], us[i]).map_or(0.0, |s| s.pdf));
+        let eval = best_ns(reps, n, |i| bsdf.eval_and_pdf(wos[i], wis[i]).1);
+        let viewed: Vec<_> = wos.iter().map(|wo| bsdf.at_view(*wo)).collect();
+        let eval_viewed = best_ns(reps, n, |i| viewed[i].eval_and_pdf(wis[i]).1);
+        let view = best_ns(reps, n, |i| bsdf.at_view(wos[i]).wo.z);
+        println!("bsdf bench: {name} sample {sample:.1} ns");
+        println!("bsdf bench: {name} at_view {view:.1} ns");
+        println!("bsdf bench: {name} eval_and_pdf at a view {eval_viewed:.1} ns");
+        println!("bsdf bench: {name} eval_and_pdf {eval:.1} ns");
+    }
+}
