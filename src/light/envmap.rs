@@ -82,6 +82,40 @@ struct LatLong {
     /// area in it (`1 / width` by `v1 - v0`), the pdf's factor shared by
     /// the row's cells.
     row_density: Vec<f64>,
+    /// The sampled direction's angles by table ([`CellAngles`]); `None` for
+    /// maps too coarse for its short series.
+    angles: Option<CellAngles>,
+}
+
+/// Sines and cosines at the start of every cell column (azimuth) and cell
+/// row (polar angle): a direction drawn inside a cell is the cell's start
+/// plus an offset below one cell's angle, whose sine and cosine a short
+/// series gives, so the draw needs no `sin_cos` of its own.
+#[derive(Clone, Debug)]
+struct CellAngles {
+    /// `(sin, cos)` of `phi = 2 pi (iu + 0.5) / width - pi` per column.
+    columns: Vec<(f32, f32)>,
+    /// `(sin, cos)` of `theta = pi v0` per cell row, and the row's span
+    /// `pi (v1 - v0)`.
+    rows: Vec<(f32, f32, f32)>,
+}
+
+/// Largest cell angle (radians) the series of [`sin_cos_small`] serves:
+/// their first omitted terms, `d^7 / 5040` and `d^6 / 720`, stay below 2e-9
+/// there, under an f32 ulp of the results.
+const MAX_CELL_ANGLE: f64 = 0.1;
+
+/// `(sin d, cos d)` for `0 <= d <= MAX_CELL_ANGLE`, by their Taylor series.
+fn sin_cos_small(d: f32) -> (f32, f32) {
+    let d2 = d * d;
+    let sin = d * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0)));
+    let cos = 1.0 - d2 * 0.5 * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0)));
+    (sin, cos)
+}
+
+/// `(sin (a + d), cos (a + d))` from those of `a` and `d`.
+fn sin_cos_sum((sa, ca): (f32, f32), (sd, cd): (f32, f32)) -> (f32, f32) {
+    (sa * cd + ca * sd, ca * cd - sa * sd)
 }
 
 /// One texel: its radiance and its luminance x sin(theta of its row
@@ -316,7 +350,7 @@ impl EnvMap {
             }),
             Source::LatLong(m) => {
                 let (uv, c) = m.sample_uv(u);
-                let (d, sin_theta) = Self::uv_to_direction_and_sin_theta(uv);
+                let (d, sin_theta) = m.direction_in_cell(c.cell[0], c.cell[1], c.frac, uv);
                 let wi = (self.world_from_light * d).try_normalize()?;
                 let pdf = Self::pdf_at(m, &c, sin_theta.min(1.0));
                 (pdf > 0.0).then(|| EnvSample {
@@ -383,6 +417,7 @@ impl LatLong {
             // Replaced below, once the corner weights can be looked up.
             cells: PiecewiseConstant2D::new(&[1.0], 1, 1),
             row_density: Vec::new(),
+            angles: None,
         };
         let integrals: Vec<f32> = (0..width * (height + 1))
             .into_par_iter()
@@ -400,6 +435,7 @@ impl LatLong {
             })
             .collect();
         map.cells = PiecewiseConstant2D::new(&integrals, width, height + 1);
+        map.angles = map.cell_angles();
         map.row_density = (0..=height)
             .map(|iv| {
                 let (v0, v1) = map.cell_rows(iv);
@@ -448,6 +484,45 @@ impl LatLong {
             texels: self.cell_texels(iu, iv),
             frac: Vec2::new(x - x0, y - y0),
         }
+    }
+
+    /// The cells' start angles, for maps whose cells span at most
+    /// [`MAX_CELL_ANGLE`] each way.
+    fn cell_angles(&self) -> Option<CellAngles> {
+        let (w, h) = (self.width as f64, self.height as f64);
+        if std::f64::consts::TAU / w > MAX_CELL_ANGLE || std::f64::consts::PI / h > MAX_CELL_ANGLE {
+            return None;
+        }
+        let sin_cos = |a: f64| (a.sin() as f32, a.cos() as f32);
+        let columns = (0..self.width)
+            .map(|iu| sin_cos(std::f64::consts::TAU * (iu as f64 + 0.5) / w - std::f64::consts::PI))
+            .collect();
+        let rows = (0..=self.height)
+            .map(|iv| {
+                let (v0, v1) = self.cell_rows(iv);
+                let (s, c) = sin_cos(std::f64::consts::PI * v0 as f64);
+                (s, c, (std::f64::consts::PI * (v1 - v0) as f64) as f32)
+            })
+            .collect();
+        Some(CellAngles { columns, rows })
+    }
+
+    /// The unit light-space direction, and the sine of its polar angle, of
+    /// the point at fractions `p` of cell `(iu, iv)`: what
+    /// `uv_to_direction_and_sin_theta` gives at the point's uv, from the
+    /// tables where the map has them.
+    fn direction_in_cell(&self, iu: usize, iv: usize, p: Vec2, uv: Vec2) -> (Vec3, f32) {
+        let Some(a) = &self.angles else {
+            return EnvMap::uv_to_direction_and_sin_theta(uv);
+        };
+        let d_phi = p.x * (TAU / self.width as f32);
+        let (sin_p, cos_p) = sin_cos_sum(a.columns[iu], sin_cos_small(d_phi));
+        let (s0, c0, span) = a.rows[iv];
+        let (sin_t, cos_t) = sin_cos_sum((s0, c0), sin_cos_small(p.y * span));
+        // (the series keeps sin theta >= 0 on [0, pi]: a row starts at
+        // v0 >= 0 and spans at most MAX_CELL_ANGLE)
+        let sin_t = sin_t.max(0.0);
+        (Vec3::new(-sin_t * sin_p, cos_t, sin_t * cos_p), sin_t)
     }
 
     /// The v interval of cell row `iv`: between the centres of texel rows
@@ -752,6 +827,28 @@ mod tests {
                     .with_significance(0.01 / 4.0)
                     .run(|u| map.sample(u).map(|s| s.wi), |w| map.pdf(w));
                 assert!(out.passed(), "{name} rotated={rotated}: {out:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn cell_angle_tables_give_the_direction_of_the_drawn_uv() {
+        let coarse = EnvMap::from_pixels(16, 8, vec![Vec3::ONE; 128], Vec3::ONE, 1.0, 0.0).unwrap();
+        for (map, tabled) in [(spots_map(), true), (smooth_map(), true), (coarse, false)] {
+            let Source::LatLong(m) = &map.source else {
+                unreachable!()
+            };
+            assert_eq!(m.angles.is_some(), tabled);
+            let mut rng = Rng::new(9, 1);
+            for _ in 0..100_000 {
+                let (uv, c) = m.sample_uv(rng.next_vec2());
+                let (d, sin_t) = m.direction_in_cell(c.cell[0], c.cell[1], c.frac, uv);
+                let (e, sin_e) = EnvMap::uv_to_direction_and_sin_theta(uv);
+                assert!(
+                    (d - e).abs().max_element() <= 2e-6 && (sin_t - sin_e).abs() <= 2e-6,
+                    "{uv}: {d} {e}"
+                );
+                assert!((d.length() - 1.0).abs() <= 2e-6 && sin_t >= 0.0);
             }
         }
     }
