@@ -25,7 +25,7 @@ use crate::frequency::{
 use crate::material::cone::{brdf_cone, BrdfCone};
 use crate::math::sampler::Sampler;
 use crate::shading::dimension::{AREA_JITTER, PAIR_BSDF, PAIR_LIGHT};
-use crate::shading::{gbuffer, shading_frame, RayCounts, ShadingPoint, Surface, World};
+use crate::shading::{gbuffer, shading_frame, GPixel, RayCounts, ShadingPoint, Surface, World};
 use crate::trace::Ray;
 
 /// One shaded radiance point.
@@ -314,14 +314,29 @@ impl<'a> PixelPairs<'a> {
         }
     }
 
-    /// The shading point of pair `i` (None: its ray left the point's surface).
-    fn subpoint(&self, i: u32, rays: &mut RayCounts) -> Option<ShadingPoint> {
+    /// The shading point of each pair of `range` into `out` (None: its
+    /// jittered camera ray left the point's surface), the camera rays
+    /// traced as packets.
+    fn subpoints(
+        &self,
+        range: std::ops::Range<u32>,
+        rays: &mut RayCounts,
+        out: &mut [Option<ShadingPoint>],
+    ) {
         if !self.ctx.area_sampling {
-            return Some(*self.sp);
+            out.fill(Some(*self.sp));
+            return;
         }
-        let raster = self.corner + self.sampler.get_2d(i, AREA_JITTER);
-        let hit = gbuffer::pixel(self.ctx.world, self.ctx.camera, raster, rays).shading;
-        hit.filter(|h| h.surface_key() == self.sp.surface_key())
+        let mut rasters = [glam::Vec2::ZERO; LANES];
+        for (r, i) in rasters.iter_mut().zip(range) {
+            *r = self.corner + self.sampler.get_2d(i, AREA_JITTER);
+        }
+        let mut hits = [GPixel::default(); LANES];
+        let n = out.len();
+        gbuffer::pixels(self.ctx.world, self.ctx.camera, &rasters[..n], rays, &mut hits[..n]);
+        for (o, h) in out.iter_mut().zip(&hits) {
+            *o = h.shading.filter(|h| h.surface_key() == self.sp.surface_key());
+        }
     }
 
     /// Pairs `range` of the point, added to `acc` in order (each times its
@@ -339,12 +354,14 @@ impl<'a> PixelPairs<'a> {
         let mut lanes: Vec<PairLane> = Vec::with_capacity(LANES);
         let mut throughput = [Vec3::ZERO; LANES];
         let mut out = [Vec3::ZERO; LANES];
+        let mut subs = [None; LANES];
         let mut start = range.start;
         while start < range.end {
             let end = range.end.min(start + LANES as u32);
             lanes.clear();
-            for i in start..end {
-                let Some(sub) = self.subpoint(i, rays) else {
+            self.subpoints(start..end, rays, &mut subs[..(end - start) as usize]);
+            for (i, sub) in (start..end).zip(subs) {
+                let Some(sub) = sub else {
                     acc.skipped += 1;
                     continue;
                 };

@@ -8,7 +8,7 @@
 
 use glam::{Vec2, Vec3};
 
-use crate::camera::Camera;
+use crate::camera::{Camera, CameraRay};
 use crate::material::Bsdf;
 use crate::math::sampler::Sampler;
 use crate::trace::Ray;
@@ -240,9 +240,50 @@ fn environment_pixel(
 /// The G-buffer entry of one camera ray through raster position `raster`.
 pub fn pixel(world: &World, camera: &Camera, raster: Vec2, rays: &mut RayCounts) -> GPixel {
     let cr = camera.ray(raster);
+    let first = world.intersect(&Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar));
+    follow(world, camera, &cr, first, rays)
+}
+
+/// [`pixel`] of each of `rasters` into `out` (same length), bit for bit,
+/// the camera rays traced as packets (a pixel's jittered rays are
+/// coherent).
+pub fn pixels(
+    world: &World,
+    camera: &Camera,
+    rasters: &[Vec2],
+    rays: &mut RayCounts,
+    out: &mut [GPixel],
+) {
+    assert_eq!(rasters.len(), out.len(), "pixels: lengths differ");
+    const CHUNK: usize = 16;
+    for (rc, oc) in rasters.chunks(CHUNK).zip(out.chunks_mut(CHUNK)) {
+        let n = rc.len();
+        let camera_rays: [_; CHUNK] = std::array::from_fn(|k| camera.ray(rc[k.min(n - 1)]));
+        let traced: [Ray; CHUNK] =
+            std::array::from_fn(|k| {
+                let cr = &camera_rays[k];
+                Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar)
+            });
+        let mut hits = [None; CHUNK];
+        world.intersect_many(&traced[..n], &mut hits[..n]);
+        for k in 0..n {
+            oc[k] = follow(world, camera, &camera_rays[k], hits[k], rays);
+        }
+    }
+}
+
+/// The G-buffer entry of camera ray `cr`, whose first hit is `first`:
+/// mirrors followed to the surface or the environment they show.
+fn follow(
+    world: &World,
+    camera: &Camera,
+    cr: &CameraRay,
+    first: Option<Surface>,
+    rays: &mut RayCounts,
+) -> GPixel {
     rays.camera += 1;
     let mut out = GPixel::default();
-    let Some(first) = world.intersect(&Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar)) else {
+    let Some(first) = first else {
         out.direct = world.env.eval(cr.dir);
         return out;
     };
