@@ -8,6 +8,9 @@
 //!    (`cache`: key = hash of the shot's files, the parameters and the code version);
 //! 2. tracer throughput on the first frame (`throughput`): coherent primary,
 //!    incoherent closest-hit and occlusion rays, one thread and all threads;
+//!    and the integrators' thread scaling there (`scaling`: `mis` and
+//!    `adaptive` on one thread and all, rays per second per thread, whether
+//!    the images agree bit for bit);
 //! 3. every mode that exists ([`Mode::value_variants`], so new modes join
 //!    without edits): `mis` over the spp ladder, the sparse modes over their
 //!    `--quality` (named by its N_max = 64 q); each run timed over repeats (median), its rays counted and its
@@ -37,6 +40,7 @@ pub mod plot;
 pub mod readout;
 pub mod record;
 pub mod report;
+pub mod scaling;
 pub mod scene_export;
 pub mod sequence;
 pub mod throughput;
@@ -474,6 +478,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         config: cfg.summary(),
         wall_seconds: 0.0,
         throughput: Vec::new(),
+        scaling: Vec::new(),
         findings: Findings::default(),
         readouts: Vec::new(),
         time_to_error: Vec::new(),
@@ -497,6 +502,9 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
                     cfg.height,
                     cfg.throughput_seconds,
                 )?);
+                report
+                    .scaling
+                    .extend(scaling::measure(cfg, &scene, &shot.name, frame)?);
             }
             let runs = mode_runs(
                 cfg, &scene, &shot.name, frame, None, &reference, None, modes,

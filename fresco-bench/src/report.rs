@@ -65,6 +65,8 @@ pub struct Report {
     pub config: ConfigSummary,
     pub wall_seconds: f64,
     pub throughput: Vec<ThroughputRun>,
+    /// The integrators on one thread and on all (`scaling`).
+    pub scaling: Vec<crate::scaling::ScalingRun>,
     #[serde(flatten)]
     pub findings: Findings,
     pub readouts: Vec<ReadoutRow>,
@@ -282,6 +284,42 @@ impl Report {
                     "scaling",
                 ],
                 &[L, L, R, R, R, R],
+                &rows,
+            );
+            md += "\n";
+        }
+
+        if !self.scaling.is_empty() {
+            md += "## Thread scaling\n\n";
+            md += "One frame per shot with a pool of one thread and of all; render stage, median of the repeats; speed-up over one thread; `same image`: bit for bit the one-thread image.\n\n";
+            let rows: Vec<Vec<String>> = self
+                .scaling
+                .iter()
+                .map(|r| {
+                    vec![
+                        r.shot.clone(),
+                        format!("{} {}", r.mode, r.budget),
+                        r.threads.to_string(),
+                        seconds(r.seconds),
+                        sig(r.rays_per_second * 1e-6, 4),
+                        sig(r.rays_per_thread_second * 1e-6, 4),
+                        format!("{:.2}x", r.speedup),
+                        if r.identical_to_one_thread { "yes" } else { "NO" }.into(),
+                    ]
+                })
+                .collect();
+            md += &md_table(
+                &[
+                    "shot",
+                    "run",
+                    "threads",
+                    "seconds",
+                    "M rays/s",
+                    "M rays/s per thread",
+                    "speed-up",
+                    "same image",
+                ],
+                &[L, L, R, R, R, R, R, L],
                 &rows,
             );
             md += "\n";
@@ -642,6 +680,7 @@ mod tests {
             },
             wall_seconds: 1.0,
             throughput: Vec::new(),
+            scaling: Vec::new(),
             findings: Findings {
                 runs,
                 ..Findings::default()
