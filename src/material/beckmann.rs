@@ -22,7 +22,7 @@ use crate::material::{
 use crate::math::frame::{reflect, same_upper_hemisphere, tan2_theta};
 use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
-use std::f64::consts::{FRAC_2_SQRT_PI, PI as PI64};
+use std::f64::consts::PI as PI64;
 
 /// What a view direction `wo` above the horizon fixes of the sampling and
 /// the pdf: `alpha tan(theta_o)` and the visible slopes' normalization
@@ -276,9 +276,9 @@ const MAX_SLOPE: f64 = 6.0;
 
 /// Exact Smith Lambda of unit-roughness Beckmann normals seen at `tan`:
 /// with `a = 1 / tan`, `(erf(a) - 1) / 2 + exp(-a^2) / (2 a sqrt(pi))`,
-/// for `a >= 2.5` as `exp(-a^2) / (2 sqrt(pi)) (1 / a - K(a))` with
-/// `K(a) = sqrt(pi) exp(a^2) erfc(a)` (no cancellation of `erf(a) - 1`),
-/// 0 (below 1e-18) for `a >= 6`. About 1e-10 relative.
+/// for `a >= 2.5` as `exp(-a^2) / (2 a sqrt(pi)) - erfc(a) / 2` (no
+/// cancellation of `erf(a) - 1`), 0 (below 1e-18) for `a >= 6`. About
+/// 1e-13 relative (erf and erfc from the `libm` crate, within an ulp).
 #[cfg(test)]
 fn smith_lambda(tan: f64) -> f64 {
     smith_erf_lambda(tan).1
@@ -298,14 +298,11 @@ fn smith_erf_lambda(tan: f64) -> (f64, f64) {
     }
     let e = (-a * a).exp();
     let (erf, lambda) = if a < 2.5 {
-        let erf = erf_exp(a, e);
+        let erf = libm::erf(a);
         (erf, 0.5 * (erf - 1.0) + e / (2.0 * a * PI64.sqrt()))
     } else {
-        let k = erfc_scaled(a);
-        (
-            1.0 - e / PI64.sqrt() * k,
-            e / (2.0 * PI64.sqrt()) * (1.0 / a - k),
-        )
+        let erfc = libm::erfc(a);
+        (1.0 - erfc, e / (2.0 * a * PI64.sqrt()) - 0.5 * erfc)
     };
     (erf, lambda.max(0.0))
 }
@@ -380,66 +377,10 @@ fn visible_normalization(tan: f64) -> (f64, f64) {
     (erf_cot, 2.0 * (1.0 + lambda))
 }
 
-/// `1 / (2n + 1)!!`: the coefficients of `erf(x) = 2/sqrt(pi) exp(-x^2) x
-/// sum_n (2 x^2)^n / (2n + 1)!!` (all terms positive: no cancellation).
-const ERF_SERIES: [f64; 36] = erf_series();
-
-const fn erf_series() -> [f64; 36] {
-    let mut c = [1.0f64; 36];
-    let mut n = 1;
-    while n < 36 {
-        c[n] = c[n - 1] / (2 * n + 1) as f64;
-        n += 1;
-    }
-    c
-}
-
-/// Series terms giving 1e-15 relative for `|x|` in each quarter of [0, 2.5)
-/// (rounded up to even, for the two-chain evaluation).
-const ERF_TERMS: [usize; 10] = [10, 12, 14, 18, 20, 24, 26, 30, 32, 36];
-
-/// The error function to 1e-15: the series for `|x| < 2.5`, the continued
-/// fraction of erfc up to 6, +-1 beyond.
+/// The error function (tests: the reference the inverse is checked against).
 #[cfg(test)]
 fn erf(x: f64) -> f64 {
-    erf_exp(x, (-x * x).exp())
-}
-
-/// [`erf`] given `e = exp(-x^2)`, which its callers need as well.
-fn erf_exp(x: f64, e: f64) -> f64 {
-    let a = x.abs();
-    let r = if a < 2.5 {
-        // Horner in z^2 on the even and odd coefficients: two chains of
-        // half the latency.
-        let z = 2.0 * a * a;
-        let z2 = z * z;
-        let (mut even, mut odd) = (0.0, 0.0);
-        for c in ERF_SERIES[..ERF_TERMS[(a * 4.0) as usize]]
-            .chunks_exact(2)
-            .rev()
-        {
-            even = even * z2 + c[0];
-            odd = odd * z2 + c[1];
-        }
-        FRAC_2_SQRT_PI * e * a * (even + z * odd)
-    } else if a < MAX_SLOPE {
-        1.0 - e / PI64.sqrt() * erfc_scaled(a)
-    } else {
-        1.0
-    };
-    r.copysign(x)
-}
-
-/// `sqrt(pi) exp(a^2) erfc(a)` for `a >= 2.5`, by its continued fraction
-/// `1 / (a + (1/2) / (a + 1 / (a + (3/2) / (a + ...))))`, deep enough for
-/// 1e-13 relative.
-fn erfc_scaled(a: f64) -> f64 {
-    let depth = if a < 3.5 { 20 } else { 12 };
-    let mut t = a;
-    for k in (1..=depth).rev() {
-        t = a + 0.5 * k as f64 / t;
-    }
-    1.0 / t
+    libm::erf(x)
 }
 
 /// Giles' (2010) single-precision inverse error function for `|x| < 1`:
