@@ -329,14 +329,26 @@ fn visible_slope(tan: f64, (erf_cot, total): (f64, f64), u: f64) -> f64 {
     if tan.is_nan() || tan <= 0.0 {
         return erf_inv((2.0 * u - 1.0).clamp(ERF_MIN_SLOPE, -ERF_MIN_SLOPE));
     }
+    let start = slope_guess(tan, u);
+    solve_visible_slope(tan, (erf_cot, total), u, start).0
+}
+
+/// Jakob's (2014) fit of the visible slopes' inverse CDF, in the erf
+/// domain: the start [`SLOPE_GUESS`] is built from.
+fn jakob_fit(tan: f64, erf_cot: f64, u: f64) -> f64 {
+    let theta = tan.atan();
+    let fit = 1.0 + theta * (-0.876 + theta * (0.4265 - 0.0594 * theta));
+    erf_cot - (1.0 + erf_cot) * (1.0 - u).powf(fit)
+}
+
+/// `(x, erf(x))` with `F(x) = u` (see [`visible_slope`]) by Halley's
+/// method from `b` in the erf domain, bracketed by bisection, to
+/// `|F - u| <= 1e-9`.
+fn solve_visible_slope(tan: f64, (erf_cot, total): (f64, f64), u: f64, mut b: f64) -> (f64, f64) {
     let cot = 1.0 / tan;
     let k = tan / PI64.sqrt();
     let norm = 1.0 / total;
     let (mut lo, mut hi) = (ERF_MIN_SLOPE, erf_cot);
-    // Jakob's fit of the inverse, in the erf domain.
-    let theta = tan.atan();
-    let fit = 1.0 + theta * (-0.876 + theta * (0.4265 - 0.0594 * theta));
-    let mut b = hi - (1.0 + hi) * (1.0 - u).powf(fit);
     let mut x = 0.0;
     for _ in 0..64 {
         if !(b > lo && b < hi) {
@@ -362,7 +374,52 @@ fn visible_slope(tan: f64, (erf_cot, total): (f64, f64), u: f64) -> f64 {
             f / d
         };
     }
-    x.clamp(-MAX_SLOPE, cot.min(MAX_SLOPE))
+    (x.clamp(-MAX_SLOPE, cot.min(MAX_SLOPE)), b)
+}
+
+/// Nodes of [`SLOPE_GUESS`] along `s = tan / (1 + tan)` and along `u`.
+const GUESS_S: usize = 32;
+const GUESS_U: usize = 64;
+
+/// The visible slopes' inverse CDF in the erf domain, solved exactly at
+/// `(GUESS_S + 1) x (GUESS_U + 1)` nodes of `(s, u)`; bilinear between
+/// them it starts [`solve_visible_slope`] close enough that one Halley step
+/// usually meets the tolerance, where Jakob's fit needs about two.
+static SLOPE_GUESS: std::sync::LazyLock<Vec<f64>> = std::sync::LazyLock::new(|| {
+    let mut table = Vec::with_capacity((GUESS_S + 1) * (GUESS_U + 1));
+    for i in 0..=GUESS_S {
+        // the last row stands for a grazing view (s -> 1)
+        let s = (i as f64 / GUESS_S as f64).min(1.0 - 1e-6);
+        let tan = (s / (1.0 - s)).max(1e-9);
+        let normalization = visible_normalization(tan);
+        for j in 0..=GUESS_U {
+            let u = j as f64 / GUESS_U as f64;
+            table.push(match j {
+                0 => ERF_MIN_SLOPE,
+                j if j == GUESS_U => normalization.0,
+                _ => {
+                    let start = jakob_fit(tan, normalization.0, u);
+                    solve_visible_slope(tan, normalization, u, start).1
+                }
+            });
+        }
+    }
+    table
+});
+
+/// The start of [`solve_visible_slope`] at `tan > 0` and `u`: the table
+/// [`SLOPE_GUESS`], bilinear.
+fn slope_guess(tan: f64, u: f64) -> f64 {
+    let s = (tan / (1.0 + tan)).clamp(0.0, 1.0) * GUESS_S as f64;
+    let t = u.clamp(0.0, 1.0) * GUESS_U as f64;
+    let (i, j) = ((s as usize).min(GUESS_S - 1), (t as usize).min(GUESS_U - 1));
+    let (fs, ft) = (s - i as f64, t - j as f64);
+    let row = GUESS_U + 1;
+    let g = &SLOPE_GUESS;
+    let at = |i: usize, j: usize| g[i * row + j];
+    let top = at(i, j) + (at(i, j + 1) - at(i, j)) * ft;
+    let bottom = at(i + 1, j) + (at(i + 1, j + 1) - at(i + 1, j)) * ft;
+    top + (bottom - top) * fs
 }
 
 /// `erf(-5.6)`, to within 1e-15 of -1: the slopes below carry less than
@@ -579,6 +636,26 @@ mod tests {
         }
         assert_eq!(b.visible_g1(Vec3::X), 0.0);
         assert_eq!(b.visible_g1(Vec3::Z), 1.0);
+    }
+
+    #[test]
+    fn the_tabulated_start_solves_to_the_same_slopes() {
+        // from the table's start and from Jakob's fit the solver meets the
+        // same tolerance on F, so the two slopes are the same quantile to
+        // within it (as slopes they differ more in the tails, where the
+        // density is small)
+        let mut rng = crate::math::sampler::Rng::new(17, 3);
+        let mut worst = 0.0f64;
+        for _ in 0..100_000 {
+            let tan = (rng.next_f32() as f64 * 12.0 - 6.0).exp2();
+            let u = rng.next_f32() as f64;
+            let norm = visible_normalization(tan);
+            let cdf = |x: f64| (1.0 + erf(x) + tan / PI64.sqrt() * (-x * x).exp()) / norm.1;
+            let from_table = solve_visible_slope(tan, norm, u, slope_guess(tan, u)).0;
+            let from_fit = solve_visible_slope(tan, norm, u, jakob_fit(tan, norm.0, u)).0;
+            worst = worst.max((cdf(from_table) - cdf(from_fit)).abs());
+        }
+        assert!(worst < 1e-7, "{worst}");
     }
 
     #[test]
