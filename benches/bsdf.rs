@@ -14,8 +14,9 @@
 //! `FRESCO_BENCH_REPS` (default 5) passes of `FRESCO_BENCH_POINTS`
 //! (default 2^20) calls.
 
-use std::hint::black_box;
-use std::time::Instant;
+mod common;
+
+use common::{best_ns, env_usize};
 
 use fresco::material::beckmann::Beckmann;
 use fresco::material::lambert::Lambert;
@@ -23,32 +24,11 @@ use fresco::material::Bsdf;
 use fresco::math::sampler::{Rng, Sampler};
 use glam::{Vec2, Vec3};
 
-fn env_usize(name: &str, default: usize) -> usize {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
-
 fn upper_hemisphere(u: Vec2) -> Vec3 {
     let z = u.x.max(1e-3);
     let r = (1.0 - z * z).max(0.0).sqrt();
     let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
     Vec3::new(r * c, r * s, z)
-}
-
-fn best_ns(reps: usize, n: usize, mut f: impl FnMut(usize) -> f32) -> f64 {
-    (0..reps)
-        .map(|_| {
-            let start = Instant::now();
-            let mut acc = 0.0f32;
-            for i in 0..n {
-                acc += f(i);
-            }
-            black_box(acc);
-            start.elapsed().as_secs_f64() * 1e9 / n as f64
-        })
-        .fold(f64::INFINITY, f64::min)
 }
 
 #[test]

@@ -17,19 +17,13 @@
 //! Prints `envmap bench: CASE NS ns` per case, the best of `FRESCO_BENCH_REPS`
 //! (default 5) passes of `FRESCO_BENCH_POINTS` (default 2^22) points.
 
-use std::hint::black_box;
-use std::time::Instant;
+mod common;
+
+use common::{best_ns, env_usize};
 
 use fresco::light::EnvMap;
 use fresco::math::sampler::{Rng, Sampler};
 use glam::{Mat3, Vec2, Vec3};
-
-fn env_usize(name: &str, default: usize) -> usize {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
 
 fn fixture_sky() -> EnvMap {
     let path = concat!(
@@ -50,21 +44,6 @@ fn uniform_direction(u: Vec2) -> Vec3 {
 
 /// A named case: the call for point `i`, returning something to sum.
 type Case<'a> = (&'static str, Box<dyn Fn(usize) -> f32 + 'a>);
-
-/// Best nanoseconds per call of `f` over `reps` passes of `n` calls.
-fn best_ns(reps: usize, n: usize, mut f: impl FnMut(usize) -> f32) -> f64 {
-    (0..reps)
-        .map(|_| {
-            let start = Instant::now();
-            let mut acc = 0.0f32;
-            for i in 0..n {
-                acc += f(i);
-            }
-            black_box(acc);
-            start.elapsed().as_secs_f64() * 1e9 / n as f64
-        })
-        .fold(f64::INFINITY, f64::min)
-}
 
 #[test]
 #[ignore]
