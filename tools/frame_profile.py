@@ -11,7 +11,8 @@ are left out (the frames listed in `OUTSIDE`).
 
 prints a Markdown table of the categories' shares and CPU seconds (a
 sample stands for 1 / freq seconds of one core). Needs `perf` (Debian's
-`linux-perf`, installed by tools/bootstrap.sh).
+`linux-perf`: `apt-get install linux-perf`; the bootstrap installs only what
+rendering and the tests need).
 """
 
 import argparse
