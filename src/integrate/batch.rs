@@ -3,16 +3,15 @@
 //! bit, computed in stages over a batch of samples instead of one sample
 //! after another.
 //!
-//! A sample's work is a chain of dependent steps (the environment's table
-//! lookups, the BSDF's sampling, the shadow rays' traversal), each waiting
-//! on the one before. One sample at a time, the core idles on those waits;
-//! a stage that runs the same step for every sample of a batch has the
-//! batch's independent work to fill them with, and the batch's rays go to
-//! the tracer as 16-wide packets (the samples of one pixel start from
-//! nearly the same point towards nearly the same lamps, so their rays are
-//! coherent). Each sample's arithmetic is exactly the one-at-a-time
-//! estimator's, and its terms are added in the same order, so images do
-//! not change.
+//! Stages let a batch's rays go to the tracer together, as 16-wide packets:
+//! the samples of one pixel start from nearly the same point towards
+//! nearly the same lamps, so their rays are coherent, and Embree traverses
+//! a coherent packet for much less than its rays one by one (a helico
+//! frame's tracing fell by a third, docs/performance.md). They are also
+//! where vectorised kernels will go: each stage runs one step (the
+//! environment samples, the BSDF samples, the MIS terms) over every lane.
+//! Each sample's arithmetic is exactly the one-at-a-time estimator's, and
+//! its terms are added in the same order, so images do not change.
 
 use glam::{Vec2, Vec3};
 
