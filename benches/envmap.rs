@@ -5,7 +5,9 @@
 //!   the cell choice, the warp inside the cell, eval and pdf);
 //! - `eval_and_pdf`: random directions over the sphere (a BSDF sample's MIS
 //!   term: texel lookup without the sampler's cache lines);
-//! - `mixed`: one of each in turn, the pattern of a pixel sample.
+//! - `mixed`: one of each in turn, the pattern of a pixel sample;
+//! - `sample_many_pixels`: `EnvMap::sample_many` over a pixel's 64 points
+//!   at a time (the batched path, per point).
 //!
 //! A test with the default harness (the bench target has no manifest entry
 //! of its own), ignored unless asked for:
@@ -83,4 +85,12 @@ fn envmap_throughput() {
         let ns = best_ns(reps, n, f);
         println!("envmap bench: {name} {ns:.1} ns");
     }
+    // the batched path, 64 points of a pixel at a time
+    let mut out = vec![None; 64];
+    let chunks: Vec<&[Vec2]> = pixels.chunks(64).collect();
+    let ns = best_ns(reps, chunks.len(), |i| {
+        map.sample_many(chunks[i], &mut out[..chunks[i].len()]);
+        out.iter().map(|s| s.map_or(0.0, |s| s.pdf)).sum()
+    }) / 64.0;
+    println!("envmap bench: sample_many_pixels {ns:.1} ns");
 }

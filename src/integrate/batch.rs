@@ -77,10 +77,14 @@ pub fn direct_pairs_with(
         *v = Some(l.bsdf.at_view(l.frame.to_local(l.wo)));
     }
 
-    let mut light_samples: [Option<EnvSample>; LANES] = [None; LANES];
-    for (e, l) in light_samples.iter_mut().zip(lanes) {
-        *e = world.env.sample(l.u_light);
+    let mut u_light = [Vec2::ZERO; LANES];
+    for (u, l) in u_light.iter_mut().zip(lanes) {
+        *u = l.u_light;
     }
+    let mut light_samples: [Option<EnvSample>; LANES] = [None; LANES];
+    world
+        .env
+        .sample_many(&u_light[..n], &mut light_samples[..n]);
     let mut scattered: [Option<BsdfSample>; LANES] = [None; LANES];
     for ((b, l), v) in scattered.iter_mut().zip(lanes).zip(viewed.iter().flatten()) {
         *b = v.sample(l.u_bsdf);

@@ -15,6 +15,7 @@
 
 use crate::math::ONE_MINUS_EPSILON;
 use glam::Vec2;
+use wide::f32x8;
 
 /// A piecewise-constant density on `[min, max]` proportional to `|func|`.
 #[derive(Clone, Debug, PartialEq)]
@@ -522,6 +523,31 @@ pub fn sample_bilinear(u: Vec2, w: [f32; 4]) -> Vec2 {
     Vec2::new(x, y)
 }
 
+/// [`sample_bilinear`] of eight points at once, lane by lane bit for bit
+/// (the same IEEE operations in the same order, the branches as selects).
+pub fn sample_bilinear_x8(u: [Vec2; 8], w: [[f32; 4]; 8]) -> [Vec2; 8] {
+    let lanes = |f: &dyn Fn(usize) -> f32| f32x8::from(std::array::from_fn::<f32, 8, _>(f));
+    let (ux, uy) = (lanes(&|k| u[k].x), lanes(&|k| u[k].y));
+    let [w0, w1, w2, w3]: [f32x8; 4] = std::array::from_fn(|c| lanes(&|k| w[k][c]));
+    let y = sample_linear_x8(uy, w0 + w1, w2 + w3);
+    let lerp = |a: f32x8, b: f32x8| a * (f32x8::ONE - y) + b * y;
+    let x = sample_linear_x8(ux, lerp(w0, w2), lerp(w1, w3));
+    let (x, y) = (x.to_array(), y.to_array());
+    std::array::from_fn(|k| Vec2::new(x[k], y[k]))
+}
+
+/// [`sample_linear`] of eight lanes.
+fn sample_linear_x8(u: f32x8, a: f32x8, b: f32x8) -> f32x8 {
+    let (zero, top) = (f32x8::ZERO, f32x8::splat(ONE_MINUS_EPSILON));
+    let m = a.max(b);
+    let at_origin = u.simd_eq(zero) & a.simd_eq(zero);
+    let in_range = m.simd_ge(f32x8::splat(1e-18)) & m.simd_le(f32x8::splat(1e18));
+    let (a, b) = (in_range.select(a, a / m), in_range.select(b, b / m));
+    let x = u * (a + b) / (a + ((f32x8::ONE - u) * (a * a) + u * (b * b)).sqrt());
+    let x = at_origin.select(zero, x.max(zero).min(top));
+    m.simd_gt(zero).select(x, u.max(zero).min(top))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -547,6 +573,37 @@ mod tests {
             assert!((d.invert(x).unwrap() - u).abs() < 1e-5, "{u} {x}");
         }
         assert!(d.invert(7.0).is_none());
+    }
+
+    #[test]
+    fn eight_bilinear_warps_at_once_are_the_scalar_ones() {
+        let mut rng = Rng::new(21, 5);
+        // weights over many magnitudes, zeros and equal corners included
+        let weight = |r: &mut Rng| match (r.next_f32() * 6.0) as u32 {
+            0 => 0.0,
+            1 => 1.0,
+            2 => (r.next_f32() * 80.0 - 40.0).exp2(),
+            _ => r.next_f32() * 10.0,
+        };
+        for _ in 0..20_000 {
+            let u: [Vec2; 8] = std::array::from_fn(|k| match k {
+                0 => Vec2::ZERO,
+                _ => rng.next_vec2(),
+            });
+            let w: [[f32; 4]; 8] = std::array::from_fn(|_| std::array::from_fn(|_| weight(&mut rng)));
+            let lanes = sample_bilinear_x8(u, w);
+            for k in 0..8 {
+                let one = sample_bilinear(u[k], w[k]);
+                assert!(
+                    lanes[k].x.to_bits() == one.x.to_bits() && lanes[k].y.to_bits() == one.y.to_bits(),
+                    "{:?} {:?}: {} vs {}",
+                    u[k],
+                    w[k],
+                    lanes[k],
+                    one
+                );
+            }
+        }
     }
 
     #[test]

@@ -28,7 +28,9 @@
 //!
 //! This module does not own visibility, MIS or the USD parsing of the dome.
 
-use crate::light::distribution::{bilinear_pdf, sample_bilinear, PiecewiseConstant2D};
+use crate::light::distribution::{
+    bilinear_pdf, sample_bilinear, sample_bilinear_x8, PiecewiseConstant2D,
+};
 use crate::light::LightError;
 use crate::math::trig;
 use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
@@ -350,16 +352,50 @@ impl EnvMap {
             }),
             Source::LatLong(m) => {
                 let (uv, c) = m.sample_uv(u);
-                let (d, sin_theta) = m.direction_in_cell(c.cell[0], c.cell[1], c.frac, uv);
-                let wi = (self.world_from_light * d).try_normalize()?;
-                let pdf = Self::pdf_at(m, &c, sin_theta.min(1.0));
-                (pdf > 0.0).then(|| EnvSample {
-                    wi,
-                    radiance: m.bilinear(&c),
-                    pdf,
-                })
+                self.sample_drawn(m, uv, &c)
             }
         }
+    }
+
+    /// [`Self::sample`] of each of `us` into `out` (same length), bit for
+    /// bit, eight at a time through the bilinear warp
+    /// ([`sample_bilinear_x8`]).
+    pub fn sample_many(&self, us: &[Vec2], out: &mut [Option<EnvSample>]) {
+        assert_eq!(us.len(), out.len(), "sample_many: lengths differ");
+        let Source::LatLong(m) = &self.source else {
+            for (o, u) in out.iter_mut().zip(us) {
+                *o = self.sample(*u);
+            }
+            return;
+        };
+        for (uc, oc) in us.chunks(8).zip(out.chunks_mut(8)) {
+            // lanes past the chunk warp a flat cell, unread
+            let (mut r, mut w) = ([Vec2::splat(0.5); 8], [[1.0f32; 4]; 8]);
+            let mut drawn = [([0usize; 2], [0usize; 4]); 8];
+            for (k, u) in uc.iter().enumerate() {
+                let ([iu, iv], _, rk) = m.cells.sample_discrete(*u);
+                let texels = m.cell_texels(iu, iv);
+                (r[k], w[k], drawn[k]) = (rk, texels.map(|i| m.weights[i]), ([iu, iv], texels));
+            }
+            let p = sample_bilinear_x8(r, w);
+            for (k, o) in oc.iter_mut().enumerate() {
+                let (uv, c) = m.at_drawn(drawn[k].0, drawn[k].1, p[k]);
+                *o = self.sample_drawn(m, uv, &c);
+            }
+        }
+    }
+
+    /// The sample at lat-long `uv`, drawn at `c`: its world direction, and
+    /// the radiance and density read off the cell.
+    fn sample_drawn(&self, m: &LatLong, uv: Vec2, c: &Corners) -> Option<EnvSample> {
+        let (d, sin_theta) = m.direction_in_cell(c.cell[0], c.cell[1], c.frac, uv);
+        let wi = (self.world_from_light * d).try_normalize()?;
+        let pdf = Self::pdf_at(m, c, sin_theta.min(1.0));
+        (pdf > 0.0).then(|| EnvSample {
+            wi,
+            radiance: m.bilinear(c),
+            pdf,
+        })
     }
 
     /// Solid-angle density of [`Self::sample`] for world direction `dir`:
@@ -541,6 +577,12 @@ impl LatLong {
         let ([iu, iv], _, r) = self.cells.sample_discrete(u);
         let texels = self.cell_texels(iu, iv);
         let p = sample_bilinear(r, texels.map(|i| self.weights[i]));
+        self.at_drawn([iu, iv], texels, p)
+    }
+
+    /// The lat-long position and corners of the point at fractions `p` of
+    /// cell `(iu, iv)`, whose corner texels are `texels`.
+    fn at_drawn(&self, [iu, iv]: [usize; 2], texels: [usize; 4], p: Vec2) -> (Vec2, Corners) {
         // f64: at large widths f32 would quantize the offset in the cell.
         let x = (iu as f64 + 0.5 + p.x as f64) / self.width as f64;
         let x = if x >= 1.0 { x - 1.0 } else { x };
@@ -827,6 +869,21 @@ mod tests {
                     .with_significance(0.01 / 4.0)
                     .run(|u| map.sample(u).map(|s| s.wi), |w| map.pdf(w));
                 assert!(out.passed(), "{name} rotated={rotated}: {out:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn many_samples_at_once_are_the_samples_one_by_one() {
+        let mut rng = Rng::new(4, 9);
+        for mut map in [spots_map(), smooth_map(), EnvMap::constant(Vec3::splat(2.0))] {
+            map.set_world_from_light(rotation());
+            for n in [1, 7, 8, 9, 64] {
+                let us: Vec<Vec2> = (0..n).map(|_| rng.next_vec2()).collect();
+                let mut many = vec![None; n];
+                map.sample_many(&us, &mut many);
+                let one: Vec<_> = us.iter().map(|u| map.sample(*u)).collect();
+                assert_eq!(many, one);
             }
         }
     }
