@@ -15,7 +15,7 @@
 
 use glam::{Vec2, Vec3};
 
-use super::{bsdf_term, light_term, mirror, PairTerm, SampleStream};
+use super::{bsdf_direction, bsdf_term_lit, light_term, mirror, PairTerm, SampleStream};
 use crate::light::envmap::EnvSample;
 use crate::material::{Bsdf, BsdfSample, ViewedBsdf};
 use crate::math::frame::Frame;
@@ -89,6 +89,23 @@ pub fn direct_pairs_with(
     for ((b, l), v) in scattered.iter_mut().zip(lanes).zip(viewed.iter().flatten()) {
         *b = v.sample(l.u_bsdf);
     }
+    // the environment along the BSDF samples that can reflect it, looked
+    // up together
+    let mut toward = [None; LANES];
+    let (mut lit_dirs, mut lit_of) = ([Vec3::ZERO; LANES], [0usize; LANES]);
+    let mut lit = 0;
+    for k in 0..n {
+        let l = &lanes[k];
+        toward[k] = scattered[k].and_then(|bs| bsdf_direction(&l.surface, &l.frame, &bs));
+        if let Some(wi) = toward[k] {
+            (lit_dirs[lit], lit_of[k]) = (wi, lit);
+            lit += 1;
+        }
+    }
+    let mut lookups = [(Vec3::ZERO, 0.0f32); LANES];
+    world
+        .env
+        .eval_and_pdf_many(&lit_dirs[..lit], &mut lookups[..lit]);
     // the terms in the order the one-at-a-time estimator traces and adds
     // them: each lane's light term, then its BSDF term
     let mut terms: [[Option<PairTerm>; 2]; LANES] = [[None, None]; LANES];
@@ -96,7 +113,9 @@ pub fn direct_pairs_with(
         let l = &lanes[k];
         terms[k] = [
             light_samples[k].zip(viewed[k]).and_then(|(e, v)| light_term(&l.surface, &l.frame, &v, &e)),
-            scattered[k].and_then(|bs| bsdf_term(world, &l.surface, &l.frame, &bs)),
+            scattered[k]
+                .zip(toward[k])
+                .and_then(|(bs, wi)| bsdf_term_lit(&bs, wi, lookups[lit_of[k]])),
         ];
     }
     let mut shadow = [Ray::new(Vec3::ZERO, Vec3::ZERO); 2 * LANES];

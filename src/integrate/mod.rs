@@ -182,16 +182,24 @@ fn light_term(s: &Surface, frame: &Frame, bsdf: &ViewedBsdf, e: &EnvSample) -> O
 
 /// The BSDF sample's term (none for a delta lobe, which MIS cannot weigh).
 fn bsdf_term(world: &World, s: &Surface, frame: &Frame, bs: &BsdfSample) -> Option<PairTerm> {
+    let wi = bsdf_direction(s, frame, bs)?;
+    bsdf_term_lit(bs, wi, world.env.eval_and_pdf(wi))
+}
+
+/// The BSDF sample's world direction, where its term can be nonzero: not a
+/// delta lobe, reflected above both horizons.
+fn bsdf_direction(s: &Surface, frame: &Frame, bs: &BsdfSample) -> Option<Vec3> {
     if !(!bs.delta && bs.pdf > 0.0 && bs.wi.z > 0.0 && bs.f != Vec3::ZERO) {
         return None;
     }
     let wi = frame.to_world(bs.wi);
     // (a NaN dot product is below the horizon too)
-    let above = wi.dot(s.ng) > 0.0;
-    if !above {
-        return None;
-    }
-    let (radiance, pdf_env) = world.env.eval_and_pdf(wi);
+    (wi.dot(s.ng) > 0.0).then_some(wi)
+}
+
+/// The BSDF sample's term along `wi` ([`bsdf_direction`]), given the
+/// environment's radiance and pdf there.
+fn bsdf_term_lit(bs: &BsdfSample, wi: Vec3, (radiance, pdf_env): (Vec3, f32)) -> Option<PairTerm> {
     if radiance == Vec3::ZERO {
         return None;
     }

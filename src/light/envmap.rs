@@ -37,6 +37,7 @@ use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
 use crate::math::{luminance, ONE_MINUS_EPSILON};
 use glam::{Mat3, Vec2, Vec3};
 use rayon::prelude::*;
+use wide::f32x8;
 use std::f32::consts::{FRAC_1_PI, PI, TAU};
 use std::path::Path;
 
@@ -336,6 +337,61 @@ impl EnvMap {
                 None => (Vec3::ZERO, 0.0),
             },
         }
+    }
+
+    /// [`Self::eval_and_pdf`] of each of `dirs` into `out` (same length), bit
+    /// for bit, the directions' change of frame, normalisation and lat-long
+    /// mapping eight at a time ([`trig::atan2_x8`]).
+    pub fn eval_and_pdf_many(&self, dirs: &[Vec3], out: &mut [(Vec3, f32)]) {
+        assert_eq!(dirs.len(), out.len(), "eval_and_pdf_many: lengths differ");
+        let Source::LatLong(m) = &self.source else {
+            for (o, d) in out.iter_mut().zip(dirs) {
+                *o = self.eval_and_pdf(*d);
+            }
+            return;
+        };
+        for (dc, oc) in dirs.chunks(8).zip(out.chunks_mut(8)) {
+            let (d, uv, valid) = self.light_directions_x8(dc);
+            for (k, o) in oc.iter_mut().enumerate() {
+                *o = if valid[k] {
+                    let c = m.corners(uv[k]);
+                    (m.bilinear(&c), Self::solid_angle_pdf(m, &c, d[k]))
+                } else {
+                    (Vec3::ZERO, 0.0)
+                };
+            }
+        }
+    }
+
+    /// Up to eight world directions in light space, normalised, with their
+    /// lat-long positions and whether they normalise at all: what
+    /// `light_from_world * dir`, `try_normalize` and [`Self::direction_to_uv`]
+    /// give lane by lane, bit for bit.
+    fn light_directions_x8(&self, dirs: &[Vec3]) -> ([Vec3; 8], [Vec2; 8], [bool; 8]) {
+        let lane = |f: &dyn Fn(Vec3) -> f32| {
+            f32x8::from(std::array::from_fn::<f32, 8, _>(|k| dirs.get(k).map_or(1.0, |d| f(*d))))
+        };
+        let m = &self.light_from_world;
+        let row = |c: usize| {
+            let (a, b, e) = (m.x_axis[c], m.y_axis[c], m.z_axis[c]);
+            lane(&|d| d.x) * f32x8::splat(a) + lane(&|d| d.y) * f32x8::splat(b)
+                + lane(&|d| d.z) * f32x8::splat(e)
+        };
+        let (x, y, z) = (row(0), row(1), row(2));
+        let rcp = f32x8::ONE / (x * x + y * y + z * z).sqrt();
+        let valid = rcp.is_finite() & rcp.simd_gt(f32x8::ZERO);
+        let (x, y, z) = (x * rcp, y * rcp, z * rcp);
+        let u = f32x8::splat(0.5) + trig::atan2_x8(-x, z) * f32x8::splat(1.0 / TAU);
+        let u = u.simd_ge(f32x8::ONE).select(u - f32x8::ONE, u.max(f32x8::ZERO));
+        let sin_theta = (x * x + z * z).sqrt();
+        let v = (trig::atan2_x8(sin_theta, y) * f32x8::splat(FRAC_1_PI)).min(f32x8::ONE);
+        let (x, y, z, u, v) = (x.to_array(), y.to_array(), z.to_array(), u.to_array(), v.to_array());
+        let valid = valid.to_array();
+        (
+            std::array::from_fn(|k| Vec3::new(x[k], y[k], z[k])),
+            std::array::from_fn(|k| Vec2::new(u[k], v[k])),
+            std::array::from_fn(|k| valid[k] != 0.0),
+        )
     }
 
     /// Draws a world direction from `u` in [0, 1)^2, with its radiance
@@ -869,6 +925,35 @@ mod tests {
                     .with_significance(0.01 / 4.0)
                     .run(|u| map.sample(u).map(|s| s.wi), |w| map.pdf(w));
                 assert!(out.passed(), "{name} rotated={rotated}: {out:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn many_lookups_at_once_are_the_lookups_one_by_one() {
+        let mut rng = Rng::new(6, 2);
+        for mut map in [spots_map(), smooth_map(), EnvMap::constant(Vec3::splat(2.0))] {
+            map.set_world_from_light(rotation());
+            for n in [1, 7, 8, 9, 64] {
+                // directions of every length, the poles, the seam and zero
+                let dirs: Vec<Vec3> = (0..n)
+                    .map(|i| match i % 9 {
+                        0 => Vec3::ZERO,
+                        1 => Vec3::Y,
+                        2 => -Vec3::Z * 3.0,
+                        _ => (rng.next_vec2().extend(rng.next_f32()) - 0.5) * 10.0,
+                    })
+                    .collect();
+                let mut many = vec![(Vec3::ZERO, 0.0); n];
+                map.eval_and_pdf_many(&dirs, &mut many);
+                for (d, got) in dirs.iter().zip(&many) {
+                    let want = map.eval_and_pdf(*d);
+                    assert!(
+                        got.0.to_array().map(f32::to_bits) == want.0.to_array().map(f32::to_bits)
+                            && got.1.to_bits() == want.1.to_bits(),
+                        "{d}: {got:?} vs {want:?}"
+                    );
+                }
             }
         }
     }

@@ -8,6 +8,7 @@
 //! lookup by a few ulp, as rounding already does.
 
 use std::f32::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+use wide::f32x8;
 
 /// tan(pi / 8): above it the argument is reduced by atan(a) = pi/4 +
 /// atan((a - 1) / (a + 1)), which lands in [-tan(pi/8), tan(pi/8)].
@@ -43,6 +44,32 @@ pub fn atan2(y: f32, x: f32) -> f32 {
     r.copysign(y)
 }
 
+/// [`atan2`] of eight lanes, bit for bit lane by lane (the same IEEE
+/// operations in the same order, the branches as selects).
+pub fn atan2_x8(y: f32x8, x: f32x8) -> f32x8 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let swap = ay.simd_gt(ax);
+    let (lo, hi) = (swap.select(ax, ay), swap.select(ay, ax));
+    let r = atan_ratio_x8(lo, hi);
+    let r = swap.select(f32x8::splat(FRAC_PI_2) - r, r);
+    let r = x.is_sign_negative().select(f32x8::splat(PI) - r, r);
+    r.copysign(y)
+}
+
+/// [`atan_ratio`] of eight lanes.
+fn atan_ratio_x8(lo: f32x8, hi: f32x8) -> f32x8 {
+    let reduce = lo.simd_gt(f32x8::splat(TAN_PI_8) * hi);
+    let (num, den) = (reduce.select(lo - hi, lo), reduce.select(lo + hi, hi));
+    let t = den.simd_gt(f32x8::ZERO).select(num / den, num + den);
+    let offset = reduce.select(f32x8::splat(FRAC_PI_4), f32x8::ZERO);
+    let z = t * t;
+    let p = ((f32x8::splat(8.053_744_5e-2) * z - f32x8::splat(1.387_768_6e-1)) * z
+        + f32x8::splat(1.997_771_1e-1))
+        * z
+        - f32x8::splat(3.333_295e-1);
+    offset + (p * z * t + t)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -75,6 +102,30 @@ mod tests {
             worst = worst.max(err);
         }
         assert!(worst > 0.0);
+    }
+
+    #[test]
+    fn eight_atan2_at_once_are_the_scalar_ones() {
+        let mut rng = Rng::new(13, 2);
+        let specials = [0.0f32, -0.0, 1.0, -1.0, 0.414_213_57, 3.0, -2.5e-30, 7e30];
+        for i in 0..200_000 {
+            let pick = |r: &mut Rng, k: usize| match (i + k) % 5 {
+                0 => specials[(r.next_f32() * 8.0) as usize % 8],
+                _ => (r.next_f32() * 80.0 - 40.0).exp2() * (r.next_f32() - 0.5),
+            };
+            let y: [f32; 8] = std::array::from_fn(|k| pick(&mut rng, k));
+            let x: [f32; 8] = std::array::from_fn(|k| pick(&mut rng, k + 3));
+            let lanes = atan2_x8(f32x8::from(y), f32x8::from(x)).to_array();
+            for k in 0..8 {
+                assert_eq!(
+                    lanes[k].to_bits(),
+                    atan2(y[k], x[k]).to_bits(),
+                    "atan2({}, {})",
+                    y[k],
+                    x[k]
+                );
+            }
+        }
     }
 
     #[test]
