@@ -47,7 +47,9 @@ fn bsdf_throughput() {
         ("lambert", Lambert::new(Vec3::splat(0.5)).into()),
     ];
     for (name, bsdf) in &materials {
-        let sample = best_ns(reps, n, |i| bsdf.sample(wos[i], us[i]).map_or(0.0, |s| s.pdf));
+        let sample = best_ns(reps, n, |i| {
+            bsdf.sample(wos[i], us[i]).map_or(0.0, |s| s.pdf)
+        });
         let eval = best_ns(reps, n, |i| bsdf.eval_and_pdf(wos[i], wis[i]).1);
         let viewed: Vec<_> = wos.iter().map(|wo| bsdf.at_view(*wo)).collect();
         let eval_viewed = best_ns(reps, n, |i| viewed[i].eval_and_pdf(wis[i]).1);

@@ -304,7 +304,12 @@ impl Report {
                         sig(r.rays_per_second * 1e-6, 4),
                         sig(r.rays_per_thread_second * 1e-6, 4),
                         format!("{:.2}x", r.speedup),
-                        if r.identical_to_one_thread { "yes" } else { "NO" }.into(),
+                        if r.identical_to_one_thread {
+                            "yes"
+                        } else {
+                            "NO"
+                        }
+                        .into(),
                     ]
                 })
                 .collect();

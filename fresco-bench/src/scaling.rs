@@ -121,12 +121,7 @@ fn timed(
         let rendered = renderer.render(frame)?;
         seconds.push(rendered.stats.seconds.render);
         if first.is_none() {
-            let rgb: Vec<f32> = rendered
-                .image
-                .rgb
-                .iter()
-                .flat_map(|p| *p)
-                .collect();
+            let rgb: Vec<f32> = rendered.image.rgb.iter().flat_map(|p| *p).collect();
             first = Some((rendered.stats.rays_total, rgb));
         }
     }

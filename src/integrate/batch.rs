@@ -112,7 +112,9 @@ pub fn direct_pairs_with(
     for k in 0..n {
         let l = &lanes[k];
         terms[k] = [
-            light_samples[k].zip(viewed[k]).and_then(|(e, v)| light_term(&l.surface, &l.frame, &v, &e)),
+            light_samples[k]
+                .zip(viewed[k])
+                .and_then(|(e, v)| light_term(&l.surface, &l.frame, &v, &e)),
             scattered[k]
                 .zip(toward[k])
                 .and_then(|(bs, wi)| bsdf_term_lit(&bs, wi, lookups[lit_of[k]])),

@@ -333,9 +333,17 @@ impl<'a> PixelPairs<'a> {
         }
         let mut hits = [GPixel::default(); LANES];
         let n = out.len();
-        gbuffer::pixels(self.ctx.world, self.ctx.camera, &rasters[..n], rays, &mut hits[..n]);
+        gbuffer::pixels(
+            self.ctx.world,
+            self.ctx.camera,
+            &rasters[..n],
+            rays,
+            &mut hits[..n],
+        );
         for (o, h) in out.iter_mut().zip(&hits) {
-            *o = h.shading.filter(|h| h.surface_key() == self.sp.surface_key());
+            *o = h
+                .shading
+                .filter(|h| h.surface_key() == self.sp.surface_key());
         }
     }
 
@@ -398,7 +406,9 @@ struct PairSum {
 /// Closest hits of a batch of shadow rays.
 fn closest_hits(ctx: &PointContext, shadow: &[Ray]) -> [Option<crate::trace::Hit>; 2 * LANES] {
     let mut hits = [None; 2 * LANES];
-    ctx.world.tracer().intersect(shadow, &mut hits[..shadow.len()]);
+    ctx.world
+        .tracer()
+        .intersect(shadow, &mut hits[..shadow.len()]);
     hits
 }
 
@@ -513,25 +523,30 @@ pub fn shade_point(
         taken,
         skipped: 0,
     };
-    pairs.add_pairs(0..first_batch, rays, &mut acc, &mut |shadow, terms, blocked| {
-        let hits = closest_hits(ctx, shadow);
-        for (((ray, t), hit), b) in shadow.iter().zip(terms).zip(&hits).zip(blocked) {
-            energy += t.contribution as f64;
-            if hit.is_some() {
-                energy_blocked += t.contribution as f64;
-            } else if ctx.animated {
-                light.add(ray.dir.as_dvec3(), t.contribution as f64);
+    pairs.add_pairs(
+        0..first_batch,
+        rays,
+        &mut acc,
+        &mut |shadow, terms, blocked| {
+            let hits = closest_hits(ctx, shadow);
+            for (((ray, t), hit), b) in shadow.iter().zip(terms).zip(&hits).zip(blocked) {
+                energy += t.contribution as f64;
+                if hit.is_some() {
+                    energy_blocked += t.contribution as f64;
+                } else if ctx.animated {
+                    light.add(ray.dir.as_dvec3(), t.contribution as f64);
+                }
+                let occluder = occluder_of(ray, hit);
+                if in_cone(ray) {
+                    stats.add(t.pdf_bsdf as f64, occluder);
+                }
+                if ctx.animated {
+                    motion.add(motion_weight(t.pdf_bsdf), occluder);
+                }
+                *b = hit.is_some();
             }
-            let occluder = occluder_of(ray, hit);
-            if in_cone(ray) {
-                stats.add(t.pdf_bsdf as f64, occluder);
-            }
-            if ctx.animated {
-                motion.add(motion_weight(t.pdf_bsdf), occluder);
-            }
-            *b = hit.is_some();
-        }
-    });
+        },
+    );
     let first_pairs = acc.taken.max(1);
     let occlusion = stats.finish();
     let coverage = occlusion
@@ -689,18 +704,26 @@ pub fn continue_point(
     };
     let mut acc = PairSum::default();
     if ctx.animated {
-        pairs.add_pairs(first..n_target, rays, &mut acc, &mut |shadow, terms, blocked| {
-            let hits = closest_hits(ctx, shadow);
-            for (((ray, t), hit), b) in shadow.iter().zip(terms).zip(&hits).zip(blocked) {
-                let occluder = occluder_hit(ctx, s, receiver_velocity, b_l, ray, hit);
-                motion.add(motion_weight(t.pdf_bsdf), occluder);
-                *b = hit.is_some();
-            }
-        });
+        pairs.add_pairs(
+            first..n_target,
+            rays,
+            &mut acc,
+            &mut |shadow, terms, blocked| {
+                let hits = closest_hits(ctx, shadow);
+                for (((ray, t), hit), b) in shadow.iter().zip(terms).zip(&hits).zip(blocked) {
+                    let occluder = occluder_hit(ctx, s, receiver_velocity, b_l, ray, hit);
+                    motion.add(motion_weight(t.pdf_bsdf), occluder);
+                    *b = hit.is_some();
+                }
+            },
+        );
     } else {
-        pairs.add_pairs(first..n_target, rays, &mut acc, &mut |shadow, _, blocked| {
-            world.tracer().occluded(shadow, blocked)
-        });
+        pairs.add_pairs(
+            first..n_target,
+            rays,
+            &mut acc,
+            &mut |shadow, _, blocked| world.tracer().occluded(shadow, blocked),
+        );
     }
     let (sum, taken) = (acc.sum, acc.taken);
     let radiance = (existing.radiance * first as f32 + sum) / (first + taken) as f32;

@@ -590,12 +590,14 @@ mod tests {
                 0 => Vec2::ZERO,
                 _ => rng.next_vec2(),
             });
-            let w: [[f32; 4]; 8] = std::array::from_fn(|_| std::array::from_fn(|_| weight(&mut rng)));
+            let w: [[f32; 4]; 8] =
+                std::array::from_fn(|_| std::array::from_fn(|_| weight(&mut rng)));
             let lanes = sample_bilinear_x8(u, w);
             for k in 0..8 {
                 let one = sample_bilinear(u[k], w[k]);
                 assert!(
-                    lanes[k].x.to_bits() == one.x.to_bits() && lanes[k].y.to_bits() == one.y.to_bits(),
+                    lanes[k].x.to_bits() == one.x.to_bits()
+                        && lanes[k].y.to_bits() == one.y.to_bits(),
                     "{:?} {:?}: {} vs {}",
                     u[k],
                     w[k],

@@ -37,9 +37,9 @@ use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
 use crate::math::{luminance, ONE_MINUS_EPSILON};
 use glam::{Mat3, Vec2, Vec3};
 use rayon::prelude::*;
-use wide::f32x8;
 use std::f32::consts::{FRAC_1_PI, PI, TAU};
 use std::path::Path;
+use wide::f32x8;
 
 /// A direction drawn from the environment.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -369,12 +369,15 @@ impl EnvMap {
     /// give lane by lane, bit for bit.
     fn light_directions_x8(&self, dirs: &[Vec3]) -> ([Vec3; 8], [Vec2; 8], [bool; 8]) {
         let lane = |f: &dyn Fn(Vec3) -> f32| {
-            f32x8::from(std::array::from_fn::<f32, 8, _>(|k| dirs.get(k).map_or(1.0, |d| f(*d))))
+            f32x8::from(std::array::from_fn::<f32, 8, _>(|k| {
+                dirs.get(k).map_or(1.0, |d| f(*d))
+            }))
         };
         let m = &self.light_from_world;
         let row = |c: usize| {
             let (a, b, e) = (m.x_axis[c], m.y_axis[c], m.z_axis[c]);
-            lane(&|d| d.x) * f32x8::splat(a) + lane(&|d| d.y) * f32x8::splat(b)
+            lane(&|d| d.x) * f32x8::splat(a)
+                + lane(&|d| d.y) * f32x8::splat(b)
                 + lane(&|d| d.z) * f32x8::splat(e)
         };
         let (x, y, z) = (row(0), row(1), row(2));
@@ -382,10 +385,18 @@ impl EnvMap {
         let valid = rcp.is_finite() & rcp.simd_gt(f32x8::ZERO);
         let (x, y, z) = (x * rcp, y * rcp, z * rcp);
         let u = f32x8::splat(0.5) + trig::atan2_x8(-x, z) * f32x8::splat(1.0 / TAU);
-        let u = u.simd_ge(f32x8::ONE).select(u - f32x8::ONE, u.max(f32x8::ZERO));
+        let u = u
+            .simd_ge(f32x8::ONE)
+            .select(u - f32x8::ONE, u.max(f32x8::ZERO));
         let sin_theta = (x * x + z * z).sqrt();
         let v = (trig::atan2_x8(sin_theta, y) * f32x8::splat(FRAC_1_PI)).min(f32x8::ONE);
-        let (x, y, z, u, v) = (x.to_array(), y.to_array(), z.to_array(), u.to_array(), v.to_array());
+        let (x, y, z, u, v) = (
+            x.to_array(),
+            y.to_array(),
+            z.to_array(),
+            u.to_array(),
+            v.to_array(),
+        );
         let valid = valid.to_array();
         (
             std::array::from_fn(|k| Vec3::new(x[k], y[k], z[k])),
@@ -932,7 +943,11 @@ mod tests {
     #[test]
     fn many_lookups_at_once_are_the_lookups_one_by_one() {
         let mut rng = Rng::new(6, 2);
-        for mut map in [spots_map(), smooth_map(), EnvMap::constant(Vec3::splat(2.0))] {
+        for mut map in [
+            spots_map(),
+            smooth_map(),
+            EnvMap::constant(Vec3::splat(2.0)),
+        ] {
             map.set_world_from_light(rotation());
             for n in [1, 7, 8, 9, 64] {
                 // directions of every length, the poles, the seam and zero
@@ -961,7 +976,11 @@ mod tests {
     #[test]
     fn many_samples_at_once_are_the_samples_one_by_one() {
         let mut rng = Rng::new(4, 9);
-        for mut map in [spots_map(), smooth_map(), EnvMap::constant(Vec3::splat(2.0))] {
+        for mut map in [
+            spots_map(),
+            smooth_map(),
+            EnvMap::constant(Vec3::splat(2.0)),
+        ] {
             map.set_world_from_light(rotation());
             for n in [1, 7, 8, 9, 64] {
                 let us: Vec<Vec2> = (0..n).map(|_| rng.next_vec2()).collect();

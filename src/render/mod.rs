@@ -20,8 +20,8 @@ use glam::Vec2;
 
 use crate::cache::Cache;
 use crate::camera::Camera;
-use crate::integrate::point::PointContext;
 use crate::integrate::batch::{camera_samples, LANES};
+use crate::integrate::point::PointContext;
 use crate::integrate::{SampleStream, StreamDimensions};
 use crate::light::bandwidth::EnvBandwidth;
 use crate::math::sampler::Sampler;

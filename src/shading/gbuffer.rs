@@ -259,11 +259,10 @@ pub fn pixels(
     for (rc, oc) in rasters.chunks(CHUNK).zip(out.chunks_mut(CHUNK)) {
         let n = rc.len();
         let camera_rays: [_; CHUNK] = std::array::from_fn(|k| camera.ray(rc[k.min(n - 1)]));
-        let traced: [Ray; CHUNK] =
-            std::array::from_fn(|k| {
-                let cr = &camera_rays[k];
-                Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar)
-            });
+        let traced: [Ray; CHUNK] = std::array::from_fn(|k| {
+            let cr = &camera_rays[k];
+            Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar)
+        });
         let mut hits = [None; CHUNK];
         world.intersect_many(&traced[..n], &mut hits[..n]);
         for k in 0..n {
