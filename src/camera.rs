@@ -8,6 +8,7 @@
 use glam::{DMat4, DVec3, Vec2, Vec3};
 
 use crate::scene::CameraState;
+use crate::trace::Ray;
 
 /// A camera ray in world space.
 #[derive(Clone, Copy, Debug)]
@@ -17,6 +18,13 @@ pub struct CameraRay {
     /// Start of the visible range along `dir` (the near clipping plane).
     pub tnear: f32,
     pub tfar: f32,
+}
+
+impl CameraRay {
+    /// The ray the tracer follows: the visible range along `dir`.
+    pub fn traced(&self) -> Ray {
+        Ray::segment(self.origin, self.dir, self.tnear, self.tfar)
+    }
 }
 
 #[derive(Clone, Debug)]

@@ -349,8 +349,8 @@ impl<'a> PixelPairs<'a> {
 
     /// Pairs `range` of the point, added to `acc` in order (each times its
     /// subpoint's throughput), their shadow rays answered by `resolve` a
-    /// batch at a time: [`Self::pair`] of each, bit for bit
-    /// (`integrate::batch`).
+    /// batch at a time: `direct_pair_with` of each at its subpoint, bit for
+    /// bit (`integrate::batch`).
     fn add_pairs(
         &self,
         range: std::ops::Range<u32>,

@@ -940,16 +940,28 @@ mod tests {
         }
     }
 
-    #[test]
-    fn many_lookups_at_once_are_the_lookups_one_by_one() {
-        let mut rng = Rng::new(6, 2);
-        for mut map in [
+    /// The maps the batched paths are checked on: lat-long with spots,
+    /// smooth, and constant, all turned.
+    fn rotated_maps() -> [EnvMap; 3] {
+        [
             spots_map(),
             smooth_map(),
             EnvMap::constant(Vec3::splat(2.0)),
-        ] {
-            map.set_world_from_light(rotation());
-            for n in [1, 7, 8, 9, 64] {
+        ]
+        .map(|mut m| {
+            m.set_world_from_light(rotation());
+            m
+        })
+    }
+
+    /// Batch sizes on both sides of the eight lanes.
+    const BATCH_SIZES: [usize; 5] = [1, 7, 8, 9, 64];
+
+    #[test]
+    fn many_lookups_at_once_are_the_lookups_one_by_one() {
+        let mut rng = Rng::new(6, 2);
+        for map in rotated_maps() {
+            for n in BATCH_SIZES {
                 // directions of every length, the poles, the seam and zero
                 let dirs: Vec<Vec3> = (0..n)
                     .map(|i| match i % 9 {
@@ -976,13 +988,8 @@ mod tests {
     #[test]
     fn many_samples_at_once_are_the_samples_one_by_one() {
         let mut rng = Rng::new(4, 9);
-        for mut map in [
-            spots_map(),
-            smooth_map(),
-            EnvMap::constant(Vec3::splat(2.0)),
-        ] {
-            map.set_world_from_light(rotation());
-            for n in [1, 7, 8, 9, 64] {
+        for map in rotated_maps() {
+            for n in BATCH_SIZES {
                 let us: Vec<Vec2> = (0..n).map(|_| rng.next_vec2()).collect();
                 let mut many = vec![None; n];
                 map.sample_many(&us, &mut many);

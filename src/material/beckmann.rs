@@ -320,8 +320,9 @@ fn smith_erf_lambda(tan: f64) -> (f64, f64) {
 /// only [`erf_inv`] and one exp per step, and its derivatives are at hand,
 /// `F' = (1 - x tan) / total > 0` below `cot` and
 /// `F'' = -tan sqrt(pi) exp(x^2) / (2 total)`. Halley's method on them,
-/// bracketed by bisection, from Jakob's fit reaches `|F - u| <= 1e-9` in
-/// two or three evaluations. What is left is [`erf_inv`]'s error, at most
+/// bracketed by bisection, from the tabulated start ([`slope_guess`])
+/// reaches `|F - u| <= 1e-9` in about two evaluations (from Jakob's fit,
+/// two or three). What is left is [`erf_inv`]'s error, at most
 /// 2.4e-8 in the CDF (its test): every slope is within 2.5e-8 of `u` in
 /// probability, below the 6e-8 spacing of the f32 uniforms near 1.
 fn visible_slope(tan: f64, (erf_cot, total): (f64, f64), u: f64) -> f64 {

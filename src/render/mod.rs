@@ -275,18 +275,18 @@ impl<'s> Renderer<'s> {
         let spp = self.params.sampling.spp;
         for start in (0..spp).step_by(LANES) {
             let n = (spp - start).min(LANES as u32) as usize;
-            let mut streams: Vec<SampleStream> = (0..n)
-                .map(|k| SampleStream::new(&dims, start + k as u32))
-                .collect();
+            let mut streams: [SampleStream; LANES] =
+                std::array::from_fn(|k| SampleStream::new(&dims, start + k as u32));
+            let streams = &mut streams[..n];
             let mut camera_rays = [Ray::new(glam::Vec3::ZERO, glam::Vec3::ZERO); LANES];
             let mut dirs = [glam::Vec3::ZERO; LANES];
             for (k, stream) in streams.iter_mut().enumerate() {
                 let jitter = stream.next_2d();
                 let cr = camera.ray(Vec2::new(x as f32, y as f32) + jitter);
-                camera_rays[k] = Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar);
+                camera_rays[k] = cr.traced();
                 dirs[k] = cr.dir;
             }
-            let samples = camera_samples(world, &camera_rays[..n], &mut streams, rays);
+            let samples = camera_samples(world, &camera_rays[..n], streams, rays);
             if start == 0 {
                 if let Some(s) = samples.first_hit {
                     out.primary = PrimaryHit {

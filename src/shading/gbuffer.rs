@@ -240,7 +240,7 @@ fn environment_pixel(
 /// The G-buffer entry of one camera ray through raster position `raster`.
 pub fn pixel(world: &World, camera: &Camera, raster: Vec2, rays: &mut RayCounts) -> GPixel {
     let cr = camera.ray(raster);
-    let first = world.intersect(&Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar));
+    let first = world.intersect(&cr.traced());
     follow(world, camera, &cr, first, rays)
 }
 
@@ -259,10 +259,7 @@ pub fn pixels(
     for (rc, oc) in rasters.chunks(CHUNK).zip(out.chunks_mut(CHUNK)) {
         let n = rc.len();
         let camera_rays: [_; CHUNK] = std::array::from_fn(|k| camera.ray(rc[k.min(n - 1)]));
-        let traced: [Ray; CHUNK] = std::array::from_fn(|k| {
-            let cr = &camera_rays[k];
-            Ray::segment(cr.origin, cr.dir, cr.tnear, cr.tfar)
-        });
+        let traced: [Ray; CHUNK] = std::array::from_fn(|k| camera_rays[k].traced());
         let mut hits = [None; CHUNK];
         world.intersect_many(&traced[..n], &mut hits[..n]);
         for k in 0..n {
