@@ -4,6 +4,7 @@
 //! 2 bad input or an error (the message names the file, prim and field).
 
 pub mod compare;
+mod cpu;
 pub mod expect;
 pub mod farm;
 pub mod frames;
@@ -108,6 +109,14 @@ pub fn load_shot(
 }
 
 pub fn main() -> ExitCode {
+    let missing = cpu::missing_features();
+    if !missing.is_empty() {
+        return fail(format!(
+            "this fresco binary was built for a CPU with {}, which this one lacks: \
+             rebuild it here, or build one for both with RUSTFLAGS=\"-C target-cpu=x86-64-v3\"",
+            missing.join(", ")
+        ));
+    }
     let cli = Cli::parse();
     match cli.command {
         Command::Render(args) => render::run(args),
