@@ -20,9 +20,12 @@ use common::{best_ns, env_usize};
 
 use fresco::material::beckmann::Beckmann;
 use fresco::material::lambert::Lambert;
-use fresco::material::Bsdf;
+use fresco::material::{Bsdf, ViewedBsdf};
 use fresco::math::sampler::{Rng, Sampler};
 use glam::{Vec2, Vec3};
+
+/// Draws per `sample_many` call: a batch of `integrate::batch`.
+const BATCH: usize = 64;
 
 fn upper_hemisphere(u: Vec2) -> Vec3 {
     let z = u.x.max(1e-3);
@@ -54,7 +57,15 @@ fn bsdf_throughput() {
         let viewed: Vec<_> = wos.iter().map(|wo| bsdf.at_view(*wo)).collect();
         let eval_viewed = best_ns(reps, n, |i| viewed[i].eval_and_pdf(wis[i]).1);
         let view = best_ns(reps, n, |i| bsdf.at_view(wos[i]).wo.z);
+        // a batch's draws together, as `integrate::batch` makes them
+        let mut out = [None; BATCH];
+        let sample_many = best_ns(reps, n / BATCH, |b| {
+            let lanes = b * BATCH..(b + 1) * BATCH;
+            ViewedBsdf::sample_many(&viewed[lanes.clone()], &us[lanes], &mut out);
+            out.iter().map(|s| s.map_or(0.0, |s| s.pdf)).sum()
+        }) / BATCH as f64;
         println!("bsdf bench: {name} sample {sample:.1} ns");
+        println!("bsdf bench: {name} sample_many {sample_many:.1} ns");
         println!("bsdf bench: {name} at_view {view:.1} ns");
         println!("bsdf bench: {name} eval_and_pdf at a view {eval_viewed:.1} ns");
         println!("bsdf bench: {name} eval_and_pdf {eval:.1} ns");

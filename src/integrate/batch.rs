@@ -72,10 +72,10 @@ pub fn direct_pairs_with(
 ) {
     assert!(lanes.len() <= LANES && lanes.len() == out.len());
     let n = lanes.len();
-    let mut viewed: [Option<ViewedBsdf>; LANES] = [None; LANES];
-    for (v, l) in viewed.iter_mut().zip(lanes) {
-        *v = Some(l.bsdf.at_view(l.frame.to_local(l.wo)));
-    }
+    let viewed: Vec<ViewedBsdf> = lanes
+        .iter()
+        .map(|l| l.bsdf.at_view(l.frame.to_local(l.wo)))
+        .collect();
 
     let mut u_light = [Vec2::ZERO; LANES];
     for (u, l) in u_light.iter_mut().zip(lanes) {
@@ -85,10 +85,12 @@ pub fn direct_pairs_with(
     world
         .env
         .sample_many(&u_light[..n], &mut light_samples[..n]);
-    let mut scattered: [Option<BsdfSample>; LANES] = [None; LANES];
-    for ((b, l), v) in scattered.iter_mut().zip(lanes).zip(viewed.iter().flatten()) {
-        *b = v.sample(l.u_bsdf);
+    let mut u_bsdf = [Vec2::ZERO; LANES];
+    for (u, l) in u_bsdf.iter_mut().zip(lanes) {
+        *u = l.u_bsdf;
     }
+    let mut scattered: [Option<BsdfSample>; LANES] = [None; LANES];
+    ViewedBsdf::sample_many(&viewed[..n], &u_bsdf[..n], &mut scattered[..n]);
     // the environment along the BSDF samples that can reflect it, looked
     // up together
     let mut toward = [None; LANES];
@@ -112,9 +114,7 @@ pub fn direct_pairs_with(
     for k in 0..n {
         let l = &lanes[k];
         terms[k] = [
-            light_samples[k]
-                .zip(viewed[k])
-                .and_then(|(e, v)| light_term(&l.surface, &l.frame, &v, &e)),
+            light_samples[k].and_then(|e| light_term(&l.surface, &l.frame, &viewed[k], &e)),
             scattered[k]
                 .zip(toward[k])
                 .and_then(|(bs, wi)| bsdf_term_lit(&bs, wi, lookups[lit_of[k]])),

@@ -20,9 +20,11 @@ use crate::material::{
     clamp_nan_low, finite_or_zero, sanitize_color, BsdfSample, MIN_BECKMANN_ALPHA,
 };
 use crate::math::frame::{reflect, same_upper_hemisphere, tan2_theta};
+use crate::math::lanes::{exp_x8, ln_x8, polynomial};
 use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
 use std::f64::consts::PI as PI64;
+use wide::f64x8;
 
 /// What a view direction `wo` above the horizon fixes of the sampling and
 /// the pdf: `alpha tan(theta_o)` and the visible slopes' normalization
@@ -190,10 +192,22 @@ impl Beckmann {
         self.sample_viewed(wo, &self.view(wo)?, u)
     }
 
-    /// [`Self::sample`] given [`Self::view`] of `wo`.
+    /// [`Self::sample`] given [`Self::view`] of `wo`: [`sample_viewed_lanes`]
+    /// of one draw.
     pub fn sample_viewed(&self, wo: Vec3, view: &BeckmannView, u: Vec2) -> Option<BsdfSample> {
-        let (tan, normalization) = (view.tan, view.normalization);
-        let h = self.sample_visible_normal(wo, tan, normalization, u);
+        let mut out = [None];
+        let draw = ViewedDraw {
+            bsdf: self,
+            wo,
+            view,
+            u,
+        };
+        sample_viewed_lanes(&[draw], &mut out);
+        out[0]
+    }
+
+    /// The sample reflecting `wo` about the drawn normal `h`.
+    fn sample_at_normal(&self, wo: Vec3, view: &BeckmannView, h: Vec3) -> Option<BsdfSample> {
         if wo.dot(h) <= 0.0 {
             return None;
         }
@@ -201,42 +215,13 @@ impl Beckmann {
         if !same_upper_hemisphere(wo, wi) {
             return None;
         }
-        let (f, pdf) = self.eval_and_pdf_with(wo, wi, g1_of_total(normalization.1));
+        let (f, pdf) = self.eval_and_pdf_with(wo, wi, g1_of_total(view.normalization.1));
         (pdf > 0.0).then_some(BsdfSample {
             wi,
             f,
             pdf,
             delta: false,
         })
-    }
-
-    /// A normal from `D_wo` for `wo.z > 0`: in the stretched configuration
-    /// of unit roughness (seen at `tan = alpha tan(theta_o)`), slope `x`
-    /// along `wo`'s azimuth has density `~ exp(-x^2) (1 - x tan)` on
-    /// `x < 1 / tan` and slope `y` is Gaussian; they are rotated to `wo`'s
-    /// azimuth and scaled by `alpha`. In f64 throughout: `h` is built from
-    /// the slopes, so near-normal lobes keep their full precision.
-    fn sample_visible_normal(
-        &self,
-        wo: Vec3,
-        tan: f64,
-        normalization: (f64, f64),
-        u: Vec2,
-    ) -> Vec3 {
-        let (x, y) = (wo.x as f64, wo.y as f64);
-        let alpha = self.alpha as f64;
-        let sin_o = (x * x + y * y).sqrt();
-        let (cos_phi, sin_phi) = if sin_o > 0.0 {
-            (x / sin_o, y / sin_o)
-        } else {
-            (1.0, 0.0)
-        };
-        let sx = visible_slope(tan, normalization, u.x as f64);
-        let sy = visible_slope(0.0, (1.0, 2.0), u.y as f64);
-        let mx = alpha * (cos_phi * sx - sin_phi * sy);
-        let my = alpha * (sin_phi * sx + cos_phi * sy);
-        let n = (mx * mx + my * my + 1.0).sqrt();
-        Vec3::new((-mx / n) as f32, (-my / n) as f32, (1.0 / n) as f32)
     }
 
     /// `D_wo(h) / (4 wo.h) = D(h) G1(wo) / (4 cos_o)` with `h` the half
@@ -264,6 +249,143 @@ impl Beckmann {
             0.0
         }
     }
+}
+
+/// One Beckmann sample to draw: the lobe, the view direction above the
+/// horizon (local frame), its [`Beckmann::view`] and the uniforms.
+#[derive(Clone, Copy)]
+pub struct ViewedDraw<'a> {
+    pub bsdf: &'a Beckmann,
+    pub wo: Vec3,
+    pub view: &'a BeckmannView,
+    pub u: Vec2,
+}
+
+/// Most draws [`sample_viewed_lanes`] takes at once: a batch of
+/// `integrate::batch`.
+pub const MAX_DRAWS: usize = 64;
+
+/// Draws solved side by side in one vector ([`f64x8`]: one AVX-512
+/// register, two AVX ones).
+const LANE_WIDTH: usize = 8;
+
+/// [`Beckmann::sample_viewed`] of up to [`MAX_DRAWS`] draws into `out`
+/// (same length): their visible normals eight lanes at a time, the groups of
+/// eight solved side by side ([`solve_visible_slopes`]), then the reflection
+/// and its value draw by draw.
+pub fn sample_viewed_lanes(draws: &[ViewedDraw], out: &mut [Option<BsdfSample>]) {
+    assert!(draws.len() <= MAX_DRAWS && draws.len() == out.len());
+    let mut h = [Vec3::Z; MAX_DRAWS];
+    visible_normals(draws, &mut h);
+    for ((o, d), h) in out.iter_mut().zip(draws).zip(h) {
+        *o = d.bsdf.sample_at_normal(d.wo, d.view, h);
+    }
+}
+
+/// Normals from `D_wo` of each draw into `h`: in the stretched
+/// configuration of unit roughness (seen at `tan = alpha tan(theta_o)`),
+/// slope `x` along `wo`'s azimuth has density `~ exp(-x^2) (1 - x tan)` on
+/// `x < 1 / tan` and slope `y` is Gaussian; they are rotated to `wo`'s
+/// azimuth and scaled by `alpha`. In f64 throughout: `h` is built from the
+/// slopes, so near-normal lobes keep their full precision.
+fn visible_normals(draws: &[ViewedDraw], h: &mut [Vec3]) {
+    let groups = draws.len().div_ceil(LANE_WIDTH);
+    let c = DrawColumns::new(draws, groups * LANE_WIDTH);
+    let mut solves = [SlopeLanes::IDLE; MAX_DRAWS / LANE_WIDTH];
+    let mut gaussian = [f64x8::ZERO; MAX_DRAWS / LANE_WIDTH];
+    for g in 0..groups {
+        let tan = lanes_of(&c.tan, g);
+        // (a NaN tan, from a NaN wo, is the Gaussian too)
+        gaussian[g] = tan.is_nan() | tan.simd_le(0.0);
+        let Some(solved) = gaussian[g].to_array().iter().position(|g| *g == 0.0) else {
+            continue;
+        };
+        // the Gaussian lanes solve a copy of a solved lane, unread
+        let pick = |v: f64x8| gaussian[g].select(f64x8::splat(v.to_array()[solved]), v);
+        let (tan, u) = (pick(tan), pick(lanes_of(&c.ux, g)));
+        let (erf_cot, total) = (pick(lanes_of(&c.erf_cot, g)), pick(lanes_of(&c.total, g)));
+        let (t, us) = (tan.to_array(), u.to_array());
+        let start = std::array::from_fn::<f64, LANE_WIDTH, _>(|k| slope_guess(t[k], us[k]));
+        solves[g] = SlopeLanes::new(tan, (erf_cot, total), u, f64x8::from(start));
+    }
+    solve_visible_slopes(&mut solves[..groups]);
+    for g in 0..groups {
+        let (x, y) = (lanes_of(&c.x, g), lanes_of(&c.y, g));
+        let alpha = lanes_of(&c.alpha, g);
+        let sin_o = (x * x + y * y).sqrt();
+        let tilted = sin_o.simd_gt(0.0);
+        let (cos_phi, sin_phi) = (
+            tilted.select(x / sin_o, f64x8::ONE),
+            tilted.select(y / sin_o, f64x8::ZERO),
+        );
+        let sx = if gaussian[g].any() {
+            let normal = gaussian_slope_x8(lanes_of(&c.ux, g));
+            gaussian[g].select(normal, solves[g].slopes())
+        } else {
+            solves[g].slopes()
+        };
+        let sy = gaussian_slope_x8(lanes_of(&c.uy, g));
+        let mx = alpha * (cos_phi * sx - sin_phi * sy);
+        let my = alpha * (sin_phi * sx + cos_phi * sy);
+        let n = (mx * mx + my * my + f64x8::ONE).sqrt();
+        let (hx, hy, hz) = (
+            (-mx / n).to_array(),
+            (-my / n).to_array(),
+            (f64x8::ONE / n).to_array(),
+        );
+        let first = LANE_WIDTH * g;
+        for (k, h) in h[first..draws.len().min(first + LANE_WIDTH)]
+            .iter_mut()
+            .enumerate()
+        {
+            *h = Vec3::new(hx[k] as f32, hy[k] as f32, hz[k] as f32);
+        }
+    }
+}
+
+/// What [`visible_normals`] reads of each draw, column by column, padded
+/// to whole groups of lanes with the first draw (whose lanes are unread).
+struct DrawColumns {
+    tan: [f64; MAX_DRAWS],
+    erf_cot: [f64; MAX_DRAWS],
+    total: [f64; MAX_DRAWS],
+    ux: [f64; MAX_DRAWS],
+    uy: [f64; MAX_DRAWS],
+    x: [f64; MAX_DRAWS],
+    y: [f64; MAX_DRAWS],
+    alpha: [f64; MAX_DRAWS],
+}
+
+impl DrawColumns {
+    fn new(draws: &[ViewedDraw], padded: usize) -> Self {
+        let mut c = DrawColumns {
+            tan: [0.0; MAX_DRAWS],
+            erf_cot: [0.0; MAX_DRAWS],
+            total: [0.0; MAX_DRAWS],
+            ux: [0.0; MAX_DRAWS],
+            uy: [0.0; MAX_DRAWS],
+            x: [0.0; MAX_DRAWS],
+            y: [0.0; MAX_DRAWS],
+            alpha: [0.0; MAX_DRAWS],
+        };
+        for k in 0..padded {
+            let d = draws.get(k).unwrap_or(&draws[0]);
+            c.tan[k] = d.view.tan;
+            (c.erf_cot[k], c.total[k]) = d.view.normalization;
+            (c.ux[k], c.uy[k]) = (d.u.x as f64, d.u.y as f64);
+            (c.x[k], c.y[k]) = (d.wo.x as f64, d.wo.y as f64);
+            c.alpha[k] = d.bsdf.alpha as f64;
+        }
+        c
+    }
+}
+
+/// Group `g`'s lanes of a column.
+fn lanes_of(column: &[f64; MAX_DRAWS], g: usize) -> f64x8 {
+    let lanes: [f64; LANE_WIDTH] = column[LANE_WIDTH * g..LANE_WIDTH * (g + 1)]
+        .try_into()
+        .expect("whole groups");
+    f64x8::from(lanes)
 }
 
 /// `G1 = 1 / (1 + Lambda)` from the normalization `2 (1 + Lambda)`.
@@ -325,13 +447,22 @@ fn smith_erf_lambda(tan: f64) -> (f64, f64) {
 /// two or three). What is left is [`erf_inv`]'s error, at most
 /// 2.4e-8 in the CDF (its test): every slope is within 2.5e-8 of `u` in
 /// probability, below the 6e-8 spacing of the f32 uniforms near 1.
-fn visible_slope(tan: f64, (erf_cot, total): (f64, f64), u: f64) -> f64 {
-    // (a NaN tan, from a NaN wo, is the Gaussian too)
+#[cfg(test)]
+fn visible_slope(tan: f64, normalization: (f64, f64), u: f64) -> f64 {
     if tan.is_nan() || tan <= 0.0 {
-        return erf_inv((2.0 * u - 1.0).clamp(ERF_MIN_SLOPE, -ERF_MIN_SLOPE));
+        return gaussian_slope_x8(f64x8::splat(u)).to_array()[0];
     }
-    let start = slope_guess(tan, u);
-    solve_visible_slope(tan, (erf_cot, total), u, start).0
+    solve_visible_slope(tan, normalization, u, slope_guess(tan, u)).0
+}
+
+/// The slope of a unit Gaussian at `u` (the visible slopes at `tan = 0`,
+/// and the slope across `wo`'s azimuth): `erf_inv(2u - 1)`.
+fn gaussian_slope_x8(u: f64x8) -> f64x8 {
+    erf_inv_x8(
+        (f64x8::splat(2.0) * u - f64x8::ONE)
+            .max(f64x8::splat(ERF_MIN_SLOPE))
+            .min(f64x8::splat(-ERF_MIN_SLOPE)),
+    )
 }
 
 /// Jakob's (2014) fit of the visible slopes' inverse CDF, in the erf
@@ -344,38 +475,114 @@ fn jakob_fit(tan: f64, erf_cot: f64, u: f64) -> f64 {
 
 /// `(x, erf(x))` with `F(x) = u` (see [`visible_slope`]) by Halley's
 /// method from `b` in the erf domain, bracketed by bisection, to
-/// `|F - u| <= 1e-9`.
-fn solve_visible_slope(tan: f64, (erf_cot, total): (f64, f64), u: f64, mut b: f64) -> (f64, f64) {
-    let cot = 1.0 / tan;
-    let k = tan / PI64.sqrt();
-    let norm = 1.0 / total;
-    let (mut lo, mut hi) = (ERF_MIN_SLOPE, erf_cot);
-    let mut x = 0.0;
+/// `|F - u| <= 1e-9`: the one-lane [`SlopeLanes`].
+fn solve_visible_slope(tan: f64, (erf_cot, total): (f64, f64), u: f64, b: f64) -> (f64, f64) {
+    let s = f64x8::splat;
+    let mut lanes = [SlopeLanes::new(s(tan), (s(erf_cot), s(total)), s(u), s(b))];
+    solve_visible_slopes(&mut lanes);
+    (lanes[0].slopes().to_array()[0], lanes[0].b.to_array()[0])
+}
+
+/// Iterates every group of lanes until each lane meets the tolerance,
+/// the groups side by side: one group's iteration is a long chain of
+/// dependent operations (an inverse erf, an exp, a division), and
+/// independent groups fill its latency.
+fn solve_visible_slopes(groups: &mut [SlopeLanes]) {
     for _ in 0..64 {
-        if !(b > lo && b < hi) {
-            b = 0.5 * (lo + hi);
+        let mut going = false;
+        for g in groups.iter_mut().filter(|g| g.active.any()) {
+            going |= g.step();
         }
-        x = erf_inv(b);
-        let e = (-x * x).exp();
-        let f = norm * (1.0 + b + k * e) - u;
-        if f.abs() <= 1e-9 || hi - lo <= 1e-15 {
+        if !going {
             break;
         }
-        if f > 0.0 {
-            hi = b;
-        } else {
-            lo = b;
-        }
-        let d = norm * (1.0 - x * tan);
-        let d2 = -norm * tan * (0.5 * PI64.sqrt()) / e;
-        let denom = 2.0 * d * d - f * d2;
-        b -= if denom > 0.0 {
-            2.0 * f * d / denom
-        } else {
-            f / d
-        };
     }
-    (x.clamp(-MAX_SLOPE, cot.min(MAX_SLOPE)), b)
+}
+
+/// Eight lanes of the visible-slope solve ([`solve_visible_slope`]), each
+/// with its bracket `[lo, hi]`, its iterate `b` and `x = erf_inv(b)`; a
+/// lane that has met the tolerance stops changing while the others go on.
+#[derive(Clone, Copy)]
+struct SlopeLanes {
+    tan: f64x8,
+    /// `tan / sqrt(pi)`
+    k: f64x8,
+    /// `1 / (2 (1 + Lambda))`
+    norm: f64x8,
+    u: f64x8,
+    cot: f64x8,
+    lo: f64x8,
+    hi: f64x8,
+    b: f64x8,
+    x: f64x8,
+    /// All bits set in the lanes still iterating.
+    active: f64x8,
+}
+
+impl SlopeLanes {
+    /// No lane iterating.
+    const IDLE: SlopeLanes = SlopeLanes {
+        tan: f64x8::ZERO,
+        k: f64x8::ZERO,
+        norm: f64x8::ZERO,
+        u: f64x8::ZERO,
+        cot: f64x8::ZERO,
+        lo: f64x8::ZERO,
+        hi: f64x8::ZERO,
+        b: f64x8::ZERO,
+        x: f64x8::ZERO,
+        active: f64x8::ZERO,
+    };
+
+    fn new(tan: f64x8, (erf_cot, total): (f64x8, f64x8), u: f64x8, b: f64x8) -> Self {
+        SlopeLanes {
+            tan,
+            k: tan * f64x8::splat(1.0 / PI64.sqrt()),
+            norm: f64x8::ONE / total,
+            u,
+            cot: f64x8::ONE / tan,
+            lo: f64x8::splat(ERF_MIN_SLOPE),
+            hi: erf_cot,
+            b,
+            x: f64x8::ZERO,
+            active: f64x8::ZERO.simd_eq(0.0),
+        }
+    }
+
+    /// `F` at the lanes' `b` and, where it misses the tolerance, one
+    /// Halley step (a bisection where it would leave the bracket); false
+    /// once every lane has met it.
+    fn step(&mut self) -> bool {
+        let (active, b, lo, hi) = (self.active, self.b, self.lo, self.hi);
+        let outside = !(b.simd_gt(lo) & b.simd_lt(hi));
+        let b = (active & outside).select(f64x8::splat(0.5) * (lo + hi), b);
+        let x = active.select(erf_inv_x8(b), self.x);
+        let e = exp_x8(-x * x);
+        let f = self.norm * (f64x8::ONE + b + self.k * e) - self.u;
+        let met = f.abs().simd_le(1e-9) | (hi - lo).simd_le(1e-15);
+        let active = active & !met;
+        (self.b, self.x, self.active) = (b, x, active);
+        if active.none() {
+            return false;
+        }
+        let above = f.simd_gt(0.0);
+        self.hi = (active & above).select(b, hi);
+        self.lo = (active & !above).select(b, lo);
+        let d = self.norm * (f64x8::ONE - x * self.tan);
+        let d2 = -self.norm * self.tan * f64x8::splat(0.5 * PI64.sqrt()) / e;
+        let denom = f64x8::splat(2.0) * d * d - f * d2;
+        let step = denom
+            .simd_gt(0.0)
+            .select(f64x8::splat(2.0) * f * d / denom, f / d);
+        self.b = active.select(b - step, b);
+        true
+    }
+
+    /// The lanes' slopes, within `[-MAX_SLOPE, min(cot, MAX_SLOPE)]`.
+    fn slopes(&self) -> f64x8 {
+        let top = self.cot.min(f64x8::splat(MAX_SLOPE));
+        self.x.max(f64x8::splat(-MAX_SLOPE)).min(top)
+    }
 }
 
 /// Nodes of [`SLOPE_GUESS`] along `s = tan / (1 + tan)` and along `u`.
@@ -445,40 +652,44 @@ fn erf(x: f64) -> f64 {
 /// its error in `x` is 1.3e-7 relative for `|x| < 3`, and in the CDF,
 /// `|erf(erf_inv(y)) - y| / 2`, at most 2.4e-8 everywhere (test); the deep
 /// tail `|erf_inv| > 4`, which holds 1e-8 of the mass, is only that exact.
-fn erf_inv(x: f64) -> f64 {
-    let w = -((1.0 - x) * (1.0 + x)).ln();
-    let p = if w < 5.0 {
-        let w = w - 2.5;
+fn erf_inv_x8(x: f64x8) -> f64x8 {
+    let w = -ln_x8((f64x8::ONE - x) * (f64x8::ONE + x));
+    // Giles' coefficients, constant term first
+    let central = polynomial(
         [
-            2.810_226_36e-8,
-            3.432_739_39e-7,
-            -3.523_387_7e-6,
-            -4.391_506_54e-6,
-            2.185_808_7e-4,
-            -1.253_725_03e-3,
-            -4.177_681_64e-3,
-            2.466_407_27e-1,
             1.501_409_41,
-        ]
-        .iter()
-        .fold(0.0, |p, &c| c + p * w)
-    } else {
-        let w = w.sqrt() - 3.0;
+            2.466_407_27e-1,
+            -4.177_681_64e-3,
+            -1.253_725_03e-3,
+            2.185_808_7e-4,
+            -4.391_506_54e-6,
+            -3.523_387_7e-6,
+            3.432_739_39e-7,
+            2.810_226_36e-8,
+        ],
+        w - f64x8::splat(2.5),
+    );
+    let tail = polynomial(
         [
-            -2.002_142_57e-4,
-            1.009_505_58e-4,
-            1.349_343_22e-3,
-            -3.673_428_44e-3,
-            5.739_507_73e-3,
-            -7.622_461_3e-3,
-            9.438_870_47e-3,
-            1.001_674_06,
             2.832_976_82,
-        ]
-        .iter()
-        .fold(0.0, |p, &c| c + p * w)
-    };
-    p * x
+            1.001_674_06,
+            9.438_870_47e-3,
+            -7.622_461_3e-3,
+            5.739_507_73e-3,
+            -3.673_428_44e-3,
+            1.349_343_22e-3,
+            1.009_505_58e-4,
+            -2.002_142_57e-4,
+        ],
+        w.sqrt() - f64x8::splat(3.0),
+    );
+    w.simd_lt(5.0).select(central, tail) * x
+}
+
+/// [`erf_inv_x8`] of one value (tests).
+#[cfg(test)]
+fn erf_inv(x: f64) -> f64 {
+    erf_inv_x8(f64x8::splat(x)).to_array()[0]
 }
 
 #[cfg(test)]

@@ -72,6 +72,44 @@ impl ViewedBsdf<'_> {
         }
     }
 
+    /// [`Self::sample`] of each of `viewed` at `us` into `out` (same
+    /// lengths), bit for bit, the Beckmann lanes' draws together
+    /// ([`beckmann::sample_viewed_lanes`]).
+    pub fn sample_many(viewed: &[ViewedBsdf], us: &[Vec2], out: &mut [Option<BsdfSample>]) {
+        assert!(
+            viewed.len() == us.len() && us.len() == out.len(),
+            "sample_many: lengths differ"
+        );
+        let chunk = beckmann::MAX_DRAWS;
+        for ((viewed, us), out) in viewed
+            .chunks(chunk)
+            .zip(us.chunks(chunk))
+            .zip(out.chunks_mut(chunk))
+        {
+            let mut draws = Vec::with_capacity(viewed.len());
+            let mut lanes = [0usize; beckmann::MAX_DRAWS];
+            for (k, (v, u)) in viewed.iter().zip(us).enumerate() {
+                match (v.bsdf, &v.beckmann) {
+                    (Bsdf::Beckmann(b), Some(view)) => {
+                        lanes[draws.len()] = k;
+                        draws.push(beckmann::ViewedDraw {
+                            bsdf: b,
+                            wo: v.wo,
+                            view,
+                            u: *u,
+                        });
+                    }
+                    _ => out[k] = v.sample(*u),
+                }
+            }
+            let mut drawn = [None; beckmann::MAX_DRAWS];
+            beckmann::sample_viewed_lanes(&draws, &mut drawn[..draws.len()]);
+            for (s, k) in drawn.iter().zip(&lanes[..draws.len()]) {
+                out[*k] = *s;
+            }
+        }
+    }
+
     /// [`Bsdf::eval_and_pdf`] at this view.
     pub fn eval_and_pdf(&self, wi: Vec3) -> (Vec3, f32) {
         match self.bsdf {

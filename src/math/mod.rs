@@ -7,6 +7,7 @@
 #[cfg(test)]
 pub mod chi2;
 pub mod frame;
+pub mod lanes;
 pub mod sampler;
 pub mod trig;
 pub mod warp;
