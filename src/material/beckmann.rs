@@ -276,7 +276,12 @@ const LANE_WIDTH: usize = 8;
 pub fn sample_viewed_lanes(draws: &[ViewedDraw], out: &mut [Option<BsdfSample>]) {
     assert!(draws.len() <= MAX_DRAWS && draws.len() == out.len());
     let mut h = [Vec3::Z; MAX_DRAWS];
-    visible_normals(draws, &mut h);
+    // (one draw, from the one-at-a-time callers, sets up one group only)
+    if draws.len() <= LANE_WIDTH {
+        visible_normals::<1>(draws, &mut h);
+    } else {
+        visible_normals::<{ MAX_DRAWS / LANE_WIDTH }>(draws, &mut h);
+    }
     for ((o, d), h) in out.iter_mut().zip(draws).zip(h) {
         *o = d.bsdf.sample_at_normal(d.wo, d.view, h);
     }
@@ -288,13 +293,15 @@ pub fn sample_viewed_lanes(draws: &[ViewedDraw], out: &mut [Option<BsdfSample>])
 /// `x < 1 / tan` and slope `y` is Gaussian; they are rotated to `wo`'s
 /// azimuth and scaled by `alpha`. In f64 throughout: `h` is built from the
 /// slopes, so near-normal lobes keep their full precision.
-fn visible_normals(draws: &[ViewedDraw], h: &mut [Vec3]) {
+/// `G` groups of lanes at most.
+fn visible_normals<const G: usize>(draws: &[ViewedDraw], h: &mut [Vec3]) {
     let groups = draws.len().div_ceil(LANE_WIDTH);
-    let c = DrawColumns::new(draws, groups * LANE_WIDTH);
-    let mut solves = [SlopeLanes::IDLE; MAX_DRAWS / LANE_WIDTH];
-    let mut gaussian = [f64x8::ZERO; MAX_DRAWS / LANE_WIDTH];
+    assert!(groups <= G);
+    let c = DrawColumns::<G>::new(draws, groups);
+    let mut solves = [SlopeLanes::IDLE; G];
+    let mut gaussian = [f64x8::ZERO; G];
     for g in 0..groups {
-        let tan = lanes_of(&c.tan, g);
+        let tan = f64x8::from(c.tan[g]);
         // (a NaN tan, from a NaN wo, is the Gaussian too)
         gaussian[g] = tan.is_nan() | tan.simd_le(0.0);
         let Some(solved) = gaussian[g].to_array().iter().position(|g| *g == 0.0) else {
@@ -302,16 +309,19 @@ fn visible_normals(draws: &[ViewedDraw], h: &mut [Vec3]) {
         };
         // the Gaussian lanes solve a copy of a solved lane, unread
         let pick = |v: f64x8| gaussian[g].select(f64x8::splat(v.to_array()[solved]), v);
-        let (tan, u) = (pick(tan), pick(lanes_of(&c.ux, g)));
-        let (erf_cot, total) = (pick(lanes_of(&c.erf_cot, g)), pick(lanes_of(&c.total, g)));
+        let (tan, u) = (pick(tan), pick(f64x8::from(c.ux[g])));
+        let (erf_cot, total) = (
+            pick(f64x8::from(c.erf_cot[g])),
+            pick(f64x8::from(c.total[g])),
+        );
         let (t, us) = (tan.to_array(), u.to_array());
         let start = std::array::from_fn::<f64, LANE_WIDTH, _>(|k| slope_guess(t[k], us[k]));
         solves[g] = SlopeLanes::new(tan, (erf_cot, total), u, f64x8::from(start));
     }
     solve_visible_slopes(&mut solves[..groups]);
     for g in 0..groups {
-        let (x, y) = (lanes_of(&c.x, g), lanes_of(&c.y, g));
-        let alpha = lanes_of(&c.alpha, g);
+        let (x, y) = (f64x8::from(c.x[g]), f64x8::from(c.y[g]));
+        let alpha = f64x8::from(c.alpha[g]);
         let sin_o = (x * x + y * y).sqrt();
         let tilted = sin_o.simd_gt(0.0);
         let (cos_phi, sin_phi) = (
@@ -319,12 +329,12 @@ fn visible_normals(draws: &[ViewedDraw], h: &mut [Vec3]) {
             tilted.select(y / sin_o, f64x8::ZERO),
         );
         let sx = if gaussian[g].any() {
-            let normal = gaussian_slope_x8(lanes_of(&c.ux, g));
+            let normal = gaussian_slope_x8(f64x8::from(c.ux[g]));
             gaussian[g].select(normal, solves[g].slopes())
         } else {
             solves[g].slopes()
         };
-        let sy = gaussian_slope_x8(lanes_of(&c.uy, g));
+        let sy = gaussian_slope_x8(f64x8::from(c.uy[g]));
         let mx = alpha * (cos_phi * sx - sin_phi * sy);
         let my = alpha * (sin_phi * sx + cos_phi * sy);
         let n = (mx * mx + my * my + f64x8::ONE).sqrt();
@@ -343,49 +353,43 @@ fn visible_normals(draws: &[ViewedDraw], h: &mut [Vec3]) {
     }
 }
 
-/// What [`visible_normals`] reads of each draw, column by column, padded
-/// to whole groups of lanes with the first draw (whose lanes are unread).
-struct DrawColumns {
-    tan: [f64; MAX_DRAWS],
-    erf_cot: [f64; MAX_DRAWS],
-    total: [f64; MAX_DRAWS],
-    ux: [f64; MAX_DRAWS],
-    uy: [f64; MAX_DRAWS],
-    x: [f64; MAX_DRAWS],
-    y: [f64; MAX_DRAWS],
-    alpha: [f64; MAX_DRAWS],
+/// What [`visible_normals`] reads of each draw, column by column in
+/// groups of lanes, the last group padded with the first draw (whose
+/// lanes are unread).
+struct DrawColumns<const G: usize> {
+    tan: [[f64; LANE_WIDTH]; G],
+    erf_cot: [[f64; LANE_WIDTH]; G],
+    total: [[f64; LANE_WIDTH]; G],
+    ux: [[f64; LANE_WIDTH]; G],
+    uy: [[f64; LANE_WIDTH]; G],
+    x: [[f64; LANE_WIDTH]; G],
+    y: [[f64; LANE_WIDTH]; G],
+    alpha: [[f64; LANE_WIDTH]; G],
 }
 
-impl DrawColumns {
-    fn new(draws: &[ViewedDraw], padded: usize) -> Self {
+impl<const G: usize> DrawColumns<G> {
+    fn new(draws: &[ViewedDraw], groups: usize) -> Self {
         let mut c = DrawColumns {
-            tan: [0.0; MAX_DRAWS],
-            erf_cot: [0.0; MAX_DRAWS],
-            total: [0.0; MAX_DRAWS],
-            ux: [0.0; MAX_DRAWS],
-            uy: [0.0; MAX_DRAWS],
-            x: [0.0; MAX_DRAWS],
-            y: [0.0; MAX_DRAWS],
-            alpha: [0.0; MAX_DRAWS],
+            tan: [[0.0; LANE_WIDTH]; G],
+            erf_cot: [[0.0; LANE_WIDTH]; G],
+            total: [[0.0; LANE_WIDTH]; G],
+            ux: [[0.0; LANE_WIDTH]; G],
+            uy: [[0.0; LANE_WIDTH]; G],
+            x: [[0.0; LANE_WIDTH]; G],
+            y: [[0.0; LANE_WIDTH]; G],
+            alpha: [[0.0; LANE_WIDTH]; G],
         };
-        for k in 0..padded {
-            let d = draws.get(k).unwrap_or(&draws[0]);
-            c.tan[k] = d.view.tan;
-            (c.erf_cot[k], c.total[k]) = d.view.normalization;
-            (c.ux[k], c.uy[k]) = (d.u.x as f64, d.u.y as f64);
-            (c.x[k], c.y[k]) = (d.wo.x as f64, d.wo.y as f64);
-            c.alpha[k] = d.bsdf.alpha as f64;
+        for i in 0..groups * LANE_WIDTH {
+            let (g, k) = (i / LANE_WIDTH, i % LANE_WIDTH);
+            let d = draws.get(i).unwrap_or(&draws[0]);
+            c.tan[g][k] = d.view.tan;
+            (c.erf_cot[g][k], c.total[g][k]) = d.view.normalization;
+            (c.ux[g][k], c.uy[g][k]) = (d.u.x as f64, d.u.y as f64);
+            (c.x[g][k], c.y[g][k]) = (d.wo.x as f64, d.wo.y as f64);
+            c.alpha[g][k] = d.bsdf.alpha as f64;
         }
         c
     }
-}
-
-/// Group `g`'s lanes of a column.
-fn lanes_of(column: &[f64; MAX_DRAWS], g: usize) -> f64x8 {
-    let lanes: [f64; LANE_WIDTH] = column[LANE_WIDTH * g..LANE_WIDTH * (g + 1)]
-        .try_into()
-        .expect("whole groups");
-    f64x8::from(lanes)
 }
 
 /// `G1 = 1 / (1 + Lambda)` from the normalization `2 (1 + Lambda)`.
