@@ -15,7 +15,10 @@
 
 use glam::{Vec2, Vec3};
 
-use super::{bsdf_direction, bsdf_term_lit, light_term, mirror, PairTerm, SampleStream};
+use super::{
+    bsdf_direction, bsdf_term_lit, light_term, mirror, PairTerm, SampleStream, StreamDimensions,
+    STREAM_DRAWN,
+};
 use crate::light::envmap::EnvSample;
 use crate::material::{Bsdf, BsdfSample, ViewedBsdf};
 use crate::math::frame::Frame;
@@ -25,6 +28,23 @@ use crate::trace::Ray;
 
 /// Most samples a stage runs over at once: four 16-wide packets of rays.
 pub const LANES: usize = 64;
+
+impl StreamDimensions {
+    /// The streams of samples `start..start + n` (`n <= LANES`; the rest
+    /// of the array is unused), their leading dimensions drawn together.
+    pub fn streams(&self, start: u32, n: usize) -> [SampleStream<'_>; LANES] {
+        let mut drawn = [[Vec2::ZERO; LANES]; STREAM_DRAWN];
+        for (d, values) in self.first.iter().zip(&mut drawn) {
+            d.get_many(start, &mut values[..n]);
+        }
+        std::array::from_fn(|k| SampleStream {
+            dims: self,
+            index: start.wrapping_add(k as u32),
+            dim: 0,
+            drawn: std::array::from_fn(|d| drawn[d][k]),
+        })
+    }
+}
 
 /// One MIS pair to estimate: where, with which BSDF, and its two uniforms.
 #[derive(Clone, Copy)]

@@ -24,25 +24,19 @@ use crate::trace::Ray;
 /// every sample uses) hashed once per pixel rather than once per sample.
 pub struct StreamDimensions {
     sampler: Sampler,
-    first: [Dimension2D; STREAM_PREHASHED],
+    first: [Dimension2D; STREAM_DRAWN],
 }
 
-/// How many leading dimensions [`StreamDimensions`] hashes up front: the
-/// camera jitter and one (light, BSDF) pair.
-const STREAM_PREHASHED: usize = 3;
+/// How many leading dimensions [`StreamDimensions`] hashes up front and
+/// [`StreamDimensions::streams`] draws for a whole batch: the camera jitter
+/// and one (light, BSDF) pair.
+const STREAM_DRAWN: usize = 3;
 
 impl StreamDimensions {
     pub fn new(sampler: Sampler) -> StreamDimensions {
         StreamDimensions {
             sampler,
             first: std::array::from_fn(|d| sampler.dimension_2d(d as u32)),
-        }
-    }
-
-    fn get_2d(&self, index: u32, dim: u32) -> Vec2 {
-        match self.first.get(dim as usize) {
-            Some(d) => d.get(index),
-            None => self.sampler.get_2d(index, dim),
         }
     }
 }
@@ -54,19 +48,16 @@ pub struct SampleStream<'a> {
     dims: &'a StreamDimensions,
     index: u32,
     dim: u32,
+    /// The values of the first dimensions, drawn with the batch's.
+    drawn: [Vec2; STREAM_DRAWN],
 }
 
 impl<'a> SampleStream<'a> {
-    pub fn new(dims: &'a StreamDimensions, index: u32) -> SampleStream<'a> {
-        SampleStream {
-            dims,
-            index,
-            dim: 0,
-        }
-    }
-
     pub fn next_2d(&mut self) -> Vec2 {
-        let u = self.dims.get_2d(self.index, self.dim);
+        let u = match self.drawn.get(self.dim as usize) {
+            Some(u) => *u,
+            None => self.dims.sampler.get_2d(self.index, self.dim),
+        };
         self.dim += 1;
         u
     }

@@ -169,6 +169,47 @@ impl Dimension2D {
         let y = nested_uniform_scramble(sobol_dim1(index), self.scramble_y);
         Vec2::new(to_unit(x), to_unit(y))
     }
+
+    /// The points of samples `first..first + out.len()` into `out`, each
+    /// equal to [`Self::get`] of its index. Eight at a time: the scrambles
+    /// are integer operations on fixed-size arrays, which the compiler
+    /// turns into 8-wide vector code (bit reversal included).
+    pub fn get_many(&self, first: u32, out: &mut [Vec2]) {
+        for (g, chunk) in out.chunks_mut(LANES).enumerate() {
+            let start = first.wrapping_add((g * LANES) as u32);
+            let sample: [u32; LANES] = std::array::from_fn(|k| start.wrapping_add(k as u32));
+            let index = nested_uniform_scramble_lanes(sample, self.shuffle);
+            let x = nested_uniform_scramble_lanes(index.map(sobol_dim0), self.scramble_x);
+            let y = nested_uniform_scramble_lanes(index.map(sobol_dim1), self.scramble_y);
+            for (k, p) in chunk.iter_mut().enumerate() {
+                *p = Vec2::new(to_unit(x[k]), to_unit(y[k]));
+            }
+        }
+    }
+}
+
+/// Values [`Dimension2D::get_many`] scrambles at once.
+const LANES: usize = 8;
+
+/// [`nested_uniform_scramble`] of each lane, with one seed.
+fn nested_uniform_scramble_lanes(x: [u32; LANES], seed: u32) -> [u32; LANES] {
+    let mut v = x.map(u32::reverse_bits);
+    for v in &mut v {
+        *v ^= v.wrapping_mul(0x3d20_adea);
+    }
+    for v in &mut v {
+        *v = v.wrapping_add(seed);
+    }
+    for v in &mut v {
+        *v = v.wrapping_mul((seed >> 16) | 1);
+    }
+    for v in &mut v {
+        *v ^= v.wrapping_mul(0x0552_6c56);
+    }
+    for v in &mut v {
+        *v ^= v.wrapping_mul(0x53a2_2864);
+    }
+    v.map(u32::reverse_bits)
 }
 
 /// PCG32 (O'Neill 2014): a small, fast generator with 2^63 selectable
@@ -339,6 +380,27 @@ mod tests {
         for o in [&obs, &obs_xx] {
             let out = chi2_test(o, &exp, 5.0);
             assert!(out.p_value > 0.001, "{out:?}");
+        }
+    }
+
+    #[test]
+    fn many_points_at_once_are_the_points_one_by_one() {
+        let mut rng = Rng::new(5, 9);
+        for _ in 0..200 {
+            let dim = Sampler::new(rng.next_u32(), rng.next_u32(), rng.next_u32())
+                .dimension_2d(rng.next_u32() % 8);
+            // any start (the last chunk short, indices wrapping past u32::MAX)
+            let first = rng.next_u32();
+            let n = 1 + (rng.next_u32() % 70) as usize;
+            let mut many = vec![Vec2::ZERO; n];
+            dim.get_many(first, &mut many);
+            for (k, p) in many.iter().enumerate() {
+                let one = dim.get(first.wrapping_add(k as u32));
+                assert_eq!(
+                    p.to_array().map(f32::to_bits),
+                    one.to_array().map(f32::to_bits)
+                );
+            }
         }
     }
 

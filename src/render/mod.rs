@@ -22,7 +22,7 @@ use crate::cache::Cache;
 use crate::camera::Camera;
 use crate::integrate::batch::{camera_samples, LANES};
 use crate::integrate::point::PointContext;
-use crate::integrate::{SampleStream, StreamDimensions};
+use crate::integrate::StreamDimensions;
 use crate::light::bandwidth::EnvBandwidth;
 use crate::math::sampler::Sampler;
 use crate::output::{Aov, FrameImage};
@@ -275,8 +275,7 @@ impl<'s> Renderer<'s> {
         let spp = self.params.sampling.spp;
         for start in (0..spp).step_by(LANES) {
             let n = (spp - start).min(LANES as u32) as usize;
-            let mut streams: [SampleStream; LANES] =
-                std::array::from_fn(|k| SampleStream::new(&dims, start + k as u32));
+            let mut streams = dims.streams(start, n);
             let streams = &mut streams[..n];
             let mut camera_rays = [Ray::new(glam::Vec3::ZERO, glam::Vec3::ZERO); LANES];
             let mut dirs = [glam::Vec3::ZERO; LANES];
