@@ -8,7 +8,7 @@
 //! visibility statistics of eq. 4-6 (and the occluders' angular speed for
 //! eq. 19); eq. 3 then adds f_V pairs where the cone is occluded, up to N_max.
 
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Vec2, Vec3};
 
 use super::batch::{direct_pairs_with, PairLane, ShadowResolve, LANES};
 use super::direct_pair;
@@ -327,12 +327,15 @@ impl<'a> PixelPairs<'a> {
             out.fill(Some(*self.sp));
             return;
         }
-        let mut rasters = [glam::Vec2::ZERO; LANES];
-        for (r, i) in rasters.iter_mut().zip(range) {
-            *r = self.corner + self.sampler.get_2d(i, AREA_JITTER);
+        let n = out.len();
+        let mut rasters = [Vec2::ZERO; LANES];
+        self.sampler
+            .dimension_2d(AREA_JITTER)
+            .get_many(range.start, &mut rasters[..n]);
+        for r in &mut rasters[..n] {
+            *r += self.corner;
         }
         let mut hits = [GPixel::default(); LANES];
-        let n = out.len();
         gbuffer::pixels(
             self.ctx.world,
             self.ctx.camera,
@@ -363,12 +366,20 @@ impl<'a> PixelPairs<'a> {
         let mut throughput = [Vec3::ZERO; LANES];
         let mut out = [Vec3::ZERO; LANES];
         let mut subs = [None; LANES];
+        let (light_dim, bsdf_dim) = (
+            self.sampler.dimension_2d(PAIR_LIGHT),
+            self.sampler.dimension_2d(PAIR_BSDF),
+        );
+        let (mut u_light, mut u_bsdf) = ([Vec2::ZERO; LANES], [Vec2::ZERO; LANES]);
         let mut start = range.start;
         while start < range.end {
             let end = range.end.min(start + LANES as u32);
+            let n = (end - start) as usize;
             lanes.clear();
-            self.subpoints(start..end, rays, &mut subs[..(end - start) as usize]);
-            for (i, sub) in (start..end).zip(subs) {
+            self.subpoints(start..end, rays, &mut subs[..n]);
+            light_dim.get_many(start, &mut u_light[..n]);
+            bsdf_dim.get_many(start, &mut u_bsdf[..n]);
+            for (k, sub) in subs[..n].iter().enumerate() {
                 let Some(sub) = sub else {
                     acc.skipped += 1;
                     continue;
@@ -379,8 +390,8 @@ impl<'a> PixelPairs<'a> {
                     frame: shading_frame(&sub.surface, sub.wo),
                     bsdf: &world.bsdfs[sub.surface.material],
                     wo: sub.wo,
-                    u_light: self.sampler.get_2d(i, PAIR_LIGHT),
-                    u_bsdf: self.sampler.get_2d(i, PAIR_BSDF),
+                    u_light: u_light[k],
+                    u_bsdf: u_bsdf[k],
                 });
             }
             let out = &mut out[..lanes.len()];

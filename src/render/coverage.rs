@@ -172,12 +172,13 @@ pub fn trace(
         .map(|&i| {
             let mut r = RayCounts::default();
             let sampler = Sampler::new(sub_rays.seed, sub_rays.frame, i as u32);
+            let jitter = sampler.dimension_2d(AREA_JITTER);
             let corner = Vec2::new((i % w) as f32, (i / w) as f32);
             let (x, y) = (i % w, i / w);
             let centre = key(&gb.pixels[i]);
             let mut own: Vec<(Key, EdgePoint)> = Vec::new();
             let mut sub_sample = |k: u32, r: &mut RayCounts| {
-                let raster = corner + sampler.get_2d(k, AREA_JITTER);
+                let raster = corner + jitter.get(k);
                 let px = gbuffer::pixel(world, camera, raster, r);
                 let Some(sp) = px.shading else {
                     return SubSample {

@@ -204,13 +204,14 @@ fn environment_pixel(
     rays: &mut RayCounts,
 ) -> Option<Vec3> {
     let sampler = Sampler::new(seed, frame, (y * camera.width + x) as u32);
+    let jitter = sampler.dimension_2d(ENVIRONMENT_JITTER);
     let (mut sum, mut count) = (Vec3::ZERO, 0u32);
     let (mut lum_sum, mut lum_sq) = (0.0f64, 0.0f64);
     let mut taken = 0u32;
     let mut target = n;
     loop {
         for i in taken..target {
-            let raster = Vec2::new(x as f32, y as f32) + sampler.get_2d(i, ENVIRONMENT_JITTER);
+            let raster = Vec2::new(x as f32, y as f32) + jitter.get(i);
             let p = pixel(world, camera, raster, rays);
             if p.shading.is_none() {
                 sum += p.direct;

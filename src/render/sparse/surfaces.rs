@@ -262,9 +262,10 @@ fn pixel_texture(
     }
     let w = camera.width;
     let corner = Vec2::new((pixel % w) as f32, (pixel / w) as f32);
+    let jitter = sampler.dimension_2d(AREA_JITTER);
     let (mut sum, mut count) = (Vec3::ZERO, 0u32);
     for k in 0..samples {
-        let raster = corner + sampler.get_2d(k, AREA_JITTER);
+        let raster = corner + jitter.get(k);
         if let Some(hit) = gbuffer::pixel(world, camera, raster, rays).shading {
             if hit.group() == sp.group() && hit.surface.material == sp.surface.material {
                 sum += world.texture(&hit.surface);
