@@ -93,4 +93,12 @@ fn envmap_throughput() {
         out.iter().map(|s| s.map_or(0.0, |s| s.pdf)).sum()
     }) / 64.0;
     println!("envmap bench: sample_many_pixels {ns:.1} ns");
+    // the batched lookups, 64 random directions at a time
+    let mut looked_up = vec![(Vec3::ZERO, 0.0); 64];
+    let dirs: Vec<&[Vec3]> = random.chunks(64).collect();
+    let ns = best_ns(reps, dirs.len(), |i| {
+        map.eval_and_pdf_many(dirs[i], &mut looked_up[..dirs[i].len()]);
+        looked_up.iter().map(|l| l.1).sum()
+    }) / 64.0;
+    println!("envmap bench: eval_and_pdf_many {ns:.1} ns");
 }
