@@ -64,10 +64,17 @@ fn bsdf_throughput() {
             ViewedBsdf::sample_many(&viewed[lanes.clone()], &us[lanes], &mut out);
             out.iter().map(|s| s.map_or(0.0, |s| s.pdf)).sum()
         }) / BATCH as f64;
+        let mut values = [(Vec3::ZERO, 0.0); BATCH];
+        let eval_many = best_ns(reps, n / BATCH, |b| {
+            let lanes = b * BATCH..(b + 1) * BATCH;
+            ViewedBsdf::eval_and_pdf_many(&viewed[lanes.clone()], &wis[lanes], &mut values);
+            values.iter().map(|v| v.1).sum()
+        }) / BATCH as f64;
         println!("bsdf bench: {name} sample {sample:.1} ns");
         println!("bsdf bench: {name} sample_many {sample_many:.1} ns");
         println!("bsdf bench: {name} at_view {view:.1} ns");
         println!("bsdf bench: {name} eval_and_pdf at a view {eval_viewed:.1} ns");
+        println!("bsdf bench: {name} eval_and_pdf_many at a view {eval_many:.1} ns");
         println!("bsdf bench: {name} eval_and_pdf {eval:.1} ns");
     }
 }

@@ -16,8 +16,8 @@
 use glam::{Vec2, Vec3};
 
 use super::{
-    bsdf_direction, bsdf_term_lit, light_term, mirror, PairTerm, SampleStream, StreamDimensions,
-    STREAM_DRAWN,
+    bsdf_direction, bsdf_term_lit, light_direction, light_term_reflected, mirror, PairTerm,
+    SampleStream, StreamDimensions, STREAM_DRAWN,
 };
 use crate::light::envmap::EnvSample;
 use crate::material::{Bsdf, BsdfSample, ViewedBsdf};
@@ -128,13 +128,29 @@ pub fn direct_pairs_with(
     world
         .env
         .eval_and_pdf_many(&lit_dirs[..lit], &mut lookups[..lit]);
+    // the BSDF along the environment samples above both horizons,
+    // evaluated together
+    let (mut lit_views, mut light_dirs, mut light_of) =
+        (Vec::with_capacity(n), [Vec3::ZERO; LANES], [None; LANES]);
+    for k in 0..n {
+        let l = &lanes[k];
+        if let Some(wi_l) = light_samples[k].and_then(|e| light_direction(&l.surface, &l.frame, &e))
+        {
+            (light_dirs[lit_views.len()], light_of[k]) = (wi_l, Some(lit_views.len()));
+            lit_views.push(viewed[k]);
+        }
+    }
+    let mut reflected = [(Vec3::ZERO, 0.0f32); LANES];
+    let lit_n = lit_views.len();
+    ViewedBsdf::eval_and_pdf_many(&lit_views, &light_dirs[..lit_n], &mut reflected[..lit_n]);
     // the terms in the order the one-at-a-time estimator traces and adds
     // them: each lane's light term, then its BSDF term
     let mut terms: [[Option<PairTerm>; 2]; LANES] = [[None, None]; LANES];
     for k in 0..n {
-        let l = &lanes[k];
         terms[k] = [
-            light_samples[k].and_then(|e| light_term(&l.surface, &l.frame, &viewed[k], &e)),
+            light_samples[k]
+                .zip(light_of[k])
+                .and_then(|(e, j)| light_term_reflected(&e, light_dirs[j], reflected[j])),
             scattered[k]
                 .zip(toward[k])
                 .and_then(|(bs, wi)| bsdf_term_lit(&bs, wi, lookups[lit_of[k]])),

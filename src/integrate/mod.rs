@@ -155,11 +155,20 @@ struct PairTerm {
 /// The environment sample's term, once it is above both horizons and the
 /// BSDF reflects it.
 fn light_term(s: &Surface, frame: &Frame, bsdf: &ViewedBsdf, e: &EnvSample) -> Option<PairTerm> {
+    let wi_l = light_direction(s, frame, e)?;
+    light_term_reflected(e, wi_l, bsdf.eval_and_pdf(wi_l))
+}
+
+/// The environment sample's local direction, where its term can be
+/// nonzero: above both horizons.
+fn light_direction(s: &Surface, frame: &Frame, e: &EnvSample) -> Option<Vec3> {
     let wi_l = frame.to_local(e.wi);
-    if !(e.wi.dot(s.ng) > 0.0 && wi_l.z > 0.0) {
-        return None;
-    }
-    let (f, pdf_bsdf) = bsdf.eval_and_pdf(wi_l);
+    (e.wi.dot(s.ng) > 0.0 && wi_l.z > 0.0).then_some(wi_l)
+}
+
+/// The environment sample's term along local `wi_l` ([`light_direction`]),
+/// given the BSDF's value and pdf there.
+fn light_term_reflected(e: &EnvSample, wi_l: Vec3, (f, pdf_bsdf): (Vec3, f32)) -> Option<PairTerm> {
     if f == Vec3::ZERO || e.radiance == Vec3::ZERO {
         return None;
     }

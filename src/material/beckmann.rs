@@ -24,7 +24,7 @@ use crate::math::lanes::{exp_x8, ln_x8, polynomial};
 use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
 use std::f64::consts::PI as PI64;
-use wide::f64x8;
+use wide::{f32x8, f64x8};
 
 /// What a view direction `wo` above the horizon fixes of the sampling and
 /// the pdf: `alpha tan(theta_o)` and the visible slopes' normalization
@@ -155,12 +155,27 @@ impl Beckmann {
         wi: Vec3,
         view: Option<&BeckmannView>,
     ) -> (Vec3, f32) {
-        match view {
-            Some(v) if same_upper_hemisphere(wo, wi) => {
-                self.eval_and_pdf_with(wo, wi, g1_of_total(v.normalization.1))
-            }
-            _ => (Vec3::ZERO, 0.0),
+        match self.eval_draw(wo, wi, view) {
+            Some(e) => self.eval_and_pdf_with(e.wo, e.wi, e.g1),
+            None => (Vec3::ZERO, 0.0),
         }
+    }
+
+    /// The evaluation [`Self::eval_and_pdf_viewed`] makes, for
+    /// [`eval_and_pdf_lanes`]; `None` where its value and pdf are 0.
+    pub fn eval_draw<'a>(
+        &'a self,
+        wo: Vec3,
+        wi: Vec3,
+        view: Option<&BeckmannView>,
+    ) -> Option<EvalDraw<'a>> {
+        let v = view?;
+        same_upper_hemisphere(wo, wi).then(|| EvalDraw {
+            bsdf: self,
+            wo,
+            wi,
+            g1: g1_of_total(v.normalization.1),
+        })
     }
 
     /// [`Self::eval_and_pdf`] above the horizon, given `visible_g1(wo)`.
@@ -206,22 +221,14 @@ impl Beckmann {
         out[0]
     }
 
-    /// The sample reflecting `wo` about the drawn normal `h`.
-    fn sample_at_normal(&self, wo: Vec3, view: &BeckmannView, h: Vec3) -> Option<BsdfSample> {
+    /// The evaluation of the sample reflecting `wo` about the drawn
+    /// normal `h`; `None` where the reflection leaves the hemisphere.
+    fn reflection_about(&self, wo: Vec3, view: &BeckmannView, h: Vec3) -> Option<EvalDraw<'_>> {
         if wo.dot(h) <= 0.0 {
             return None;
         }
         let wi = reflect(wo, h).normalize_or_zero();
-        if !same_upper_hemisphere(wo, wi) {
-            return None;
-        }
-        let (f, pdf) = self.eval_and_pdf_with(wo, wi, g1_of_total(view.normalization.1));
-        (pdf > 0.0).then_some(BsdfSample {
-            wi,
-            f,
-            pdf,
-            delta: false,
-        })
+        self.eval_draw(wo, wi, Some(view))
     }
 
     /// `D_wo(h) / (4 wo.h) = D(h) G1(wo) / (4 cos_o)` with `h` the half
@@ -275,6 +282,9 @@ const LANE_WIDTH: usize = 8;
 /// and its value draw by draw.
 pub fn sample_viewed_lanes(draws: &[ViewedDraw], out: &mut [Option<BsdfSample>]) {
     assert!(draws.len() <= MAX_DRAWS && draws.len() == out.len());
+    if draws.is_empty() {
+        return;
+    }
     let mut h = [Vec3::Z; MAX_DRAWS];
     // (one draw, from the one-at-a-time callers, sets up one group only)
     if draws.len() <= LANE_WIDTH {
@@ -282,9 +292,45 @@ pub fn sample_viewed_lanes(draws: &[ViewedDraw], out: &mut [Option<BsdfSample>])
     } else {
         visible_normals::<{ MAX_DRAWS / LANE_WIDTH }>(draws, &mut h);
     }
-    for ((o, d), h) in out.iter_mut().zip(draws).zip(h) {
-        *o = d.bsdf.sample_at_normal(d.wo, d.view, h);
+    if let [d] = draws {
+        // (one evaluation costs less than a group of lanes)
+        out[0] = d.bsdf.reflection_about(d.wo, d.view, h[0]).and_then(|e| {
+            let value = e.bsdf.eval_and_pdf_with(e.wo, e.wi, e.g1);
+            drawn_sample(&e, value)
+        });
+        return;
     }
+    let mut evals = [EvalDraw {
+        bsdf: draws[0].bsdf,
+        wo: Vec3::Z,
+        wi: Vec3::Z,
+        g1: 0.0,
+    }; MAX_DRAWS];
+    let mut drawn_by = [0usize; MAX_DRAWS];
+    let mut n = 0;
+    for (k, (d, h)) in draws.iter().zip(h).enumerate() {
+        out[k] = None;
+        if let Some(e) = d.bsdf.reflection_about(d.wo, d.view, h) {
+            (evals[n], drawn_by[n]) = (e, k);
+            n += 1;
+        }
+    }
+    let mut values = [(Vec3::ZERO, 0.0); MAX_DRAWS];
+    eval_and_pdf_lanes(&evals[..n], &mut values[..n]);
+    for ((e, value), k) in evals[..n].iter().zip(values).zip(drawn_by) {
+        out[k] = drawn_sample(e, value);
+    }
+}
+
+/// The sample along the reflection `e` evaluated to `(f, pdf)`; `None`
+/// where the pdf is 0.
+fn drawn_sample(e: &EvalDraw, (f, pdf): (Vec3, f32)) -> Option<BsdfSample> {
+    (pdf > 0.0).then_some(BsdfSample {
+        wi: e.wi,
+        f,
+        pdf,
+        delta: false,
+    })
 }
 
 /// Normals from `D_wo` of each draw into `h`: in the stretched
@@ -390,6 +436,93 @@ impl<const G: usize> DrawColumns<G> {
         }
         c
     }
+}
+
+/// One Beckmann evaluation to make: the lobe, `wo` and `wi` in the upper
+/// hemisphere (local frame) and `G1(wo)` of the pdf.
+#[derive(Clone, Copy)]
+pub struct EvalDraw<'a> {
+    pub bsdf: &'a Beckmann,
+    pub wo: Vec3,
+    pub wi: Vec3,
+    pub g1: f32,
+}
+
+/// [`Beckmann::eval_and_pdf_with`] of each of `evals` into `out` (same
+/// length), bit for bit: eight lanes at a time, the same IEEE operations
+/// in the same order, branches as selects; only `exp` is called lane by
+/// lane (libm's, as the one-at-a-time path calls it).
+pub fn eval_and_pdf_lanes(evals: &[EvalDraw], out: &mut [(Vec3, f32)]) {
+    assert_eq!(evals.len(), out.len(), "eval_and_pdf_lanes: lengths differ");
+    for (e, o) in evals.chunks(LANE_WIDTH).zip(out.chunks_mut(LANE_WIDTH)) {
+        eval_group(e, o);
+    }
+}
+
+/// Up to eight evaluations of [`eval_and_pdf_lanes`]; lanes past `e`
+/// evaluate a copy of its first, unread.
+fn eval_group(e: &[EvalDraw], out: &mut [(Vec3, f32)]) {
+    let column = |f: fn(&EvalDraw) -> f32| {
+        f32x8::from(std::array::from_fn::<f32, LANE_WIDTH, _>(|k| {
+            f(e.get(k).unwrap_or(&e[0]))
+        }))
+    };
+    let (ox, oy, oz) = (column(|e| e.wo.x), column(|e| e.wo.y), column(|e| e.wo.z));
+    let (ix, iy, iz) = (column(|e| e.wi.x), column(|e| e.wi.y), column(|e| e.wi.z));
+    let alpha = column(|e| e.bsdf.alpha);
+    let (zero, one) = (f32x8::ZERO, f32x8::ONE);
+    // h = (wo + wi).try_normalize()
+    let (sx, sy, sz) = (ox + ix, oy + iy, oz + iz);
+    let rcp = one / (sx * sx + sy * sy + sz * sz).sqrt();
+    let normal = rcp.is_finite() & rcp.simd_gt(zero);
+    let (hx, hy, hz) = (sx * rcp, sy * rcp, sz * rcp);
+    // D(h)
+    let c2 = hz * hz;
+    let a2 = alpha * alpha;
+    let tan2_h = tan2_theta_x8(hx, hy, hz);
+    let arg = (-tan2_h / a2).to_array();
+    let exp = f32x8::from(arg.map(f32::exp));
+    let d = (hz.simd_le(zero) | exp.simd_eq(zero))
+        .select(zero, exp / (f32x8::splat(PI) * a2 * c2 * c2));
+    // eval_at
+    let g = one / (one + lambda_x8(alpha, ox, oy, oz) + lambda_x8(alpha, ix, iy, iz));
+    let scalar = d * g / (f32x8::splat(4.0) * oz * iz);
+    let cos = ox * hx + oy * hy + oz * hz;
+    let t = one - cos.max(zero).min(one);
+    let t2 = t * t;
+    let m = t * (t2 * t2);
+    let fresnel = |f0: f32x8| f0 + (one - f0) * m;
+    let f = [
+        fresnel(column(|e| e.bsdf.f0.x)) * scalar,
+        fresnel(column(|e| e.bsdf.f0.y)) * scalar,
+        fresnel(column(|e| e.bsdf.f0.z)) * scalar,
+    ];
+    let finite = f[0].is_finite() & f[1].is_finite() & f[2].is_finite();
+    let f = f.map(|c| (normal & finite).select(c, zero).to_array());
+    // pdf_at
+    let pdf = d * column(|e| e.g1) / (f32x8::splat(4.0) * oz);
+    let pdf = (normal & cos.simd_gt(zero) & pdf.is_finite()).select(pdf, zero);
+    let pdf = pdf.to_array();
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = (Vec3::new(f[0][k], f[1][k], f[2][k]), pdf[k]);
+    }
+}
+
+/// [`tan2_theta`] of eight directions.
+fn tan2_theta_x8(x: f32x8, y: f32x8, z: f32x8) -> f32x8 {
+    let c2 = z * z;
+    let s2 = (x * x + y * y).min(f32x8::ONE);
+    c2.simd_gt(f32x8::ZERO)
+        .select(s2 / c2, f32x8::splat(f32::INFINITY))
+}
+
+/// [`Beckmann::lambda`] of eight directions.
+fn lambda_x8(alpha: f32x8, x: f32x8, y: f32x8, z: f32x8) -> f32x8 {
+    let tan2 = tan2_theta_x8(x, y, z);
+    let a = f32x8::ONE / (alpha * tan2.sqrt());
+    let rational = (f32x8::ONE - f32x8::splat(1.259) * a + f32x8::splat(0.396) * a * a)
+        / (f32x8::splat(3.535) * a + f32x8::splat(2.181) * a * a);
+    (tan2.simd_eq(f32x8::ZERO) | a.simd_ge(f32x8::splat(1.6))).select(f32x8::ZERO, rational)
 }
 
 /// `G1 = 1 / (1 + Lambda)` from the normalization `2 (1 + Lambda)`.
@@ -736,6 +869,58 @@ mod tests {
             let b: Bsdf = Beckmann::new(alpha, Vec3::new(0.9, 0.7, 0.5)).into();
             for deg in ANGLES {
                 assert_sample_matches_eval(&b, wo_at(deg));
+            }
+        }
+    }
+
+    #[test]
+    fn evaluations_in_lanes_are_the_evaluations_one_by_one() {
+        use crate::math::sampler::Rng;
+        let mut rng = Rng::new(17, 3);
+        let lobes: Vec<Beckmann> = [0.002, 0.05, 0.2, 0.5, 1.3]
+            .iter()
+            .map(|&a| Beckmann::new(a, Vec3::new(0.95, 0.6, 0.02)))
+            .collect();
+        let hemisphere = |u: Vec2, grazing: bool| {
+            let z = if grazing { u.x * 1e-3 } else { u.x.max(1e-6) };
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
+            Vec3::new(r * c, r * s, z)
+        };
+        let mut evals = Vec::new();
+        for k in 0..4000 {
+            let b = &lobes[k % lobes.len()];
+            let wo = hemisphere(rng.next_vec2(), k % 7 == 0);
+            let wi = match k % 5 {
+                0 => Vec3::new(-wo.x, -wo.y, wo.z), // the mirror direction
+                1 => wo,
+                _ => hemisphere(rng.next_vec2(), k % 11 == 0),
+            };
+            let g1 = b.visible_g1(wo);
+            evals.push(EvalDraw {
+                bsdf: b,
+                wo,
+                wi,
+                g1,
+            });
+        }
+        for n in [1, 5, 8, 13, 64] {
+            for chunk in evals.chunks(n) {
+                let mut out = vec![(Vec3::ZERO, 0.0); chunk.len()];
+                eval_and_pdf_lanes(chunk, &mut out);
+                for (e, (f, pdf)) in chunk.iter().zip(out) {
+                    let (f1, pdf1) = e.bsdf.eval_and_pdf_with(e.wo, e.wi, e.g1);
+                    let bits = |v: Vec3| v.to_array().map(f32::to_bits);
+                    assert_eq!(bits(f), bits(f1), "{:?} {} {}", e.bsdf, e.wo, e.wi);
+                    assert_eq!(
+                        pdf.to_bits(),
+                        pdf1.to_bits(),
+                        "{:?} {} {}",
+                        e.bsdf,
+                        e.wo,
+                        e.wi
+                    );
+                }
             }
         }
     }

@@ -117,6 +117,42 @@ impl ViewedBsdf<'_> {
             other => other.eval_and_pdf(self.wo, wi),
         }
     }
+
+    /// [`Self::eval_and_pdf`] of each of `viewed` at `wi` into `out` (same
+    /// lengths), bit for bit, the Beckmann lanes evaluated together
+    /// ([`beckmann::eval_and_pdf_lanes`]).
+    pub fn eval_and_pdf_many(viewed: &[ViewedBsdf], wi: &[Vec3], out: &mut [(Vec3, f32)]) {
+        assert!(
+            viewed.len() == wi.len() && wi.len() == out.len(),
+            "eval_and_pdf_many: lengths differ"
+        );
+        let chunk = beckmann::MAX_DRAWS;
+        for ((viewed, wi), out) in viewed
+            .chunks(chunk)
+            .zip(wi.chunks(chunk))
+            .zip(out.chunks_mut(chunk))
+        {
+            let mut evals = Vec::with_capacity(viewed.len());
+            let mut lanes = [0usize; beckmann::MAX_DRAWS];
+            for (k, (v, wi)) in viewed.iter().zip(wi).enumerate() {
+                out[k] = (Vec3::ZERO, 0.0);
+                match v.bsdf {
+                    Bsdf::Beckmann(b) => {
+                        if let Some(e) = b.eval_draw(v.wo, *wi, v.beckmann.as_ref()) {
+                            lanes[evals.len()] = k;
+                            evals.push(e);
+                        }
+                    }
+                    _ => out[k] = v.eval_and_pdf(*wi),
+                }
+            }
+            let mut values = [(Vec3::ZERO, 0.0); beckmann::MAX_DRAWS];
+            beckmann::eval_and_pdf_lanes(&evals, &mut values[..evals.len()]);
+            for (value, k) in values[..evals.len()].iter().zip(lanes) {
+                out[k] = *value;
+            }
+        }
+    }
 }
 
 /// The closed set of reflectance models.
@@ -426,6 +462,40 @@ mod tests {
                         && a.1.to_bits() == b.1.to_bits(),
                     "{bsdf:?} {wo} {wi}: {a:?} {b:?}"
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn many_views_at_once_are_the_views_one_by_one() {
+        let mut rng = crate::math::sampler::Rng::new(9, 2);
+        let bsdfs: [Bsdf; 4] = [
+            Lambert::new(Vec3::splat(0.5)).into(),
+            Beckmann::new(0.05, Vec3::new(0.9, 0.6, 0.3)).into(),
+            Beckmann::new(0.35, Vec3::splat(0.95)).into(),
+            Mirror::new(Vec3::ONE).into(),
+        ];
+        let sphere = |u: Vec2| {
+            let z = 1.0 - 2.0 * u.x;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
+            Vec3::new(r * c, r * s, z)
+        };
+        let bits = |(f, pdf): (Vec3, f32)| (f.to_array().map(f32::to_bits), pdf.to_bits());
+        // mixed batches, and batches without a Beckmann lane
+        for (batch, kinds) in [(100, 4), (70, 1), (9, 4)] {
+            let viewed: Vec<ViewedBsdf> = (0..batch)
+                .map(|k| bsdfs[(k * 7 + k / 3) % kinds].at_view(sphere(rng.next_vec2())))
+                .collect();
+            let us: Vec<Vec2> = (0..batch).map(|_| rng.next_vec2()).collect();
+            let wi: Vec<Vec3> = (0..batch).map(|_| sphere(rng.next_vec2())).collect();
+            let mut sampled = vec![None; batch];
+            ViewedBsdf::sample_many(&viewed, &us, &mut sampled);
+            let mut values = vec![(Vec3::ZERO, 0.0); batch];
+            ViewedBsdf::eval_and_pdf_many(&viewed, &wi, &mut values);
+            for k in 0..batch {
+                assert_eq!(sampled[k], viewed[k].sample(us[k]), "{:?}", viewed[k]);
+                assert_eq!(bits(values[k]), bits(viewed[k].eval_and_pdf(wi[k])));
             }
         }
     }
