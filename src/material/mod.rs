@@ -76,38 +76,21 @@ impl ViewedBsdf<'_> {
     /// lengths), bit for bit, the Beckmann lanes' draws together
     /// ([`beckmann::sample_viewed_lanes`]).
     pub fn sample_many(viewed: &[ViewedBsdf], us: &[Vec2], out: &mut [Option<BsdfSample>]) {
-        assert!(
-            viewed.len() == us.len() && us.len() == out.len(),
-            "sample_many: lengths differ"
+        beckmann_lanes_apart(
+            viewed,
+            us,
+            out,
+            |v, u| match (v.bsdf, &v.beckmann) {
+                (Bsdf::Beckmann(b), Some(view)) => Ok(beckmann::ViewedDraw {
+                    bsdf: b,
+                    wo: v.wo,
+                    view,
+                    u: *u,
+                }),
+                _ => Err(v.sample(*u)),
+            },
+            beckmann::sample_viewed_lanes,
         );
-        let chunk = beckmann::MAX_DRAWS;
-        for ((viewed, us), out) in viewed
-            .chunks(chunk)
-            .zip(us.chunks(chunk))
-            .zip(out.chunks_mut(chunk))
-        {
-            let mut draws = Vec::with_capacity(viewed.len());
-            let mut lanes = [0usize; beckmann::MAX_DRAWS];
-            for (k, (v, u)) in viewed.iter().zip(us).enumerate() {
-                match (v.bsdf, &v.beckmann) {
-                    (Bsdf::Beckmann(b), Some(view)) => {
-                        lanes[draws.len()] = k;
-                        draws.push(beckmann::ViewedDraw {
-                            bsdf: b,
-                            wo: v.wo,
-                            view,
-                            u: *u,
-                        });
-                    }
-                    _ => out[k] = v.sample(*u),
-                }
-            }
-            let mut drawn = [None; beckmann::MAX_DRAWS];
-            beckmann::sample_viewed_lanes(&draws, &mut drawn[..draws.len()]);
-            for (s, k) in drawn.iter().zip(&lanes[..draws.len()]) {
-                out[*k] = *s;
-            }
-        }
     }
 
     /// [`Bsdf::eval_and_pdf`] at this view.
@@ -122,35 +105,57 @@ impl ViewedBsdf<'_> {
     /// lengths), bit for bit, the Beckmann lanes evaluated together
     /// ([`beckmann::eval_and_pdf_lanes`]).
     pub fn eval_and_pdf_many(viewed: &[ViewedBsdf], wi: &[Vec3], out: &mut [(Vec3, f32)]) {
-        assert!(
-            viewed.len() == wi.len() && wi.len() == out.len(),
-            "eval_and_pdf_many: lengths differ"
+        beckmann_lanes_apart(
+            viewed,
+            wi,
+            out,
+            |v, wi| match v.bsdf {
+                Bsdf::Beckmann(b) => b
+                    .eval_draw(v.wo, *wi, v.beckmann.as_ref())
+                    .ok_or((Vec3::ZERO, 0.0)),
+                _ => Err(v.eval_and_pdf(*wi)),
+            },
+            beckmann::eval_and_pdf_lanes,
         );
-        let chunk = beckmann::MAX_DRAWS;
-        for ((viewed, wi), out) in viewed
-            .chunks(chunk)
-            .zip(wi.chunks(chunk))
-            .zip(out.chunks_mut(chunk))
-        {
-            let mut evals = Vec::with_capacity(viewed.len());
-            let mut lanes = [0usize; beckmann::MAX_DRAWS];
-            for (k, (v, wi)) in viewed.iter().zip(wi).enumerate() {
-                out[k] = (Vec3::ZERO, 0.0);
-                match v.bsdf {
-                    Bsdf::Beckmann(b) => {
-                        if let Some(e) = b.eval_draw(v.wo, *wi, v.beckmann.as_ref()) {
-                            lanes[evals.len()] = k;
-                            evals.push(e);
-                        }
-                    }
-                    _ => out[k] = v.eval_and_pdf(*wi),
+    }
+}
+
+/// `out[k]` for each lane `k` of a batch of views and their inputs: `job`
+/// either answers a lane itself (`Err`) or makes it a Beckmann job, and
+/// the jobs of each [`beckmann::MAX_DRAWS`] lanes go through `kernel`
+/// together.
+fn beckmann_lanes_apart<'v, In, Job, Out: Copy + Default>(
+    viewed: &'v [ViewedBsdf],
+    inputs: &[In],
+    out: &mut [Out],
+    job: impl Fn(&'v ViewedBsdf, &In) -> Result<Job, Out>,
+    kernel: impl Fn(&[Job], &mut [Out]),
+) {
+    assert!(
+        viewed.len() == inputs.len() && inputs.len() == out.len(),
+        "a batch of views: lengths differ"
+    );
+    let chunk = beckmann::MAX_DRAWS;
+    for ((viewed, inputs), out) in viewed
+        .chunks(chunk)
+        .zip(inputs.chunks(chunk))
+        .zip(out.chunks_mut(chunk))
+    {
+        let mut jobs = Vec::with_capacity(viewed.len());
+        let mut lanes = [0usize; beckmann::MAX_DRAWS];
+        for (k, (v, input)) in viewed.iter().zip(inputs).enumerate() {
+            match job(v, input) {
+                Ok(j) => {
+                    lanes[jobs.len()] = k;
+                    jobs.push(j);
                 }
+                Err(o) => out[k] = o,
             }
-            let mut values = [(Vec3::ZERO, 0.0); beckmann::MAX_DRAWS];
-            beckmann::eval_and_pdf_lanes(&evals, &mut values[..evals.len()]);
-            for (value, k) in values[..evals.len()].iter().zip(lanes) {
-                out[k] = *value;
-            }
+        }
+        let mut done = [Out::default(); beckmann::MAX_DRAWS];
+        kernel(&jobs, &mut done[..jobs.len()]);
+        for (o, k) in done[..jobs.len()].iter().zip(lanes) {
+            out[k] = *o;
         }
     }
 }
