@@ -438,23 +438,29 @@ pub(crate) mod testing {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_viewed_bsdf_samples_and_evaluates_as_the_bsdf_does() {
-        let mut rng = crate::math::sampler::Rng::new(8, 1);
-        let bsdfs: [Bsdf; 5] = [
+    /// One BSDF of each model, Beckmann smooth and rough.
+    fn every_model() -> [Bsdf; 5] {
+        [
             Lambert::new(Vec3::splat(0.5)).into(),
             Phong::new(Vec3::splat(0.3), Vec3::splat(0.4), 40.0).into(),
             Beckmann::new(0.05, Vec3::new(0.9, 0.6, 0.3)).into(),
             Beckmann::new(0.35, Vec3::splat(0.95)).into(),
             Mirror::new(Vec3::ONE).into(),
-        ];
-        let sphere = |u: Vec2| {
-            let z = 1.0 - 2.0 * u.x;
-            let r = (1.0 - z * z).max(0.0).sqrt();
-            let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
-            Vec3::new(r * c, r * s, z)
-        };
-        for bsdf in &bsdfs {
+        ]
+    }
+
+    /// A direction anywhere on the sphere, uniform in `u`.
+    fn sphere(u: Vec2) -> Vec3 {
+        let z = 1.0 - 2.0 * u.x;
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
+        Vec3::new(r * c, r * s, z)
+    }
+
+    #[test]
+    fn a_viewed_bsdf_samples_and_evaluates_as_the_bsdf_does() {
+        let mut rng = crate::math::sampler::Rng::new(8, 1);
+        for bsdf in &every_model() {
             for _ in 0..20_000 {
                 // views on both sides of the horizon, grazing ones included
                 let wo = sphere(rng.next_vec2());
@@ -474,21 +480,10 @@ mod tests {
     #[test]
     fn many_views_at_once_are_the_views_one_by_one() {
         let mut rng = crate::math::sampler::Rng::new(9, 2);
-        let bsdfs: [Bsdf; 4] = [
-            Lambert::new(Vec3::splat(0.5)).into(),
-            Beckmann::new(0.05, Vec3::new(0.9, 0.6, 0.3)).into(),
-            Beckmann::new(0.35, Vec3::splat(0.95)).into(),
-            Mirror::new(Vec3::ONE).into(),
-        ];
-        let sphere = |u: Vec2| {
-            let z = 1.0 - 2.0 * u.x;
-            let r = (1.0 - z * z).max(0.0).sqrt();
-            let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
-            Vec3::new(r * c, r * s, z)
-        };
+        let bsdfs = every_model();
         let bits = |(f, pdf): (Vec3, f32)| (f.to_array().map(f32::to_bits), pdf.to_bits());
         // mixed batches, and batches without a Beckmann lane
-        for (batch, kinds) in [(100, 4), (70, 1), (9, 4)] {
+        for (batch, kinds) in [(100, 5), (70, 2), (9, 5)] {
             let viewed: Vec<ViewedBsdf> = (0..batch)
                 .map(|k| bsdfs[(k * 7 + k / 3) % kinds].at_view(sphere(rng.next_vec2())))
                 .collect();
