@@ -129,28 +129,24 @@ pub fn direct_pairs_with(
         .env
         .eval_and_pdf_many(&lit_dirs[..lit], &mut lookups[..lit]);
     // the BSDF along the environment samples above both horizons,
-    // evaluated together
-    let (mut lit_views, mut light_dirs, mut light_of) =
-        (Vec::with_capacity(n), [Vec3::ZERO; LANES], [None; LANES]);
+    // evaluated together (along the normal where there is none, unread)
+    let mut light_dirs = [None; LANES];
+    let mut towards_light = [Vec3::Z; LANES];
     for k in 0..n {
         let l = &lanes[k];
-        if let Some(wi_l) = light_samples[k].and_then(|e| light_direction(&l.surface, &l.frame, &e))
-        {
-            (light_dirs[lit_views.len()], light_of[k]) = (wi_l, Some(lit_views.len()));
-            lit_views.push(viewed[k]);
-        }
+        light_dirs[k] = light_samples[k].and_then(|e| light_direction(&l.surface, &l.frame, &e));
+        towards_light[k] = light_dirs[k].unwrap_or(Vec3::Z);
     }
     let mut reflected = [(Vec3::ZERO, 0.0f32); LANES];
-    let lit_n = lit_views.len();
-    ViewedBsdf::eval_and_pdf_many(&lit_views, &light_dirs[..lit_n], &mut reflected[..lit_n]);
+    ViewedBsdf::eval_and_pdf_many(&viewed, &towards_light[..n], &mut reflected[..n]);
     // the terms in the order the one-at-a-time estimator traces and adds
     // them: each lane's light term, then its BSDF term
     let mut terms: [[Option<PairTerm>; 2]; LANES] = [[None, None]; LANES];
     for k in 0..n {
         terms[k] = [
             light_samples[k]
-                .zip(light_of[k])
-                .and_then(|(e, j)| light_term_reflected(&e, light_dirs[j], reflected[j])),
+                .zip(light_dirs[k])
+                .and_then(|(e, wi_l)| light_term_reflected(&e, wi_l, reflected[k])),
             scattered[k]
                 .zip(toward[k])
                 .and_then(|(bs, wi)| bsdf_term_lit(&bs, wi, lookups[lit_of[k]])),
