@@ -16,8 +16,8 @@
 use glam::{Vec2, Vec3};
 
 use super::{
-    bsdf_direction, bsdf_term_lit, light_direction, light_term_reflected, mirror, PairTerm,
-    SampleStream, StreamDimensions, STREAM_DRAWN,
+    bsdf_direction, bsdf_term_lit, light_direction, light_term_reflected, mirror_ray, shade,
+    PairTerm, SampleStream, StreamDimensions, STREAM_DRAWN,
 };
 use crate::light::envmap::EnvSample;
 use crate::material::{Bsdf, BsdfSample, ViewedBsdf};
@@ -215,7 +215,12 @@ pub fn camera_samples(
     };
     let mut lanes: Vec<PairLane> = Vec::with_capacity(n);
     let mut lane_of = [0usize; LANES];
+    // what multiplies a lane's direct light after it: the texture of the
+    // surface it shades, then, seen in a mirror, the mirror's weight
+    let mut seen_in_mirror = [None; LANES];
     let mut tex = [Vec3::ONE; LANES];
+    let mut mirrored: Vec<(usize, Vec3, Vec3)> = Vec::new();
+    let mut mirror_rays = [Ray::new(Vec3::ZERO, Vec3::ZERO); LANES];
     for k in 0..n {
         let ray = &camera[k];
         let Some(s) = hits[k] else {
@@ -226,17 +231,46 @@ pub fn camera_samples(
         let bsdf = &world.bsdfs[s.material];
         tex[k] = world.texture(&s);
         if let Bsdf::Mirror(_) = bsdf {
-            out.radiance[k] = mirror(world, &s, wo, bsdf, &mut streams[k], 0, rays) * tex[k];
+            // the first bounce's rays are traced together below
+            if let Some((ray, wi, weight)) = mirror_ray(&s, wo, bsdf) {
+                rays.mirror += 1;
+                mirror_rays[mirrored.len()] = ray;
+                mirrored.push((k, wi, weight));
+            }
             continue;
         }
-        let frame = shading_frame(&s, wo);
         let (u_light, u_bsdf) = (streams[k].next_2d(), streams[k].next_2d());
         lane_of[lanes.len()] = k;
         lanes.push(PairLane {
             surface: s,
-            frame,
+            frame: shading_frame(&s, wo),
             bsdf,
             wo,
+            u_light,
+            u_bsdf,
+        });
+    }
+    let mut seen = [None; LANES];
+    world.intersect_many(&mirror_rays[..mirrored.len()], &mut seen[..mirrored.len()]);
+    for (&(k, wi, weight), hit) in mirrored.iter().zip(seen) {
+        let Some(h) = hit else {
+            out.radiance[k] = world.env.eval(wi) * weight * tex[k];
+            continue;
+        };
+        let bsdf = &world.bsdfs[h.material];
+        if let Bsdf::Mirror(_) = bsdf {
+            let incoming = shade(world, &h, -wi, &mut streams[k], 1, rays);
+            out.radiance[k] = incoming * weight * tex[k];
+            continue;
+        }
+        let (u_light, u_bsdf) = (streams[k].next_2d(), streams[k].next_2d());
+        seen_in_mirror[lanes.len()] = Some((world.texture(&h), weight));
+        lane_of[lanes.len()] = k;
+        lanes.push(PairLane {
+            surface: h,
+            frame: shading_frame(&h, -wi),
+            bsdf,
+            wo: -wi,
             u_light,
             u_bsdf,
         });
@@ -245,7 +279,10 @@ pub fn camera_samples(
     direct_pairs(world, &lanes, rays, &mut direct[..lanes.len()]);
     for (j, l) in direct[..lanes.len()].iter().enumerate() {
         let k = lane_of[j];
-        out.radiance[k] = *l * tex[k];
+        out.radiance[k] = match seen_in_mirror[j] {
+            Some((tex_seen, weight)) => *l * tex_seen * weight * tex[k],
+            None => *l * tex[k],
+        };
     }
     out
 }

@@ -247,19 +247,22 @@ pub fn mirror(
     if depth >= MAX_MIRROR_DEPTH {
         return Vec3::ZERO;
     }
-    let frame = shading_frame(s, wo);
-    let Some(bs) = bsdf.sample(frame.to_local(wo), Vec2::ZERO) else {
+    let Some((ray, wi, weight)) = mirror_ray(s, wo, bsdf) else {
         return Vec3::ZERO;
     };
-    let wi = frame.to_world(bs.wi);
-    if wi.dot(s.ng) <= 0.0 {
-        return Vec3::ZERO;
-    }
     rays.mirror += 1;
-    let ray = s.spawn(wi, f32::INFINITY);
     let incoming = match world.intersect(&ray) {
         Some(hit) => shade(world, &hit, -wi, stream, depth + 1, rays),
         None => world.env.eval(wi),
     };
-    incoming * bs.weight()
+    incoming * weight
+}
+
+/// The ray a perfect mirror at `s` reflects `wo` into, its direction and
+/// the mirror's weight; `None` where the reflection leaves the surface.
+pub fn mirror_ray(s: &Surface, wo: Vec3, bsdf: &Bsdf) -> Option<(Ray, Vec3, Vec3)> {
+    let frame = shading_frame(s, wo);
+    let bs = bsdf.sample(frame.to_local(wo), Vec2::ZERO)?;
+    let wi = frame.to_world(bs.wi);
+    (wi.dot(s.ng) > 0.0).then(|| (s.spawn(wi, f32::INFINITY), wi, bs.weight()))
 }
