@@ -9,8 +9,10 @@ use std::f64::consts::LN_2;
 use wide::{f64x8, u64x8};
 
 /// `ln 2` split so that `k * LN2_HI` is exact for `|k| < 2^11`
-/// (fdlibm's constants).
+/// (fdlibm's constants, written as fdlibm prints them).
+#[allow(clippy::excessive_precision)]
 const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-1;
+#[allow(clippy::excessive_precision)]
 const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
 
 /// Adding and subtracting `1.5 * 2^52` rounds an f64 below 2^51 in
@@ -59,6 +61,7 @@ pub fn polynomial<const N: usize>(c: [f64; N], x: f64x8) -> f64x8 {
 
 /// fdlibm's minimax coefficients of `(ln(1 + f) - 2 s) / s` in `s^2`,
 /// `s = f / (2 + f)`.
+#[allow(clippy::excessive_precision)]
 const LG: [f64; 7] = [
     6.666_666_666_666_735_130e-1,
     3.999_999_999_940_941_908e-1,
