@@ -278,8 +278,8 @@ const LANE_WIDTH: usize = 8;
 
 /// [`Beckmann::sample_viewed`] of up to [`MAX_DRAWS`] draws into `out`
 /// (same length): their visible normals eight lanes at a time, the groups of
-/// eight solved side by side ([`solve_visible_slopes`]), then the reflection
-/// and its value draw by draw.
+/// eight solved side by side ([`solve_visible_slopes`]), then the
+/// reflections, and their values eight at a time ([`eval_and_pdf_lanes`]).
 pub fn sample_viewed_lanes(draws: &[ViewedDraw], out: &mut [Option<BsdfSample>]) {
     assert!(draws.len() <= MAX_DRAWS && draws.len() == out.len());
     if draws.is_empty() {
