@@ -135,6 +135,7 @@ struct Texel {
 /// the module doc), the texels at the cell's corners `[(0,0), (1,0), (0,1),
 /// (1,1)]` (columns wrapped, rows clamped) and the bilinear fractions.
 /// Shared by `eval` and `pdf`, so that they interpolate alike.
+#[derive(Clone, Copy)]
 struct Corners {
     cell: [usize; 2],
     texels: [usize; 4],
@@ -352,12 +353,19 @@ impl EnvMap {
         };
         for (dc, oc) in dirs.chunks(8).zip(out.chunks_mut(8)) {
             let (d, uv, valid) = self.light_directions_x8(dc);
-            for (k, o) in oc.iter_mut().enumerate() {
-                *o = if valid[k] {
-                    let c = m.corners(uv[k]);
-                    (m.bilinear(&c), Self::solid_angle_pdf(m, &c, d[k]))
-                } else {
-                    (Vec3::ZERO, 0.0)
+            // the lanes' texels are fetched together, before any is read
+            let mut corners = [None; 8];
+            for (k, c) in corners[..dc.len()].iter_mut().enumerate() {
+                if valid[k] {
+                    let found = m.corners(uv[k]);
+                    m.prefetch_texels(&found);
+                    *c = Some(found);
+                }
+            }
+            for (o, (c, d)) in oc.iter_mut().zip(corners.iter().zip(d)) {
+                *o = match c {
+                    Some(c) => (m.bilinear(c), Self::solid_angle_pdf(m, c, d)),
+                    None => (Vec3::ZERO, 0.0),
                 };
             }
         }
@@ -566,6 +574,17 @@ impl LatLong {
     /// Corner weights `[w(0,0), w(1,0), w(0,1), w(1,1)]` of cell `(iu, iv)`.
     fn cell_corners(&self, iu: usize, iv: usize) -> [f32; 4] {
         self.cell_texels(iu, iv).map(|i| self.weights[i])
+    }
+
+    /// Asks the cache for the corner texels of `c` ahead of their reads.
+    fn prefetch_texels(&self, c: &Corners) {
+        #[cfg(target_arch = "x86_64")]
+        for i in c.texels {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            // SAFETY: SSE is part of x86-64, and a prefetch is a hint of an
+            // address in the slice: it reads nothing and never faults.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(std::ptr::addr_of!(self.texels[i]).cast()) };
+        }
     }
 
     /// The cell, corner texels and fractions of `uv` (see [`Corners`]).
