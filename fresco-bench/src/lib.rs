@@ -482,6 +482,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         findings: Findings::default(),
         readouts: Vec::new(),
         time_to_error: Vec::new(),
+        equal_spp: Vec::new(),
         mitsuba: None,
         sequence: None,
         plots: Vec::new(),

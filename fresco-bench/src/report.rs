@@ -13,7 +13,7 @@ use super::plot;
 use super::readout::{error_at_time, time_to_reach, Readout};
 use super::record::{curves, BenchRun, Budget, Findings, ThroughputRun, METRICS};
 use super::sequence::SequenceReport;
-use super::time_to_error::{self, TimeToErrorRow, TARGET_RATIO, THRESHOLDS};
+use super::time_to_error::{self, EqualSppRow, TimeToErrorRow, TARGET_RATIO, THRESHOLDS};
 use super::BenchError;
 
 /// The parameters of a bench run, as reported.
@@ -72,6 +72,8 @@ pub struct Report {
     pub readouts: Vec<ReadoutRow>,
     /// Seconds to error thresholds, fresco against Mitsuba 3, per shot.
     pub time_to_error: Vec<TimeToErrorRow>,
+    /// `mis` against Mitsuba 3 at equal spp, per shot.
+    pub equal_spp: Vec<EqualSppRow>,
     pub mitsuba: Option<MitsubaSummary>,
     /// The frame sequences (`None`: stage skipped).
     pub sequence: Option<SequenceReport>,
@@ -118,8 +120,15 @@ impl Report {
         self.readouts.clear();
         self.plots.clear();
         self.time_to_error.clear();
+        self.equal_spp.clear();
         if let Some(m) = &self.mitsuba {
             for s in &m.shots {
+                self.equal_spp.extend(time_to_error::equal_spp_rows(
+                    &self.findings.runs,
+                    &s.shot,
+                    &s.compared_as,
+                    s.frame,
+                ));
                 self.time_to_error.extend(time_to_error::rows(
                     &self.findings.runs,
                     &s.shot,
@@ -535,6 +544,15 @@ impl Report {
         );
         md += "\n";
 
+        if !self.equal_spp.is_empty() {
+            md += "### `mis` at equal spp\n\n";
+            md += &format!(
+                "Seconds of a frame of `mis` and of `{}` at each spp both ran (same variant, same frame, each a warmed-up render).\n\n",
+                self.equal_spp[0].mitsuba_curve
+            );
+            md += &time_to_error::equal_spp_markdown(&self.equal_spp);
+            md += "\n";
+        }
         if !self.time_to_error.is_empty() {
             md += "### Seconds to an error threshold\n\n";
             let thresholds = THRESHOLDS
@@ -692,6 +710,7 @@ mod tests {
             },
             readouts: Vec::new(),
             time_to_error: Vec::new(),
+            equal_spp: Vec::new(),
             mitsuba: None,
             sequence: None,
             plots: Vec::new(),
@@ -808,6 +827,7 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("### Seconds to an error threshold"), "{md}");
+        assert!(md.contains("### `mis` at equal spp"), "{md}");
         assert!(md.contains("`mitsuba llvm_ad_rgb multijitter`"), "{md}");
         // the ratio column of mis at RMSE 0.02 and 0.01 (Mitsuba at 1 and 4 s)
         let line = md

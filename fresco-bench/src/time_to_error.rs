@@ -159,6 +159,88 @@ pub fn rows(
     out
 }
 
+/// `mis` against Mitsuba's curve ([`MITSUBA_CURVES`]) at one spp both ran,
+/// on one comparison.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EqualSppRow {
+    pub shot: String,
+    pub frame: i64,
+    pub spp: u32,
+    pub mis_seconds: f64,
+    pub mitsuba_curve: String,
+    pub mitsuba_seconds: f64,
+    /// `mis_seconds / mitsuba_seconds`.
+    pub ratio: f64,
+}
+
+/// The runs of `compared_as` at `frame` where `mis` and Mitsuba ran the
+/// same spp, cheapest first (none without a Mitsuba curve).
+pub fn equal_spp_rows(
+    runs: &[BenchRun],
+    shot: &str,
+    compared_as: &str,
+    frame: i64,
+) -> Vec<EqualSppRow> {
+    let runs: Vec<&BenchRun> = runs
+        .iter()
+        .filter(|r| r.shot == compared_as && r.frame == frame)
+        .collect();
+    let spp = |r: &BenchRun| match r.budget {
+        Budget::Spp(n) => Some(n),
+        _ => None,
+    };
+    let is_mitsuba = |r: &BenchRun, label: &str| r.renderer != "fresco" && r.curve() == label;
+    let Some(label) = MITSUBA_CURVES
+        .iter()
+        .find(|l| runs.iter().any(|r| is_mitsuba(r, l)))
+    else {
+        return Vec::new();
+    };
+    let mut out: Vec<EqualSppRow> = runs
+        .iter()
+        .filter(|r| r.renderer == "fresco" && r.mode == "mis")
+        .filter_map(|m| {
+            let n = spp(m)?;
+            let j = runs
+                .iter()
+                .find(|r| is_mitsuba(r, label) && spp(r) == Some(n))?;
+            Some(EqualSppRow {
+                shot: shot.to_string(),
+                frame,
+                spp: n,
+                mis_seconds: m.seconds,
+                mitsuba_curve: label.to_string(),
+                mitsuba_seconds: j.seconds,
+                ratio: m.seconds / j.seconds,
+            })
+        })
+        .collect();
+    out.sort_by_key(|r| r.spp);
+    out
+}
+
+/// The report's table of [`equal_spp_rows`]: one line per shot and spp.
+pub fn equal_spp_markdown(rows: &[EqualSppRow]) -> String {
+    use Align::{Left as L, Right as R};
+    let table: Vec<Vec<String>> = rows
+        .iter()
+        .map(|r| {
+            vec![
+                format!("{} frame {}", r.shot, r.frame),
+                r.spp.to_string(),
+                seconds(r.mis_seconds),
+                seconds(r.mitsuba_seconds),
+                times(r.ratio),
+            ]
+        })
+        .collect();
+    md_table(
+        &["shot", "spp", "mis s", "Mitsuba s", "mis / Mitsuba"],
+        &[L, R, R, R, R],
+        &table,
+    )
+}
+
 fn seconds(x: f64) -> String {
     sig(x, 3)
 }
@@ -364,6 +446,22 @@ mod tests {
         let mis = row(&rows, "display RMSE", 0.02, "mis");
         assert!(close(exact(mis.seconds), 0.1));
         assert_eq!(mis.compared_as, "s_mitsuba");
+    }
+
+    #[test]
+    fn equal_spp_pairs_mis_with_mitsuba_at_each_spp_both_ran() {
+        let rows = equal_spp_rows(&synthetic(), "s", "s_mitsuba", 1);
+        let spp: Vec<u32> = rows.iter().map(|r| r.spp).collect();
+        assert_eq!(spp, [4, 16, 64]);
+        for r in &rows {
+            assert_eq!(r.mitsuba_curve, MITSUBA_CURVES[0]);
+            // the synthetic mis takes 16x Mitsuba's time at every spp
+            assert!(close(r.ratio, 16.0), "{r:?}");
+            assert!(close(r.ratio, r.mis_seconds / r.mitsuba_seconds));
+        }
+        assert!(equal_spp_rows(&synthetic(), "s", "other_mitsuba", 1).is_empty());
+        let md = equal_spp_markdown(&rows);
+        assert!(md.contains("| s frame 1 |  64 |"), "{md}");
     }
 
     #[test]
