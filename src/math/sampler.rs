@@ -193,23 +193,7 @@ const LANES: usize = 8;
 
 /// [`nested_uniform_scramble`] of each lane, with one seed.
 fn nested_uniform_scramble_lanes(x: [u32; LANES], seed: u32) -> [u32; LANES] {
-    let mut v = x.map(u32::reverse_bits);
-    for v in &mut v {
-        *v ^= v.wrapping_mul(0x3d20_adea);
-    }
-    for v in &mut v {
-        *v = v.wrapping_add(seed);
-    }
-    for v in &mut v {
-        *v = v.wrapping_mul((seed >> 16) | 1);
-    }
-    for v in &mut v {
-        *v ^= v.wrapping_mul(0x0552_6c56);
-    }
-    for v in &mut v {
-        *v ^= v.wrapping_mul(0x53a2_2864);
-    }
-    v.map(u32::reverse_bits)
+    x.map(|v| nested_uniform_scramble(v, seed))
 }
 
 /// PCG32 (O'Neill 2014): a small, fast generator with 2^63 selectable
