@@ -100,6 +100,13 @@ pub fn reference_noise(e: f64, n: u32, n_ref: u32, squared: bool) -> f64 {
     }
 }
 
+/// The runs of comparison `compared_as` at `frame`.
+fn runs_of<'r>(runs: &'r [BenchRun], compared_as: &str, frame: i64) -> Vec<&'r BenchRun> {
+    runs.iter()
+        .filter(|r| r.shot == compared_as && r.frame == frame)
+        .collect()
+}
+
 /// The rows of one comparison: the runs of `compared_as` at `frame`.
 pub fn rows(
     runs: &[BenchRun],
@@ -108,10 +115,7 @@ pub fn rows(
     frame: i64,
     reference_spp: u32,
 ) -> Vec<TimeToErrorRow> {
-    let runs: Vec<&BenchRun> = runs
-        .iter()
-        .filter(|r| r.shot == compared_as && r.frame == frame)
-        .collect();
+    let runs = runs_of(runs, compared_as, frame);
     let fresco: Vec<&BenchRun> = runs
         .iter()
         .copied()
@@ -181,10 +185,7 @@ pub fn equal_spp_rows(
     compared_as: &str,
     frame: i64,
 ) -> Vec<EqualSppRow> {
-    let runs: Vec<&BenchRun> = runs
-        .iter()
-        .filter(|r| r.shot == compared_as && r.frame == frame)
-        .collect();
+    let runs = runs_of(runs, compared_as, frame);
     let spp = |r: &BenchRun| match r.budget {
         Budget::Spp(n) => Some(n),
         _ => None,
