@@ -97,3 +97,32 @@ fn an_output_that_is_an_input_is_refused() {
     names.sort();
     assert_eq!(names, ["scene.bin", "scene.json"]);
 }
+
+#[test]
+fn a_frame_that_cannot_be_written_stops_the_render_with_the_frames_before_it_whole() {
+    // frames are written on a thread of their own while the next renders:
+    // a failed write must still stop the render, name the file, and leave
+    // the earlier frames whole and nothing after it
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scene(dir.path());
+    let out = dir.path().join("out");
+    std::fs::create_dir_all(out.join("x.0002.exr")).unwrap();
+    let pattern = out.join("x.####.exr").to_string_lossy().to_string();
+    let (code, err) = render(&scene, &["--frames", "1-4", "-o", &pattern]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.starts_with("fresco: error: "), "{err}");
+    assert!(err.contains("x.0002.exr"), "{err}");
+    for name in ["x.0001.exr", "x.0001.png", "x.0001.json"] {
+        assert!(out.join(name).is_file(), "{name} missing");
+    }
+    let mut left: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    left.sort();
+    assert_eq!(
+        left,
+        ["x.0001.exr", "x.0001.json", "x.0001.png", "x.0002.exr"],
+        "only frame 1 and the directory in the way"
+    );
+}

@@ -14,6 +14,7 @@ pub mod limits;
 pub mod outputs;
 pub mod render;
 pub mod resume;
+mod writer;
 
 use std::io::Write;
 use std::path::PathBuf;

@@ -10,9 +10,10 @@ use serde::Serialize;
 use super::fail;
 use super::frames::frame_path;
 use super::outputs::{preview_path, stats_path, summary_path};
+use super::writer::{with_writer, FrameFiles};
 use crate::cache::CacheSettings;
 use crate::integrate::point::PointSettings;
-use crate::output::{exr, png, write_atomically};
+use crate::output::write_text;
 use crate::reconstruct::FilterSettings;
 use crate::render::params::Quality;
 use crate::render::refine::RefineSettings;
@@ -323,65 +324,61 @@ fn render_frames(
     );
     let mut all_stats = Vec::with_capacity(frames.len());
     let mut skipped = Vec::new();
-    for (k, &f) in frames.iter().enumerate() {
-        if finished[k] && !warms_cache(k) {
-            skipped.push(f);
-            bar.inc(1);
-            continue;
-        }
-        let rendered = match renderer.render(f) {
-            Ok(r) => r,
-            Err(e) => return fail(format!("frame {f}: {e}")),
-        };
-        if finished[k] {
-            skipped.push(f);
-            bar.inc(1);
-            continue;
-        }
-        let exr_path = PathBuf::from(frame_path(pattern, f));
-        if let Err(e) = exr::write_frame(&exr_path, &rendered.image) {
-            return fail(e);
-        }
-        if !args.no_preview {
-            let img = &rendered.image;
-            if let Err(e) = png::write_preview(
-                &preview_path(&exr_path),
-                img.width,
-                img.height,
-                &img.rgb,
-                args.preview_exposure,
-            ) {
-                return fail(e);
+    // the frame loop renders; the writer writes each frame's files while
+    // the next one renders (`super::writer`)
+    let (rendered, written) = with_writer(&bar, |writer| -> Result<(), String> {
+        for (k, &f) in frames.iter().enumerate() {
+            if finished[k] && !warms_cache(k) {
+                skipped.push(f);
+                bar.inc(1);
+                continue;
+            }
+            let rendered = renderer.render(f).map_err(|e| format!("frame {f}: {e}"))?;
+            if finished[k] {
+                skipped.push(f);
+                bar.inc(1);
+                continue;
+            }
+            let exr_path = PathBuf::from(frame_path(pattern, f));
+            let record = super::resume::StatsRecord::new(&rendered.stats, &renderer.params);
+            let stats = (stats_path(&exr_path), json_text(&record)?);
+            let s = &rendered.stats;
+            let line = (!args.quiet).then(|| {
+                format!(
+                    "frame {f}: {:.3} s, {:.2} M rays ({:.2} M rays/s) -> {}",
+                    s.seconds.total,
+                    s.rays_total as f64 * 1e-6,
+                    s.rays_per_second * 1e-6,
+                    exr_path.display()
+                )
+            });
+            let nonfinite = super::expect::Expect::nonfinite(s, args.allow_nonfinite);
+            violations.extend(nonfinite.map(|v| format!("frame {f}: {v}")));
+            if let Some(e) = &expect {
+                for v in e.check(s) {
+                    violations.push(format!("frame {f}: {v}"));
+                }
+            }
+            let files = FrameFiles {
+                preview: (!args.no_preview)
+                    .then(|| (preview_path(&exr_path), args.preview_exposure)),
+                exr: exr_path,
+                image: rendered.image,
+                stats,
+                line,
+            };
+            all_stats.push(rendered.stats);
+            if !writer.write(files) {
+                break;
             }
         }
-        let record = super::resume::StatsRecord::new(&rendered.stats, &renderer.params);
-        if let Err(e) = write_json(&stats_path(&exr_path), &record) {
-            return fail(e);
-        }
-        let s = &rendered.stats;
-        if !args.quiet {
-            let line = format!(
-                "frame {f}: {:.3} s, {:.2} M rays ({:.2} M rays/s) -> {}",
-                s.seconds.total,
-                s.rays_total as f64 * 1e-6,
-                s.rays_per_second * 1e-6,
-                exr_path.display()
-            );
-            if bar.is_hidden() {
-                println!("{line}");
-            } else {
-                bar.println(line);
-            }
-        }
-        bar.inc(1);
-        let nonfinite = super::expect::Expect::nonfinite(&rendered.stats, args.allow_nonfinite);
-        violations.extend(nonfinite.map(|v| format!("frame {f}: {v}")));
-        if let Some(e) = &expect {
-            for v in e.check(&rendered.stats) {
-                violations.push(format!("frame {f}: {v}"));
-            }
-        }
-        all_stats.push(rendered.stats);
+        Ok(())
+    });
+    if let Err(e) = written {
+        return fail(e);
+    }
+    if let Err(e) = rendered {
+        return fail(e);
     }
     bar.finish_and_clear();
     if args.resume {
@@ -425,10 +422,20 @@ fn render_frames(
 }
 
 pub fn write_json(path: &Path, value: &impl Serialize) -> Result<(), crate::output::OutputError> {
-    write_atomically(path, |tmp| {
-        let text = serde_json::to_string_pretty(value).map_err(|e| e.to_string())?;
-        std::fs::write(tmp, text + "\n").map_err(|e| e.to_string())
-    })
+    match json_text(value) {
+        Ok(text) => write_text(path, &text),
+        Err(message) => Err(crate::output::OutputError::Write {
+            path: path.to_path_buf(),
+            message,
+        }),
+    }
+}
+
+/// A JSON file's text: pretty-printed, with a final newline.
+fn json_text(value: &impl Serialize) -> Result<String, String> {
+    serde_json::to_string_pretty(value)
+        .map(|text| text + "\n")
+        .map_err(|e| format!("cannot encode JSON: {e}"))
 }
 
 #[cfg(test)]

@@ -94,6 +94,13 @@ pub fn write_atomically(
     })
 }
 
+/// Writes `text` to `path`, atomically ([`write_atomically`]).
+pub fn write_text(path: &Path, text: &str) -> Result<(), OutputError> {
+    write_atomically(path, |tmp| {
+        std::fs::write(tmp, text).map_err(|e| e.to_string())
+    })
+}
+
 /// Largest side of an image texture or environment map, in texels.
 pub const MAX_IMAGE_SIDE: usize = 1 << 15;
 
