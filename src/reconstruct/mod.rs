@@ -123,6 +123,18 @@ impl PointGrid {
         }
     }
 
+    /// How many points sit on pixels within `radius` (a square window) of
+    /// (x, y).
+    pub fn count_around(&self, x: usize, y: usize, radius: usize) -> usize {
+        let (x0, x1) = (x.saturating_sub(radius), (x + radius + 1).min(self.width));
+        let (y0, y1) = (y.saturating_sub(radius), (y + radius + 1).min(self.height));
+        (y0..y1)
+            .map(|yy| {
+                (self.start[yy * self.width + x1] - self.start[yy * self.width + x0]) as usize
+            })
+            .sum()
+    }
+
     /// Ids of the points on pixels within `radius` (a square window) of (x, y).
     pub fn around(&self, x: usize, y: usize, radius: usize) -> impl Iterator<Item = u32> + '_ {
         let (x0, x1) = (x.saturating_sub(radius), (x + radius + 1).min(self.width));

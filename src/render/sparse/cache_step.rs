@@ -56,7 +56,7 @@ pub(super) fn reproject(
     let pixel_occlusion = if initial.is_empty() {
         Vec::new()
     } else {
-        let upsampler = Upsampler::new(gb, initial.to_vec(), 2 * stride);
+        let upsampler = Upsampler::new(gb, initial.to_vec(), 2 * stride, stride);
         (0..w * h)
             .into_par_iter()
             .map(|i| upsampler.at(gb, i).occlusion)

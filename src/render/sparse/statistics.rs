@@ -115,30 +115,50 @@ pub(super) struct Upsampler {
     points: Vec<RadiancePoint>,
     grid: PointGrid,
     radius: usize,
-    /// The screen weight at each offset (|dx|, |dy|) within the window:
+    /// A window holding more points than this shrinks (never below half
+    /// its radius): the points a window of `radius` holds at the density
+    /// of the initial points, twice over. Where reused points crowd the
+    /// initial ones, the statistics then stay as local, and as cheap, as
+    /// the initial points alone would make them.
+    most_points: usize,
+    /// Per window radius r (index r - 1), the screen weight at each offset
+    /// (|dx|, |dy|) within it, a Gaussian of standard deviation r / 2:
     /// points sit on pixel centres, so the offsets are whole pixels.
-    screen_weights: Vec<f32>,
+    screen_weights: Vec<Vec<f32>>,
 }
 
 impl Upsampler {
-    pub fn new(gb: &GBuffer, mut points: Vec<RadiancePoint>, radius: usize) -> Upsampler {
+    /// `radius`: the window's radius in pixels, `stride`: the initial
+    /// points' spacing (the window's point budget, `most_points`).
+    pub fn new(
+        gb: &GBuffer,
+        mut points: Vec<RadiancePoint>,
+        radius: usize,
+        stride: usize,
+    ) -> Upsampler {
         points.sort_by_key(|p| p.pixel);
         let grid = PointGrid::new(gb.width, gb.height, &points);
-        let r = radius as f32 * 0.5;
-        let side = radius + 1;
-        let screen_weights = (0..side * side)
-            .map(|k| {
-                let (dx, dy) = ((k % side) as f32, (k / side) as f32);
-                let d2 = dx.powi(2) + dy.powi(2);
-                (-0.5 * d2 / (r * r)).exp()
-            })
-            .collect();
+        let screen_weights = (1..=radius).map(screen_weights).collect();
+        let side = (2 * radius + 1) as f64;
         Upsampler {
             points,
             grid,
             radius,
+            most_points: (2.0 * side * side / (stride * stride).max(1) as f64).ceil() as usize,
             screen_weights,
         }
+    }
+
+    /// The radius of the window at (x, y): `radius`, or less where the
+    /// window holds more than `most_points` points (the count falls with
+    /// the square of the radius).
+    fn radius_at(&self, x: usize, y: usize) -> usize {
+        let count = self.grid.count_around(x, y, self.radius);
+        if count <= self.most_points {
+            return self.radius;
+        }
+        let shrink = (self.most_points as f64 / count as f64).sqrt();
+        ((self.radius as f64 * shrink).floor() as usize).clamp(self.radius.div_ceil(2), self.radius)
     }
 
     /// The statistics at pixel `i` of `gb`.
@@ -151,18 +171,20 @@ impl Upsampler {
             return none;
         };
         let (x, y) = (i % gb.width, i / gb.width);
-        let side = self.radius + 1;
+        let radius = self.radius_at(x, y);
+        let side = radius + 1;
+        let screen_weights = &self.screen_weights[radius - 1];
         let (mut wsum, mut mu, mut sv, mut inv_t, mut ratio) =
             (0.0f32, Vec3::ZERO, 0.0f32, 0.0f32, 0.0f32);
         // relative to the distance from the eye: the world origin is no scale
         let scale = sp.distance.max(1e-30);
-        for id in self.grid.around(x, y, self.radius) {
+        for id in self.grid.around(x, y, radius) {
             let p = &self.points[id as usize];
             if p.group != sp.group() {
                 continue;
             }
             let (px, py) = (p.pixel as usize % gb.width, p.pixel as usize / gb.width);
-            let w_screen = self.screen_weights[py.abs_diff(y) * side + px.abs_diff(x)];
+            let w_screen = screen_weights[py.abs_diff(y) * side + px.abs_diff(x)];
             let w_normal = p.n.dot(sp.surface.ns).max(0.0).powi(8);
             let w_depth = (-((p.p - sp.surface.p).length() / scale * 20.0).powi(2)).exp();
             let w = w_screen * w_normal * w_depth.max(1e-3);
@@ -191,6 +213,20 @@ impl Upsampler {
             inv_t_min: inv_t / wsum,
         }
     }
+}
+
+/// The screen weights of a window of `radius` pixels, by offset (|dx|,
+/// |dy|): a Gaussian of standard deviation `radius / 2`.
+fn screen_weights(radius: usize) -> Vec<f32> {
+    let r = radius as f32 * 0.5;
+    let side = radius + 1;
+    (0..side * side)
+        .map(|k| {
+            let (dx, dy) = ((k % side) as f32, (k / side) as f32);
+            let d2 = dx.powi(2) + dy.powi(2);
+            (-0.5 * d2 / (r * r)).exp()
+        })
+        .collect()
 }
 
 /// The screen-space bandwidth B_S (eq. 7-8) of a pixel's shading point.
@@ -226,7 +262,7 @@ impl Statistics {
     ) -> Statistics {
         let (w, h) = (camera.width, camera.height);
         let n = w * h;
-        let upsampler = Upsampler::new(gb, known, 2 * stride);
+        let upsampler = Upsampler::new(gb, known, 2 * stride, stride);
         let up: Vec<Upsampled> = (0..n)
             .into_par_iter()
             .map(|i| upsampler.at(gb, i))
@@ -267,5 +303,41 @@ impl Statistics {
             b_s,
             density,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shading::{GPixel, RayCounts};
+
+    #[test]
+    fn a_window_crowded_past_the_initial_density_shrinks() {
+        let (w, stride) = (64usize, 4usize);
+        let gb = GBuffer {
+            width: w,
+            height: w,
+            pixels: vec![GPixel::default(); w * w],
+            rays: RayCounts::default(),
+        };
+        let every = |step: usize| -> Upsampler {
+            let points = (0..w)
+                .step_by(step)
+                .flat_map(|y| (0..w).step_by(step).map(move |x| (y * w + x) as u32))
+                .map(|pixel| RadiancePoint {
+                    pixel,
+                    ..RadiancePoint::default()
+                })
+                .collect();
+            Upsampler::new(&gb, points, 2 * stride, stride)
+        };
+        // the initial points' density: 25 points in the window, the full radius
+        assert_eq!(every(stride).radius_at(32, 32), 2 * stride);
+        // four times that: 81 points shrink the window to 25 again
+        let dense = every(2);
+        assert_eq!(dense.radius_at(32, 32), 5);
+        assert!(dense.grid.count_around(32, 32, 5) <= dense.most_points);
+        // never below half the radius
+        assert_eq!(every(1).radius_at(32, 32), stride);
     }
 }
