@@ -265,10 +265,23 @@ impl Default for CacheSettings {
 /// on a pixel it shared with other surfaces fails the z-test: the part of
 /// the pixel it averaged may have changed; beyond the paper).
 #[derive(Clone, Copy)]
-pub struct Observed<'a> {
+pub struct Observed<'a, O: PixelOcclusion + ?Sized = [f32]> {
     pub gbuffer: &'a GBuffer,
-    pub pixel_occlusion: &'a [f32],
+    pub pixel_occlusion: &'a O,
     pub changed: bool,
+}
+
+/// The occlusion ratio a frame measures around a pixel (None, NaN or
+/// negative: unknown), read only where a valid entry lands: per pixel
+/// (`[f32]`) or computed on demand.
+pub trait PixelOcclusion: Sync {
+    fn at(&self, pixel: usize) -> Option<f32>;
+}
+
+impl PixelOcclusion for [f32] {
+    fn at(&self, pixel: usize) -> Option<f32> {
+        self.get(pixel).copied()
+    }
 }
 
 /// What one frame's reprojection gives.
@@ -488,20 +501,20 @@ struct Discard {
 }
 
 /// What the tests of one frame read.
-struct Validator<'a> {
+struct Validator<'a, O: PixelOcclusion + ?Sized> {
     camera: &'a Camera,
     gbuffer: &'a GBuffer,
     eye: Vec3,
     /// The frame's time, in seconds after the cache's epoch.
     time: f64,
     epoch: f64,
-    pixel_occlusion: &'a [f32],
+    pixel_occlusion: &'a O,
     settings: &'a CacheSettings,
     /// Something, camera included, changed since the previous frame.
     changed: bool,
 }
 
-impl Validator<'_> {
+impl<O: PixelOcclusion + ?Sized> Validator<'_, O> {
     /// The footprint of the pixel showing `sp`: the G-buffer only knows the
     /// surface at pixel centres, so an entry landing off-centre is compared
     /// with a point up to this far (times the offset) from where it really
@@ -627,7 +640,7 @@ impl Validator<'_> {
         }
 
         // (6) occlusion ratio (unknown at the pixel: NaN or negative, or no data)
-        if let Some(&ratio) = self.pixel_occlusion.get(pixel as usize) {
+        if let Some(ratio) = self.pixel_occlusion.at(pixel as usize) {
             let known = ratio.is_finite() && ratio >= 0.0;
             let close = ((e.occlusion_ratio() - ratio).abs() as f64) <= s.occlusion_threshold;
             if known && !close {
@@ -835,11 +848,11 @@ impl Cache {
     /// ratio, in order). Failed entries are freed (one batch), entries of
     /// one group on one pixel merged, and the valid ones returned as
     /// world-space points on the pixel they land on.
-    pub fn reproject(
+    pub fn reproject<O: PixelOcclusion + ?Sized>(
         &mut self,
         frame: &FrameScene,
         camera: &Camera,
-        seen: &Observed,
+        seen: &Observed<O>,
         time_seconds: f64,
         settings: &CacheSettings,
     ) -> Reprojection {

@@ -7,7 +7,9 @@ use rayon::prelude::*;
 use super::statistics::Upsampler;
 use glam::Vec3;
 
-use crate::cache::{Cache, CacheSettings, DiscardReason, EntryRef, Observed, Reprojection};
+use crate::cache::{
+    Cache, CacheSettings, DiscardReason, EntryRef, Observed, PixelOcclusion, Reprojection,
+};
 use crate::camera::Camera;
 use crate::integrate::point::RadiancePoint;
 use crate::render::stats::CacheFrameStats;
@@ -48,19 +50,14 @@ pub(super) fn reproject(
     stride: usize,
     rays: &mut RayCounts,
 ) -> Reprojected {
-    let (w, h) = (gb.width, gb.height);
     let frame = world
         .frame
         .as_ref()
         .expect("a frame is set before rendering");
-    let pixel_occlusion = if initial.is_empty() {
-        Vec::new()
-    } else {
-        let upsampler = Upsampler::new(gb, initial.to_vec(), 2 * stride, stride);
-        (0..w * h)
-            .into_par_iter()
-            .map(|i| upsampler.at(gb, i).occlusion)
-            .collect()
+    let pixel_occlusion = OcclusionAround {
+        gbuffer: gb,
+        upsampler: (!initial.is_empty())
+            .then(|| Upsampler::new(gb, initial.to_vec(), 2 * stride, stride)),
     };
     let seen = Observed {
         gbuffer: gb,
@@ -84,6 +81,20 @@ pub(super) fn reproject(
         discard_map: rep.discard_map,
         angular_tests_skipped: rep.angular_tests_skipped,
         points: rep.points,
+    }
+}
+
+/// The occlusion ratio the initial points measure around a pixel,
+/// upsampled where an entry asks for it (none without initial points).
+struct OcclusionAround<'a> {
+    gbuffer: &'a GBuffer,
+    upsampler: Option<Upsampler>,
+}
+
+impl PixelOcclusion for OcclusionAround<'_> {
+    fn at(&self, pixel: usize) -> Option<f32> {
+        let upsampler = self.upsampler.as_ref()?;
+        (pixel < self.gbuffer.pixels.len()).then(|| upsampler.at(self.gbuffer, pixel).occlusion)
     }
 }
 
