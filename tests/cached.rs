@@ -65,7 +65,10 @@ fn helico_discards_by_lifespan_and_reuses_the_rest() {
     // frame 6 (where a blade passes between it and a lamp). Dropping partial
     // entries once something moves and the key-light probe made it 0.02-0.05
     // lower than before them (0.33, 0.46, 0.49, 0.47, 0.50), for a mean
-    // linear RMSE over frames 2-6 of 0.051 against 0.063 (512-spp `mis`)
+    // linear RMSE over frames 2-6 of 0.051 against 0.063 (512-spp `mis`).
+    // The lamp probe (entries that see the environment's lamps otherwise
+    // than when they were shaded: a blade crossing a lamp) lowers it again,
+    // to 0.29, 0.38, 0.41, 0.40, 0.43 with 99-197 key-light discards a frame
     let fs = frames("helico.usda", params(160, 90), 1..=6);
     let scene = Scene::load(shot("helico.usda")).unwrap();
     for f in &fs[1..] {
@@ -89,9 +92,16 @@ fn helico_discards_by_lifespan_and_reuses_the_rest() {
             c.reuse_ratio
         );
     }
+    for f in &fs[1..] {
+        assert!(
+            cache(f).discards.key_light > 0,
+            "frame {}: the blades cross the lamps",
+            f.stats.frame
+        );
+    }
     for f in &fs[3..] {
         assert!(
-            cache(f).reuse_ratio >= 0.42,
+            cache(f).reuse_ratio >= 0.38,
             "frame {}: reuse {}",
             f.stats.frame,
             cache(f).reuse_ratio

@@ -3,7 +3,7 @@
 or two modes on the same machine in the same run.
 
     python3 tools/sequence_check.py OUT_DIR SHOT MODE [--bin BIN] [--frames 12]
-        [--res 256x144] [-- extra fresco render args]
+        [--res 256x144] [--tag NAME] [other fresco render flags]
 
 Renders frames 1-N of fixtures/shots/SHOT.usda in MODE, prints the mean of
 frames 2-N of the render time, CPU time, rays and every stage's seconds
@@ -39,8 +39,7 @@ def main():
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--res", default="256x144")
     ap.add_argument("--tag", default="run")
-    ap.add_argument("extra", nargs="*")
-    a = ap.parse_args()
+    a, extra = ap.parse_known_args()
     checked = [f for f in (4, 8, 12) if f <= a.frames]
     ref = a.out / "ref" / f"{a.shot}-{a.res}"
     missing = [f for f in checked if not (ref / f"f.{f:04d}.exr").exists()]
@@ -48,7 +47,7 @@ def main():
         render(a.bin, a.shot, "mis", ",".join(map(str, missing)), a.res, ref,
                ["--spp", "1024", "--seed", "11"])
     run = a.out / f"{a.tag}-{a.shot}-{a.mode}-{a.res}"
-    render(a.bin, a.shot, a.mode, f"1-{a.frames}", a.res, run, a.extra)
+    render(a.bin, a.shot, a.mode, f"1-{a.frames}", a.res, run, extra)
     stats = [json.loads((run / f"f.{f:04d}.json").read_text()) for f in range(2, a.frames + 1)]
     mean = statistics.mean
     print(f"{a.tag} {a.shot} {a.mode} {a.res}, frames 2-{a.frames}: "

@@ -13,7 +13,7 @@
 //! | 7 | radiance | 3 x f16 and a shared power-of-two exponent (i8) | 2^-11 relative (0.05%, far below a point's Monte Carlo noise) on every channel within 1e-4 of the largest, over f32's range |
 //! | 6 | B_x, B_theta, B_t | 3 x bf16 | 2^-8 relative on a radius (0.4%); f32's range, so a scene scaled by 1e-3 or 1e3 keeps its bandwidths |
 //! | 6 | sigma_v, t_min, density | 3 x bf16 | statistics that weight the upsampling and the splat (0.4%) |
-//! | 2 | occlusion ratio | u16 on [0, 1] | 1.5e-5, against the test's 0.125 |
+//! | 2 | occlusion ratio, lamps seen | u12 on [0, 1], 4 bits | 1.2e-4, against the test's 0.125; one bit per probed lamp |
 //! | 2 | blocked | u16 on [0, 1] | 1.5e-5 |
 //! | 2 | samples | u16 (saturating) | N_Omega, weights merges |
 //! | 1 | flags | u8 | live, moving, view-independent, mirror path, has mu_v, refined, has key light, partial |
@@ -150,12 +150,23 @@ impl Entry {
         self.statistics = s.map(to_bf16);
     }
 
+    /// The upper 12 bits of its field (the lower 4 are [`Self::lamps_seen`]).
     pub fn occlusion_ratio(&self) -> f32 {
-        from_unorm(self.occlusion_ratio)
+        (self.occlusion_ratio >> 4) as f32 / 4095.0
     }
 
     pub fn set_occlusion_ratio(&mut self, r: f32) {
-        self.occlusion_ratio = to_unorm(r);
+        let ratio = (r.clamp(0.0, 1.0) * 4095.0).round() as u16;
+        self.occlusion_ratio = (ratio << 4) | (self.occlusion_ratio & 0xF);
+    }
+
+    /// Which of the frame's lamps the point saw (`RadiancePoint::lamps_seen`).
+    pub fn lamps_seen(&self) -> u8 {
+        (self.occlusion_ratio & 0xF) as u8
+    }
+
+    pub fn set_lamps_seen(&mut self, seen: u8) {
+        self.occlusion_ratio = (self.occlusion_ratio & !0xF) | (seen & 0xF) as u16;
     }
 
     pub fn blocked(&self) -> f32 {

@@ -120,8 +120,9 @@ pub enum DiscardReason {
     /// Occlusion ratio differs from the pixel's by more than the threshold.
     #[serde(rename = "occlusion")]
     Occlusion,
-    /// Something now blocks the key light (beyond the paper: the probe of
-    /// `render::sparse`, after the tests here).
+    /// Something now blocks the key light, or the entry sees the
+    /// environment's lamps otherwise than when it was shaded (beyond the
+    /// paper: the probes of `render::sparse`, after the tests here).
     #[serde(rename = "key_light")]
     KeyLight,
 }
@@ -833,6 +834,7 @@ impl Cache {
             e.set_bandwidths([pt.b_x, pt.b_theta, pt.b_t]);
             e.set_statistics([pt.sigma_v, pt.t_min, pt.density]);
             e.set_occlusion_ratio(pt.occlusion_ratio);
+            e.set_lamps_seen(pt.lamps_seen);
             e.set_blocked(pt.blocked);
             e.set_mu_v(xf.dir_to_object(pt.mu_v));
             e.set_key_light(light_from_world * pt.key_light);
@@ -996,6 +998,7 @@ impl Cache {
                     refined: e.is(REFINED),
                     partial: e.is(PARTIAL),
                     key_light: e.key_light().map_or(Vec3::ZERO, |d| world_from_light * d),
+                    lamps_seen: e.lamps_seen(),
                 }
             })
             .collect();

@@ -217,6 +217,7 @@ fn point_at(gb: &GBuffer, i: usize, bw: Bw) -> Option<RadiancePoint> {
         refined: false,
         partial: false,
         key_light: Vec3::ZERO,
+        lamps_seen: 0,
     })
 }
 
@@ -301,7 +302,7 @@ fn entry_fields_round_trip_within_their_stated_precision() {
     }
     assert!(worst[0] <= RADIANCE_PRECISION, "radiance {}", worst[0]);
     assert!(worst[1] <= BF16_PRECISION, "bandwidths {}", worst[1]);
-    assert!(worst[2] <= 1.0 / 65535.0, "occlusion {}", worst[2]);
+    assert!(worst[2] <= 0.5 / 4095.0 + 1e-7, "occlusion {}", worst[2]);
     // far below the occlusion test's threshold
     assert!((worst[2] as f64) < 1e-3 * OCCLUSION_RATIO_THRESHOLD);
     // t_min of an unoccluded point stays infinite; radiance saturates, never overflows

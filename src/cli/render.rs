@@ -109,8 +109,9 @@ pub struct RenderArgs {
     /// Disable the cache's lifespan test (B_t): the ghosting comparison of the paper's Figure 10.
     #[arg(long)]
     pub no_temporal: bool,
-    /// Disable the key-light probe (beyond the paper): reused entries are no
-    /// longer dropped when something moves in front of the light they saw.
+    /// Disable the key-light and lamp probes (beyond the paper): reused
+    /// entries are no longer dropped when something moves in front of the
+    /// light they saw or of the environment's lamps.
     #[arg(long)]
     pub no_key_light: bool,
     /// `cached`: the most memory the cache's entries may take (MiB); past

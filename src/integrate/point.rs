@@ -74,6 +74,9 @@ pub struct RadiancePoint {
     /// ([`crate::frequency::temporal::key_light`]); zero where the light is
     /// not concentrated or nothing in the shot moves.
     pub key_light: Vec3,
+    /// Bit k: lamp k of [`PointContext::lamps`] was visible from the point
+    /// (above its horizon and unblocked) when it was shaded.
+    pub lamps_seen: u8,
 }
 
 /// How occluder velocities are modelled (eq. 18's v_dot).
@@ -147,6 +150,36 @@ pub struct PointContext<'a> {
     /// Mean luminance of the environment (the scale below which a blocked
     /// contribution is no visible shadow).
     pub mean_radiance: f64,
+    /// The environment's lamps (world directions, at most [`MAX_LAMPS`])
+    /// whose visibility each point records ([`lamps_seen`]) for the cache's
+    /// lamp probe; empty where nothing could block them differently later
+    /// (no cache, or nothing moves).
+    pub lamps: &'a [Vec3],
+}
+
+/// At most this many lamps are probed (the bits of
+/// [`RadiancePoint::lamps_seen`] a cache entry keeps).
+pub const MAX_LAMPS: usize = 4;
+
+/// Bit k: `lamps[k]` is above the geometric horizon of `s` and nothing
+/// blocks it (one shadow ray each, counted in `rays`).
+pub fn lamps_seen(
+    world: &World,
+    s: &crate::shading::Surface,
+    lamps: &[Vec3],
+    rays: &mut RayCounts,
+) -> u8 {
+    let mut seen = 0u8;
+    for (k, &d) in lamps.iter().take(MAX_LAMPS).enumerate() {
+        if d.dot(s.ng) <= 0.0 {
+            continue;
+        }
+        rays.shadow += 1;
+        if !world.occluded(&s.spawn(d, f32::INFINITY)) {
+            seen |= 1 << k;
+        }
+    }
+    seen
 }
 
 /// Geometry of the pixel the point is shaded for, from the G-buffer.
@@ -663,6 +696,7 @@ pub fn shade_point(
         refined: false,
         partial: skipped > 0,
         key_light: light.key_light().map_or(Vec3::ZERO, |d| d.as_vec3()),
+        lamps_seen: lamps_seen(world, s, ctx.lamps, rays),
     };
     let report = PointReport {
         clamped,

@@ -52,6 +52,13 @@ pub struct EnvSample {
     pub pdf: f32,
 }
 
+/// A texel this many times the map's mean radiance is a lamp
+/// ([`EnvMap::lamps`]).
+pub const LAMP_CONTRAST: f32 = 20.0;
+
+/// Two lamps are apart by more than this (radians, 5 degrees).
+pub const LAMP_SEPARATION: f32 = 0.0873;
+
 /// Environment (dome) light.
 #[derive(Clone, Debug)]
 pub struct EnvMap {
@@ -281,6 +288,52 @@ impl EnvMap {
             Source::Constant(l) => *l,
             Source::LatLong(m) => m.texel(x.min(m.width - 1), y.min(m.height - 1)),
         }
+    }
+
+    /// The map's lamps: light-space directions of up to `most` texels at least
+    /// [`LAMP_CONTRAST`] times the map's mean radiance (luminance), the
+    /// brightest first, each more than [`LAMP_SEPARATION`] radians from the
+    /// ones before it (a lamp's other texels). None for a constant map.
+    pub fn lamps(&self, most: usize) -> Vec<Vec3> {
+        let Source::LatLong(m) = &self.source else {
+            return Vec::new();
+        };
+        let (w, h) = (m.width, m.height);
+        // mean over the sphere: texels weighted by their solid angle (sin theta)
+        let (mut sum, mut area) = (0.0f64, 0.0f64);
+        let mut bright: Vec<(f32, usize)> = Vec::new();
+        for y in 0..h {
+            let sin_theta = ((y as f64 + 0.5) / h as f64 * std::f64::consts::PI).sin();
+            for x in 0..w {
+                sum += luminance(m.texel(x, y)) as f64 * sin_theta;
+                area += sin_theta;
+            }
+        }
+        let threshold = (LAMP_CONTRAST as f64 * sum / area.max(f64::MIN_POSITIVE)) as f32;
+        for y in 0..h {
+            for x in 0..w {
+                let l = luminance(m.texel(x, y));
+                if l >= threshold && l > 0.0 {
+                    bright.push((l, y * w + x));
+                }
+            }
+        }
+        bright.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let mut lamps: Vec<Vec3> = Vec::new();
+        for (_, i) in bright {
+            let uv = Vec2::new(
+                ((i % w) as f32 + 0.5) / w as f32,
+                ((i / w) as f32 + 0.5) / h as f32,
+            );
+            let d = Self::uv_to_direction(uv);
+            if lamps.iter().all(|l| l.dot(d) < LAMP_SEPARATION.cos()) {
+                lamps.push(d);
+                if lamps.len() == most {
+                    break;
+                }
+            }
+        }
+        lamps
     }
 
     /// World direction through the centre of texel (x, y).
@@ -817,6 +870,33 @@ fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<Vec3>), LightError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lamps_are_the_brightest_texels_far_enough_apart() {
+        let (w, h) = (64, 32);
+        let mut rgb = vec![Vec3::splat(0.5); w * h];
+        // a lamp of two texels, a dimmer one elsewhere, a texel only 10x the sky
+        rgb[10 * w + 20] = Vec3::splat(400.0);
+        rgb[10 * w + 21] = Vec3::splat(300.0);
+        rgb[20 * w + 50] = Vec3::splat(100.0);
+        rgb[5 * w + 5] = Vec3::splat(5.0);
+        let map = EnvMap::from_pixels(w, h, rgb, Vec3::ONE, 1.0, 0.0).unwrap();
+        let uv = |x: usize, y: usize| {
+            EnvMap::uv_to_direction(Vec2::new(
+                (x as f32 + 0.5) / w as f32,
+                (y as f32 + 0.5) / h as f32,
+            ))
+        };
+        let lamps = map.lamps(4);
+        assert_eq!(lamps.len(), 2, "{lamps:?}");
+        assert!((lamps[0] - uv(20, 10)).length() < 1e-6);
+        assert!((lamps[1] - uv(50, 20)).length() < 1e-6);
+        assert_eq!(map.lamps(1).len(), 1);
+        // an even sky has none
+        let sky = EnvMap::from_pixels(w, h, vec![Vec3::ONE; w * h], Vec3::ONE, 1.0, 0.0).unwrap();
+        assert!(sky.lamps(4).is_empty());
+        assert!(EnvMap::constant(Vec3::ONE).lamps(4).is_empty());
+    }
     use crate::math::chi2::{integrate_sphere, DirectionalChi2, ThetaSpacing};
     use crate::math::sampler::{Rng, Sampler};
     use crate::math::warp::sample_uniform_sphere;

@@ -16,7 +16,7 @@ pub use stats::{
 
 use std::time::Instant;
 
-use glam::Vec2;
+use glam::{Vec2, Vec3};
 
 use crate::cache::Cache;
 use crate::camera::Camera;
@@ -81,6 +81,11 @@ pub struct Renderer<'s> {
     animated: bool,
     /// Mean luminance of the environment over the sphere.
     mean_radiance: f64,
+    /// The environment's lamps in light space (`cached` on a shot where
+    /// something moves, with the key-light probe on; else none), and in
+    /// world space at the current frame: the cache's lamp probe.
+    lamps_in_light: Vec<Vec3>,
+    lamps: Vec<Vec3>,
     /// The radiance cache (mode `cached`).
     cache: Cache,
     /// The previous `cached` frame, for an unchanged frame to reuse.
@@ -154,6 +159,11 @@ impl<'s> Renderer<'s> {
         let animated =
             !scene.prims.iter().all(|p| p.is_static()) || !scene.dome.xform.is_constant();
         let mean_radiance = environment_mean_luminance(&world.env);
+        let lamps_in_light = if params.mode == Mode::Cached && animated && params.cache.key_light {
+            world.env.lamps(crate::integrate::point::MAX_LAMPS)
+        } else {
+            Vec::new()
+        };
         Ok(Renderer {
             params,
             ablations,
@@ -162,6 +172,8 @@ impl<'s> Renderer<'s> {
             bandwidth,
             animated,
             mean_radiance,
+            lamps_in_light,
+            lamps: Vec::new(),
             cache: Cache::new(),
             last: None,
             epoch: 0,
@@ -186,6 +198,12 @@ impl<'s> Renderer<'s> {
         let camera = Camera::new(&state.camera, self.params.width, self.params.height);
         let t_scene = start.elapsed().as_secs_f64();
         let commit = self.world.set_frame(state, &changes)?;
+        let world_from_light = self.world.env.world_from_light();
+        self.lamps = self
+            .lamps_in_light
+            .iter()
+            .map(|&d| world_from_light * d)
+            .collect();
         let t_commit = start.elapsed().as_secs_f64() - t_scene;
         let unchanged = !changes.initial && changes.is_empty();
         if !unchanged {
@@ -321,6 +339,7 @@ impl<'s> Renderer<'s> {
             animated: self.animated,
             t_min_unoccluded: crate::frequency::t_min_unoccluded(((hi - lo).length() * 0.5) as f64),
             mean_radiance: self.mean_radiance,
+            lamps: &self.lamps,
         }
     }
 

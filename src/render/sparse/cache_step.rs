@@ -11,7 +11,7 @@ use crate::cache::{
     Cache, CacheSettings, DiscardReason, EntryRef, Observed, PixelOcclusion, Reprojection,
 };
 use crate::camera::Camera;
-use crate::integrate::point::RadiancePoint;
+use crate::integrate::point::{lamps_seen, RadiancePoint};
 use crate::render::stats::CacheFrameStats;
 use crate::sampling::thin_to_density;
 use crate::shading::{GBuffer, RayCounts, World};
@@ -48,6 +48,7 @@ pub(super) fn reproject(
     gb: &GBuffer,
     initial: &[RadiancePoint],
     stride: usize,
+    lamps: &[Vec3],
     rays: &mut RayCounts,
 ) -> Reprojected {
     let frame = world
@@ -68,7 +69,15 @@ pub(super) fn reproject(
         .cache
         .reproject(frame, camera, &seen, step.time, &step.settings);
     if step.scene_changed && step.settings.key_light {
-        probe_key_lights(step.cache, world, gb, &mut rep, rays);
+        probe_key_lights(step.cache, world, gb, lamps, &mut rep, rays);
+    }
+    if let Ok(t) = std::env::var("XP_PIX") {
+        let px: Vec<u32> = t.split(',').map(|v| v.parse().unwrap()).collect();
+        for (p, e) in rep.points.iter().zip(&rep.entries) {
+            if px.contains(&p.pixel) {
+                eprintln!("XP t={:.3} pixel {} birth {:.3} b_t {} samples {} refined {} key {:?} occ {} blocked {} L {:?} partial {}", step.time, p.pixel, e.birth, p.b_t, p.samples, p.refined, p.key_light, p.occlusion_ratio, p.blocked, p.radiance, p.partial);
+            }
+        }
     }
     Reprojected {
         entries: rep.entries,
@@ -100,27 +109,47 @@ impl PixelOcclusion for OcclusionAround<'_> {
 
 /// Drops the valid entries whose key light something now blocks (beyond
 /// the paper, [`crate::frequency::temporal::key_light`]): one shadow ray
-/// per entry that has a key light, from the surface its pixel shows,
-/// counted in `rays`. The entries are evicted and their discards recorded
+/// per entry that has a key light, from the surface its pixel shows; and
+/// those that see the environment's lamps (`lamps`) otherwise than when
+/// they were shaded ([`lamps_seen`]: a thin occluder that arrived in front
+/// of a lamp, or left it, which the entry's own statistics cannot know),
+/// one shadow ray per lamp above the surface's horizon. The rays are
+/// counted in `rays`; the entries are evicted and their discards recorded
 /// with the others.
 fn probe_key_lights(
     cache: &mut Cache,
     world: &World,
     gb: &GBuffer,
+    lamps: &[Vec3],
     rep: &mut Reprojection,
     rays: &mut RayCounts,
 ) {
-    let blocked: Vec<Option<bool>> = rep
+    let probed: Vec<(Option<bool>, RayCounts)> = rep
         .points
         .par_iter()
         .map(|p| {
-            let sp = gb.pixels[p.pixel as usize].shading?;
+            let mut traced = RayCounts::default();
+            let Some(sp) = gb.pixels[p.pixel as usize].shading else {
+                return (None, traced);
+            };
             let s = &sp.surface;
-            (p.key_light != Vec3::ZERO && p.key_light.dot(s.ng) > 0.0)
-                .then(|| world.occluded(&s.spawn(p.key_light, f32::INFINITY)))
+            let key = (p.key_light != Vec3::ZERO && p.key_light.dot(s.ng) > 0.0).then(|| {
+                traced.shadow += 1;
+                world.occluded(&s.spawn(p.key_light, f32::INFINITY))
+            });
+            let changed =
+                !lamps.is_empty() && lamps_seen(world, s, lamps, &mut traced) != p.lamps_seen;
+            (
+                key.map(|blocked| blocked || changed)
+                    .or(changed.then_some(true)),
+                traced,
+            )
         })
         .collect();
-    rays.shadow += blocked.iter().filter(|b| b.is_some()).count() as u64;
+    let blocked: Vec<Option<bool>> = probed.iter().map(|(b, _)| *b).collect();
+    for (_, traced) in &probed {
+        rays.add(traced);
+    }
     let mut evict = Vec::new();
     let (mut points, mut entries) = (Vec::new(), Vec::new());
     for ((p, e), b) in rep.points.iter().zip(&rep.entries).zip(&blocked) {

@@ -391,9 +391,16 @@ pub fn render_sparse(
     ledger.stats.points_initial = points.len();
 
     let reprojected = clock.run("reprojection", &mut ledger, |ledger| match cache.as_mut() {
-        Some(step) => {
-            cache_step::reproject(step, world, camera, gb, &points, stride, &mut ledger.rays)
-        }
+        Some(step) => cache_step::reproject(
+            step,
+            world,
+            camera,
+            gb,
+            &points,
+            stride,
+            ctx.lamps,
+            &mut ledger.rays,
+        ),
         None => Reprojected::default(),
     });
     ledger.skips.angular_tests_skipped = reprojected.angular_tests_skipped;

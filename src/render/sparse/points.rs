@@ -184,8 +184,10 @@ pub(super) fn shade_edge_points(
     info: &[PixelInfo],
     density: &[f32],
 ) -> Shaded {
+    // not cached: no lamp probe reads them
     let held = PointContext {
         frame: env_frame,
+        lamps: &[],
         ..*ctx
     };
     let results: Vec<ShadedPoint> = points
