@@ -71,14 +71,6 @@ pub(super) fn reproject(
     if step.scene_changed && step.settings.key_light {
         probe_key_lights(step.cache, world, gb, lamps, &mut rep, rays);
     }
-    if let Ok(t) = std::env::var("XP_PIX") {
-        let px: Vec<u32> = t.split(',').map(|v| v.parse().unwrap()).collect();
-        for (p, e) in rep.points.iter().zip(&rep.entries) {
-            if px.contains(&p.pixel) {
-                eprintln!("XP t={:.3} pixel {} birth {:.3} b_t {} samples {} refined {} key {:?} occ {} blocked {} L {:?} partial {}", step.time, p.pixel, e.birth, p.b_t, p.samples, p.refined, p.key_light, p.occlusion_ratio, p.blocked, p.radiance, p.partial);
-            }
-        }
-    }
     Reprojected {
         entries: rep.entries,
         stats: Some(CacheFrameStats {
