@@ -116,36 +116,32 @@ fn probe_key_lights(
     rep: &mut Reprojection,
     rays: &mut RayCounts,
 ) {
-    let probed: Vec<(Option<bool>, RayCounts)> = rep
+    // whether to drop each entry, and the rays its probes traced
+    let probed: Vec<(bool, RayCounts)> = rep
         .points
         .par_iter()
         .map(|p| {
             let mut traced = RayCounts::default();
             let Some(sp) = gb.pixels[p.pixel as usize].shading else {
-                return (None, traced);
+                return (false, traced);
             };
             let s = &sp.surface;
-            let key = (p.key_light != Vec3::ZERO && p.key_light.dot(s.ng) > 0.0).then(|| {
+            let key_blocked = p.key_light != Vec3::ZERO && p.key_light.dot(s.ng) > 0.0 && {
                 traced.shadow += 1;
                 world.occluded(&s.spawn(p.key_light, f32::INFINITY))
-            });
-            let changed =
+            };
+            let lamps_changed =
                 !lamps.is_empty() && lamps_seen(world, s, lamps, &mut traced) != p.lamps_seen;
-            (
-                key.map(|blocked| blocked || changed)
-                    .or(changed.then_some(true)),
-                traced,
-            )
+            (key_blocked || lamps_changed, traced)
         })
         .collect();
-    let blocked: Vec<Option<bool>> = probed.iter().map(|(b, _)| *b).collect();
     for (_, traced) in &probed {
         rays.add(traced);
     }
     let mut evict = Vec::new();
     let (mut points, mut entries) = (Vec::new(), Vec::new());
-    for ((p, e), b) in rep.points.iter().zip(&rep.entries).zip(&blocked) {
-        if *b == Some(true) {
+    for ((p, e), (drop, _)) in rep.points.iter().zip(&rep.entries).zip(&probed) {
+        if *drop {
             evict.push(*e);
             rep.discards.add(DiscardReason::KeyLight);
             rep.discard_map.push((p.pixel, DiscardReason::KeyLight));
