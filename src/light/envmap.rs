@@ -299,17 +299,8 @@ impl EnvMap {
             return Vec::new();
         };
         let (w, h) = (m.width, m.height);
-        // mean over the sphere: texels weighted by their solid angle (sin theta)
-        let (mut sum, mut area) = (0.0f64, 0.0f64);
+        let threshold = (LAMP_CONTRAST as f64 * self.mean_luminance()) as f32;
         let mut bright: Vec<(f32, usize)> = Vec::new();
-        for y in 0..h {
-            let sin_theta = ((y as f64 + 0.5) / h as f64 * std::f64::consts::PI).sin();
-            for x in 0..w {
-                sum += luminance(m.texel(x, y)) as f64 * sin_theta;
-                area += sin_theta;
-            }
-        }
-        let threshold = (LAMP_CONTRAST as f64 * sum / area.max(f64::MIN_POSITIVE)) as f32;
         for y in 0..h {
             for x in 0..w {
                 let l = luminance(m.texel(x, y));
@@ -321,11 +312,7 @@ impl EnvMap {
         bright.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
         let mut lamps: Vec<Vec3> = Vec::new();
         for (_, i) in bright {
-            let uv = Vec2::new(
-                ((i % w) as f32 + 0.5) / w as f32,
-                ((i / w) as f32 + 0.5) / h as f32,
-            );
-            let d = Self::uv_to_direction(uv);
+            let d = self.texel_light_direction(i % w, i / w);
             if lamps.iter().all(|l| l.dot(d) < LAMP_SEPARATION.cos()) {
                 lamps.push(d);
                 if lamps.len() == most {
@@ -336,11 +323,34 @@ impl EnvMap {
         lamps
     }
 
+    /// Mean luminance over the sphere: texels weighted by their solid angle
+    /// (sin theta).
+    pub fn mean_luminance(&self) -> f64 {
+        let (w, h) = (self.width(), self.height());
+        let (mut sum, mut weight) = (0.0f64, 0.0f64);
+        for y in 0..h {
+            let sin = (std::f64::consts::PI * (y as f64 + 0.5) / h as f64).sin();
+            for x in 0..w {
+                sum += luminance(self.texel(x, y)) as f64 * sin;
+                weight += sin;
+            }
+        }
+        if weight > 0.0 {
+            sum / weight
+        } else {
+            0.0
+        }
+    }
+
     /// World direction through the centre of texel (x, y).
     pub fn texel_direction(&self, x: usize, y: usize) -> Vec3 {
+        self.world_from_light * self.texel_light_direction(x, y)
+    }
+
+    /// Light-space direction through the centre of texel (x, y).
+    fn texel_light_direction(&self, x: usize, y: usize) -> Vec3 {
         let (w, h) = (self.width() as f32, self.height() as f32);
-        let uv = Vec2::new((x as f32 + 0.5) / w, (y as f32 + 0.5) / h);
-        self.world_from_light * Self::uv_to_direction(uv)
+        Self::uv_to_direction(Vec2::new((x as f32 + 0.5) / w, (y as f32 + 0.5) / h))
     }
 
     /// Lat-long coordinates in [0, 1]^2 of a unit light-space direction.
@@ -881,16 +891,10 @@ mod tests {
         rgb[20 * w + 50] = Vec3::splat(100.0);
         rgb[5 * w + 5] = Vec3::splat(5.0);
         let map = EnvMap::from_pixels(w, h, rgb, Vec3::ONE, 1.0, 0.0).unwrap();
-        let uv = |x: usize, y: usize| {
-            EnvMap::uv_to_direction(Vec2::new(
-                (x as f32 + 0.5) / w as f32,
-                (y as f32 + 0.5) / h as f32,
-            ))
-        };
         let lamps = map.lamps(4);
         assert_eq!(lamps.len(), 2, "{lamps:?}");
-        assert!((lamps[0] - uv(20, 10)).length() < 1e-6);
-        assert!((lamps[1] - uv(50, 20)).length() < 1e-6);
+        assert!((lamps[0] - map.texel_light_direction(20, 10)).length() < 1e-6);
+        assert!((lamps[1] - map.texel_light_direction(50, 20)).length() < 1e-6);
         assert_eq!(map.lamps(1).len(), 1);
         // an even sky has none
         let sky = EnvMap::from_pixels(w, h, vec![Vec3::ONE; w * h], Vec3::ONE, 1.0, 0.0).unwrap();

@@ -45,24 +45,6 @@ pub enum RenderError {
     Invalid(String),
 }
 
-/// Mean luminance of an environment over the sphere (texels weighted by solid angle).
-fn environment_mean_luminance(env: &crate::light::EnvMap) -> f64 {
-    let (w, h) = (env.width(), env.height());
-    let (mut sum, mut weight) = (0.0f64, 0.0f64);
-    for y in 0..h {
-        let sin = (std::f64::consts::PI * (y as f64 + 0.5) / h as f64).sin();
-        for x in 0..w {
-            sum += crate::math::luminance(env.texel(x, y)) as f64 * sin;
-            weight += sin;
-        }
-    }
-    if weight > 0.0 {
-        sum / weight
-    } else {
-        0.0
-    }
-}
-
 /// A rendered frame.
 pub struct RenderedFrame {
     pub image: FrameImage,
@@ -158,7 +140,7 @@ impl<'s> Renderer<'s> {
         };
         let animated =
             !scene.prims.iter().all(|p| p.is_static()) || !scene.dome.xform.is_constant();
-        let mean_radiance = environment_mean_luminance(&world.env);
+        let mean_radiance = world.env.mean_luminance();
         let lamps_in_light = if params.mode == Mode::Cached && animated && params.cache.key_light {
             world.env.lamps(crate::integrate::point::MAX_LAMPS)
         } else {
