@@ -92,6 +92,9 @@ fn helico_discards_by_lifespan_and_reuses_the_rest() {
             c.reuse_ratio
         );
     }
+    // both probes discard under the `key_light` reason; the key-light probe
+    // alone already did every frame here (17-64 a frame), so this checks
+    // that the probes run, not the lamp probe by itself
     for f in &fs[1..] {
         assert!(
             cache(f).discards.key_light > 0,

@@ -305,6 +305,14 @@ fn entry_fields_round_trip_within_their_stated_precision() {
     assert!(worst[2] <= 0.5 / 4095.0 + 1e-7, "occlusion {}", worst[2]);
     // far below the occlusion test's threshold
     assert!((worst[2] as f64) < 1e-3 * OCCLUSION_RATIO_THRESHOLD);
+    // the lamp bits share the ratio's 16 bits: neither write disturbs the other
+    for seen in 0..16u8 {
+        e.set_occlusion_ratio(0.7);
+        e.set_lamps_seen(seen);
+        e.set_occlusion_ratio(0.3);
+        assert_eq!(e.lamps_seen(), seen);
+        assert!((e.occlusion_ratio() - 0.3).abs() <= 0.5 / 4095.0 + 1e-7);
+    }
     // t_min of an unoccluded point stays infinite; radiance saturates, never overflows
     e.set_statistics([0.0, f32::INFINITY, 1.0]);
     assert_eq!(e.statistics()[1], f32::INFINITY);
