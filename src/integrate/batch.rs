@@ -219,7 +219,9 @@ pub fn camera_samples(
     // surface it shades, then, seen in a mirror, the mirror's weight
     let mut seen_in_mirror = [None; LANES];
     let mut tex = [Vec3::ONE; LANES];
-    let mut mirrored: Vec<(usize, Vec3, Vec3)> = Vec::new();
+    // lanes whose first hit is a mirror: lane, reflected direction, weight
+    let mut mirrored = [(0usize, Vec3::ZERO, Vec3::ZERO); LANES];
+    let mut n_mirrored = 0;
     let mut mirror_rays = [Ray::new(Vec3::ZERO, Vec3::ZERO); LANES];
     for k in 0..n {
         let ray = &camera[k];
@@ -234,8 +236,8 @@ pub fn camera_samples(
             // the first bounce's rays are traced together below
             if let Some((ray, wi, weight)) = mirror_ray(&s, wo, bsdf) {
                 rays.mirror += 1;
-                mirror_rays[mirrored.len()] = ray;
-                mirrored.push((k, wi, weight));
+                (mirror_rays[n_mirrored], mirrored[n_mirrored]) = (ray, (k, wi, weight));
+                n_mirrored += 1;
             }
             continue;
         }
@@ -251,8 +253,8 @@ pub fn camera_samples(
         });
     }
     let mut seen = [None; LANES];
-    world.intersect_many(&mirror_rays[..mirrored.len()], &mut seen[..mirrored.len()]);
-    for (&(k, wi, weight), hit) in mirrored.iter().zip(seen) {
+    world.intersect_many(&mirror_rays[..n_mirrored], &mut seen[..n_mirrored]);
+    for (&(k, wi, weight), hit) in mirrored[..n_mirrored].iter().zip(seen) {
         let Some(h) = hit else {
             out.radiance[k] = world.env.eval(wi) * weight * tex[k];
             continue;
