@@ -9,7 +9,8 @@
 //! | 4 | pixel | u32 | where it was shaded (the screen anchor of mirror entries) |
 //! | 4 | view direction at insertion | 2 x u16 octahedral | error below [`OCT_ANGLE_ERROR`], which the angular test adds to r_theta |
 //! | 4 | normal | 2 x u16 octahedral | reconstruction feature only |
-//! | 4 | mean occluder direction | 2 x u16 octahedral | reconstruction feature only |
+//! | 2 | mean occluder direction | 2 x u8 octahedral | reconstruction feature only: error below [`OCT8_ANGLE_ERROR`] (a degree), a seventeenth of the filter's 0.3 scale for it; the `cached` sequences' errors do not move with it (docs/performance.md) |
+//! | 2 | visibility probe | 16 bits | one bit per probe direction |
 //! | 7 | radiance | 3 x f16 and a shared power-of-two exponent (i8) | 2^-11 relative (0.05%, far below a point's Monte Carlo noise) on every channel within 1e-4 of the largest, over f32's range |
 //! | 6 | B_x, B_theta, B_t | 3 x bf16 | 2^-8 relative on a radius (0.4%); f32's range, so a scene scaled by 1e-3 or 1e3 keeps its bandwidths |
 //! | 6 | sigma_v, t_min, density | 3 x bf16 | statistics that weight the upsampling and the splat (0.4%) |
@@ -17,7 +18,7 @@
 //! | 2 | blocked | u16 on [0, 1] | 1.5e-5 |
 //! | 2 | samples | u16 (saturating) | N_Omega, weights merges |
 //! | 1 | flags | u8 | live, moving, view-independent, mirror path, has mu_v, refined, has key light, partial |
-//! | 2 | key light, in the dome's light space | 2 x u8 octahedral | error below [`KEY_LIGHT_ANGLE_ERROR`] (a degree): the probe ray aims at a lamp, and a shadow's edge moves by less than that between frames |
+//! | 2 | key light, in the dome's light space | 2 x u8 octahedral | error below [`OCT8_ANGLE_ERROR`] (a degree): the probe ray aims at a lamp, and a shadow's edge moves by less than that between frames |
 //!
 //! `tests::entry_fields_round_trip_within_their_stated_precision` measures
 //! every field's error against this table.
@@ -48,7 +49,7 @@ pub const OCT_ANGLE_ERROR: f64 = 7e-5;
 
 /// Largest angle (radians) between a unit vector and its 2 x 8-bit
 /// octahedral code (the measured worst over the sphere is 1.64e-2).
-pub const KEY_LIGHT_ANGLE_ERROR: f64 = 1.75e-2;
+pub const OCT8_ANGLE_ERROR: f64 = 1.75e-2;
 
 /// One cache slot (see the module table for the layout).
 #[repr(C)]
@@ -61,7 +62,9 @@ pub(super) struct Entry {
     pub pixel: u32,
     pub wo: [u16; 2],
     pub n: [u16; 2],
-    mu_v: [u16; 2],
+    mu_v: [u8; 2],
+    /// Bit k: probe direction k was unblocked (`integrate::point::visibility_probe`).
+    pub visibility: u16,
     radiance: [u16; 3],
     /// B_x, B_theta, B_t.
     bandwidths: [u16; 3],
@@ -180,7 +183,7 @@ impl Entry {
     /// Mean occluder direction (zero when nothing occluded the point).
     pub fn mu_v(&self) -> Vec3 {
         if self.is(HAS_MU_V) {
-            oct_decode(self.mu_v)
+            oct8_decode(self.mu_v)
         } else {
             Vec3::ZERO
         }
@@ -188,8 +191,7 @@ impl Entry {
 
     /// The key light (light space; None when the point has none).
     pub fn key_light(&self) -> Option<Vec3> {
-        self.is(HAS_KEY_LIGHT)
-            .then(|| square_to_oct(self.key_light.map(|b| dequantize(b as u32, u8::MAX as u32))))
+        self.is(HAS_KEY_LIGHT).then(|| oct8_decode(self.key_light))
     }
 
     /// Stores a key light (light space); a zero or non-finite vector clears it.
@@ -199,7 +201,7 @@ impl Entry {
             self.key_light = [0; 2];
             self.flags &= !HAS_KEY_LIGHT;
         } else {
-            self.key_light = oct_to_square(d).map(|x| quantize(x, u8::MAX as u32) as u8);
+            self.key_light = oct8_encode(d);
             self.flags |= HAS_KEY_LIGHT;
         }
     }
@@ -211,7 +213,7 @@ impl Entry {
             self.mu_v = [0; 2];
             self.flags &= !HAS_MU_V;
         } else {
-            self.mu_v = oct_encode(mu);
+            self.mu_v = oct8_encode(mu);
             self.flags |= HAS_MU_V;
         }
     }
@@ -261,6 +263,16 @@ fn quantize(x: f32, max: u32) -> u32 {
 
 fn dequantize(q: u32, max: u32) -> f32 {
     q as f32 / max as f32 * 2.0 - 1.0
+}
+
+/// Octahedral encoding of a unit vector on 2 x 8 bits (as [`oct_encode`]).
+fn oct8_encode(v: Vec3) -> [u8; 2] {
+    oct_to_square(v).map(|x| quantize(x, u8::MAX as u32) as u8)
+}
+
+/// The unit vector of an 8-bit octahedral code.
+fn oct8_decode(c: [u8; 2]) -> Vec3 {
+    square_to_oct(c.map(|b| dequantize(b as u32, u8::MAX as u32)))
 }
 
 /// Octahedral encoding of a unit vector on 2 x 16 bits (a non-unit input is

@@ -78,7 +78,7 @@ use crate::shading::{GBuffer, ShadingPoint};
 use entry::{
     oct_encode, Entry, HAS_MU_V, LIVE, MIRROR, MOVING, PARTIAL, REFINED, VIEW_INDEPENDENT,
 };
-pub use entry::{ENTRY_BYTES, KEY_LIGHT_ANGLE_ERROR};
+pub use entry::{ENTRY_BYTES, OCT8_ANGLE_ERROR};
 
 /// Relative slack of the spatial test, times the largest coordinate
 /// magnitude involved: about 8 f32 ulps, above the one or two a static
@@ -835,6 +835,7 @@ impl Cache {
             e.set_statistics([pt.sigma_v, pt.t_min, pt.density]);
             e.set_occlusion_ratio(pt.occlusion_ratio);
             e.set_lamps_seen(pt.lamps_seen);
+            e.visibility = pt.visibility;
             e.set_blocked(pt.blocked);
             e.set_mu_v(xf.dir_to_object(pt.mu_v));
             e.set_key_light(light_from_world * pt.key_light);
@@ -999,6 +1000,8 @@ impl Cache {
                     partial: e.is(PARTIAL),
                     key_light: e.key_light().map_or(Vec3::ZERO, |d| world_from_light * d),
                     lamps_seen: e.lamps_seen(),
+                    visibility: e.visibility,
+                    probe_pixel: e.pixel,
                 }
             })
             .collect();

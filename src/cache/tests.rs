@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use glam::{DMat3, DMat4, DQuat, DVec3, Vec2, Vec3};
 
-use super::entry::{oct_decode, oct_encode, HAS_KEY_LIGHT, KEY_LIGHT_ANGLE_ERROR, OCT_ANGLE_ERROR};
+use super::entry::{oct_decode, oct_encode, HAS_KEY_LIGHT, OCT8_ANGLE_ERROR, OCT_ANGLE_ERROR};
 use super::*;
 use crate::scene::{self, DomeLight, Prim, Scene, StageInfo, TimeSamples, UpAxis, Xform};
 use crate::shading::{GPixel, RayCounts, ShadingPoint, Surface};
@@ -218,6 +218,9 @@ fn point_at(gb: &GBuffer, i: usize, bw: Bw) -> Option<RadiancePoint> {
         partial: false,
         key_light: Vec3::ZERO,
         lamps_seen: 0,
+        // every pixel its own bits
+        visibility: (i as u16).wrapping_mul(40503),
+        probe_pixel: i as u32,
     })
 }
 
@@ -372,9 +375,9 @@ fn key_lights_round_trip_within_their_stated_precision() {
         e.set_key_light(v);
         worst = worst.max(angle_between(v, e.key_light().unwrap()));
     }
-    assert!(worst < KEY_LIGHT_ANGLE_ERROR, "{worst}");
+    assert!(worst < OCT8_ANGLE_ERROR, "{worst}");
     // the measured worst the constant documents
-    assert!(worst > 0.8 * KEY_LIGHT_ANGLE_ERROR, "{worst}");
+    assert!(worst > 0.8 * OCT8_ANGLE_ERROR, "{worst}");
     e.set_key_light(Vec3::ZERO);
     assert_eq!(e.key_light(), None);
     assert!(!e.is(HAS_KEY_LIGHT));
@@ -419,7 +422,7 @@ fn key_lights_and_partial_points_survive_the_cache_as_stated() {
             if orig.key_light == Vec3::ZERO {
                 assert_eq!(q.key_light, Vec3::ZERO);
             } else {
-                assert!(angle_between(q.key_light, lamp) <= KEY_LIGHT_ANGLE_ERROR + 1e-6);
+                assert!(angle_between(q.key_light, lamp) <= OCT8_ANGLE_ERROR + 1e-6);
             }
         }
     }
@@ -438,7 +441,7 @@ fn key_lights_and_partial_points_survive_the_cache_as_stated() {
         .collect();
     assert!(!with_key.is_empty());
     for q in with_key {
-        assert!(angle_between(q.key_light, want) <= KEY_LIGHT_ANGLE_ERROR + 1e-6);
+        assert!(angle_between(q.key_light, want) <= OCT8_ANGLE_ERROR + 1e-6);
     }
 }
 
@@ -521,7 +524,9 @@ fn unchanged_frame_reuses_every_entry_even_with_tiny_radii_far_from_the_origin()
                     assert!((q.p - orig.p).length() <= 1e-6 * orig.p.length().max(1.0));
                     assert!(angle_between(q.wo, orig.wo) <= OCT_ANGLE_ERROR);
                     assert!((q.n - orig.n).length() < 1e-4);
-                    assert!((q.mu_v - orig.mu_v).length() < 1e-4);
+                    assert!(angle_between(q.mu_v, orig.mu_v) <= OCT8_ANGLE_ERROR + 1e-6);
+                    assert_eq!(q.visibility, orig.visibility);
+                    assert_eq!(q.probe_pixel, orig.pixel);
                     assert!(within(q.radiance, orig.radiance, RADIANCE_PRECISION));
                     for (got, want) in [
                         (q.b_x, orig.b_x),

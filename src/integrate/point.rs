@@ -77,6 +77,12 @@ pub struct RadiancePoint {
     /// Bit k: lamp k of [`PointContext::lamps`] was visible from the point
     /// (above its horizon and unblocked) when it was shaded.
     pub lamps_seen: u8,
+    /// Bit k: probe direction k was unblocked when the point was stored (0
+    /// until the cache stores it).
+    pub visibility: u16,
+    /// The pixel whose probe directions `visibility` holds: where the point
+    /// was shaded.
+    pub probe_pixel: u32,
 }
 
 /// How occluder velocities are modelled (eq. 18's v_dot).
@@ -697,6 +703,8 @@ pub fn shade_point(
         partial: skipped > 0,
         key_light: light.key_light().map_or(Vec3::ZERO, |d| d.as_vec3()),
         lamps_seen: lamps_seen(world, s, ctx.lamps, rays),
+        visibility: 0,
+        probe_pixel: pixel,
     };
     let report = PointReport {
         clamped,
