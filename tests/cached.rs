@@ -5,6 +5,7 @@
 mod common;
 
 use common::*;
+use fresco::cache::OcclusionTest;
 use fresco::render::{Mode, RenderParams, RenderedFrame, Renderer};
 use fresco::scene::Scene;
 
@@ -438,4 +439,79 @@ fn cached_one_and_two_threads_give_identical_images() {
         );
     }
     assert!(cache(&one[2]).reused > 0, "frame 3 reuses cached points");
+}
+
+/// The occlusion test (section 5.2's last) compares a reused entry's
+/// occlusion with what the frame sees. The paper's ratio test compares two
+/// Monte Carlo estimates, the entry's and the initial points' around its
+/// pixel, so its noise drops valid entries wherever the ratio is far from 0
+/// and 1 (under the helicopter's body, all over the body under the rotor);
+/// the visibility probe traces the same few directions again and drops an
+/// entry only where one of them changed.
+#[test]
+fn the_visibility_probe_drops_fewer_entries_than_the_ratio_test_at_no_cost_in_error() {
+    // measured at 160x90, frames 2-6 against 256-spp `mis`, seeds 5-8:
+    // occlusion discards 0.58-0.62x the ratio test's, reuse 1.22-1.24x;
+    // mean display RMSE 0.94-1.02x, relative MSE 0.83-1.004x, linear RMSE
+    // 0.87-1.15x (a handful of lamp-highlight pixels, a firefly either way)
+    let (w, h) = (160, 90);
+    let run = |test: OcclusionTest| {
+        let mut p = params(w, h);
+        p.cache.occlusion_test = test;
+        frames("helico.usda", p, 1..=6)
+    };
+    let refs = frames(
+        "helico.usda",
+        {
+            let mut p = params(w, h);
+            p.mode = Mode::Mis;
+            p.sampling.spp = 256;
+            p.sampling.seed = 7919;
+            p
+        },
+        2..=6,
+    );
+    let summary = |fs: &[RenderedFrame]| {
+        let (mut discards, mut reused, mut errors) = (0, 0, [0.0f64; 3]);
+        for (f, r) in fs[1..].iter().zip(&refs) {
+            discards += cache(f).discards.occlusion;
+            reused += cache(f).reused;
+            let e = fresco::metrics::compare(&f.image.rgb, &r.image.rgb, None);
+            for (sum, v) in errors.iter_mut().zip([e.rmse, e.display_rmse, e.rel_mse]) {
+                *sum += v / refs.len() as f64;
+            }
+        }
+        (discards as f64, reused as f64, errors)
+    };
+    let (probe, ratio) = (
+        summary(&run(OcclusionTest::Probe)),
+        summary(&run(OcclusionTest::Ratio)),
+    );
+    eprintln!("probe: occlusion discards, reused, errors {probe:?}");
+    eprintln!("ratio: occlusion discards, reused, errors {ratio:?}");
+    assert!(probe.0 > 0.0, "the rotor's blades must cross some probes");
+    assert!(probe.0 <= 0.75 * ratio.0, "{probe:?} {ratio:?}");
+    assert!(probe.1 >= 1.12 * ratio.1, "{probe:?} {ratio:?}");
+    for (k, bound) in [(0, 1.2), (1, 1.05), (2, 1.05)] {
+        assert!(
+            probe.2[k] <= bound * ratio.2[k],
+            "error {k}: probe {probe:?} ratio {ratio:?}"
+        );
+    }
+}
+
+/// The probe runs only where prims moved: a shot whose camera alone moves
+/// keeps the paper's ratio test, image for image.
+#[test]
+fn the_visibility_probe_leaves_a_moving_camera_over_a_still_scene_alone() {
+    let run = |test: OcclusionTest| {
+        let mut p = params(64, 36);
+        p.cache.occlusion_test = test;
+        frames("car.usda", p, 1..=3)
+    };
+    let (probe, ratio) = (run(OcclusionTest::Probe), run(OcclusionTest::Ratio));
+    for (a, b) in probe.iter().zip(&ratio) {
+        assert!(a.image.rgb == b.image.rgb, "frame {}", a.stats.frame);
+        assert!(cache(a).discards.occlusion > 0 || a.stats.frame == 1);
+    }
 }

@@ -258,7 +258,7 @@ fn arriving_shadows_and_a_still_tail_keep_the_error_of_rendering_afresh() {
         p.sampling.spp = 256;
         p
     });
-    let names = ["cached", "no key light", "adaptive"];
+    let names = ["cached", "the paper's tests", "adaptive"];
     let mut se = [[0.0f64; ARRIVAL_LAST as usize]; 3];
     for seed in [0, 1] {
         let runs = [
@@ -266,6 +266,7 @@ fn arriving_shadows_and_a_still_tail_keep_the_error_of_rendering_afresh() {
             {
                 let mut p = arrival_params(Mode::Cached, seed);
                 p.cache.key_light = false;
+                p.cache.occlusion_test = fresco::cache::OcclusionTest::Ratio;
                 p
             },
             arrival_params(Mode::Adaptive, seed),
@@ -296,9 +297,12 @@ fn arriving_shadows_and_a_still_tail_keep_the_error_of_rendering_afresh() {
             still(v)
         );
     }
-    // measured at 96x54, seeds 0 and 1 pooled: frames 2-9 cached 5326,
-    // key light off 5956, adaptive 6454; frames 10-12 cached 2453, adaptive
-    // 2778. Before this test existed, B_t read occluders inside the BRDF cone
+    // measured at 96x54, seeds 0 and 1 pooled: frames 2-9 cached 5192,
+    // the paper's tests alone (occlusion ratio, no key-light or lamp probe)
+    // 5884, adaptive 6454; frames 10-12 cached 2365, adaptive 2778 (with the
+    // ratio test and the key-light probe, before the visibility probe:
+    // 5326 and 2453; the ratio test without the key-light probe: 5956).
+    // Before this test existed, B_t read occluders inside the BRDF cone
     // only and there was no probe (seed 0: mean RMSE 0.325 against
     // adaptive's 0.286, 1.29x the squared error), and a still frame held the
     // previous frame's statistics whatever its cache could give back (frames
@@ -317,7 +321,7 @@ fn arriving_shadows_and_a_still_tail_keep_the_error_of_rendering_afresh() {
     );
     assert!(
         moving(1) >= 1.05 * moving(0),
-        "the key light probe must matter: off {} vs on {}",
+        "the probes must matter: the paper's tests alone {} vs cached {}",
         moving(1),
         moving(0)
     );

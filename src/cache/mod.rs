@@ -1,5 +1,5 @@
 //! The object-space radiance cache across frames (paper sections 5.2-5.3 and
-//! Algorithm 1): every prim owns a slot array of compact entries (96 bytes,
+//! Algorithm 1): every prim owns a slot array of compact entries (64 bytes,
 //! see [`ENTRY_BYTES`]) holding radiance points in the prim's object space,
 //! so that a moving object carries its points with it. Each frame,
 //! [`Cache::reproject`] moves every entry with its object's current
@@ -7,7 +7,9 @@
 //! in order, the tests of section 5.2-5.3: on screen, z-buffer (the pixel it
 //! lands on shows the same group), spatial patch r_x, angular cone r_theta
 //! (skipped for view-independent points), lifespan dt = 2 pi eps_t / B_t and
-//! occlusion ratio within 0.125 of the pixel's. The first failing test is the
+//! occlusion ratio within 0.125 of the pixel's (the test `render::sparse`
+//! replaces by the entries' visibility probes where prims moved under a
+//! still camera, [`OcclusionTest`]). The first failing test is the
 //! discard's reason ([`DiscardReason`], with the paper's Figure 8 colours).
 //! Failed entries and entries merged away are freed in one batch per frame;
 //! [`Cache::insert`] reuses freed slots first and grows a full object cache
@@ -117,7 +119,11 @@ pub enum DiscardReason {
     /// Older than its lifespan 2 pi eps_t / B_t.
     #[serde(rename = "b_t")]
     Bt,
-    /// Occlusion ratio differs from the pixel's by more than the threshold.
+    /// The occlusion test failed: a direction of the entry's visibility
+    /// probe changed (`OcclusionTest::Probe`, where prims moved), or its
+    /// occlusion ratio differs from the pixel's by more than the threshold
+    /// (the paper's test, `OcclusionTest::Ratio`, and wherever the probe
+    /// does not run).
     #[serde(rename = "occlusion")]
     Occlusion,
     /// Something now blocks the key light, or the entry sees the
@@ -226,7 +232,10 @@ pub struct CacheSettings {
     pub q_theta: f64,
     /// Quality threshold of the lifespan.
     pub q_t: f64,
-    /// Largest accepted |occlusion ratio - pixel's ratio|.
+    /// How the reused entries' occlusion is tested where occluders moved.
+    pub occlusion_test: OcclusionTest,
+    /// Largest accepted |occlusion ratio - pixel's ratio|
+    /// ([`OcclusionTest::Ratio`]).
     pub occlusion_threshold: f64,
     /// The B_t (lifespan) test; `false` is the ghosting comparison (Figure 10).
     pub temporal: bool,
@@ -240,6 +249,22 @@ pub struct CacheSettings {
     pub budget_bytes: usize,
 }
 
+/// The occlusion test of the reused entries (section 5.2's last test).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum OcclusionTest {
+    /// Beyond the paper: each entry's visibility probe (a few fixed
+    /// directions of its light and its BSDF, traced when it was stored) is
+    /// traced again from it where prims moved; any direction that changed
+    /// drops it. Measured on the same directions, it does not mistake the
+    /// Monte Carlo noise of two estimates for a moving occluder.
+    Probe,
+    /// The paper's: the entry's occlusion ratio against the one the frame's
+    /// initial points measure around its pixel, within
+    /// [`CacheSettings::occlusion_threshold`].
+    Ratio,
+}
+
 /// Default cache budget (`--cache-mb`): 4 M entries, about 45 frames' worth
 /// of every pixel at 1920x1080, far above what thinning to the frame's
 /// density keeps.
@@ -251,6 +276,7 @@ impl Default for CacheSettings {
             q_x: Q_EPS_X,
             q_theta: Q_EPS_THETA,
             q_t: Q_EPS_T,
+            occlusion_test: OcclusionTest::Probe,
             occlusion_threshold: OCCLUSION_RATIO_THRESHOLD,
             temporal: true,
             key_light: true,

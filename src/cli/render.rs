@@ -11,7 +11,7 @@ use super::fail;
 use super::frames::frame_path;
 use super::outputs::{preview_path, stats_path, summary_path};
 use super::writer::{with_writer, FrameFiles};
-use crate::cache::CacheSettings;
+use crate::cache::{CacheSettings, OcclusionTest};
 use crate::integrate::point::PointSettings;
 use crate::output::write_text;
 use crate::reconstruct::FilterSettings;
@@ -114,6 +114,12 @@ pub struct RenderArgs {
     /// light they saw or of the environment's lamps.
     #[arg(long)]
     pub no_key_light: bool,
+    /// `cached`: how reused entries are tested for occluders that moved:
+    /// `probe` (beyond the paper) traces each entry's few fixed probe
+    /// directions again; `ratio` is the paper's occlusion-ratio test
+    /// against the frame's initial points.
+    #[arg(long, value_enum, default_value_t = OcclusionTest::Probe)]
+    pub occlusion_test: OcclusionTest,
     /// `cached`: the most memory the cache's entries may take (MiB); past
     /// it the oldest entries are evicted first.
     #[arg(long, default_value_t = crate::cache::DEFAULT_BUDGET_MB as u64, value_parser = clap::value_parser!(u64).range(1..=1 << 20))]
@@ -248,6 +254,7 @@ pub fn run(args: RenderArgs) -> ExitCode {
         cache: CacheSettings {
             temporal: !args.no_temporal,
             key_light: !args.no_key_light,
+            occlusion_test: args.occlusion_test,
             budget_bytes: (args.cache_mb as usize) << 20,
             ..CacheSettings::default()
         },

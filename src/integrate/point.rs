@@ -77,8 +77,8 @@ pub struct RadiancePoint {
     /// Bit k: lamp k of [`PointContext::lamps`] was visible from the point
     /// (above its horizon and unblocked) when it was shaded.
     pub lamps_seen: u8,
-    /// Bit k: probe direction k was unblocked when the point was stored (0
-    /// until the cache stores it).
+    /// Bit k: direction k of the point's [`visibility_probe`] was unblocked
+    /// when the cache stored it (0 before, or where no probe is kept).
     pub visibility: u16,
     /// The pixel whose probe directions `visibility` holds: where the point
     /// was shaded.
@@ -186,6 +186,65 @@ pub fn lamps_seen(
         }
     }
     seen
+}
+
+/// Directions of the visibility probe drawn from the environment's
+/// importance ([`visibility_probe`]).
+pub const PROBE_LIGHT_DIRECTIONS: u32 = 4;
+/// Directions of the visibility probe drawn from the BSDF.
+pub const PROBE_BSDF_DIRECTIONS: u32 = 4;
+/// The probe's sampler seed: its directions depend on the pixel alone, so
+/// that the same pixel probes the same directions in every frame.
+const PROBE_SEED: u32 = 0x5eed_0b5e;
+
+/// Which of a small fixed set of directions are unblocked from `s` seen
+/// from `wo`: bit k of the first [`PROBE_LIGHT_DIRECTIONS`] for samples of
+/// the environment, then of the BSDF's (a direction below the geometric
+/// horizon counts as blocked). The directions come from a sampler seeded
+/// by `pixel` alone, stratified as a point's own samples are, so the probe
+/// of the same surface point in an unchanged scene gives the same bits in
+/// every frame, and a change of bits is an occluder that moved across one
+/// of the directions that carry the point's light (the cache's occlusion
+/// test, `render::sparse`).
+pub fn visibility_probe(
+    world: &World,
+    s: &Surface,
+    wo: Vec3,
+    pixel: u32,
+    rays: &mut RayCounts,
+) -> u16 {
+    const N: usize = (PROBE_LIGHT_DIRECTIONS + PROBE_BSDF_DIRECTIONS) as usize;
+    let sampler = Sampler::new(PROBE_SEED, 0, pixel);
+    let frame = shading_frame(s, wo);
+    let viewed = world.bsdfs[s.material].at_view(frame.to_local(wo));
+    let mut probes = [Ray::new(Vec3::ZERO, Vec3::Z); N];
+    let mut bit = [0u32; N];
+    let mut count = 0;
+    for k in 0..N as u32 {
+        let dir = match k.checked_sub(PROBE_LIGHT_DIRECTIONS) {
+            None => world
+                .env
+                .sample(sampler.get_2d(k, PAIR_LIGHT))
+                .map(|e| e.wi),
+            Some(j) => viewed
+                .sample(sampler.get_2d(j, PAIR_BSDF))
+                .map(|b| frame.to_world(b.wi)),
+        };
+        if let Some(d) = dir.filter(|d| d.dot(s.ng) > 0.0) {
+            (probes[count], bit[count]) = (s.spawn(d, f32::INFINITY), k);
+            count += 1;
+        }
+    }
+    let mut blocked = [false; N];
+    world
+        .tracer()
+        .occluded(&probes[..count], &mut blocked[..count]);
+    rays.shadow += count as u64;
+    bit[..count]
+        .iter()
+        .zip(&blocked)
+        .filter(|(_, &b)| !b)
+        .fold(0u16, |seen, (&k, _)| seen | 1 << k)
 }
 
 /// Geometry of the pixel the point is shaded for, from the G-buffer.

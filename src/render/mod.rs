@@ -30,7 +30,7 @@ use crate::scene::{ChangeSet, ChangeTracker, Scene};
 use crate::shading::tiles::map_pixels;
 use crate::shading::{RayCounts, World, WorldError};
 use crate::trace::Ray;
-use sparse::{render_sparse, CacheStep, Reuse, Seeds, SparseFrame};
+use sparse::{render_sparse, CacheStep, OcclusionCheck, Reuse, Seeds, SparseFrame};
 
 /// Anything that stops a render.
 #[derive(Debug, thiserror::Error)]
@@ -350,6 +350,7 @@ impl<'s> Renderer<'s> {
             settings,
             time,
             scene_changed: changes.initial || !changes.is_empty(),
+            occlusion: OcclusionCheck::decide(settings.occlusion_test, changes),
         });
         // `cached` is stateful anyway: its held frames keep the environment
         // jitter (and so the G-buffer) of the last change; `adaptive` stays

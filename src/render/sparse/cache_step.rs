@@ -8,22 +8,55 @@ use super::statistics::Upsampler;
 use glam::Vec3;
 
 use crate::cache::{
-    Cache, CacheSettings, DiscardReason, EntryRef, Observed, PixelOcclusion, Reprojection,
+    Cache, CacheSettings, DiscardReason, EntryRef, Observed, OcclusionTest, PixelOcclusion,
+    Reprojection,
 };
 use crate::camera::Camera;
-use crate::integrate::point::{lamps_seen, RadiancePoint};
+use crate::frequency::validity::lifespan;
+use crate::integrate::point::{lamps_seen, visibility_probe, RadiancePoint};
 use crate::render::stats::CacheFrameStats;
 use crate::sampling::thin_to_density;
-use crate::shading::{GBuffer, RayCounts, World};
+use crate::scene::ChangeSet;
+use crate::shading::{GBuffer, RayCounts, ShadingPoint, World};
 
 /// The cache's part of a frame: the cache, its validity settings, the
-/// time (seconds) and whether anything (camera included) changed since the
-/// previous frame.
+/// time (seconds), whether anything (camera included) changed since the
+/// previous frame, and how the reused entries' occlusion is tested.
 pub struct CacheStep<'c> {
     pub cache: &'c mut Cache,
     pub settings: CacheSettings,
     pub time: f64,
     pub scene_changed: bool,
+    pub occlusion: OcclusionCheck,
+}
+
+/// How a frame tests the reused entries' occlusion, decided once from the
+/// change set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct OcclusionCheck {
+    /// Each entry's visibility probe is traced again
+    /// (`OcclusionTest::Probe`): prims moved under a dome that stayed (the
+    /// probe's light directions turn with the dome, so bits stored under
+    /// another rotation are of other directions).
+    pub probe: bool,
+    /// The paper's occlusion-ratio test against the frame's initial points:
+    /// wherever the probe does not run, and where the camera moved too (an
+    /// entry then lands on a pixel that shows a nearby point of its
+    /// surface, and the ratio test drops entries that sit elsewhere in a
+    /// penumbra than the pixel they land on, which no occluder's motion
+    /// tells).
+    pub ratio: bool,
+}
+
+impl OcclusionCheck {
+    pub fn decide(test: OcclusionTest, changes: &ChangeSet) -> OcclusionCheck {
+        let prims_moved = !changes.transforms.is_empty() || !changes.points.is_empty();
+        let probe = test == OcclusionTest::Probe && prims_moved && !changes.dome;
+        OcclusionCheck {
+            probe,
+            ratio: !probe || changes.camera,
+        }
+    }
 }
 
 /// What stage 3 gives: the valid entries as points on the pixels they land
@@ -37,10 +70,10 @@ pub(super) struct Reprojected {
     pub angular_tests_skipped: usize,
 }
 
-/// Reprojects and validates the cache; the occlusion-ratio test compares
-/// with the ratio the `initial` points measure around each pixel. Where
-/// something changed since the previous frame, partial entries fail and the
-/// valid entries' key lights are probed ([`probe_key_lights`]).
+/// Reprojects and validates the cache; the occlusion-ratio test, where the
+/// frame uses it, compares with the ratio the `initial` points measure
+/// around each pixel. Where something changed since the previous frame,
+/// partial entries fail and the valid entries are probed ([`probe`]).
 pub(super) fn reproject(
     step: &mut CacheStep,
     world: &World,
@@ -57,7 +90,7 @@ pub(super) fn reproject(
         .expect("a frame is set before rendering");
     let pixel_occlusion = OcclusionAround {
         gbuffer: gb,
-        upsampler: (!initial.is_empty())
+        upsampler: (step.occlusion.ratio && !initial.is_empty())
             .then(|| Upsampler::new(gb, initial.to_vec(), 2 * stride, stride)),
     };
     let seen = Observed {
@@ -68,8 +101,12 @@ pub(super) fn reproject(
     let mut rep = step
         .cache
         .reproject(frame, camera, &seen, step.time, &step.settings);
-    if step.scene_changed && step.settings.key_light {
-        probe_key_lights(step.cache, world, gb, lamps, &mut rep, rays);
+    let visibility = step.occlusion.probe;
+    if step.scene_changed && (step.settings.key_light || visibility) {
+        let key_lights = step.settings.key_light.then_some(lamps);
+        probe(
+            step.cache, world, gb, key_lights, visibility, &mut rep, rays,
+        );
     }
     Reprojected {
         entries: rep.entries,
@@ -99,31 +136,41 @@ impl PixelOcclusion for OcclusionAround<'_> {
     }
 }
 
-/// Drops the valid entries whose key light something now blocks (beyond
-/// the paper, [`crate::frequency::temporal::key_light`]): one shadow ray
-/// per entry that has a key light, from the surface its pixel shows; and
-/// those that see the environment's lamps (`lamps`) otherwise than when
-/// they were shaded ([`lamps_seen`]: a thin occluder that arrived in front
-/// of a lamp, or left it, which the entry's own statistics cannot know),
-/// one shadow ray per lamp above the surface's horizon. The rays are
-/// counted in `rays`; the entries are evicted and their discards recorded
-/// with the others.
-fn probe_key_lights(
+/// Drops the valid entries whose probes changed: with `visibility`, those
+/// whose visibility probe ([`entry_visibility`]) gives other bits than
+/// when they were stored (an occluder moved across the directions their
+/// light comes from); with `key_lights` (the lamps), beyond the paper,
+/// those whose key light something now blocks
+/// ([`crate::frequency::temporal::key_light`]: one shadow ray per entry
+/// that has one, from the surface its pixel shows) and those that see the
+/// environment's lamps otherwise than when they were shaded
+/// ([`lamps_seen`]: a thin occluder that arrived in front of a lamp, or
+/// left it, which the entry's own statistics cannot know), one shadow ray
+/// per lamp above the surface's horizon. The rays are counted in `rays`;
+/// the entries are evicted and their discards recorded with the others.
+fn probe(
     cache: &mut Cache,
     world: &World,
     gb: &GBuffer,
-    lamps: &[Vec3],
+    key_lights: Option<&[Vec3]>,
+    visibility: bool,
     rep: &mut Reprojection,
     rays: &mut RayCounts,
 ) {
-    // whether to drop each entry, and the rays its probes traced
-    let probed: Vec<(bool, RayCounts)> = rep
+    // why to drop each entry, and the rays its probes traced
+    let probed: Vec<(Option<DiscardReason>, RayCounts)> = rep
         .points
         .par_iter()
         .map(|p| {
             let mut traced = RayCounts::default();
             let Some(sp) = gb.pixels[p.pixel as usize].shading else {
-                return (false, traced);
+                return (None, traced);
+            };
+            if visibility && entry_visibility(world, p, &sp, &mut traced) != p.visibility {
+                return (Some(DiscardReason::Occlusion), traced);
+            }
+            let Some(lamps) = key_lights else {
+                return (None, traced);
             };
             let s = &sp.surface;
             let key_blocked = p.key_light != Vec3::ZERO && p.key_light.dot(s.ng) > 0.0 && {
@@ -132,7 +179,8 @@ fn probe_key_lights(
             };
             let lamps_changed =
                 !lamps.is_empty() && lamps_seen(world, s, lamps, &mut traced) != p.lamps_seen;
-            (key_blocked || lamps_changed, traced)
+            let drop = key_blocked || lamps_changed;
+            (drop.then_some(DiscardReason::KeyLight), traced)
         })
         .collect();
     for (_, traced) in &probed {
@@ -141,10 +189,10 @@ fn probe_key_lights(
     let mut evict = Vec::new();
     let (mut points, mut entries) = (Vec::new(), Vec::new());
     for ((p, e), (drop, _)) in rep.points.iter().zip(&rep.entries).zip(&probed) {
-        if *drop {
+        if let Some(reason) = *drop {
             evict.push(*e);
-            rep.discards.add(DiscardReason::KeyLight);
-            rep.discard_map.push((p.pixel, DiscardReason::KeyLight));
+            rep.discards.add(reason);
+            rep.discard_map.push((p.pixel, reason));
         } else {
             points.push(*p);
             entries.push(*e);
@@ -156,6 +204,25 @@ fn probe_key_lights(
     cache.evict(&evict);
     rep.discard_map.sort_unstable();
     (rep.points, rep.entries) = (points, entries);
+}
+
+/// The visibility probe of point `p` ([`visibility_probe`]) from where it
+/// sits on the surface `sp` shows, seen from the view it was shaded for,
+/// along the directions of the pixel it was shaded on: the same rays when
+/// it is stored and in a later frame, as long as its object and the camera
+/// ray it was shaded for stay.
+fn entry_visibility(
+    world: &World,
+    p: &RadiancePoint,
+    sp: &ShadingPoint,
+    rays: &mut RayCounts,
+) -> u16 {
+    let s = crate::shading::Surface {
+        p: p.p,
+        ns: p.n,
+        ..sp.surface
+    };
+    visibility_probe(world, &s, p.wo, p.probe_pixel, rays)
 }
 
 /// Reused points are thinned to this many times the frame's density.
@@ -230,24 +297,53 @@ pub(super) fn thin(
     }
 }
 
-/// Stores `points` (the frame's newly shaded ones worth keeping), keeps
-/// the cache within its byte budget and fills in the cache's stats;
-/// `reused` and `shaded`: how many points the frame reused and shaded.
-/// Returns how many were stored.
+/// Stores `points` (the frame's newly shaded ones worth keeping), with
+/// their visibility probes where later frames may test them (`animated`:
+/// the shot moves), keeps the cache within its byte budget and fills in
+/// the cache's stats; `reused` and `shaded`: how many points the frame
+/// reused and shaded. Returns how many were stored.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn update(
     step: &mut CacheStep,
     world: &World,
+    gb: &GBuffer,
+    animated: bool,
     points: &[RadiancePoint],
     reused: usize,
     shaded: usize,
     unchanged: bool,
     stats: &mut CacheFrameStats,
+    rays: &mut RayCounts,
 ) -> usize {
     let frame = world
         .frame
         .as_ref()
         .expect("a frame is set before rendering");
-    let stored = step.cache.insert(points, frame, step.time);
+    let probed: Vec<(RadiancePoint, RayCounts)>;
+    let points = if animated && step.settings.occlusion_test == OcclusionTest::Probe {
+        // an entry whose lifespan ends before the next time code fails the
+        // lifespan test, which comes first, and is never probed
+        let frame_seconds = world.scene.stage.seconds_per_code();
+        let outlives_frame = |p: &RadiancePoint| {
+            !step.settings.temporal || lifespan(p.b_t as f64, step.settings.q_t) > frame_seconds
+        };
+        probed = points
+            .par_iter()
+            .map(|p| {
+                let mut traced = RayCounts::default();
+                let visibility = match gb.pixels[p.pixel as usize].shading {
+                    Some(sp) if outlives_frame(p) => entry_visibility(world, p, &sp, &mut traced),
+                    _ => 0,
+                };
+                (RadiancePoint { visibility, ..*p }, traced)
+            })
+            .collect();
+        probed.iter().for_each(|(_, traced)| rays.add(traced));
+        probed.iter().map(|(p, _)| *p).collect::<Vec<_>>()
+    } else {
+        points.to_vec()
+    };
+    let stored = step.cache.insert(&points, frame, step.time);
     stats.evicted_budget = step.cache.enforce_budget(step.settings.budget_bytes);
     let c = step.cache.stats();
     stats.reuse_ratio = reused as f64 / (reused + shaded).max(1) as f64;

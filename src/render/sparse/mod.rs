@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 
-pub use cache_step::CacheStep;
+pub use cache_step::{CacheStep, OcclusionCheck};
 
 use super::params::RenderParams;
 use super::stats::{SkipStats, SparseStats, StageReport};
@@ -512,15 +512,18 @@ pub fn render_sparse(
         };
         let storing: Vec<RadiancePoint> = points.iter().filter(stored).copied().collect();
         cache_stats.initial_not_stored = points.len() - storing.len();
-        clock.run("cache_update", &mut ledger, |_| {
+        clock.run("cache_update", &mut ledger, |ledger| {
             cache_step::update(
                 step,
                 world,
+                gb,
+                ctx.animated,
                 &storing,
                 reused.len(),
                 points.len(),
                 held.is_some(),
                 &mut cache_stats,
+                &mut ledger.rays,
             )
         });
         ledger.stats.cache = Some(cache_stats);
