@@ -225,6 +225,35 @@ fn entry_visibility(
     visibility_probe(world, &s, p.wo, p.probe_pixel, rays)
 }
 
+/// `points` with their visibility probes ([`entry_visibility`]), the rays
+/// added to `rays`. A point whose lifespan ends before the next time code
+/// gets none: the lifespan test comes first and drops it.
+fn with_visibility(
+    world: &World,
+    gb: &GBuffer,
+    points: &[RadiancePoint],
+    settings: &CacheSettings,
+    rays: &mut RayCounts,
+) -> Vec<RadiancePoint> {
+    let frame_seconds = world.scene.stage.seconds_per_code();
+    let outlives_frame = |p: &RadiancePoint| {
+        !settings.temporal || lifespan(p.b_t as f64, settings.q_t) > frame_seconds
+    };
+    let probed: Vec<(RadiancePoint, RayCounts)> = points
+        .par_iter()
+        .map(|p| {
+            let mut traced = RayCounts::default();
+            let visibility = match gb.pixels[p.pixel as usize].shading {
+                Some(sp) if outlives_frame(p) => entry_visibility(world, p, &sp, &mut traced),
+                _ => 0,
+            };
+            (RadiancePoint { visibility, ..*p }, traced)
+        })
+        .collect();
+    probed.iter().for_each(|(_, traced)| rays.add(traced));
+    probed.into_iter().map(|(p, _)| p).collect()
+}
+
 /// Reused points are thinned to this many times the frame's density.
 pub const KEEP_FACTOR: f32 = 2.0;
 
@@ -319,31 +348,14 @@ pub(super) fn update(
         .frame
         .as_ref()
         .expect("a frame is set before rendering");
-    let probed: Vec<(RadiancePoint, RayCounts)>;
+    let probed;
     let points = if animated && step.settings.occlusion_test == OcclusionTest::Probe {
-        // an entry whose lifespan ends before the next time code fails the
-        // lifespan test, which comes first, and is never probed
-        let frame_seconds = world.scene.stage.seconds_per_code();
-        let outlives_frame = |p: &RadiancePoint| {
-            !step.settings.temporal || lifespan(p.b_t as f64, step.settings.q_t) > frame_seconds
-        };
-        probed = points
-            .par_iter()
-            .map(|p| {
-                let mut traced = RayCounts::default();
-                let visibility = match gb.pixels[p.pixel as usize].shading {
-                    Some(sp) if outlives_frame(p) => entry_visibility(world, p, &sp, &mut traced),
-                    _ => 0,
-                };
-                (RadiancePoint { visibility, ..*p }, traced)
-            })
-            .collect();
-        probed.iter().for_each(|(_, traced)| rays.add(traced));
-        probed.iter().map(|(p, _)| *p).collect::<Vec<_>>()
+        probed = with_visibility(world, gb, points, &step.settings, rays);
+        &probed[..]
     } else {
-        points.to_vec()
+        points
     };
-    let stored = step.cache.insert(&points, frame, step.time);
+    let stored = step.cache.insert(points, frame, step.time);
     stats.evicted_budget = step.cache.enforce_budget(step.settings.budget_bytes);
     let c = step.cache.stats();
     stats.reuse_ratio = reused as f64 / (reused + shaded).max(1) as f64;
