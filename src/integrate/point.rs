@@ -23,6 +23,7 @@ use crate::frequency::{
     occluded_bandwidths, ChainInputs, ChainParams, ConeFrame, OccluderHit, VisibilityStats,
 };
 use crate::material::cone::{brdf_cone, BrdfCone};
+use crate::material::ViewedBsdf;
 use crate::math::sampler::Sampler;
 use crate::shading::dimension::{AREA_JITTER, PAIR_BSDF, PAIR_LIGHT};
 use crate::shading::{gbuffer, shading_frame, GPixel, RayCounts, ShadingPoint, Surface, World};
@@ -213,25 +214,27 @@ pub fn visibility_probe(
     pixel: u32,
     rays: &mut RayCounts,
 ) -> u16 {
-    const N: usize = (PROBE_LIGHT_DIRECTIONS + PROBE_BSDF_DIRECTIONS) as usize;
+    const L: usize = PROBE_LIGHT_DIRECTIONS as usize;
+    const B: usize = PROBE_BSDF_DIRECTIONS as usize;
+    const N: usize = L + B;
     let sampler = Sampler::new(PROBE_SEED, 0, pixel);
     let frame = shading_frame(s, wo);
     let viewed = world.bsdfs[s.material].at_view(frame.to_local(wo));
+    // each set drawn in one call, bit for bit the draws one by one
+    let (mut u_light, mut u_bsdf) = ([Vec2::ZERO; L], [Vec2::ZERO; B]);
+    sampler.dimension_2d(PAIR_LIGHT).get_many(0, &mut u_light);
+    sampler.dimension_2d(PAIR_BSDF).get_many(0, &mut u_bsdf);
+    let (mut light, mut bsdf) = ([None; L], [None; B]);
+    world.env.sample_many(&u_light, &mut light);
+    ViewedBsdf::sample_many(&[viewed; B], &u_bsdf, &mut bsdf);
+    let directions = (light.iter().map(|e| e.map(|e| e.wi)))
+        .chain(bsdf.iter().map(|b| b.map(|b| frame.to_world(b.wi))));
     let mut probes = [Ray::new(Vec3::ZERO, Vec3::Z); N];
     let mut bit = [0u32; N];
     let mut count = 0;
-    for k in 0..N as u32 {
-        let dir = match k.checked_sub(PROBE_LIGHT_DIRECTIONS) {
-            None => world
-                .env
-                .sample(sampler.get_2d(k, PAIR_LIGHT))
-                .map(|e| e.wi),
-            Some(j) => viewed
-                .sample(sampler.get_2d(j, PAIR_BSDF))
-                .map(|b| frame.to_world(b.wi)),
-        };
+    for (k, dir) in directions.enumerate() {
         if let Some(d) = dir.filter(|d| d.dot(s.ng) > 0.0) {
-            (probes[count], bit[count]) = (s.spawn(d, f32::INFINITY), k);
+            (probes[count], bit[count]) = (s.spawn(d, f32::INFINITY), k as u32);
             count += 1;
         }
     }
