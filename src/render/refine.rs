@@ -165,10 +165,19 @@ pub fn refine(
         .collect();
     stats.seeds = scored.len();
     let mut all: Vec<RadiancePoint> = points.to_vec();
+    // pixels whose filter window holds a point the refinement added since
+    // they were last estimated: estimated again when the next round tests
+    // them, and the rest once at the end (a pixel no later point reaches
+    // gets the same estimate then as right after the point that reached it)
+    let mut stale = vec![false; n];
+    let mut grid = None;
     let mut frontier = neighbourhoods(gb, &mut scored, &refined);
     while !frontier.is_empty() && budget > 0 {
         stats.rounds += 1;
         frontier.truncate(budget);
+        if let Some(grid) = &grid {
+            reestimate(filter, &all, grid, &frontier, &mut stale, rec);
+        }
         let mut fresh = shade(&frontier);
         for p in &mut fresh {
             p.refined = true;
@@ -192,20 +201,13 @@ pub fn refine(
         all.extend_from_slice(&fresh);
         new_points.extend_from_slice(&fresh);
         // the new points change what the filter gives the pixels around them
-        let grid = PointGrid::new(w, h, &all);
-        let touched = within_reach(gb, &fresh, filter, &refined);
-        let updated: Vec<_> = touched
-            .par_iter()
-            .map(|&i| (i, estimate(filter, &all, &grid, i)))
-            .collect();
-        for (i, e) in updated {
-            if let Some(l) = e.radiance {
-                rec.radiance[i] = l;
-                rec.rgb[i] = e.rgb;
-            }
-            rec.predicted[i] = e.predicted;
-        }
+        mark_within_reach(gb, &fresh, filter, &refined, &mut stale);
+        grid = Some(PointGrid::new(w, h, &all));
         frontier = neighbourhoods(gb, &mut failing, &refined);
+    }
+    if let Some(grid) = &grid {
+        let left: Vec<usize> = (0..n).filter(|&i| stale[i] && !refined[i]).collect();
+        reestimate(filter, &all, grid, &left, &mut stale, rec);
     }
     stats.budget_exhausted = !frontier.is_empty() && budget == 0;
     stats
@@ -237,33 +239,58 @@ fn neighbourhoods(gb: &GBuffer, failing: &mut [(f32, usize)], refined: &[bool]) 
     out
 }
 
-/// Unrefined pixels whose filter window may hold one of `fresh`.
-fn within_reach(
+/// Marks in `stale` the unrefined pixels whose filter window may hold one
+/// of `fresh`.
+fn mark_within_reach(
     gb: &GBuffer,
     fresh: &[RadiancePoint],
     filter: &Filter,
     refined: &[bool],
-) -> Vec<usize> {
+    stale: &mut [bool],
+) {
     let (w, h) = (gb.width, gb.height);
     let reach = filter.f_max.ceil() as usize;
-    let mut mark = vec![false; w * h];
     for p in fresh {
         let (x, y) = (p.pixel as usize % w, p.pixel as usize / w);
         for yy in y.saturating_sub(reach)..(y + reach + 1).min(h) {
             for xx in x.saturating_sub(reach)..(x + reach + 1).min(w) {
                 let j = yy * w + xx;
-                if refined[j] || mark[j] || gb.pixels[j].shading.is_none() {
+                if refined[j] || stale[j] || gb.pixels[j].shading.is_none() {
                     continue;
                 }
                 // only pixels whose own radius reaches the point
                 let r = filter.radius_px[j].clamp(1.0, filter.f_max).ceil() as usize;
                 if xx.abs_diff(x) <= r && yy.abs_diff(y) <= r {
-                    mark[j] = true;
+                    stale[j] = true;
                 }
             }
         }
     }
-    (0..w * h).filter(|&j| mark[j]).collect()
+}
+
+/// Estimates again the stale ones of `pixels` from `all` (eq. 20 and its
+/// leave-one-out prediction), and clears their marks.
+fn reestimate(
+    filter: &Filter,
+    all: &[RadiancePoint],
+    grid: &PointGrid,
+    pixels: &[usize],
+    stale: &mut [bool],
+    rec: &mut Reconstruction,
+) {
+    let updated: Vec<_> = pixels
+        .par_iter()
+        .filter(|&&i| stale[i])
+        .map(|&i| (i, estimate(filter, all, grid, i)))
+        .collect();
+    for (i, e) in updated {
+        stale[i] = false;
+        if let Some(l) = e.radiance {
+            rec.radiance[i] = l;
+            rec.rgb[i] = e.rgb;
+        }
+        rec.predicted[i] = e.predicted;
+    }
 }
 
 #[cfg(test)]
