@@ -23,15 +23,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+from sequence_check import REPO, render
+
 MODES = ("adaptive", "cached")
-
-
-def render(binary, shot, mode, frames, res, out, extra):
-    cmd = [str(binary), "render", str(REPO / "fixtures" / "shots" / f"{shot}.usda"),
-           "--mode", mode, "--frames", frames, "--res", res,
-           "-o", str(out / "f.####.exr"), "--quiet", "--no-preview", *extra]
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
 
 
 def errors(binary, run, ref, checked):
