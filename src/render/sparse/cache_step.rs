@@ -367,3 +367,42 @@ pub(super) fn update(
     stats.unchanged_frame = unchanged;
     stored
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_probe_runs_where_prims_moved_under_a_still_dome() {
+        let check = |test, moved: bool, camera, dome| {
+            let changes = ChangeSet {
+                transforms: if moved { vec![3] } else { Vec::new() },
+                camera,
+                dome,
+                ..ChangeSet::default()
+            };
+            let c = OcclusionCheck::decide(test, &changes);
+            (c.probe, c.ratio)
+        };
+        let probe = OcclusionTest::Probe;
+        // (prims moved, camera moved, dome turned) -> (probe, ratio)
+        assert_eq!(check(probe, true, false, false), (true, false));
+        assert_eq!(check(probe, true, true, false), (true, true));
+        assert_eq!(check(probe, true, false, true), (false, true));
+        assert_eq!(check(probe, false, true, false), (false, true));
+        assert_eq!(check(probe, false, false, false), (false, true));
+        // deformed points count as moved
+        let deformed = ChangeSet {
+            points: vec![1],
+            ..ChangeSet::default()
+        };
+        assert!(OcclusionCheck::decide(probe, &deformed).probe);
+        // the paper's test everywhere when asked for
+        for (moved, camera, dome) in [(true, false, false), (false, true, true)] {
+            assert_eq!(
+                check(OcclusionTest::Ratio, moved, camera, dome),
+                (false, true)
+            );
+        }
+    }
+}
