@@ -170,23 +170,40 @@ pub const MAX_LAMPS: usize = 4;
 
 /// Bit k: `lamps[k]` is above the geometric horizon of `s` and nothing
 /// blocks it (one shadow ray each, counted in `rays`).
-pub fn lamps_seen(
+pub fn lamps_seen(world: &World, s: &Surface, lamps: &[Vec3], rays: &mut RayCounts) -> u8 {
+    let lamps = lamps.iter().take(MAX_LAMPS).map(|&d| Some(d));
+    unblocked(world, s, lamps, rays) as u8
+}
+
+/// Bit k: direction k of `directions` (at most 16; `None` for none) is
+/// above the geometric horizon of `s` and nothing blocks it. The shadow
+/// rays go to the tracer together and are counted in `rays`.
+fn unblocked(
     world: &World,
-    s: &crate::shading::Surface,
-    lamps: &[Vec3],
+    s: &Surface,
+    directions: impl Iterator<Item = Option<Vec3>>,
     rays: &mut RayCounts,
-) -> u8 {
-    let mut seen = 0u8;
-    for (k, &d) in lamps.iter().take(MAX_LAMPS).enumerate() {
-        if d.dot(s.ng) <= 0.0 {
-            continue;
-        }
-        rays.shadow += 1;
-        if !world.occluded(&s.spawn(d, f32::INFINITY)) {
-            seen |= 1 << k;
+) -> u16 {
+    const MOST: usize = 16;
+    let mut probes = [Ray::new(Vec3::ZERO, Vec3::Z); MOST];
+    let mut bit = [0u32; MOST];
+    let mut count = 0;
+    for (k, dir) in directions.take(MOST).enumerate() {
+        if let Some(d) = dir.filter(|d| d.dot(s.ng) > 0.0) {
+            (probes[count], bit[count]) = (s.spawn(d, f32::INFINITY), k as u32);
+            count += 1;
         }
     }
-    seen
+    let mut blocked = [false; MOST];
+    world
+        .tracer()
+        .occluded(&probes[..count], &mut blocked[..count]);
+    rays.shadow += count as u64;
+    bit[..count]
+        .iter()
+        .zip(&blocked)
+        .filter(|(_, &b)| !b)
+        .fold(0u16, |seen, (&k, _)| seen | 1 << k)
 }
 
 /// Directions of the visibility probe drawn from the environment's
@@ -194,6 +211,8 @@ pub fn lamps_seen(
 pub const PROBE_LIGHT_DIRECTIONS: u32 = 4;
 /// Directions of the visibility probe drawn from the BSDF.
 pub const PROBE_BSDF_DIRECTIONS: u32 = 4;
+// one bit each in `RadiancePoint::visibility`
+const _: () = assert!(PROBE_LIGHT_DIRECTIONS + PROBE_BSDF_DIRECTIONS <= 16);
 /// The probe's sampler seed: its directions depend on the pixel alone, so
 /// that the same pixel probes the same directions in every frame.
 const PROBE_SEED: u32 = 0x5eed_0b5e;
@@ -216,7 +235,6 @@ pub fn visibility_probe(
 ) -> u16 {
     const L: usize = PROBE_LIGHT_DIRECTIONS as usize;
     const B: usize = PROBE_BSDF_DIRECTIONS as usize;
-    const N: usize = L + B;
     let sampler = Sampler::new(PROBE_SEED, 0, pixel);
     let frame = shading_frame(s, wo);
     let viewed = world.bsdfs[s.material].at_view(frame.to_local(wo));
@@ -229,25 +247,7 @@ pub fn visibility_probe(
     ViewedBsdf::sample_many(&[viewed; B], &u_bsdf, &mut bsdf);
     let directions = (light.iter().map(|e| e.map(|e| e.wi)))
         .chain(bsdf.iter().map(|b| b.map(|b| frame.to_world(b.wi))));
-    let mut probes = [Ray::new(Vec3::ZERO, Vec3::Z); N];
-    let mut bit = [0u32; N];
-    let mut count = 0;
-    for (k, dir) in directions.enumerate() {
-        if let Some(d) = dir.filter(|d| d.dot(s.ng) > 0.0) {
-            (probes[count], bit[count]) = (s.spawn(d, f32::INFINITY), k as u32);
-            count += 1;
-        }
-    }
-    let mut blocked = [false; N];
-    world
-        .tracer()
-        .occluded(&probes[..count], &mut blocked[..count]);
-    rays.shadow += count as u64;
-    bit[..count]
-        .iter()
-        .zip(&blocked)
-        .filter(|(_, &b)| !b)
-        .fold(0u16, |seen, (&k, _)| seen | 1 << k)
+    unblocked(world, s, directions, rays)
 }
 
 /// Geometry of the pixel the point is shaded for, from the G-buffer.
