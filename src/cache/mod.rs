@@ -7,9 +7,10 @@
 //! in order, the tests of section 5.2-5.3: on screen, z-buffer (the pixel it
 //! lands on shows the same group), spatial patch r_x, angular cone r_theta
 //! (skipped for view-independent points), lifespan dt = 2 pi eps_t / B_t and
-//! occlusion ratio within 0.125 of the pixel's (the test `render::sparse`
-//! replaces by the entries' visibility probes where prims moved under a
-//! still camera, [`OcclusionTest`]). The first failing test is the
+//! occlusion ratio within 0.125 of the pixel's (where prims moved under a
+//! still dome, `render::sparse` tests the entries' visibility probes
+//! instead, and keeps the ratio test only where the camera moved too:
+//! [`OcclusionTest`]). The first failing test is the
 //! discard's reason ([`DiscardReason`], with the paper's Figure 8 colours).
 //! Failed entries and entries merged away are freed in one batch per frame;
 //! [`Cache::insert`] reuses freed slots first and grows a full object cache

@@ -239,7 +239,7 @@ fn with_visibility(
     let outlives_frame = |p: &RadiancePoint| {
         !settings.temporal || lifespan(p.b_t as f64, settings.q_t) > frame_seconds
     };
-    let probed: Vec<(RadiancePoint, RayCounts)> = points
+    let (probed, traced): (Vec<RadiancePoint>, Vec<RayCounts>) = points
         .par_iter()
         .map(|p| {
             let mut traced = RayCounts::default();
@@ -249,9 +249,9 @@ fn with_visibility(
             };
             (RadiancePoint { visibility, ..*p }, traced)
         })
-        .collect();
-    probed.iter().for_each(|(_, traced)| rays.add(traced));
-    probed.into_iter().map(|(p, _)| p).collect()
+        .unzip();
+    traced.iter().for_each(|t| rays.add(t));
+    probed
 }
 
 /// Reused points are thinned to this many times the frame's density.
