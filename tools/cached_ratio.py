@@ -19,25 +19,12 @@ tools/sequence_check.py does.
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 from pathlib import Path
 
-from sequence_check import REPO, render
+from sequence_check import REPO, errors, references, render
 
 MODES = ("adaptive", "cached")
-
-
-def errors(binary, run, ref, checked):
-    out = []
-    for f in checked:
-        text = subprocess.run([str(binary), "compare", "--json", str(run / f"f.{f:04d}.exr"),
-                               str(ref / f"f.{f:04d}.exr")],
-                              check=True, capture_output=True, text=True).stdout
-        out.append(json.loads(text))
-    mean = statistics.mean
-    return (mean(e["rmse"] for e in out), mean(e["display_rmse"] for e in out),
-            mean(e["rel_mse"] for e in out))
 
 
 def main():
@@ -53,11 +40,7 @@ def main():
     checked = [f for f in (4, 8, 12) if f <= a.frames]
     rows = []
     for shot in a.shots:
-        ref = a.out / "ref" / f"{shot}-{a.res}"
-        missing = [f for f in checked if not (ref / f"f.{f:04d}.exr").exists()]
-        if missing:
-            render(a.bin, shot, "mis", ",".join(map(str, missing)), a.res, ref,
-                   ["--spp", "1024", "--seed", "11"])
+        ref = references(a.bin, a.out, shot, a.res, checked)
         seconds = {m: [] for m in MODES}
         rays, errs = {}, {}
         for k in range(a.runs):

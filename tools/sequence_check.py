@@ -30,6 +30,31 @@ def render(binary, shot, mode, frames, res, out, extra):
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
 
 
+def references(binary, out, shot, res, checked):
+    """The folder of the 1024-spp `mis` references (seed 11) of frames
+    `checked`, rendering the ones it does not hold yet."""
+    ref = out / "ref" / f"{shot}-{res}"
+    missing = [f for f in checked if not (ref / f"f.{f:04d}.exr").exists()]
+    if missing:
+        render(binary, shot, "mis", ",".join(map(str, missing)), res, ref,
+               ["--spp", "1024", "--seed", "11"])
+    return ref
+
+
+def errors(binary, run, ref, checked):
+    """Mean linear RMSE, display RMSE and relative MSE of frames `checked`
+    of `run` against `ref` (`fresco compare`)."""
+    out = []
+    for f in checked:
+        text = subprocess.run([str(binary), "compare", "--json", str(run / f"f.{f:04d}.exr"),
+                               str(ref / f"f.{f:04d}.exr")],
+                              check=True, capture_output=True, text=True).stdout
+        out.append(json.loads(text))
+    mean = statistics.mean
+    return (mean(e["rmse"] for e in out), mean(e["display_rmse"] for e in out),
+            mean(e["rel_mse"] for e in out))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("out", type=Path)
@@ -41,11 +66,7 @@ def main():
     ap.add_argument("--tag", default="run")
     a, extra = ap.parse_known_args()
     checked = [f for f in (4, 8, 12) if f <= a.frames]
-    ref = a.out / "ref" / f"{a.shot}-{a.res}"
-    missing = [f for f in checked if not (ref / f"f.{f:04d}.exr").exists()]
-    if missing:
-        render(a.bin, a.shot, "mis", ",".join(map(str, missing)), a.res, ref,
-               ["--spp", "1024", "--seed", "11"])
+    ref = references(a.bin, a.out, a.shot, a.res, checked)
     run = a.out / f"{a.tag}-{a.shot}-{a.mode}-{a.res}"
     render(a.bin, a.shot, a.mode, f"1-{a.frames}", a.res, run, extra)
     stats = [json.loads((run / f"f.{f:04d}.json").read_text()) for f in range(2, a.frames + 1)]
@@ -62,18 +83,10 @@ def main():
         print(f"  {name:15s} {sum(r['seconds'] for r in runs) / len(stats):.4f} s"
               f"  {sum(r['rays'] for r in runs) / len(stats) / 1e3:7.0f} k rays"
               f"  count {sum(r['count'] for r in runs) / len(stats):8.0f}")
-    errors = []
-    for f in checked:
-        out = subprocess.run([str(a.bin), "compare", "--json", str(run / f"f.{f:04d}.exr"),
-                              str(ref / f"f.{f:04d}.exr")],
-                             check=True, capture_output=True, text=True).stdout
-        errors.append(json.loads(out))
-    if errors:
-        print(f"  errors over frames {checked}: "
-              f"linear RMSE {mean(e['rmse'] for e in errors):.5f}, "
-              f"display RMSE {mean(e['display_rmse'] for e in errors):.5f}, "
-              f"relative MSE {mean(e['rel_mse'] for e in errors):.5f}")
-
+    if checked:
+        linear, display, relative = errors(a.bin, run, ref, checked)
+        print(f"  errors over frames {checked}: linear RMSE {linear:.5f}, "
+              f"display RMSE {display:.5f}, relative MSE {relative:.5f}")
 
 if __name__ == "__main__":
     sys.exit(main())
