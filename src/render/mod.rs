@@ -357,9 +357,10 @@ impl<'s> Renderer<'s> {
         // a function of the frame alone
         let env_frame = if cached { self.epoch } else { frame };
         // under a camera and environment that never change, `cached` seeds
-        // its environment pixels by the stage's first frame, so that one no
-        // changed prim reaches is the same in every frame (and is kept)
-        let sky_frame = match self.still_view {
+        // the surfaces stage's jitter by the stage's first frame, so that a
+        // pixel no changed prim reaches is the same in every frame (and is
+        // kept)
+        let view_frame = match self.still_view {
             Some(first) if cached => first,
             _ => env_frame,
         };
@@ -370,7 +371,7 @@ impl<'s> Renderer<'s> {
             &ctx,
             Seeds {
                 env_frame: env_frame as u32,
-                sky_frame: sky_frame as u32,
+                view_frame: view_frame as u32,
             },
             reuse,
             step,

@@ -309,16 +309,17 @@ impl StageClock {
 /// The frames that seed a sparse frame's rays that are not its points'.
 #[derive(Clone, Copy)]
 pub struct Seeds {
-    /// Boundary sub-samples, texture rays and boundary points: the frame,
-    /// or in `cached` the last frame whose scene or camera changed, so that
-    /// a held frame's silhouettes do not flicker (and an unchanged frame can
-    /// be reused whole, [`Reuse::Frame`]).
+    /// The boundary pixels' points: the frame, or in `cached` the last
+    /// frame whose scene or camera changed, so that a held frame's
+    /// silhouettes do not flicker (and an unchanged frame can be reused
+    /// whole, [`Reuse::Frame`]).
     pub env_frame: u32,
-    /// Environment pixels: `env_frame`, or in `cached` under a camera and
-    /// dome that never change the stage's first frame, so that an
-    /// environment pixel nothing reaches is the same in every frame (and a
-    /// frame keeps it, [`Reuse::Environment`]).
-    pub sky_frame: u32,
+    /// What the surfaces stage jitters (environment pixels, texture rays,
+    /// boundary sub-samples): `env_frame`, or in `cached` under a camera
+    /// and dome that never change the stage's first frame, so that a pixel
+    /// no changed prim reaches traces the same rays in every frame (and a
+    /// frame keeps them, [`Reuse::Environment`]).
+    pub view_frame: u32,
 }
 
 /// Renders one sparse frame (with the cache's step in `cached` mode).
@@ -333,7 +334,7 @@ pub fn render_sparse(
 ) -> SparseFrame {
     let Seeds {
         env_frame,
-        sky_frame,
+        view_frame,
     } = seeds;
     if let Reuse::Frame(previous) = reuse {
         return previous.again();
@@ -360,8 +361,7 @@ pub fn render_sparse(
         None => Surfaces::trace(
             ctx,
             params,
-            env_frame,
-            sky_frame,
+            view_frame,
             reuse.environment(),
             &mut ledger.rays,
         ),

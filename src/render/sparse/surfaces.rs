@@ -2,8 +2,8 @@
 //! (`shading::gbuffer`), the per-pixel frequency inputs read off it
 //! (curvature, area-averaged texture factor, world footprint) and the
 //! boundary pixels' sub-pixel rays (`render::coverage`). They depend on the
-//! scene, the camera and the environment jitter's seed only, so a frame
-//! whose three are the previous frame's keeps them.
+//! scene, the camera and the seed of their jitter only, so a frame whose
+//! three are the previous frame's keeps them.
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -49,16 +49,14 @@ pub(super) struct EnvironmentHistory<'a> {
 
 impl Surfaces {
     /// Traces the G-buffer, the texture rays and the boundary sub-samples
-    /// (their rays added to `rays`). `env_frame` seeds the environment
-    /// pixels' and the sub-samples' jitter.
-    /// `sky_frame` seeds the environment pixels; `history`: the previous
-    /// frame's surfaces under the same camera and environment (whose
-    /// environment pixels outside the footprint of what changed are kept).
+    /// (their rays added to `rays`), their jitter seeded by `view_frame`
+    /// ([`super::Seeds::view_frame`]); `history`: the previous frame's
+    /// surfaces under the same camera and environment (whose environment
+    /// pixels outside the footprint of what changed are kept).
     pub fn trace(
         ctx: &PointContext,
         params: &RenderParams,
-        env_frame: u32,
-        sky_frame: u32,
+        view_frame: u32,
         history: Option<EnvironmentHistory>,
         rays: &mut RayCounts,
     ) -> Surfaces {
@@ -92,7 +90,7 @@ impl Surfaces {
             camera,
             params.sampling.spp,
             params.sampling.seed,
-            sky_frame,
+            view_frame,
             kept,
         );
         let environment_kept = match (&keep, &history) {
@@ -106,7 +104,7 @@ impl Surfaces {
             _ => 0,
         };
         rays.add(&gbuffer.rays);
-        let info = pixel_inputs(world, camera, params, env_frame, &gbuffer, rays);
+        let info = pixel_inputs(world, camera, params, view_frame, &gbuffer, rays);
         let edges = if params.sampling.coverage {
             coverage::boundary_pixels(&gbuffer)
         } else {
@@ -116,7 +114,7 @@ impl Surfaces {
             count: params.sampling.spp,
             bright: BRIGHT_FEATURE * ctx.mean_radiance as f32,
             seed: params.sampling.seed,
-            frame: env_frame,
+            frame: view_frame,
         };
         let coverage = coverage::trace(world, camera, &gbuffer, &edges, sub_rays, rays);
         Surfaces {
@@ -286,7 +284,7 @@ fn pixel_inputs(
     world: &World,
     camera: &Camera,
     params: &RenderParams,
-    env_frame: u32,
+    view_frame: u32,
     gb: &GBuffer,
     rays: &mut RayCounts,
 ) -> Vec<PixelInfo> {
@@ -306,7 +304,7 @@ fn pixel_inputs(
                 sp,
                 i,
                 params.sampling.spp,
-                Sampler::new(params.sampling.seed, env_frame, i as u32),
+                Sampler::new(params.sampling.seed, view_frame, i as u32),
                 &mut texture_rays,
             );
             let info = PixelInfo {
