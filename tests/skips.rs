@@ -131,42 +131,49 @@ fn assert_same_frames(on: &[RenderedFrame], off: &[RenderedFrame]) {
     }
 }
 
-/// Prims move under a still camera and dome (helico's rotor): environment
-/// pixels outside the moving prims' screen bounds keep the previous frame's
-/// radiance, and the frames are the ones that trace every pixel again.
+/// Prims move under a still camera and dome (helico's rotor, killeroo's
+/// two spinning figures): environment pixels outside the moving prims'
+/// screen bounds keep the previous frame's radiance, surface pixels there
+/// their G-buffer entry, inputs and boundary sub-samples, and the frames
+/// are the ones that trace every pixel again.
 #[test]
-fn keeping_environment_pixels_gives_identical_images() {
-    let scene = Scene::load(shot("helico.usda")).unwrap();
-    let (w, h) = (96, 54);
-    let on = frames(&scene, params(Mode::Cached, w, h), 1..=4);
-    let off = frames_with(
-        &scene,
-        params(Mode::Cached, w, h),
-        Ablations {
-            reuse_unchanged: false,
-            ..Ablations::default()
-        },
-        1..=4,
-    );
-    assert_eq!(
-        on[0].stats.skips.environment_pixels_kept, 0,
-        "frame 1 has no history"
-    );
-    for f in &on[1..] {
-        let kept = f.stats.skips.environment_pixels_kept;
-        let sky = f.image.aovs.iter().find(|a| a.name == "objectId").unwrap();
-        let sky = sky.data.iter().filter(|&&o| o < 0.0).count();
-        assert!(
-            kept > sky / 2,
-            "frame {}: {kept} of {sky} kept",
-            f.stats.frame
+fn keeping_pixels_no_moving_prim_reaches_gives_identical_images() {
+    for name in ["helico.usda", "killeroo.usda"] {
+        let scene = Scene::load(shot(name)).unwrap();
+        let (w, h) = (96, 54);
+        let on = frames(&scene, params(Mode::Cached, w, h), 1..=4);
+        let off = frames_with(
+            &scene,
+            params(Mode::Cached, w, h),
+            Ablations {
+                reuse_unchanged: false,
+                ..Ablations::default()
+            },
+            1..=4,
         );
+        let skips = &on[0].stats.skips;
+        assert_eq!(skips.environment_pixels_kept, 0, "{name}: frame 1");
+        assert_eq!(skips.surface_pixels_kept, 0, "{name}: frame 1");
+        for f in &on[1..] {
+            let objects = f.image.aovs.iter().find(|a| a.name == "objectId").unwrap();
+            let sky = objects.data.iter().filter(|&&o| o < 0.0).count();
+            let kept = f.stats.skips.environment_pixels_kept;
+            let frame = f.stats.frame;
+            assert!(kept > sky / 2, "{name} frame {frame}: {kept} of {sky} kept");
+            let surfaces = w * h - sky;
+            let kept = f.stats.skips.surface_pixels_kept;
+            assert!(
+                kept > surfaces / 4,
+                "{name} frame {frame}: {kept} of {surfaces} surface pixels kept"
+            );
+        }
+        for (a, b) in on.iter().zip(&off) {
+            assert_eq!(b.stats.skips.environment_pixels_kept, 0);
+            assert_eq!(b.stats.skips.surface_pixels_kept, 0);
+            assert!(a.stats.rays_total < b.stats.rays_total || a.stats.frame == 1);
+        }
+        assert_same_frames(&on, &off);
     }
-    for (a, b) in on.iter().zip(&off) {
-        assert_eq!(b.stats.skips.environment_pixels_kept, 0);
-        assert!(a.stats.rays_total < b.stats.rays_total || a.stats.frame == 1);
-    }
-    assert_same_frames(&on, &off);
 }
 
 #[test]

@@ -99,6 +99,46 @@ impl Coverage {
     fn samples_of(&self, k: usize) -> &[SubSample] {
         &self.samples[self.start[k] as usize..self.start[k + 1] as usize]
     }
+
+    /// Boundary pixel `i`'s sub-pixel rays and points of its own, the
+    /// points numbered from 0 as [`trace`] numbers a pixel's before it
+    /// appends them (`None` where `i` is no boundary pixel). A pixel's
+    /// points are contiguous, each made by one of its rays.
+    fn pixel_entry(&self, i: usize) -> Option<(Vec<SubSample>, Vec<EdgePoint>)> {
+        let k = self.pixels.binary_search(&(i as u32)).ok()?;
+        let subs = self.samples_of(k);
+        let own = |s: &SubSample| match s.read {
+            Read::Own(j) => Some(j),
+            _ => None,
+        };
+        let (Some(first), Some(last)) = (
+            subs.iter().filter_map(own).min(),
+            subs.iter().filter_map(own).max(),
+        ) else {
+            return Some((subs.to_vec(), Vec::new()));
+        };
+        let local = subs
+            .iter()
+            .map(|s| match s.read {
+                Read::Own(j) => SubSample {
+                    read: Read::Own(j - first),
+                    ..*s
+                },
+                _ => *s,
+            })
+            .collect();
+        Some((local, self.points[first as usize..=last as usize].to_vec()))
+    }
+}
+
+/// An earlier frame's boundary pixels under the same camera and
+/// environment, and the pixels whose sub-pixel rays would find the same
+/// surfaces again (`keep`: no changed prim reaches their 3x3 neighbourhood,
+/// which decides where each ray reads, and none showed a mirror).
+#[derive(Clone, Copy)]
+pub struct KeptCoverage<'a> {
+    pub coverage: &'a Coverage,
+    pub keep: &'a [bool],
 }
 
 /// Pixels whose 3x3 neighbourhood shows more than one key. Two environment
@@ -157,12 +197,17 @@ pub const BRIGHT_FEATURE: f32 = 8.0;
 /// few pixels, covers a fraction of the pixel that 16 rays estimate to
 /// about 12 %, and those few pixels would otherwise hold most of the image's
 /// linear error (beyond the paper).
+///
+/// With `kept`, a pixel it keeps that was a boundary pixel then takes its
+/// rays from there: with the same seed they are the same rays, bit for
+/// bit, untraced.
 pub fn trace(
     world: &World,
     camera: &Camera,
     gb: &GBuffer,
     pixels: &[usize],
     sub_rays: SubPixelRays,
+    kept: Option<KeptCoverage>,
     rays: &mut RayCounts,
 ) -> Coverage {
     let w = camera.width;
@@ -170,6 +215,12 @@ pub fn trace(
     let traced: Vec<(Vec<SubSample>, Vec<EdgePoint>, RayCounts)> = pixels
         .par_iter()
         .map(|&i| {
+            let earlier = kept
+                .filter(|k| k.keep[i])
+                .and_then(|k| k.coverage.pixel_entry(i));
+            if let Some((subs, own)) = earlier {
+                return (subs, own, RayCounts::default());
+            }
             let mut r = RayCounts::default();
             let sampler = Sampler::new(sub_rays.seed, sub_rays.frame, i as u32);
             let jitter = sampler.dimension_2d(AREA_JITTER);

@@ -120,6 +120,11 @@ pub struct SkipStats {
     /// changed prim's screen bounds, then or now, reach them), their
     /// jittered rays not traced again.
     pub environment_pixels_kept: usize,
+    /// `cached`, prims changed under a still camera and environment:
+    /// pixels whose G-buffer entry, curvature, texture rays and boundary
+    /// sub-samples were the previous frame's (no changed prim's screen
+    /// bounds reach their 3x3 neighbourhood, and none of it shows a mirror).
+    pub surface_pixels_kept: usize,
     /// `cached`: validation, density and reconstruction were the previous
     /// frame's (`RenderParams::reuse_unchanged`); only environment pixels
     /// were traced.

@@ -132,35 +132,41 @@ pub fn build(world: &World, camera: &Camera, env_spp: u32, seed: u32, frame: u32
 /// An earlier G-buffer of the same camera and environment, with the pixels
 /// nothing that changed since can reach (`keep`).
 #[derive(Clone, Copy)]
-pub struct KeptEnvironment<'a> {
+pub struct KeptPixels<'a> {
     pub gbuffer: &'a GBuffer,
     pub keep: &'a [bool],
 }
 
-/// [`build`], with the environment pixels of `kept` that still see the
-/// environment directly (their centre ray hits nothing, now and then)
-/// taking its radiance instead of tracing their jittered rays again: with
-/// the same camera, environment and seed, and no changed prim able to
-/// reach the pixel, those rays would give the same mean bit for bit.
+/// [`build`], keeping what `kept` holds where the same rays would give it
+/// again bit for bit (same camera, environment and seed, and no changed
+/// prim able to reach the pixel): a kept pixel that showed no mirror is
+/// the earlier pixel, untraced; one that did is traced again (its
+/// reflected rays leave the pixel's footprint), and takes the earlier
+/// environment radiance instead of tracing its jittered rays again while
+/// it still sees the environment (its centre ray hits nothing, now and
+/// then).
 pub fn build_keeping(
     world: &World,
     camera: &Camera,
     env_spp: u32,
     seed: u32,
     frame: u32,
-    kept: Option<KeptEnvironment>,
+    kept: Option<KeptPixels>,
 ) -> GBuffer {
     let (pixels, rays) = map_pixels(camera.width, camera.height, |x, y, rays| {
+        let i = y * camera.width + x;
+        let kept = kept.filter(|k| k.keep[i]).map(|k| &k.gbuffer.pixels[i]);
+        if let Some(before) = kept.filter(|p| !p.through_mirror) {
+            return *before;
+        }
         let mut px = pixel(
             world,
             camera,
             Vec2::new(x as f32 + 0.5, y as f32 + 0.5),
             rays,
         );
-        let i = y * camera.width + x;
         let before = kept
-            .filter(|k| k.keep[i] && px.sees_environment())
-            .map(|k| &k.gbuffer.pixels[i])
+            .filter(|_| px.sees_environment())
             .filter(|p| p.sees_environment());
         if let Some(before) = before {
             px.direct = before.direct;

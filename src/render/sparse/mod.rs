@@ -369,10 +369,10 @@ pub fn render_sparse(
     let gb = &surfaces.gbuffer;
     let info = &surfaces.info;
     ledger.stats.pixels_shadeable = surfaces.shadeable();
-    ledger.skips.environment_pixels_kept = match kept_surfaces {
-        Some(_) => 0,
-        None => surfaces.environment_kept,
-    };
+    if kept_surfaces.is_none() {
+        ledger.skips.environment_pixels_kept = surfaces.environment_kept;
+        ledger.skips.surface_pixels_kept = surfaces.pixels_kept;
+    }
     ledger.skips.mirror_pixels = gb.pixels.iter().filter(|p| p.through_mirror).count();
 
     // initial uniform points (density B_min = 1 / stride^2); a frame that

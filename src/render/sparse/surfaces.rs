@@ -28,6 +28,9 @@ pub(super) struct Surfaces {
     pub rects: Vec<Option<ScreenRect>>,
     /// Environment pixels that took the previous frame's radiance.
     pub environment_kept: usize,
+    /// Pixels whose inputs and sub-pixel rays are the previous frame's
+    /// ([`still_pixels`]).
+    pub pixels_kept: usize,
 }
 
 /// Pixels `x0..x1` by `y0..y1`.
@@ -77,14 +80,13 @@ impl Surfaces {
             }
             keep
         });
-        let kept =
-            history
-                .as_ref()
-                .zip(keep.as_deref())
-                .map(|(h, keep)| gbuffer::KeptEnvironment {
-                    gbuffer: &h.previous.gbuffer,
-                    keep,
-                });
+        let kept = history
+            .as_ref()
+            .zip(keep.as_deref())
+            .map(|(h, keep)| gbuffer::KeptPixels {
+                gbuffer: &h.previous.gbuffer,
+                keep,
+            });
         let gbuffer = gbuffer::build_keeping(
             world,
             camera,
@@ -104,7 +106,15 @@ impl Surfaces {
             _ => 0,
         };
         rays.add(&gbuffer.rays);
-        let info = pixel_inputs(world, camera, params, view_frame, &gbuffer, rays);
+        let still = keep
+            .as_deref()
+            .zip(history.as_ref())
+            .map(|(keep, h)| still_pixels(keep, &h.previous.gbuffer));
+        let kept_info = history
+            .as_ref()
+            .zip(still.as_deref())
+            .map(|(h, still)| (&h.previous.info[..], still));
+        let info = pixel_inputs(world, camera, params, view_frame, &gbuffer, kept_info, rays);
         let edges = if params.sampling.coverage {
             coverage::boundary_pixels(&gbuffer)
         } else {
@@ -116,13 +126,31 @@ impl Surfaces {
             seed: params.sampling.seed,
             frame: view_frame,
         };
-        let coverage = coverage::trace(world, camera, &gbuffer, &edges, sub_rays, rays);
+        let kept_coverage =
+            history
+                .as_ref()
+                .zip(still.as_deref())
+                .map(|(h, keep)| coverage::KeptCoverage {
+                    coverage: &h.previous.coverage,
+                    keep,
+                });
+        let coverage = coverage::trace(
+            world,
+            camera,
+            &gbuffer,
+            &edges,
+            sub_rays,
+            kept_coverage,
+            rays,
+        );
+        let pixels_kept = still.map_or(0, |s| s.iter().filter(|&&k| k).count());
         Surfaces {
             gbuffer,
             info,
             coverage,
             rects,
             environment_kept,
+            pixels_kept,
         }
     }
 
@@ -134,6 +162,27 @@ impl Surfaces {
             .filter(|p| p.shading.is_some())
             .count()
     }
+}
+
+/// The pixels whose G-buffer entries, per-pixel inputs and boundary
+/// sub-samples the same rays would give again: no changed prim reaches
+/// their 3x3 neighbourhood (`keep`; curvature and the sub-samples' choice
+/// of where to read look at the neighbours) and none of it showed a mirror
+/// in the `previous` frame (whose reflected rays leave the footprint).
+fn still_pixels(keep: &[bool], previous: &GBuffer) -> Vec<bool> {
+    let (w, h) = (previous.width, previous.height);
+    (0..w * h)
+        .into_par_iter()
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            (y.saturating_sub(1)..(y + 2).min(h)).all(|yy| {
+                (x.saturating_sub(1)..(x + 2).min(w)).all(|xx| {
+                    let j = yy * w + xx;
+                    keep[j] && !previous.pixels[j].through_mirror
+                })
+            })
+        })
+        .collect()
 }
 
 /// The screen rectangle (one pixel wider on every side, for the pixels'
@@ -279,13 +328,16 @@ fn pixel_texture(
 }
 
 /// Per pixel, from the G-buffer: curvature, the area-averaged texture
-/// factor (its camera rays added to `rays`) and the world footprint.
+/// factor (its camera rays added to `rays`) and the world footprint; the
+/// pixels `kept` marks take the earlier frame's, which the same rays and
+/// neighbours would give again.
 fn pixel_inputs(
     world: &World,
     camera: &Camera,
     params: &RenderParams,
     view_frame: u32,
     gb: &GBuffer,
+    kept: Option<(&[PixelInfo], &[bool])>,
     rays: &mut RayCounts,
 ) -> Vec<PixelInfo> {
     let w = camera.width;
@@ -293,6 +345,9 @@ fn pixel_inputs(
     let info_rays: Vec<(PixelInfo, RayCounts)> = (0..n)
         .into_par_iter()
         .map(|i| {
+            if let Some((earlier, _)) = kept.filter(|(_, keep)| keep[i]) {
+                return (earlier[i], RayCounts::default());
+            }
             let Some(sp) = &gb.pixels[i].shading else {
                 return (PixelInfo::default(), RayCounts::default());
             };
