@@ -624,11 +624,14 @@ impl<O: PixelOcclusion + ?Sized> Validator<'_, O> {
             }
         }
 
-        // (3) spatial patch
+        // (3) spatial patch; an entry off its pixel's centre is granted its
+        // offset when the filter blends it (weighing it by where it sits),
+        // not when it is a refinement point, which its pixel shows alone
         let [b_x, b_theta, b_t] = e.bandwidths();
         let r_x = spatial_radius(b_x as f64, s.q_x);
         let d = (sp.surface.p - p).length() as f64;
-        let inside_patch = d <= r_x + slack_x + sub_pixel * self.pixel_footprint(&sp); // false for NaN
+        let offset = if e.is(REFINED) { 0.0 } else { sub_pixel };
+        let inside_patch = d <= r_x + slack_x + offset * self.pixel_footprint(&sp); // false for NaN
         if !inside_patch {
             return fail(DiscardReason::Bx);
         }

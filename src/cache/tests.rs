@@ -1160,6 +1160,26 @@ fn an_entry_landing_off_a_pixel_centre_keeps_its_patch() {
     );
     assert!(r.points.len() + r.merged + r.discards.off_screen == points.len());
     assert!(r.points.len() > points.len() / 2);
+
+    // refinement points, which their pixels show alone, are not granted
+    // the offset: the same move drops every one that lands on screen
+    let refined: Vec<RadiancePoint> = points
+        .iter()
+        .map(|p| RadiancePoint {
+            refined: true,
+            ..*p
+        })
+        .collect();
+    let mut cache = Cache::new();
+    cache.insert(&refined, &frame0, 0.0);
+    let r = reproject(&mut cache, &moved, &gb, FRAME, &CacheSettings::default());
+    assert!(r.points.is_empty(), "{:?}", r.discards);
+    assert_eq!(
+        r.discards.b_x + r.discards.off_screen,
+        refined.len(),
+        "{:?}",
+        r.discards
+    );
 }
 
 #[test]
