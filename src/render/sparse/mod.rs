@@ -38,7 +38,7 @@ use cache_step::{Reprojected, Thinned};
 use points::{shade_pixels, Ledger};
 use reconstruction::{reconstruct_frame, Reconstructed, ReconstructionInputs};
 use statistics::{new_point_pixels, Statistics};
-use surfaces::{EnvironmentHistory, Surfaces};
+use surfaces::{SurfaceHistory, Surfaces};
 
 /// What a frame keeps of the previous one, decided once from the change
 /// set ([`Reuse::decide`]).
@@ -48,8 +48,8 @@ pub enum Reuse<'p> {
     /// runs.
     Nothing,
     /// Prims changed under the previous frame's camera and environment:
-    /// every stage runs, and the environment pixels no changed prim can
-    /// reach keep the previous frame's radiance (`changed`: the prims).
+    /// every stage runs, and the pixels no changed prim can reach keep what
+    /// the surfaces stage traced for them (`changed`: the prims).
     Environment {
         previous: &'p SparseFrame,
         changed: &'p [usize],
@@ -119,11 +119,11 @@ impl<'p> Reuse<'p> {
         }
     }
 
-    /// The previous frame's surfaces whose environment pixels this frame
-    /// may keep, and the prims that changed since.
-    fn environment(self) -> Option<EnvironmentHistory<'p>> {
+    /// The previous frame's surfaces whose pixels no changed prim reaches
+    /// this frame may keep, and the prims that changed since.
+    fn surface_history(self) -> Option<SurfaceHistory<'p>> {
         match self {
-            Reuse::Environment { previous, changed } => Some(EnvironmentHistory {
+            Reuse::Environment { previous, changed } => Some(SurfaceHistory {
                 previous: &previous.surfaces,
                 changed,
             }),
@@ -362,7 +362,7 @@ pub fn render_sparse(
             ctx,
             params,
             view_frame,
-            reuse.environment(),
+            reuse.surface_history(),
             &mut ledger.rays,
         ),
     });

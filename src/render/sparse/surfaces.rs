@@ -42,10 +42,10 @@ pub(super) struct ScreenRect {
     pub y1: usize,
 }
 
-/// What a frame under the previous frame's camera and environment keeps
-/// of its environment pixels: the previous surfaces, and the prims that
-/// changed since.
-pub(super) struct EnvironmentHistory<'a> {
+/// What a frame under the previous frame's camera and environment may
+/// keep of its surfaces: the previous surfaces, and the prims that changed
+/// since.
+pub(super) struct SurfaceHistory<'a> {
     pub previous: &'a Surfaces,
     pub changed: &'a [usize],
 }
@@ -54,18 +54,18 @@ impl Surfaces {
     /// Traces the G-buffer, the texture rays and the boundary sub-samples
     /// (their rays added to `rays`), their jitter seeded by `view_frame`
     /// ([`super::Seeds::view_frame`]); `history`: the previous frame's
-    /// surfaces under the same camera and environment (whose environment
-    /// pixels outside the footprint of what changed are kept).
+    /// surfaces under the same camera and environment, whose pixels outside
+    /// the footprint of what changed are kept ([`still_pixels`]).
     pub fn trace(
         ctx: &PointContext,
         params: &RenderParams,
         view_frame: u32,
-        history: Option<EnvironmentHistory>,
+        history: Option<SurfaceHistory>,
         rays: &mut RayCounts,
     ) -> Surfaces {
         let (world, camera) = (ctx.world, ctx.camera);
         let rects = prim_rects(world, camera);
-        let keep = history.as_ref().map(|h| {
+        let keep_mask = history.as_ref().map(|h| {
             let mut keep = vec![true; camera.width * camera.height];
             for &prim in h.changed {
                 for r in [rects.get(prim), h.previous.rects.get(prim)]
@@ -80,40 +80,32 @@ impl Surfaces {
             }
             keep
         });
-        let kept = history
-            .as_ref()
-            .zip(keep.as_deref())
-            .map(|(h, keep)| gbuffer::KeptPixels {
-                gbuffer: &h.previous.gbuffer,
-                keep,
-            });
+        let previous = history.as_ref().map(|h| h.previous);
+        let kept = previous.zip(keep_mask.as_deref());
         let gbuffer = gbuffer::build_keeping(
             world,
             camera,
             params.sampling.spp,
             params.sampling.seed,
             view_frame,
-            kept,
+            kept.map(|(p, keep)| gbuffer::KeptPixels {
+                gbuffer: &p.gbuffer,
+                keep,
+            }),
         );
-        let environment_kept = match (&keep, &history) {
-            (Some(keep), Some(h)) => (0..gbuffer.pixels.len())
+        let environment_kept = kept.map_or(0, |(p, keep)| {
+            (0..gbuffer.pixels.len())
                 .filter(|&i| {
                     keep[i]
                         && gbuffer.pixels[i].sees_environment()
-                        && h.previous.gbuffer.pixels[i].sees_environment()
+                        && p.gbuffer.pixels[i].sees_environment()
                 })
-                .count(),
-            _ => 0,
-        };
+                .count()
+        });
         rays.add(&gbuffer.rays);
-        let still = keep
-            .as_deref()
-            .zip(history.as_ref())
-            .map(|(keep, h)| still_pixels(keep, &h.previous.gbuffer));
-        let kept_info = history
-            .as_ref()
-            .zip(still.as_deref())
-            .map(|(h, still)| (&h.previous.info[..], still));
+        let still_mask = kept.map(|(p, keep)| still_pixels(keep, &p.gbuffer));
+        let still = previous.zip(still_mask.as_deref());
+        let kept_info = still.map(|(p, still)| (&p.info[..], still));
         let info = pixel_inputs(world, camera, params, view_frame, &gbuffer, kept_info, rays);
         let edges = if params.sampling.coverage {
             coverage::boundary_pixels(&gbuffer)
@@ -126,14 +118,10 @@ impl Surfaces {
             seed: params.sampling.seed,
             frame: view_frame,
         };
-        let kept_coverage =
-            history
-                .as_ref()
-                .zip(still.as_deref())
-                .map(|(h, keep)| coverage::KeptCoverage {
-                    coverage: &h.previous.coverage,
-                    keep,
-                });
+        let kept_coverage = still.map(|(p, keep)| coverage::KeptCoverage {
+            coverage: &p.coverage,
+            keep,
+        });
         let coverage = coverage::trace(
             world,
             camera,
@@ -143,7 +131,7 @@ impl Surfaces {
             kept_coverage,
             rays,
         );
-        let pixels_kept = still.map_or(0, |s| s.iter().filter(|&&k| k).count());
+        let pixels_kept = still_mask.map_or(0, |s| s.iter().filter(|&&k| k).count());
         Surfaces {
             gbuffer,
             info,
