@@ -187,3 +187,36 @@ fn points_average_their_own_material_only() {
     eprintln!("ground: every pixel refined {refined:?}\n  mis 64 spp {mis:?}\n  ratio {ratio:.3}");
     assert!(ratio < 1.25, "relative MSE {ratio:.3}x mis 64 spp's");
 }
+
+/// A Lambert surface beside an object standing on it lies in that object's
+/// contact shadow: killeroo's metal strip (2 cm tall) darkens the ground
+/// next to it about 4x within a pixel, so the boundary pixels along the
+/// strip's near edge must not read the ground's light off the pixel one row
+/// further, outside the shadow (`coverage::in_contact`). Their mean must
+/// match the reference's. Measured here: 0.04 % too dark; reading the
+/// neighbour, 11.4 % too bright.
+#[test]
+fn contact_shadows_in_boundary_pixels_are_shaded_not_borrowed() {
+    let scene = Scene::load(shot("killeroo.usda")).unwrap();
+    let (w, h) = (256, 144);
+    let reference = reference(&scene, w, h, 256);
+    let ids = aov(&reference, "objectId");
+    // the strip's pixels with ground right below them: its near edge
+    let edge: Vec<bool> = (0..w * h)
+        .map(|i| ids[i] == 1.0 && i + w < w * h && ids[i + w] == 0.0)
+        .collect();
+    let count = edge.iter().filter(|&&e| e).count();
+    assert!(count > 40, "{count} pixels on the strip's near edge");
+    let mean = |rgb: &[[f32; 3]]| -> f64 {
+        let sum: f64 = (0..w * h)
+            .filter(|&i| edge[i])
+            .map(|i| rgb[i].iter().map(|&c| c as f64).sum::<f64>())
+            .sum();
+        sum / count as f64
+    };
+    let adaptive = render(&scene, params(Mode::Adaptive, w, h), 1);
+    let (got, want) = (mean(&adaptive.image.rgb), mean(&reference.image.rgb));
+    let off = got / want - 1.0;
+    eprintln!("strip's near edge: {count} pixels, mean {got:.4} against {want:.4} ({off:+.3})");
+    assert!(off.abs() < 0.04, "mean {got} against {want}");
+}

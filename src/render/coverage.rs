@@ -10,12 +10,15 @@
 //! boundary pixel:
 //! - the pixel's own surface: its reconstruction;
 //! - a view-independent (Lambert) surface shown by a neighbouring pixel
-//!   centre: that neighbour's reconstruction (one pixel away, the same
-//!   approximation the filter makes);
+//!   centre, unless the pixel's own surface stands on it: that
+//!   neighbour's reconstruction (one pixel away, the same approximation the
+//!   filter makes);
 //! - any other surface: a radiance point of its own, shaded on the pixel
 //!   with the rays of that surface ([`Coverage::points`]). Glossy radiance
 //!   can change completely within a pixel near a silhouette (a neighbour's
-//!   highlight is not this pixel's), so it is never carried over.
+//!   highlight is not this pixel's), and so can a Lambert surface's light
+//!   next to an object standing on it, in the contact shadow it casts
+//!   ([`in_contact`]): neither is carried over.
 //!
 //! `tests/coverage.rs` measures what it buys on the silhouettes
 //! (docs/method.md has the numbers).
@@ -29,11 +32,11 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::camera::Camera;
-use crate::material::cone::brdf_cone;
 use crate::math::luminance;
 use crate::math::sampler::Sampler;
 use crate::shading::dimension::AREA_JITTER;
 use crate::shading::gbuffer::{ENV_RELATIVE_ERROR, ENV_SPP_GROWTH};
+use crate::material::cone::brdf_cone;
 use crate::shading::{gbuffer, shading_frame, GBuffer, GPixel, RayCounts, ShadingPoint, World};
 
 /// What a camera ray ends on, for telling surfaces apart: the filter's
@@ -165,6 +168,26 @@ fn view_independent(world: &World, sp: &ShadingPoint) -> bool {
     brdf_cone(bsdf, frame.n, sp.wo).is_hemisphere()
 }
 
+/// Within this many of its pixel footprints, a surface standing on another
+/// one darkens it within the pixel (a contact shadow).
+pub const CONTACT_FOOTPRINTS: f64 = 4.0;
+
+/// Whether `centre`, the surface a boundary pixel's centre shows, stands on
+/// `other`, a surface one of the pixel's rays hit: above its tangent plane
+/// (by more than a hundredth of a footprint, so that a material seam on
+/// one plane is no contact) and within [`CONTACT_FOOTPRINTS`] of the
+/// pixel's footprint there. Its contact shadow then darkens `other` within
+/// the pixel (killeroo's ground beside the metal strip is 4x darker there
+/// than one pixel further), so a neighbour's light is not this pixel's.
+fn in_contact(camera: &Camera, centre: &ShadingPoint, other: &ShadingPoint) -> bool {
+    let s = &other.surface;
+    let n = if s.ns.dot(other.wo) < 0.0 { -s.ns } else { s.ns };
+    let footprint = other.pixel_footprint(camera, n.dot(other.wo).abs());
+    let d = (centre.surface.p - s.p).as_dvec3();
+    let height = d.dot(n.as_dvec3());
+    height > 0.01 * footprint && d.length() < CONTACT_FOOTPRINTS * footprint
+}
+
 /// How many sub-pixel rays a boundary pixel takes.
 #[derive(Clone, Copy, Debug)]
 pub struct SubPixelRays {
@@ -187,8 +210,9 @@ pub const BRIGHT_FEATURE: f32 = 8.0;
 /// sub-pixel positions the pixel's texture average and its radiance point's
 /// area samples use, and decides where each reads its radiance: the sky;
 /// the pixel's own reconstruction; a neighbour's for a view-independent
-/// surface a neighbouring centre shows; else a point of its own, one per
-/// surface of the pixel (see the module doc).
+/// surface a neighbouring centre shows and the pixel's own surface does not
+/// stand on; else a point of its own, one per surface of the pixel (see the
+/// module doc).
 ///
 /// A pixel takes `sub_rays.count` rays, and more, doubling up to `count` x
 /// [`ENV_SPP_GROWTH`] as the environment pixels do, while it sees a bright
@@ -227,6 +251,7 @@ pub fn trace(
             let corner = Vec2::new((i % w) as f32, (i / w) as f32);
             let (x, y) = (i % w, i / w);
             let centre = key(&gb.pixels[i]);
+            let centre_point = gb.pixels[i].shading;
             let mut own: Vec<(Key, EdgePoint)> = Vec::new();
             let mut sub_sample = |k: u32, r: &mut RayCounts| {
                 let raster = corner + jitter.get(k);
@@ -246,8 +271,9 @@ pub fn trace(
                     };
                 }
                 let near = nearest_showing(gb, x, y, surface);
+                let stands_on = centre_point.is_some_and(|c| in_contact(camera, &c, &sp));
                 let read = match near {
-                    Some(j) if view_independent(world, &sp) => Read::Pixel(j as u32),
+                    Some(j) if !stands_on && view_independent(world, &sp) => Read::Pixel(j as u32),
                     _ => {
                         let slot =
                             own.iter()
