@@ -32,11 +32,11 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::camera::Camera;
+use crate::material::cone::brdf_cone;
 use crate::math::luminance;
 use crate::math::sampler::Sampler;
 use crate::shading::dimension::AREA_JITTER;
 use crate::shading::gbuffer::{ENV_RELATIVE_ERROR, ENV_SPP_GROWTH};
-use crate::material::cone::brdf_cone;
 use crate::shading::{gbuffer, shading_frame, GBuffer, GPixel, RayCounts, ShadingPoint, World};
 
 /// What a camera ray ends on, for telling surfaces apart: the filter's
@@ -181,7 +181,11 @@ pub const CONTACT_FOOTPRINTS: f64 = 4.0;
 /// than one pixel further), so a neighbour's light is not this pixel's.
 fn in_contact(camera: &Camera, centre: &ShadingPoint, other: &ShadingPoint) -> bool {
     let s = &other.surface;
-    let n = if s.ns.dot(other.wo) < 0.0 { -s.ns } else { s.ns };
+    let n = if s.ns.dot(other.wo) < 0.0 {
+        -s.ns
+    } else {
+        s.ns
+    };
     let footprint = other.pixel_footprint(camera, n.dot(other.wo).abs());
     let d = (centre.surface.p - s.p).as_dvec3();
     let height = d.dot(n.as_dvec3());
