@@ -220,3 +220,31 @@ fn contact_shadows_in_boundary_pixels_are_shaded_not_borrowed() {
     eprintln!("strip's near edge: {count} pixels, mean {got:.4} against {want:.4} ({off:+.3})");
     assert!(off.abs() < 0.04, "mean {got} against {want}");
 }
+
+/// A Lambert surface seen in a curved mirror is not read off a neighbouring
+/// pixel either: through car's mirror ball one pixel further on screen is
+/// a different place on the ground, in or out of the car's shadow (a
+/// boundary pixel of the ball read 0.207 for its ground where the ground it
+/// shows is about 0.5). On the ball at `--quality 4` the relative MSE
+/// against 1024-spp `mis` must stay below 0.0027. Measured here: 0.00253;
+/// reading the neighbour, 0.00282.
+#[test]
+fn surfaces_seen_in_a_mirror_are_not_borrowed_from_neighbours() {
+    let scene = Scene::load(shot("car.usda")).unwrap();
+    let (w, h) = (256, 144);
+    let reference = reference(&scene, w, h, 1024);
+    let ball: Vec<bool> = aov(&reference, "objectId")
+        .iter()
+        .map(|&id| id == 7.0)
+        .collect();
+    assert!(ball.iter().filter(|&&b| b).count() > 1000);
+    let mut p = params(Mode::Adaptive, w, h);
+    let q = fresco::render::params::Quality::new(4.0).unwrap();
+    p.sampling.spp = q.spp();
+    p.points = q.points();
+    p.refine = q.refine();
+    let adaptive = render(&scene, p, 1);
+    let e = compare(&adaptive.image.rgb, &reference.image.rgb, Some(&ball));
+    eprintln!("mirror ball: {e:?}");
+    assert!(e.rel_mse < 0.0027, "{e:?}");
+}

@@ -10,9 +10,10 @@
 //! boundary pixel:
 //! - the pixel's own surface: its reconstruction;
 //! - a view-independent (Lambert) surface shown by a neighbouring pixel
-//!   centre, unless the pixel's own surface stands on it: that
-//!   neighbour's reconstruction (one pixel away, the same approximation the
-//!   filter makes);
+//!   centre, unless the pixel's own surface stands on it or the surface is
+//!   seen in a mirror: that neighbour's reconstruction (one pixel away, the
+//!   same approximation the filter makes; through a curved mirror one pixel
+//!   further is another place on what it reflects);
 //! - any other surface: a radiance point of its own, shaded on the pixel
 //!   with the rays of that surface ([`Coverage::points`]). Glossy radiance
 //!   can change completely within a pixel near a silhouette (a neighbour's
@@ -214,9 +215,9 @@ pub const BRIGHT_FEATURE: f32 = 8.0;
 /// sub-pixel positions the pixel's texture average and its radiance point's
 /// area samples use, and decides where each reads its radiance: the sky;
 /// the pixel's own reconstruction; a neighbour's for a view-independent
-/// surface a neighbouring centre shows and the pixel's own surface does not
-/// stand on; else a point of its own, one per surface of the pixel (see the
-/// module doc).
+/// surface a neighbouring centre shows, seen directly, that the pixel's own
+/// surface does not stand on; else a point of its own, one per surface of
+/// the pixel (see the module doc).
 ///
 /// A pixel takes `sub_rays.count` rays, and more, doubling up to `count` x
 /// [`ENV_SPP_GROWTH`] as the environment pixels do, while it sees a bright
@@ -277,7 +278,13 @@ pub fn trace(
                 let near = nearest_showing(gb, x, y, surface);
                 let stands_on = centre_point.is_some_and(|c| in_contact(camera, &c, &sp));
                 let read = match near {
-                    Some(j) if !stands_on && view_independent(world, &sp) => Read::Pixel(j as u32),
+                    Some(j)
+                        if !stands_on
+                            && sp.via_mirror.is_none()
+                            && view_independent(world, &sp) =>
+                    {
+                        Read::Pixel(j as u32)
+                    }
                     _ => {
                         let slot =
                             own.iter()
