@@ -27,6 +27,11 @@ fn reference(scene: &Scene, w: usize, h: usize, spp: u32) -> RenderedFrame {
     render(scene, p, 1)
 }
 
+/// The pixels whose primary hit is prim `id` (the `objectId` AOV).
+fn object_pixels(f: &RenderedFrame, id: u32) -> Vec<bool> {
+    aov(f, "objectId").iter().map(|&o| o == id as f32).collect()
+}
+
 /// Errors on the silhouette pixels and on the whole image of `adaptive`
 /// frame 1, with and without the boundary resolve.
 fn silhouette_errors(name: &str) -> [(ImageError, ImageError); 2] {
@@ -160,10 +165,7 @@ fn points_average_their_own_material_only() {
     let scene = Scene::load(shot("helico.usda")).unwrap();
     let (w, h) = (160, 90);
     let reference = reference(&scene, w, h, 256);
-    let ground: Vec<bool> = aov(&reference, "objectId")
-        .iter()
-        .map(|&id| id == 0.0)
-        .collect();
+    let ground = object_pixels(&reference, 0);
     let error = |p: RenderParams| {
         compare(
             &render(&scene, p, 1).image.rgb,
@@ -233,10 +235,7 @@ fn surfaces_seen_in_a_mirror_are_not_borrowed_from_neighbours() {
     let scene = Scene::load(shot("car.usda")).unwrap();
     let (w, h) = (256, 144);
     let reference = reference(&scene, w, h, 1024);
-    let ball: Vec<bool> = aov(&reference, "objectId")
-        .iter()
-        .map(|&id| id == 7.0)
-        .collect();
+    let ball = object_pixels(&reference, 7);
     assert!(ball.iter().filter(|&&b| b).count() > 1000);
     let mut p = params(Mode::Adaptive, w, h);
     let q = fresco::render::params::Quality::new(4.0).unwrap();
