@@ -223,13 +223,16 @@ fn contact_shadows_in_boundary_pixels_are_shaded_not_borrowed() {
     assert!(off.abs() < 0.04, "mean {got} against {want}");
 }
 
-/// A Lambert surface seen in a curved mirror is not read off a neighbouring
-/// pixel either: through car's mirror ball one pixel further on screen is
-/// a different place on the ground, in or out of the car's shadow (a
-/// boundary pixel of the ball read 0.207 for its ground where the ground it
-/// shows is about 0.5). On the ball at `--quality 4` the relative MSE
-/// against 1024-spp `mis` must stay below 0.0027. Measured here: 0.00253;
-/// reading the neighbour, 0.00282.
+/// Through car's curved mirror ball one pixel further on screen is a
+/// different place on what it reflects: a Lambert surface seen in it is
+/// not read off a neighbouring pixel (a boundary pixel of the ball read
+/// 0.207 for its ground where the ground it shows is about 0.5), and a
+/// point's footprint there is measured from its neighbours' hits, not taken
+/// from the path's length (about 30x smaller: a point on the car body seen
+/// in the ball took 64 pairs where the lamp's highlight needs hundreds). On
+/// the ball at `--quality 4` the relative MSE against 1024-spp `mis` must
+/// stay below 0.0020. Measured here: 0.00184; reading the neighbour,
+/// 0.00213; with the path's footprint, 0.00253.
 #[test]
 fn surfaces_seen_in_a_mirror_are_not_borrowed_from_neighbours() {
     let scene = Scene::load(shot("car.usda")).unwrap();
@@ -245,5 +248,5 @@ fn surfaces_seen_in_a_mirror_are_not_borrowed_from_neighbours() {
     let adaptive = render(&scene, p, 1);
     let e = compare(&adaptive.image.rgb, &reference.image.rgb, Some(&ball));
     eprintln!("mirror ball: {e:?}");
-    assert!(e.rel_mse < 0.0027, "{e:?}");
+    assert!(e.rel_mse < 0.0020, "{e:?}");
 }

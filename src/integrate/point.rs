@@ -255,6 +255,9 @@ pub fn visibility_probe(
 pub struct PixelGeometry {
     /// Curvature (1/unit, > 0 convex), from the screen-space estimator.
     pub curvature: f32,
+    /// Seen through a mirror, the world size of the pixel on what it
+    /// shows, measured from its neighbours' hits; 0 seen directly.
+    pub mirror_span: f32,
     /// Density the pixel asked for.
     pub density: f32,
     /// The frame's points around the pixel (same group) saw no occluder at
@@ -346,12 +349,14 @@ fn light_bandwidth_widened(ctx: &PointContext, cone: &BrdfCone, extra: f32) -> f
 /// twice as far. Without it B_L is read at the centre's cone only, and a
 /// point whose centre cone sees a smooth sky (few pairs) can catch a lamp
 /// from a sub-pixel hit with too few pairs to average it.
-fn footprint_swing(ctx: &PointContext, sp: &ShadingPoint, cos_v: f32, curvature: f32) -> f32 {
-    if !ctx.area_sampling || curvature == 0.0 {
+fn footprint_swing(ctx: &PointContext, sp: &ShadingPoint, cos_v: f32, geom: &PixelGeometry) -> f32 {
+    if !ctx.area_sampling || geom.curvature == 0.0 {
         return 0.0;
     }
-    let span = sp.pixel_footprint(ctx.camera, cos_v) as f32;
-    let swing = curvature.abs() * span; // 2 x (normal turn over half the pixel)
+    // through a curved mirror the pixel covers more than its path's length
+    // says: its neighbours' hits tell how much
+    let span = (sp.pixel_footprint(ctx.camera, cos_v) as f32).max(geom.mirror_span);
+    let swing = geom.curvature.abs() * span; // 2 x (normal turn over half the pixel)
     if swing.is_finite() {
         swing
     } else {
@@ -580,7 +585,7 @@ pub fn shade_point(
     let sigma = cone.sigma as f64;
     // the sample count follows the light over the whole pixel the point
     // averages; the frequency chain (and so the cache) keeps the centre's
-    let swing = footprint_swing(ctx, sp, frame.n.dot(sp.wo).abs(), geom.curvature);
+    let swing = footprint_swing(ctx, sp, frame.n.dot(sp.wo).abs(), &geom);
     let b_l_pixel = light_bandwidth_widened(ctx, &cone, swing).max(b_l);
     let n_l = n_light_samples(cone_light_bandwidth(b_l_pixel, sigma), ctx.settings.n_max).value;
     let pairs = PixelPairs::new(ctx, sp, pixel);

@@ -100,6 +100,7 @@ fn pixel_geometry(
 ) -> PixelGeometry {
     PixelGeometry {
         curvature: info[i].curvature,
+        mirror_span: info[i].mirror_span,
         density,
         unoccluded_neighbourhood: up.is_some_and(|u| u[i].occlusion == 0.0),
         min_samples,
@@ -196,6 +197,7 @@ pub(super) fn shade_edge_points(
             let mut rays = RayCounts::default();
             let geom = PixelGeometry {
                 curvature: e.near.map_or(0.0, |j| info[j].curvature),
+                mirror_span: e.near.map_or(0.0, |j| info[j].mirror_span),
                 density: e.near.map_or(1.0, |j| density[j]),
                 unoccluded_neighbourhood: false,
                 min_samples: 0,

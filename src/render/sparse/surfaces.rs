@@ -241,6 +241,9 @@ fn prim_rects(world: &World, camera: &Camera) -> Vec<Option<ScreenRect>> {
 #[derive(Clone, Copy, Default)]
 pub(super) struct PixelInfo {
     pub curvature: f32,
+    /// Seen through a mirror, the world distance to the neighbours' hits
+    /// of the same group ([`mirror_span`]); 0 seen directly.
+    pub mirror_span: f32,
     pub texture: Vec3,
     /// World size of one pixel at the shading point (for the filter spacing).
     pub footprint: f32,
@@ -276,6 +279,33 @@ fn curvature(gb: &GBuffer, x: usize, y: usize) -> f32 {
         }
     }
     best
+}
+
+/// How far apart, on what a mirror shows, a pixel's hit and its
+/// neighbours' of the same group lie (the largest distance): a curved
+/// mirror spreads a pixel's rays over far more of the reflected surface
+/// than the path's length says (car's mirror ball by about 30x), so the
+/// footprint a point averages is measured there. 0 for a pixel seen
+/// directly, whose footprint the camera gives.
+fn mirror_span(gb: &GBuffer, x: usize, y: usize) -> f32 {
+    let Some(c) = gb.at(x, y).shading.filter(|c| c.via_mirror.is_some()) else {
+        return 0.0;
+    };
+    let mut most = 0.0f32;
+    for (dx, dy) in [(1i64, 0i64), (0, 1), (-1, 0), (0, -1)] {
+        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+        if nx < 0 || ny < 0 || nx >= gb.width as i64 || ny >= gb.height as i64 {
+            continue;
+        }
+        let Some(o) = &gb.at(nx as usize, ny as usize).shading else {
+            continue;
+        };
+        let d = (o.surface.p - c.surface.p).length();
+        if o.group() == c.group() && d.is_finite() {
+            most = most.max(d);
+        }
+    }
+    most
 }
 
 /// The texture factor of a pixel (section 6: multiplied after the filter),
@@ -352,6 +382,7 @@ fn pixel_inputs(
             );
             let info = PixelInfo {
                 curvature: curvature(gb, i % w, i / w),
+                mirror_span: mirror_span(gb, i % w, i / w),
                 texture,
                 footprint,
             };
