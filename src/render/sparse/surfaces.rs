@@ -249,6 +249,26 @@ pub(super) struct PixelInfo {
     pub footprint: f32,
 }
 
+/// The shading points of the 4-neighbours of pixel (x, y) (right, down,
+/// left, up) that show the same group as `centre`.
+fn same_group_neighbours<'a>(
+    gb: &'a GBuffer,
+    x: usize,
+    y: usize,
+    centre: &'a ShadingPoint,
+) -> impl Iterator<Item = &'a ShadingPoint> + 'a {
+    [(1i64, 0i64), (0, 1), (-1, 0), (0, -1)]
+        .into_iter()
+        .filter_map(move |(dx, dy)| {
+            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+            if nx < 0 || ny < 0 || nx >= gb.width as i64 || ny >= gb.height as i64 {
+                return None;
+            }
+            gb.at(nx as usize, ny as usize).shading.as_ref()
+        })
+        .filter(move |o| o.group() == centre.group())
+}
+
 /// Screen-space curvature estimate (section 7): the largest |dn| / |dp|
 /// between a pixel and its neighbours of the same group, signed positive
 /// where normals diverge (convex).
@@ -257,17 +277,7 @@ fn curvature(gb: &GBuffer, x: usize, y: usize) -> f32 {
         return 0.0;
     };
     let mut best = 0.0f32;
-    for (dx, dy) in [(1i64, 0i64), (0, 1), (-1, 0), (0, -1)] {
-        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-        if nx < 0 || ny < 0 || nx >= gb.width as i64 || ny >= gb.height as i64 {
-            continue;
-        }
-        let Some(o) = &gb.at(nx as usize, ny as usize).shading else {
-            continue;
-        };
-        if o.group() != c.group() {
-            continue;
-        }
+    for o in same_group_neighbours(gb, x, y, c) {
         let dp = o.surface.p - c.surface.p;
         let dn = o.surface.ns - c.surface.ns;
         let len = dp.length();
@@ -288,24 +298,18 @@ fn curvature(gb: &GBuffer, x: usize, y: usize) -> f32 {
 /// footprint a point averages is measured there. 0 for a pixel seen
 /// directly, whose footprint the camera gives.
 fn mirror_span(gb: &GBuffer, x: usize, y: usize) -> f32 {
-    let Some(c) = gb.at(x, y).shading.filter(|c| c.via_mirror.is_some()) else {
+    let Some(c) = gb
+        .at(x, y)
+        .shading
+        .as_ref()
+        .filter(|c| c.via_mirror.is_some())
+    else {
         return 0.0;
     };
-    let mut most = 0.0f32;
-    for (dx, dy) in [(1i64, 0i64), (0, 1), (-1, 0), (0, -1)] {
-        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-        if nx < 0 || ny < 0 || nx >= gb.width as i64 || ny >= gb.height as i64 {
-            continue;
-        }
-        let Some(o) = &gb.at(nx as usize, ny as usize).shading else {
-            continue;
-        };
-        let d = (o.surface.p - c.surface.p).length();
-        if o.group() == c.group() && d.is_finite() {
-            most = most.max(d);
-        }
-    }
-    most
+    same_group_neighbours(gb, x, y, c)
+        .map(|o| (o.surface.p - c.surface.p).length())
+        .filter(|d| d.is_finite())
+        .fold(0.0f32, f32::max)
 }
 
 /// The texture factor of a pixel (section 6: multiplied after the filter),
