@@ -276,12 +276,11 @@ pub fn trace(
                     };
                 }
                 let near = nearest_showing(gb, x, y, surface);
-                let stands_on = centre_point.is_some_and(|c| in_contact(camera, &c, &sp));
                 let read = match near {
                     Some(j)
-                        if !stands_on
-                            && sp.via_mirror.is_none()
-                            && view_independent(world, &sp) =>
+                        if sp.via_mirror.is_none()
+                            && view_independent(world, &sp)
+                            && !centre_point.is_some_and(|c| in_contact(camera, &c, &sp)) =>
                     {
                         Read::Pixel(j as u32)
                     }
