@@ -135,6 +135,22 @@ impl PointGrid {
             .sum()
     }
 
+    /// The window of `radius` around (x, y) as one range of positions in
+    /// the grid's order per row (see [`FilterPoints`]).
+    fn rows_around(
+        &self,
+        x: usize,
+        y: usize,
+        radius: usize,
+    ) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+        let (x0, x1) = (x.saturating_sub(radius), (x + radius + 1).min(self.width));
+        let (y0, y1) = (y.saturating_sub(radius), (y + radius + 1).min(self.height));
+        (y0..y1).map(move |yy| {
+            let row = yy * self.width;
+            self.start[row + x0] as usize..self.start[row + x1] as usize
+        })
+    }
+
     /// Ids of the points on pixels within `radius` (a square window) of (x, y).
     pub fn around(&self, x: usize, y: usize, radius: usize) -> impl Iterator<Item = u32> + '_ {
         let (x0, x1) = (x.saturating_sub(radius), (x + radius + 1).min(self.width));
@@ -147,13 +163,46 @@ impl PointGrid {
     }
 }
 
+/// What eq. 20-21 read of a point: its features, radiance, pixel and
+/// surface.
+#[derive(Clone, Copy, Debug)]
+pub struct FilterPoint {
+    pub p: Vec3,
+    pub n: Vec3,
+    pub mu_v: Vec3,
+    pub sigma_v: f32,
+    pub radiance: Vec3,
+    pub pixel: u32,
+    pub group: u64,
+    /// Material of the surface at the point's pixel ([`material_at`];
+    /// `u32::MAX` for none).
+    material: u32,
+}
+
+impl FilterPoint {
+    pub fn new(point: &RadiancePoint, gbuffer: &GBuffer) -> FilterPoint {
+        FilterPoint {
+            p: point.p,
+            n: point.n,
+            mu_v: point.mu_v,
+            sigma_v: point.sigma_v,
+            radiance: point.radiance,
+            pixel: point.pixel,
+            group: point.group,
+            material: material_at(gbuffer, point.pixel)
+                .and_then(|m| u32::try_from(m).ok())
+                .unwrap_or(u32::MAX),
+        }
+    }
+}
+
 /// The filter weight of eq. 21 between a pixel and a point.
 pub fn bilateral_weight(
     sig: &FilterSigmas,
     p_i: Vec3,
     n_i: Vec3,
     f_i: &PixelFeatures,
-    point: &RadiancePoint,
+    point: &FilterPoint,
 ) -> f32 {
     let spacing = (f_i.spacing * sig.position).max(1e-20);
     let dp = (p_i - point.p).length_squared() / (spacing * spacing);
@@ -162,6 +211,35 @@ pub fn bilateral_weight(
         / (sig.occluder_direction * sig.occluder_direction);
     let ds = (f_i.sigma_v - point.sigma_v).powi(2) / (sig.occluder_spread * sig.occluder_spread);
     (-0.5 * (dp + dn + dmu + ds)).exp()
+}
+
+/// The points eq. 20 reads, bucketed by pixel, each bucket's points
+/// side by side in the order they were given: a pixel's window reads one
+/// contiguous run per row instead of every point's whole record and its
+/// pixel's G-buffer entry.
+pub struct FilterPoints {
+    grid: PointGrid,
+    points: Vec<FilterPoint>,
+}
+
+impl FilterPoints {
+    pub fn new(gbuffer: &GBuffer, points: &[RadiancePoint]) -> FilterPoints {
+        let grid = PointGrid::new(gbuffer.width, gbuffer.height, points);
+        let points = grid
+            .ids
+            .iter()
+            .map(|&id| FilterPoint::new(&points[id as usize], gbuffer))
+            .collect();
+        FilterPoints { grid, points }
+    }
+
+    /// The points on pixels within `radius` (a square window) of (x, y),
+    /// row by row.
+    fn around(&self, x: usize, y: usize, radius: usize) -> impl Iterator<Item = &FilterPoint> + '_ {
+        self.grid
+            .rows_around(x, y, radius)
+            .flat_map(move |r| self.points[r].iter())
+    }
 }
 
 /// Reconstructed radiance per pixel (texture applied), the same before the
@@ -214,7 +292,7 @@ pub struct PixelEstimate {
 /// Eq. 20 at pixel `i`: L_i = T_i sum_p W_{p->i} L_p / sum_p W_{p->i}, over
 /// the points of the pixel's group within `radius_px(i)` pixels (at most
 /// `f_max`), and the same sum without the points on pixel `i`.
-pub fn estimate(f: &Filter, points: &[RadiancePoint], grid: &PointGrid, i: usize) -> PixelEstimate {
+pub fn estimate(f: &Filter, points: &FilterPoints, i: usize) -> PixelEstimate {
     let px = &f.gbuffer.pixels[i];
     let Some(sp) = &px.shading else {
         return PixelEstimate {
@@ -225,14 +303,13 @@ pub fn estimate(f: &Filter, points: &[RadiancePoint], grid: &PointGrid, i: usize
     };
     let w = f.gbuffer.width;
     let group = sp.group();
-    let material = sp.surface.material;
+    let material = u32::try_from(sp.surface.material).unwrap_or(u32::MAX - 1);
     let (x, y) = (i % w, i / w);
     let radius = f.radius_px[i].clamp(1.0, f.f_max).ceil() as usize;
     let (mut sum, mut weight) = (Vec3::ZERO, 0.0f32);
     let (mut own_sum, mut own_weight) = (Vec3::ZERO, 0.0f32);
-    for id in grid.around(x, y, radius) {
-        let p = &points[id as usize];
-        if p.group != group || material_at(f.gbuffer, p.pixel) != Some(material) {
+    for p in points.around(x, y, radius) {
+        if p.group != group || p.material != material {
             continue;
         }
         let wgt = bilateral_weight(f.sigmas, sp.surface.p, sp.surface.ns, &f.features[i], p);
@@ -253,10 +330,10 @@ pub fn estimate(f: &Filter, points: &[RadiancePoint], grid: &PointGrid, i: usize
 }
 
 /// Eq. 20 at every pixel.
-pub fn reconstruct(f: &Filter, points: &[RadiancePoint], grid: &PointGrid) -> Reconstruction {
+pub fn reconstruct(f: &Filter, points: &FilterPoints) -> Reconstruction {
     let results: Vec<PixelEstimate> = (0..f.gbuffer.pixels.len())
         .into_par_iter()
-        .map(|i| estimate(f, points, grid, i))
+        .map(|i| estimate(f, points, i))
         .collect();
     let holes = results
         .iter()
@@ -307,9 +384,15 @@ mod tests {
             sigma_v: 0.0,
             spacing: 1.0,
         };
-        let p = RadiancePoint {
+        let p = FilterPoint {
+            p: Vec3::ZERO,
             n: Vec3::Z,
-            ..RadiancePoint::default()
+            mu_v: Vec3::ZERO,
+            sigma_v: 0.0,
+            radiance: Vec3::ZERO,
+            pixel: 0,
+            group: 0,
+            material: 0,
         };
         assert_eq!(bilateral_weight(&s, Vec3::ZERO, Vec3::Z, &f, &p), 1.0);
         let far = bilateral_weight(&s, Vec3::new(3.0, 0.0, 0.0), Vec3::Z, &f, &p);

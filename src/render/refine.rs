@@ -33,7 +33,7 @@ use serde::Serialize;
 
 use crate::integrate::point::RadiancePoint;
 use crate::math::luminance;
-use crate::reconstruct::{estimate, Filter, PointGrid, Reconstruction};
+use crate::reconstruct::{estimate, Filter, FilterPoints, Reconstruction};
 use crate::shading::gbuffer::NEIGHBOURHOOD_3X3;
 use crate::shading::GBuffer;
 
@@ -176,7 +176,7 @@ pub fn refine(
         stats.rounds += 1;
         frontier.truncate(budget);
         if let Some(grid) = &grid {
-            reestimate(filter, &all, grid, &frontier, &mut stale, rec);
+            reestimate(filter, grid, &frontier, &mut stale, rec);
         }
         let mut fresh = shade(&frontier);
         for p in &mut fresh {
@@ -202,12 +202,12 @@ pub fn refine(
         new_points.extend_from_slice(&fresh);
         // the new points change what the filter gives the pixels around them
         mark_within_reach(gb, &fresh, filter, &refined, &mut stale);
-        grid = Some(PointGrid::new(w, h, &all));
+        grid = Some(FilterPoints::new(gb, &all));
         frontier = neighbourhoods(gb, &mut failing, &refined);
     }
     if let Some(grid) = &grid {
         let left: Vec<usize> = (0..n).filter(|&i| stale[i] && !refined[i]).collect();
-        reestimate(filter, &all, grid, &left, &mut stale, rec);
+        reestimate(filter, grid, &left, &mut stale, rec);
     }
     stats.budget_exhausted = !frontier.is_empty() && budget == 0;
     stats
@@ -268,12 +268,11 @@ fn mark_within_reach(
     }
 }
 
-/// Estimates again the stale ones of `pixels` from `all` (eq. 20 and its
+/// Estimates again the stale ones of `pixels` from `points` (eq. 20 and its
 /// leave-one-out prediction), and clears their marks.
 fn reestimate(
     filter: &Filter,
-    all: &[RadiancePoint],
-    grid: &PointGrid,
+    points: &FilterPoints,
     pixels: &[usize],
     stale: &mut [bool],
     rec: &mut Reconstruction,
@@ -281,7 +280,7 @@ fn reestimate(
     let updated: Vec<_> = pixels
         .par_iter()
         .filter(|&&i| stale[i])
-        .map(|&i| (i, estimate(filter, all, grid, i)))
+        .map(|&i| (i, estimate(filter, points, i)))
         .collect();
     for (i, e) in updated {
         stale[i] = false;

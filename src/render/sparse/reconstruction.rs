@@ -10,7 +10,7 @@ use super::points::{refine_pixels, shade_edge_points, shade_pixels, Ledger};
 use super::statistics::Statistics;
 use super::surfaces::Surfaces;
 use crate::integrate::point::{PointContext, RadiancePoint};
-use crate::reconstruct::{reconstruct, Filter, PixelFeatures, PointGrid};
+use crate::reconstruct::{reconstruct, Filter, FilterPoints, PixelFeatures};
 use crate::render::coverage;
 use crate::render::params::RenderParams;
 use crate::render::refine::{refine, RefineStats};
@@ -79,7 +79,7 @@ pub(super) fn reconstruct_frame(
         f_max: input.params.filter.f_max,
         sigmas: &input.params.filter.sigmas,
     };
-    let mut rec = reconstruct(&filter, &all, &PointGrid::new(w, h, &all));
+    let mut rec = reconstruct(&filter, &FilterPoints::new(gb, &all));
     // a hole with a point of its own (whose features matched nothing) keeps it
     let mut own: Vec<Option<usize>> = vec![None; n];
     for (k, p) in all.iter().enumerate() {
