@@ -258,8 +258,13 @@ fn arriving_shadows_and_a_still_tail_keep_the_error_of_rendering_afresh() {
         p.sampling.spp = 256;
         p
     });
-    let names = ["cached", "the paper's tests", "adaptive"];
-    let mut se = [[0.0f64; ARRIVAL_LAST as usize]; 3];
+    let names = [
+        "cached",
+        "the paper's tests",
+        "adaptive",
+        "cached, every initial point",
+    ];
+    let mut se = [[0.0f64; ARRIVAL_LAST as usize]; 4];
     for seed in [0, 1] {
         let runs = [
             arrival_params(Mode::Cached, seed),
@@ -270,6 +275,14 @@ fn arriving_shadows_and_a_still_tail_keep_the_error_of_rendering_afresh() {
                 p
             },
             arrival_params(Mode::Adaptive, seed),
+            // the paper's tests validate against every initial point (the
+            // occlusion-ratio test reads them), so the probes are weighed
+            // against `cached` with every initial point too
+            {
+                let mut p = arrival_params(Mode::Cached, seed);
+                p.cache.answer_initial = false;
+                p
+            },
         ];
         for (v, p) in runs.into_iter().enumerate() {
             let run = render_arrival(p);
@@ -297,9 +310,10 @@ fn arriving_shadows_and_a_still_tail_keep_the_error_of_rendering_afresh() {
             still(v)
         );
     }
-    // measured at 96x54, seeds 0 and 1 pooled: frames 2-9 cached 5192,
-    // the paper's tests alone (occlusion ratio, no key-light or lamp probe)
-    // 5884, adaptive 6454; frames 10-12 cached 2365, adaptive 2778 (with the
+    // measured at 96x54, seeds 0 and 1 pooled: frames 2-9 cached 5636
+    // (5192 with every initial point shaded), the paper's tests alone
+    // (occlusion ratio, no key-light or lamp probe) 5895, adaptive 6454;
+    // frames 10-12 cached 2363 (2365), adaptive 2778 (with the
     // ratio test and the key-light probe, before the visibility probe:
     // 5326 and 2453; the ratio test without the key-light probe: 5956).
     // Before this test existed, B_t read occluders inside the BRDF cone
@@ -320,9 +334,9 @@ fn arriving_shadows_and_a_still_tail_keep_the_error_of_rendering_afresh() {
         still(2)
     );
     assert!(
-        moving(1) >= 1.05 * moving(0),
+        moving(1) >= 1.05 * moving(3),
         "the probes must matter: the paper's tests alone {} vs cached {}",
         moving(1),
-        moving(0)
+        moving(3)
     );
 }

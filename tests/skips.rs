@@ -292,3 +292,33 @@ fn refinement_continues_the_frames_points_for_the_same_image() {
     assert!(worst < 1e-4, "{worst}");
     assert!((rays as f64) < 0.97 * rays_fresh as f64);
 }
+
+#[test]
+fn initial_points_are_shaded_only_where_the_cache_cannot_answer() {
+    let (w, h) = (96, 54);
+    let run = |name: &str, answer_initial: bool| {
+        let scene = Scene::load(shot(name)).unwrap();
+        let mut p = params(Mode::Cached, w, h);
+        p.cache.answer_initial = answer_initial;
+        frames(&scene, p, 1..=3)
+    };
+    let initial = |f: &RenderedFrame| f.stats.sparse.as_ref().unwrap().points_initial;
+    let answered = |f: &RenderedFrame| f.stats.skips.initial_points_answered;
+    // a still camera: frame 2 starts from the same cache in both runs, so
+    // every initial point the cache answered is one the paper's way shades
+    let (on, off) = (run("helico.usda", true), run("helico.usda", false));
+    assert_eq!(answered(&on[0]), 0, "frame 1 has no cache to answer");
+    assert_eq!(initial(&on[0]), initial(&off[0]));
+    assert!(
+        answered(&on[1]) > initial(&off[1]) / 4,
+        "{}",
+        answered(&on[1])
+    );
+    assert_eq!(initial(&on[1]) + answered(&on[1]), initial(&off[1]));
+    assert!(on[1].stats.rays_total < off[1].stats.rays_total);
+    assert!(off.iter().all(|f| answered(f) == 0));
+    // an orbiting camera validates entries against the initial points
+    // (the occlusion-ratio test): none is answered
+    let car = run("car.usda", true);
+    assert!(car.iter().all(|f| answered(f) == 0));
+}

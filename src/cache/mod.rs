@@ -244,6 +244,12 @@ pub struct CacheSettings {
     /// (beyond the paper, `render::sparse`); `false` is the comparison of
     /// the arrival ghosts.
     pub key_light: bool,
+    /// A frame's initial point is shaded only where the cache does not
+    /// already hold twice the initial density in its cell on the same
+    /// surface (beyond the paper,
+    /// `render::sparse::cache_step::unanswered_initial`); `false` shades
+    /// every cell's, as the paper does.
+    pub answer_initial: bool,
     /// Largest memory the entries may take (bytes, `--cache-mb`): an
     /// insertion that would pass it evicts the oldest entries first
     /// ([`Cache::enforce_budget`]).
@@ -281,6 +287,7 @@ impl Default for CacheSettings {
             occlusion_threshold: OCCLUSION_RATIO_THRESHOLD,
             temporal: true,
             key_light: true,
+            answer_initial: true,
             budget_bytes: DEFAULT_BUDGET_MB << 20,
         }
     }

@@ -277,6 +277,7 @@ fn render_flags(r: &RenderArgs, res: &str, threads: usize) -> Vec<String> {
     for (on, flag) in [
         (r.no_temporal, "--no-temporal"),
         (r.no_key_light, "--no-key-light"),
+        (r.initial_everywhere, "--initial-everywhere"),
         (r.no_coverage, "--no-coverage"),
         (r.no_preview, "--no-preview"),
         (r.strict, "--strict"),

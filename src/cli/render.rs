@@ -114,6 +114,11 @@ pub struct RenderArgs {
     /// light they saw or of the environment's lamps.
     #[arg(long)]
     pub no_key_light: bool,
+    /// `cached`: shade every cell's initial point, as the paper does, also
+    /// where the cell already holds two valid cache entries on the same
+    /// surface (by default such a cell's statistics come from the entries).
+    #[arg(long)]
+    pub initial_everywhere: bool,
     /// `cached`: how reused entries are tested for occluders that moved:
     /// `probe` (beyond the paper) traces each entry's few fixed probe
     /// directions again; `ratio` is the paper's occlusion-ratio test
@@ -254,6 +259,7 @@ pub fn run(args: RenderArgs) -> ExitCode {
         cache: CacheSettings {
             temporal: !args.no_temporal,
             key_light: !args.no_key_light,
+            answer_initial: !args.initial_everywhere,
             occlusion_test: args.occlusion_test,
             budget_bytes: (args.cache_mb as usize) << 20,
             ..CacheSettings::default()

@@ -125,6 +125,10 @@ pub struct SkipStats {
     /// sub-samples were the previous frame's (no changed prim's screen
     /// bounds reach their 3x3 neighbourhood, and none of it shows a mirror).
     pub surface_pixels_kept: usize,
+    /// `cached`, where prims moved under a still camera: initial pixels
+    /// whose cell already held two valid entries on their surface, not
+    /// shaded (`CacheSettings::answer_initial`).
+    pub initial_points_answered: usize,
     /// `cached`: validation, density and reconstruction were the previous
     /// frame's (`RenderParams::reuse_unchanged`); only environment pixels
     /// were traced.

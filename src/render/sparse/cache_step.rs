@@ -122,6 +122,39 @@ pub(super) fn reproject(
     }
 }
 
+/// Valid entries on one surface that answer for a cell's initial point:
+/// twice the density (one point per cell) the initial points exist to
+/// guarantee, so that the cell keeps it without its own.
+const ENTRIES_ANSWERING_A_CELL: usize = 2;
+
+/// The initial pixels (`initial`, in their order) the cache cannot answer:
+/// those whose `stride x stride` cell holds fewer than
+/// [`ENTRIES_ANSWERING_A_CELL`] valid entries on the pixel's surface (group
+/// and material). Where it holds them, stage 4 reads their statistics for
+/// the cell, measured when they were shaded and still valid by every test
+/// of stage 3, where the paper shades an initial point again (beyond the
+/// paper).
+pub(super) fn unanswered_initial(
+    gb: &GBuffer,
+    initial: Vec<usize>,
+    reused: &[RadiancePoint],
+    stride: usize,
+) -> Vec<usize> {
+    let cells_x = gb.width.div_ceil(stride);
+    let cell = |i: usize| (i / gb.width / stride) * cells_x + (i % gb.width) / stride;
+    let surface = |i: usize| gb.pixels[i].shading.as_ref().map(|sp| sp.surface_key());
+    let mut held: Vec<(usize, (u64, usize))> = reused
+        .iter()
+        .filter_map(|p| Some((cell(p.pixel as usize), surface(p.pixel as usize)?)))
+        .collect();
+    held.sort_unstable();
+    let held_in = |key| held.partition_point(|&x| x <= key) - held.partition_point(|&x| x < key);
+    initial
+        .into_iter()
+        .filter(|&i| surface(i).is_none_or(|k| held_in((cell(i), k)) < ENTRIES_ANSWERING_A_CELL))
+        .collect()
+}
+
 /// The occlusion ratio the initial points measure around a pixel,
 /// upsampled where an entry asks for it (none without initial points).
 struct OcclusionAround<'a> {
@@ -371,6 +404,73 @@ pub(super) fn update(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::shading::{GPixel, Surface};
+
+    /// An 8x4 G-buffer of prim 0, but for column 3, prim 1.
+    fn two_prims() -> GBuffer {
+        let pixels = (0..32)
+            .map(|i| {
+                let prim = u32::from(i % 8 == 3);
+                GPixel {
+                    shading: Some(ShadingPoint {
+                        surface: Surface {
+                            p: Vec3::ZERO,
+                            ng: Vec3::Z,
+                            ns: Vec3::Z,
+                            uv: None,
+                            prim,
+                            triangle: 0,
+                            material: 0,
+                            t: 1.0,
+                            eps: 1e-4,
+                        },
+                        wo: Vec3::Z,
+                        throughput: Vec3::ONE,
+                        via_mirror: None,
+                        distance: 1.0,
+                    }),
+                    ..GPixel::default()
+                }
+            })
+            .collect();
+        GBuffer {
+            width: 8,
+            height: 4,
+            pixels,
+            rays: RayCounts::default(),
+        }
+    }
+
+    #[test]
+    fn a_cell_is_answered_by_two_entries_on_the_initial_pixels_surface() {
+        let gb = two_prims();
+        let at = |x: usize, y: usize| y * 8 + x;
+        let entry = |x, y| RadiancePoint {
+            pixel: at(x, y) as u32,
+            ..RadiancePoint::default()
+        };
+        // stride 4: cells x 0-3 and x 4-7. Cell 0 holds two entries on prim
+        // 0 and one on prim 1; cell 1 one on prim 0.
+        let reused = [entry(0, 0), entry(2, 3), entry(3, 1), entry(4, 2)];
+        let initial = vec![at(1, 1), at(3, 2), at(5, 1)];
+        assert_eq!(
+            unanswered_initial(&gb, initial.clone(), &reused, 4),
+            vec![at(3, 2), at(5, 1)]
+        );
+        // a second entry on prim 1 answers its pixel too
+        let more = [&reused[..], &[entry(3, 3)]].concat();
+        assert_eq!(
+            unanswered_initial(&gb, initial.clone(), &more, 4),
+            vec![at(5, 1)]
+        );
+        // entries of the next cell never count
+        let next = [entry(4, 0), entry(5, 2), entry(6, 3)];
+        assert_eq!(
+            unanswered_initial(&gb, vec![at(1, 1), at(5, 1)], &next, 4),
+            vec![at(1, 1)]
+        );
+        assert_eq!(unanswered_initial(&gb, initial.clone(), &[], 4), initial);
+    }
 
     #[test]
     fn the_probe_runs_where_prims_moved_under_a_still_dome() {

@@ -377,32 +377,51 @@ pub fn render_sparse(
 
     // initial uniform points (density B_min = 1 / stride^2); a frame that
     // holds its statistics needs none
-    let mut points = clock.run("initial", &mut ledger, |ledger| {
-        let init: Vec<usize> = match held {
-            Some(_) => Vec::new(),
-            None => initial_pixels(w, h, stride, params.sampling.seed, ctx.frame as i64)
-                .into_iter()
-                .map(|(x, y)| y * w + x)
-                .collect(),
-        };
-        let init_density = 1.0 / (stride * stride) as f32;
-        shade_pixels(ctx, gb, &init, &vec![init_density; n], info, None, 0).account(ledger)
-    });
+    let init: Vec<usize> = match held {
+        Some(_) => Vec::new(),
+        None => initial_pixels(w, h, stride, params.sampling.seed, ctx.frame as i64)
+            .into_iter()
+            .map(|(x, y)| y * w + x)
+            .collect(),
+    };
+    let init_density = vec![1.0 / (stride * stride) as f32; n];
+    let shade_initial = |clock: &mut StageClock, ledger: &mut Ledger, init: &[usize]| {
+        clock.run("initial", ledger, |ledger| {
+            shade_pixels(ctx, gb, init, &init_density, info, None, 0).account(ledger)
+        })
+    };
+    // the cache answers for the cells its valid entries fill, unless the
+    // occlusion-ratio test needs the initial points to validate them
+    let answers_initial = cache
+        .as_ref()
+        .is_some_and(|step| step.settings.answer_initial && !step.occlusion.ratio);
+    let mut reproject = |clock: &mut StageClock, ledger: &mut Ledger, initial: &[RadiancePoint]| {
+        clock.run("reprojection", ledger, |ledger| match cache.as_mut() {
+            Some(step) => cache_step::reproject(
+                step,
+                world,
+                camera,
+                gb,
+                initial,
+                stride,
+                ctx.lamps,
+                &mut ledger.rays,
+            ),
+            None => Reprojected::default(),
+        })
+    };
+    let (mut points, reprojected) = if answers_initial {
+        let reprojected = reproject(&mut clock, &mut ledger, &[]);
+        let asked = init.len();
+        let init = cache_step::unanswered_initial(gb, init, &reprojected.points, stride);
+        ledger.skips.initial_points_answered = asked - init.len();
+        (shade_initial(&mut clock, &mut ledger, &init), reprojected)
+    } else {
+        let points = shade_initial(&mut clock, &mut ledger, &init);
+        let reprojected = reproject(&mut clock, &mut ledger, &points);
+        (points, reprojected)
+    };
     ledger.stats.points_initial = points.len();
-
-    let reprojected = clock.run("reprojection", &mut ledger, |ledger| match cache.as_mut() {
-        Some(step) => cache_step::reproject(
-            step,
-            world,
-            camera,
-            gb,
-            &points,
-            stride,
-            ctx.lamps,
-            &mut ledger.rays,
-        ),
-        None => Reprojected::default(),
-    });
     ledger.skips.angular_tests_skipped = reprojected.angular_tests_skipped;
     ledger.stats.cache = reprojected.stats.clone();
 
