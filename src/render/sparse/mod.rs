@@ -3,6 +3,9 @@
 //! 1. surfaces: G-buffer, per-pixel inputs, boundary sub-samples ([`surfaces`]);
 //! 2. initial uniform radiance points, one per `init_stride`^2 pixels;
 //! 3. reprojection and validation of the cache (`cached`, [`cache_step`]);
+//!    where prims moved under a still camera it runs before stage 2, which
+//!    then skips the cells the valid entries answer for
+//!    (`cache_step::unanswered_initial`);
 //! 4. statistics, B_S and density, and where new points go ([`statistics`]);
 //! 5. new points where the density is not covered yet;
 //! 6. reconstruction, holes, refinement and boundary pixels ([`reconstruction`]);
