@@ -174,9 +174,8 @@ pub struct FilterPoint {
     pub radiance: Vec3,
     pub pixel: u32,
     pub group: u64,
-    /// Material of the surface at the point's pixel ([`material_at`];
-    /// `u32::MAX` for none).
-    material: u32,
+    /// Material of the surface at the point's pixel ([`material_at`]).
+    material: Option<usize>,
 }
 
 impl FilterPoint {
@@ -189,9 +188,7 @@ impl FilterPoint {
             radiance: point.radiance,
             pixel: point.pixel,
             group: point.group,
-            material: material_at(gbuffer, point.pixel)
-                .and_then(|m| u32::try_from(m).ok())
-                .unwrap_or(u32::MAX),
+            material: material_at(gbuffer, point.pixel),
         }
     }
 }
@@ -303,7 +300,7 @@ pub fn estimate(f: &Filter, points: &FilterPoints, i: usize) -> PixelEstimate {
     };
     let w = f.gbuffer.width;
     let group = sp.group();
-    let material = u32::try_from(sp.surface.material).unwrap_or(u32::MAX - 1);
+    let material = Some(sp.surface.material);
     let (x, y) = (i % w, i / w);
     let radius = f.radius_px[i].clamp(1.0, f.f_max).ceil() as usize;
     let (mut sum, mut weight) = (Vec3::ZERO, 0.0f32);
@@ -392,7 +389,7 @@ mod tests {
             radiance: Vec3::ZERO,
             pixel: 0,
             group: 0,
-            material: 0,
+            material: Some(0),
         };
         assert_eq!(bilateral_weight(&s, Vec3::ZERO, Vec3::Z, &f, &p), 1.0);
         let far = bilateral_weight(&s, Vec3::new(3.0, 0.0, 0.0), Vec3::Z, &f, &p);
