@@ -311,7 +311,7 @@ fn arriving_shadows_and_a_still_tail_keep_the_error_of_rendering_afresh() {
         );
     }
     // measured at 96x54, seeds 0 and 1 pooled: frames 2-9 cached 5636
-    // (5192 with every initial point shaded), the paper's tests alone
+    // (5199 with every initial point shaded), the paper's tests alone
     // (occlusion ratio, no key-light or lamp probe) 5895, adaptive 6454;
     // frames 10-12 cached 2363 (2365), adaptive 2778 (with the
     // ratio test and the key-light probe, before the visibility probe:
