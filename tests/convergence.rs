@@ -21,15 +21,7 @@ fn rgb(scene: &Scene, p: RenderParams) -> Vec<[f32; 3]> {
 }
 
 fn at_quality(mode: Mode, q: f32) -> RenderParams {
-    let quality = Quality::new(q).unwrap();
-    let mut p = RenderParams {
-        quality,
-        points: quality.points(),
-        refine: quality.refine(),
-        ..test_params(mode, W, H)
-    };
-    p.sampling.spp = quality.spp();
-    p
+    test_params(mode, W, H).at_quality(Quality::new(q).unwrap())
 }
 
 /// Errors of `mode` at quality 1/4, 1 and 4 against a 4096-spp `mis` frame.

@@ -240,12 +240,8 @@ fn surfaces_seen_in_a_mirror_are_not_borrowed_from_neighbours() {
     let reference = reference(&scene, w, h, 1024);
     let ball = object_pixels(&reference, 7);
     assert!(ball.iter().filter(|&&b| b).count() > 1000);
-    let mut p = params(Mode::Adaptive, w, h);
     let q = fresco::render::params::Quality::new(4.0).unwrap();
-    p.sampling.spp = q.spp();
-    p.points = q.points();
-    p.refine = q.refine();
-    let adaptive = render(&scene, p, 1);
+    let adaptive = render(&scene, params(Mode::Adaptive, w, h).at_quality(q), 1);
     let e = compare(&adaptive.image.rgb, &reference.image.rgb, Some(&ball));
     eprintln!("mirror ball: {e:?}");
     assert!(e.rel_mse < 0.0020, "{e:?}");

@@ -404,10 +404,7 @@ pub fn run_params(cfg: &BenchConfig, mode: Mode, budget: Budget) -> RenderParams
             // N_max = 64 q, q in [1/8, 64]
             let q = Quality::new(n.clamp(8, 4096) as f32 / 64.0)
                 .expect("N_max clamped into the quality range");
-            p.quality = q;
-            p.sampling.spp = q.spp();
-            p.points = q.points();
-            p.refine = q.refine();
+            p = p.at_quality(q);
         }
         Budget::Default => {}
     }

@@ -126,13 +126,7 @@ impl PointGrid {
     /// How many points sit on pixels within `radius` (a square window) of
     /// (x, y).
     pub fn count_around(&self, x: usize, y: usize, radius: usize) -> usize {
-        let (x0, x1) = (x.saturating_sub(radius), (x + radius + 1).min(self.width));
-        let (y0, y1) = (y.saturating_sub(radius), (y + radius + 1).min(self.height));
-        (y0..y1)
-            .map(|yy| {
-                (self.start[yy * self.width + x1] - self.start[yy * self.width + x0]) as usize
-            })
-            .sum()
+        self.rows_around(x, y, radius).map(|r| r.len()).sum()
     }
 
     /// The window of `radius` around (x, y) as one range of positions in
@@ -153,13 +147,8 @@ impl PointGrid {
 
     /// Ids of the points on pixels within `radius` (a square window) of (x, y).
     pub fn around(&self, x: usize, y: usize, radius: usize) -> impl Iterator<Item = u32> + '_ {
-        let (x0, x1) = (x.saturating_sub(radius), (x + radius + 1).min(self.width));
-        let (y0, y1) = (y.saturating_sub(radius), (y + radius + 1).min(self.height));
-        (y0..y1).flat_map(move |yy| {
-            let row = yy * self.width;
-            let (a, b) = (self.start[row + x0] as usize, self.start[row + x1] as usize);
-            self.ids[a..b].iter().copied()
-        })
+        self.rows_around(x, y, radius)
+            .flat_map(move |r| self.ids[r].iter().copied())
     }
 }
 

@@ -70,6 +70,16 @@ impl RenderParams {
         }
     }
 
+    /// These settings with every budget `q` moves ([`Quality`]): samples
+    /// per pixel, pairs per point and the refinement.
+    pub fn at_quality(mut self, q: Quality) -> RenderParams {
+        self.quality = q;
+        self.sampling.spp = q.spp();
+        self.points = q.points();
+        self.refine = q.refine();
+        self
+    }
+
     /// Checks the settings a user sets, naming the flag of the first one out
     /// of range (a render never starts from values that would trip a clamp
     /// or an assertion deep inside a stage).
