@@ -10,7 +10,7 @@
 //! | 4 | view direction at insertion | 2 x u16 octahedral | error below [`OCT_ANGLE_ERROR`], which the angular test adds to r_theta |
 //! | 4 | normal | 2 x u16 octahedral | reconstruction feature only |
 //! | 2 | mean occluder direction | 2 x u8 octahedral | reconstruction feature only: error below [`OCT8_ANGLE_ERROR`] (a degree), a seventeenth of the filter's 0.3 scale for it; the `cached` sequences' errors do not move with it (docs/performance.md) |
-//! | 2 | visibility probe | 16 bits | one bit per probe direction (8 of them, `integrate::point::PROBE_LIGHT_DIRECTIONS` and `PROBE_BSDF_DIRECTIONS`) |
+//! | 2 | visibility probe | 16 bits | one bit per probe direction (8 to 16 of them, `integrate::point::PROBE_LIGHT_DIRECTIONS` and up to `MAX_PROBE_BSDF_DIRECTIONS`) |
 //! | 7 | radiance | 3 x f16 and a shared power-of-two exponent (i8) | 2^-11 relative (0.05%, far below a point's Monte Carlo noise) on every channel within 1e-4 of the largest, over f32's range |
 //! | 6 | B_x, B_theta, B_t | 3 x bf16 | 2^-8 relative on a radius (0.4%); f32's range, so a scene scaled by 1e-3 or 1e3 keeps its bandwidths |
 //! | 6 | sigma_v, t_min, density | 3 x bf16 | statistics that weight the upsampling and the splat (0.4%) |

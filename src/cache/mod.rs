@@ -250,6 +250,11 @@ pub struct CacheSettings {
     /// `render::sparse::cache_step::unanswered_initial`); `false` shades
     /// every cell's, as the paper does.
     pub answer_initial: bool,
+    /// Directions of each entry's visibility probe drawn from its BSDF
+    /// (`integrate::point::visibility_probe`, at most
+    /// `MAX_PROBE_BSDF_DIRECTIONS`): more find the occluders that enter a
+    /// glossy lobe sooner, at one shadow ray each per entry and frame.
+    pub probe_bsdf_directions: u32,
     /// Largest memory the entries may take (bytes, `--cache-mb`): an
     /// insertion that would pass it evicts the oldest entries first
     /// ([`Cache::enforce_budget`]).
@@ -288,6 +293,7 @@ impl Default for CacheSettings {
             temporal: true,
             key_light: true,
             answer_initial: true,
+            probe_bsdf_directions: 4,
             budget_bytes: DEFAULT_BUDGET_MB << 20,
         }
     }

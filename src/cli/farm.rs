@@ -268,6 +268,10 @@ fn render_flags(r: &RenderArgs, res: &str, threads: usize) -> Vec<String> {
             r.refine_tolerance.map(|v| v.to_string()),
         ),
         ("--refine-max", r.refine_max.map(|v| v.to_string())),
+        (
+            "--probe-directions",
+            r.probe_directions.map(|v| v.to_string()),
+        ),
     ];
     for (flag, value) in overrides {
         if let Some(v) = value {

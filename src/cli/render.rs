@@ -125,6 +125,10 @@ pub struct RenderArgs {
     /// against the frame's initial points.
     #[arg(long, value_enum, default_value_t = OcclusionTest::Probe)]
     pub occlusion_test: OcclusionTest,
+    /// `cached`: directions of each entry's visibility probe drawn from its
+    /// BSDF (default: the quality's).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=crate::integrate::point::MAX_PROBE_BSDF_DIRECTIONS as i64))]
+    pub probe_directions: Option<u32>,
     /// `cached`: the most memory the cache's entries may take (MiB); past
     /// it the oldest entries are evicted first.
     #[arg(long, default_value_t = crate::cache::DEFAULT_BUDGET_MB as u64, value_parser = clap::value_parser!(u64).range(1..=1 << 20))]
@@ -261,6 +265,9 @@ pub fn run(args: RenderArgs) -> ExitCode {
             key_light: !args.no_key_light,
             answer_initial: !args.initial_everywhere,
             occlusion_test: args.occlusion_test,
+            probe_bsdf_directions: args
+                .probe_directions
+                .unwrap_or(quality.probe_bsdf_directions()),
             budget_bytes: (args.cache_mb as usize) << 20,
             ..CacheSettings::default()
         },

@@ -209,18 +209,25 @@ fn unblocked(
 /// Directions of the visibility probe drawn from the environment's
 /// importance ([`visibility_probe`]).
 pub const PROBE_LIGHT_DIRECTIONS: u32 = 4;
-/// Directions of the visibility probe drawn from the BSDF.
-pub const PROBE_BSDF_DIRECTIONS: u32 = 4;
+/// Most directions of the visibility probe drawn from the BSDF (the
+/// budget sets how many, `CacheSettings::probe_bsdf_directions`).
+pub const MAX_PROBE_BSDF_DIRECTIONS: u32 = 12;
 // one bit each in `RadiancePoint::visibility`
-const _: () = assert!(PROBE_LIGHT_DIRECTIONS + PROBE_BSDF_DIRECTIONS <= 16);
+const _: () = assert!(PROBE_LIGHT_DIRECTIONS + MAX_PROBE_BSDF_DIRECTIONS <= 16);
 /// The probe's sampler seed: its directions depend on the pixel alone, so
 /// that the same pixel probes the same directions in every frame.
 const PROBE_SEED: u32 = 0x5eed_0b5e;
 
 /// Which of a small fixed set of directions are unblocked from `s` seen
 /// from `wo`: bit k of the first [`PROBE_LIGHT_DIRECTIONS`] for samples of
-/// the environment, then of the BSDF's (a direction below the geometric
-/// horizon counts as blocked). The directions come from a sampler seeded
+/// the environment, then of the next `bsdf_directions` (at most
+/// [`MAX_PROBE_BSDF_DIRECTIONS`]) for samples of the BSDF (a direction
+/// below the geometric horizon counts as blocked). An occluder that enters
+/// a glossy lobe between its directions goes unseen: one covering a
+/// fraction f of the lobe is missed with probability (1 - f)^k over k
+/// directions and changes the radiance by about f, so the largest bias
+/// it leaves, f^2 (1 - f)^k at f = 2 / (k + 2), falls as 1 / k^2, and the
+/// budget that lowers the points' noise raises k. The directions come from a sampler seeded
 /// by `pixel` alone, stratified as a point's own samples are, so the probe
 /// of the same surface point in an unchanged scene gives the same bits in
 /// every frame, and a change of bits is an occluder that moved across one
@@ -231,22 +238,26 @@ pub fn visibility_probe(
     s: &Surface,
     wo: Vec3,
     pixel: u32,
+    bsdf_directions: usize,
     rays: &mut RayCounts,
 ) -> u16 {
     const L: usize = PROBE_LIGHT_DIRECTIONS as usize;
-    const B: usize = PROBE_BSDF_DIRECTIONS as usize;
+    const B: usize = MAX_PROBE_BSDF_DIRECTIONS as usize;
+    let b = bsdf_directions.min(B);
     let sampler = Sampler::new(PROBE_SEED, 0, pixel);
     let frame = shading_frame(s, wo);
     let viewed = world.bsdfs[s.material].at_view(frame.to_local(wo));
     // each set drawn in one call, bit for bit the draws one by one
     let (mut u_light, mut u_bsdf) = ([Vec2::ZERO; L], [Vec2::ZERO; B]);
     sampler.dimension_2d(PAIR_LIGHT).get_many(0, &mut u_light);
-    sampler.dimension_2d(PAIR_BSDF).get_many(0, &mut u_bsdf);
+    sampler
+        .dimension_2d(PAIR_BSDF)
+        .get_many(0, &mut u_bsdf[..b]);
     let (mut light, mut bsdf) = ([None; L], [None; B]);
     world.env.sample_many(&u_light, &mut light);
-    ViewedBsdf::sample_many(&[viewed; B], &u_bsdf, &mut bsdf);
+    ViewedBsdf::sample_many(&[viewed; B][..b], &u_bsdf[..b], &mut bsdf[..b]);
     let directions = (light.iter().map(|e| e.map(|e| e.wi)))
-        .chain(bsdf.iter().map(|b| b.map(|b| frame.to_world(b.wi))));
+        .chain(bsdf[..b].iter().map(|b| b.map(|b| frame.to_world(b.wi))));
     unblocked(world, s, directions, rays)
 }
 

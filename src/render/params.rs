@@ -7,7 +7,7 @@
 use serde::Serialize;
 
 use crate::cache::CacheSettings;
-use crate::integrate::point::PointSettings;
+use crate::integrate::point::{PointSettings, MAX_PROBE_BSDF_DIRECTIONS};
 use crate::reconstruct::FilterSettings;
 use crate::sampling::SamplingSettings;
 
@@ -77,6 +77,7 @@ impl RenderParams {
         self.sampling.spp = q.spp();
         self.points = q.points();
         self.refine = q.refine();
+        self.cache.probe_bsdf_directions = q.probe_bsdf_directions();
         self
     }
 
@@ -100,8 +101,10 @@ impl RenderParams {
 /// 16 q samples per pixel (`mis`) or sub-pixel rays per environment,
 /// texture and boundary pixel, N_max = 64 q and N_min = 8 q pairs per
 /// point, refinement tolerance 0.02 / q and budget min(1, 0.3 q) of the
-/// shadeable pixels. 1 is the default; the expert flags (`--spp`, `--nmax`,
-/// `--nmin`, `--refine-tolerance`, `--refine-max`) override single settings.
+/// shadeable pixels, and from q = 1 on 4 q (at most 12) directions of a
+/// glossy cache entry's visibility probe. 1 is the default; the expert
+/// flags (`--spp`, `--nmax`, `--nmin`, `--refine-tolerance`,
+/// `--refine-max`, `--probe-directions`) override single settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Quality(pub f32);
 
@@ -144,6 +147,16 @@ impl Quality {
             n_min: (d.n_min as f32 * self.0).round().max(1.0) as u32,
             ..d
         }
+    }
+
+    /// BSDF directions of a view-dependent cache entry's visibility probe
+    /// (`CacheSettings::probe_bsdf_directions`): 4 q within [4, 12]. The
+    /// bias an occluder leaves when it enters a glossy lobe between k
+    /// directions falls as 1 / k^2 (`integrate::point::visibility_probe`)
+    /// and must keep below the points' noise as the budget lowers it; one
+    /// shadow ray per glossy entry and frame each.
+    pub fn probe_bsdf_directions(self) -> u32 {
+        ((4.0 * self.0).round() as u32).clamp(4, MAX_PROBE_BSDF_DIRECTIONS)
     }
 
     pub fn refine(self) -> RefineSettings {

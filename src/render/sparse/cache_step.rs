@@ -101,8 +101,11 @@ pub(super) fn reproject(
     let mut rep = step
         .cache
         .reproject(frame, camera, &seen, step.time, &step.settings);
-    let visibility = step.occlusion.probe;
-    if step.scene_changed && (step.settings.key_light || visibility) {
+    let visibility = step
+        .occlusion
+        .probe
+        .then_some(step.settings.probe_bsdf_directions as usize);
+    if step.scene_changed && (step.settings.key_light || visibility.is_some()) {
         let key_lights = step.settings.key_light.then_some(lamps);
         probe(
             step.cache, world, gb, key_lights, visibility, &mut rep, rays,
@@ -169,7 +172,8 @@ impl PixelOcclusion for OcclusionAround<'_> {
     }
 }
 
-/// Drops the valid entries whose probes changed: with `visibility`, those
+/// Drops the valid entries whose probes changed: with `visibility` (the
+/// probe's BSDF directions), those
 /// whose visibility probe ([`entry_visibility`]) gives other bits than
 /// when they were stored (an occluder moved across the directions their
 /// light comes from); with `key_lights` (the lamps), beyond the paper,
@@ -186,7 +190,7 @@ fn probe(
     world: &World,
     gb: &GBuffer,
     key_lights: Option<&[Vec3]>,
-    visibility: bool,
+    visibility: Option<usize>,
     rep: &mut Reprojection,
     rays: &mut RayCounts,
 ) {
@@ -199,8 +203,10 @@ fn probe(
             let Some(sp) = gb.pixels[p.pixel as usize].shading else {
                 return (None, traced);
             };
-            if visibility && entry_visibility(world, p, &sp, &mut traced) != p.visibility {
-                return (Some(DiscardReason::Occlusion), traced);
+            if let Some(bsdf_directions) = visibility {
+                if entry_visibility(world, p, &sp, bsdf_directions, &mut traced) != p.visibility {
+                    return (Some(DiscardReason::Occlusion), traced);
+                }
             }
             let Some(lamps) = key_lights else {
                 return (None, traced);
@@ -239,15 +245,23 @@ fn probe(
     (rep.points, rep.entries) = (points, entries);
 }
 
+/// BSDF directions of a view-independent point's visibility probe: its
+/// cosine lobe spans the hemisphere, where an occluder that enters between
+/// the directions covers a small part of the light (the lamps it may cross
+/// have probes of their own, [`lamps_seen`]).
+const LAMBERT_PROBE_BSDF_DIRECTIONS: usize = 4;
+
 /// The visibility probe of point `p` ([`visibility_probe`]) from where it
 /// sits on the surface `sp` shows, seen from the view it was shaded for,
-/// along the directions of the pixel it was shaded on: the same rays when
+/// along the directions of the pixel it was shaded on (`bsdf_directions`
+/// of them from a view-dependent BSDF): the same rays when
 /// it is stored and in a later frame, as long as its object and the camera
 /// ray it was shaded for stay.
 fn entry_visibility(
     world: &World,
     p: &RadiancePoint,
     sp: &ShadingPoint,
+    bsdf_directions: usize,
     rays: &mut RayCounts,
 ) -> u16 {
     let s = crate::shading::Surface {
@@ -255,7 +269,12 @@ fn entry_visibility(
         ns: p.n,
         ..sp.surface
     };
-    visibility_probe(world, &s, p.wo, p.probe_pixel, rays)
+    let bsdf_directions = if p.view_independent {
+        LAMBERT_PROBE_BSDF_DIRECTIONS
+    } else {
+        bsdf_directions
+    };
+    visibility_probe(world, &s, p.wo, p.probe_pixel, bsdf_directions, rays)
 }
 
 /// `points` with their visibility probes ([`entry_visibility`]), the rays
@@ -277,7 +296,13 @@ fn with_visibility(
         .map(|p| {
             let mut traced = RayCounts::default();
             let visibility = match gb.pixels[p.pixel as usize].shading {
-                Some(sp) if outlives_frame(p) => entry_visibility(world, p, &sp, &mut traced),
+                Some(sp) if outlives_frame(p) => entry_visibility(
+                    world,
+                    p,
+                    &sp,
+                    settings.probe_bsdf_directions as usize,
+                    &mut traced,
+                ),
                 _ => 0,
             };
             (RadiancePoint { visibility, ..*p }, traced)
