@@ -250,10 +250,11 @@ pub struct CacheSettings {
     /// `render::sparse::cache_step::unanswered_initial`); `false` shades
     /// every cell's, as the paper does.
     pub answer_initial: bool,
-    /// Directions of each entry's visibility probe drawn from its BSDF
-    /// (`integrate::point::visibility_probe`, at most
-    /// `MAX_PROBE_BSDF_DIRECTIONS`): more find the occluders that enter a
-    /// glossy lobe sooner, at one shadow ray each per entry and frame.
+    /// Directions of a view-dependent entry's visibility probe drawn from
+    /// its BSDF (`integrate::point::visibility_probe`, at most
+    /// `MAX_PROBE_BSDF_DIRECTIONS`; a Lambert entry's probe keeps 4): more
+    /// find the occluders that enter a glossy lobe sooner, at one shadow
+    /// ray each per entry and frame (`Quality::probe_bsdf_directions`).
     pub probe_bsdf_directions: u32,
     /// Largest memory the entries may take (bytes, `--cache-mb`): an
     /// insertion that would pass it evicts the oldest entries first

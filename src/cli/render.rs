@@ -125,8 +125,8 @@ pub struct RenderArgs {
     /// against the frame's initial points.
     #[arg(long, value_enum, default_value_t = OcclusionTest::Probe)]
     pub occlusion_test: OcclusionTest,
-    /// `cached`: directions of each entry's visibility probe drawn from its
-    /// BSDF (default: the quality's).
+    /// `cached`: directions of a glossy entry's visibility probe drawn from
+    /// its BSDF (default: the quality's, 4 q within [4, 12]).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=crate::integrate::point::MAX_PROBE_BSDF_DIRECTIONS as i64))]
     pub probe_directions: Option<u32>,
     /// `cached`: the most memory the cache's entries may take (MiB); past

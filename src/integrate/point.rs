@@ -227,8 +227,9 @@ const PROBE_SEED: u32 = 0x5eed_0b5e;
 /// fraction f of the lobe is missed with probability (1 - f)^k over k
 /// directions and changes the radiance by about f, so the largest bias
 /// it leaves, f^2 (1 - f)^k at f = 2 / (k + 2), falls as 1 / k^2, and the
-/// budget that lowers the points' noise raises k. The directions come from a sampler seeded
-/// by `pixel` alone, stratified as a point's own samples are, so the probe
+/// budget that lowers the points' noise raises k. The directions come from
+/// a sampler seeded by `pixel` alone, stratified as a point's own samples
+/// are and nested (the first k of more directions are the k), so the probe
 /// of the same surface point in an unchanged scene gives the same bits in
 /// every frame, and a change of bits is an occluder that moved across one
 /// of the directions that carry the point's light (the cache's occlusion
