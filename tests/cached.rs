@@ -515,3 +515,64 @@ fn the_visibility_probe_leaves_a_moving_camera_over_a_still_scene_alone() {
         assert!(cache(a).discards.occlusion > 0 || a.stats.frame == 1);
     }
 }
+
+/// At four times the default budget the points' noise is a quarter of q 1's,
+/// and a reused glossy entry whose lobe a blade entered between its probe's
+/// directions is off by more than that noise: the probe's BSDF directions
+/// grow with the budget (`Quality::probe_bsdf_directions`, 12 at q 4), and
+/// with them `cached` keeps `adaptive`'s error at the budget where 4
+/// directions did not.
+#[test]
+fn at_four_times_the_budget_the_probe_keeps_cached_at_the_error_of_adaptive() {
+    // measured at 160x90, frames 4 and 8 against 1024-spp `mis`, seeds 5-8:
+    // cached over adaptive linear RMSE 0.88-1.01, display RMSE 0.93-0.99,
+    // relative MSE 0.97-1.03; with 4 directions display RMSE 1.10-1.14x and
+    // relative MSE 1.26-1.32x cached's (1.26-1.37x adaptive's)
+    let (w, h) = (160, 90);
+    let q = fresco::render::params::Quality::new(4.0).unwrap();
+    let at_q4 = |mode: Mode| {
+        let mut p = params(w, h).at_quality(q);
+        p.mode = mode;
+        p
+    };
+    let checked = [4, 8];
+    let refs: Vec<RenderedFrame> = checked
+        .iter()
+        .flat_map(|&f| {
+            let mut p = params(w, h);
+            p.mode = Mode::Mis;
+            p.sampling.spp = 1024;
+            p.sampling.seed = 7919;
+            frames("helico.usda", p, f..=f)
+        })
+        .collect();
+    let errors = |p: RenderParams| {
+        let run = frames("helico.usda", p, 1..=8);
+        let mut mean = [0.0f64; 3];
+        for (&f, r) in checked.iter().zip(&refs) {
+            let e = fresco::metrics::compare(&run[f as usize - 1].image.rgb, &r.image.rgb, None);
+            for (sum, v) in mean.iter_mut().zip([e.rmse, e.display_rmse, e.rel_mse]) {
+                *sum += v / checked.len() as f64;
+            }
+        }
+        mean
+    };
+    let adaptive = errors(at_q4(Mode::Adaptive));
+    let cached = errors(at_q4(Mode::Cached));
+    assert_eq!(at_q4(Mode::Cached).cache.probe_bsdf_directions, 12);
+    let four = errors({
+        let mut p = at_q4(Mode::Cached);
+        p.cache.probe_bsdf_directions = 4;
+        p
+    });
+    eprintln!("adaptive {adaptive:?}\ncached {cached:?}\ncached, 4 directions {four:?}");
+    let [linear, display, relative] = [0, 1, 2].map(|k| cached[k] / adaptive[k]);
+    assert!(
+        linear <= 1.1 && display <= 1.03 && relative <= 1.08,
+        "{cached:?} {adaptive:?}"
+    );
+    assert!(
+        four[1] >= 1.06 * cached[1] && four[2] >= 1.15 * cached[2] && four[2] >= 1.12 * adaptive[2],
+        "4 directions must miss blades that 12 see: {four:?} {cached:?}"
+    );
+}
