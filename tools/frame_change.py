@@ -10,6 +10,13 @@ max(L_a, L_b) + 0.05 (the 0.05 keeps the noise of near-black pixels out).
 
 Renders with `target/release/fresco` (seed 3) what OUT_DIR does not hold
 yet, and prints a markdown table. Needs the usd-core venv's OpenEXR.
+
+With `--points RUN_DIR` (one shot: a `cached` render of the same frames,
+files `f.####.exr` with the `shaded` and `discard` AOVs) it also prints, per
+frame after the first, where that render shaded new points: inside the
+pixels that change by more than 0.05 (grown by one pixel) or elsewhere, and
+for those elsewhere the discard reason of the entry that left the pixel
+(none: a point the density or the refinement asked for).
 """
 import argparse
 import os
@@ -22,6 +29,29 @@ import OpenEXR
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FRESCO = os.path.join(ROOT, "target", "release", "fresco")
 THRESHOLDS = (0.05, 0.1, 0.2, 0.4)
+# the `discard` AOV's values, in `cache::DiscardReason` order
+REASONS = ("none", "off_screen", "z_test", "b_x", "b_theta", "b_t", "occlusion", "key_light")
+
+
+def grown(mask):
+    """`mask` with every pixel's 3x3 neighbourhood."""
+    out = mask.copy()
+    padded = np.pad(mask, 1)
+    h, w = mask.shape
+    for dy in (0, 1, 2):
+        for dx in (0, 1, 2):
+            out |= padded[dy:dy + h, dx:dx + w]
+    return out
+
+
+def where_points_went(run, frame, changed):
+    """A row of where `run`'s frame `frame` shaded new points."""
+    aovs = OpenEXR.File(os.path.join(run, f"f.{frame:04d}.exr")).channels()
+    fresh = aovs["shaded"].pixels == 1
+    elsewhere = fresh & ~grown(changed)
+    reasons = aovs["discard"].pixels[elsewhere].round().astype(int)
+    counts = ", ".join(f"{REASONS[r]} {n}" for r, n in zip(*np.unique(reasons, return_counts=True)))
+    return f"| {frame} | {fresh.sum()} | {(fresh & ~elsewhere).sum()} | {elsewhere.sum()} | {counts} |"
 
 
 def main():
@@ -31,7 +61,11 @@ def main():
     p.add_argument("--frames", default="6-8")
     p.add_argument("--res", default="256x144")
     p.add_argument("--spp", default="512")
+    p.add_argument("--points", help="a `cached` render of the same frames (one shot)")
     a = p.parse_args()
+    if a.points and len(a.shots) != 1:
+        p.error("--points needs one shot")
+    rows = []
     first, last = (int(x) for x in a.frames.split("-"))
     os.makedirs(a.out, exist_ok=True)
     print("| shot | frames | " + " | ".join(f"t = {t:g}" for t in THRESHOLDS) + " |")
@@ -52,6 +86,12 @@ def main():
             shares = [(change[shadeable] > t).mean() for t in THRESHOLDS]
             print(f"| {shot} | {first + k} -> {first + k + 1} | "
                   + " | ".join(f"{s:.3f}" for s in shares) + " |")
+            if a.points:
+                rows.append(where_points_went(a.points, first + k + 1, change > THRESHOLDS[0]))
+    if rows:
+        print("\n| frame | new points | where it changes | elsewhere | elsewhere, by the discard before them |")
+        print("|---:|---:|---:|---:|---|")
+        print("\n".join(rows))
 
 
 if __name__ == "__main__":
