@@ -190,8 +190,8 @@ pub struct CameraSamples {
     /// The radiance of each sample (environment where the ray escapes,
     /// texture applied).
     pub radiance: [Vec3; LANES],
-    /// The surface the first ray hit, if any.
-    pub first_hit: Option<Surface>,
+    /// The surface each camera ray hit, if any.
+    pub hits: [Option<Surface>; LANES],
 }
 
 /// The radiance along each of `camera` (at most [`LANES`] rays) with one
@@ -211,7 +211,7 @@ pub fn camera_samples(
     rays.camera += n as u64;
     let mut out = CameraSamples {
         radiance: [Vec3::ZERO; LANES],
-        first_hit: hits[0],
+        hits,
     };
     let mut lanes: Vec<PairLane> = Vec::with_capacity(n);
     let mut lane_of = [0usize; LANES];

@@ -27,7 +27,7 @@ use crate::light::bandwidth::EnvBandwidth;
 use crate::math::sampler::Sampler;
 use crate::output::{Aov, FrameImage};
 use crate::scene::{ChangeSet, ChangeTracker, Scene};
-use crate::shading::tiles::map_pixels;
+use crate::shading::tiles::map_pixel_runs;
 use crate::shading::{RayCounts, World, WorldError};
 use crate::trace::Ray;
 use sparse::{render_sparse, CacheStep, OcclusionCheck, Reuse, Seeds, SparseFrame};
@@ -244,67 +244,98 @@ impl<'s> Renderer<'s> {
         Ok(RenderedFrame { image, stats })
     }
 
-    /// Every pixel, `spp` jittered camera samples, one MIS pair each.
+    /// Every pixel, `spp` jittered camera samples, one MIS pair each. A
+    /// batch of [`LANES`] samples holds as many whole pixels of a row as it
+    /// fits (below `LANES` spp), so that a low-spp frame does not trace and
+    /// shade mostly empty lanes.
     fn render_mis(&self, camera: &Camera, frame: i64) -> (Vec<PixelOut>, RayCounts) {
-        map_pixels(self.params.width, self.params.height, |x, y, rays| {
-            self.pixel_mis(camera, frame, x, y, rays)
-        })
+        let spp = self.params.sampling.spp as usize;
+        map_pixel_runs(
+            self.params.width,
+            self.params.height,
+            LANES / spp.max(1),
+            |xs, y, rays, out| self.pixels_mis(camera, frame, xs, y, rays, out),
+        )
     }
 
-    fn pixel_mis(
+    /// The pixels `xs` of row `y`: each sample's stream and sum as if the
+    /// pixel were rendered alone (its samples in order, bit for bit).
+    fn pixels_mis(
         &self,
         camera: &Camera,
         frame: i64,
-        x: usize,
+        xs: std::ops::Range<usize>,
         y: usize,
         rays: &mut RayCounts,
-    ) -> PixelOut {
+        out: &mut Vec<PixelOut>,
+    ) {
         let world = &self.world;
-        let pixel = (y * self.params.width + x) as u32;
-        let dims =
-            StreamDimensions::new(Sampler::new(self.params.sampling.seed, frame as u32, pixel));
-        let mut sum = glam::Vec3::ZERO;
-        let mut out = PixelOut {
-            primary: PrimaryHit {
-                depth: f32::INFINITY,
-                normal: [0.0; 3],
-                object: -1.0,
-            },
-            ..Default::default()
-        };
         let spp = self.params.sampling.spp;
-        for start in (0..spp).step_by(LANES) {
-            let n = (spp - start).min(LANES as u32) as usize;
-            let mut streams = dims.streams(start, n);
-            let streams = &mut streams[..n];
-            let mut camera_rays = [Ray::new(glam::Vec3::ZERO, glam::Vec3::ZERO); LANES];
-            let mut dirs = [glam::Vec3::ZERO; LANES];
-            for (k, stream) in streams.iter_mut().enumerate() {
+        let dims: Vec<StreamDimensions> = xs
+            .clone()
+            .map(|x| {
+                let pixel = (y * self.params.width + x) as u32;
+                StreamDimensions::new(Sampler::new(self.params.sampling.seed, frame as u32, pixel))
+            })
+            .collect();
+        let mut pixels = vec![
+            PixelOut {
+                primary: PrimaryHit {
+                    depth: f32::INFINITY,
+                    normal: [0.0; 3],
+                    object: -1.0,
+                },
+                ..Default::default()
+            };
+            xs.len()
+        ];
+        let mut sums = vec![Vec3::ZERO; xs.len()];
+        // (pixel of the run, sample index), pixel by pixel
+        let samples: Vec<(usize, u32)> = (0..xs.len())
+            .flat_map(|j| (0..spp).map(move |s| (j, s)))
+            .collect();
+        for batch in samples.chunks(LANES) {
+            let mut streams = Vec::with_capacity(batch.len());
+            for piece in batch.chunk_by(|a, b| a.0 == b.0) {
+                let (j, first) = piece[0];
+                streams.extend(
+                    dims[j]
+                        .streams(first, piece.len())
+                        .into_iter()
+                        .take(piece.len()),
+                );
+            }
+            let mut camera_rays = [Ray::new(Vec3::ZERO, Vec3::ZERO); LANES];
+            let mut dirs = [Vec3::ZERO; LANES];
+            for (k, (stream, &(j, _))) in streams.iter_mut().zip(batch).enumerate() {
                 let jitter = stream.next_2d();
-                let cr = camera.ray(Vec2::new(x as f32, y as f32) + jitter);
+                let cr = camera.ray(Vec2::new((xs.start + j) as f32, y as f32) + jitter);
                 camera_rays[k] = cr.traced();
                 dirs[k] = cr.dir;
             }
-            let samples = camera_samples(world, &camera_rays[..n], streams, rays);
-            if start == 0 {
-                if let Some(s) = samples.first_hit {
-                    out.primary = PrimaryHit {
-                        depth: s.t * dirs[0].dot(camera.forward()),
-                        normal: s.ns.to_array(),
-                        object: s.prim as f32,
-                    };
+            let traced = camera_samples(world, &camera_rays[..batch.len()], &mut streams, rays);
+            for (k, &(j, sample)) in batch.iter().enumerate() {
+                if sample == 0 {
+                    if let Some(s) = traced.hits[k] {
+                        pixels[j].primary = PrimaryHit {
+                            depth: s.t * dirs[k].dot(camera.forward()),
+                            normal: s.ns.to_array(),
+                            object: s.prim as f32,
+                        };
+                    }
                 }
-            }
-            for l in &samples.radiance[..n] {
+                let l = traced.radiance[k];
                 if l.is_finite() {
-                    sum += *l;
+                    sums[j] += l;
                 } else {
-                    out.nonfinite = true;
+                    pixels[j].nonfinite = true;
                 }
             }
         }
-        out.rgb = (sum / self.params.sampling.spp as f32).to_array();
-        out
+        for (p, sum) in pixels.iter_mut().zip(sums) {
+            p.rgb = (sum / spp as f32).to_array();
+        }
+        out.extend(pixels);
     }
 
     fn point_context<'a>(&'a self, camera: &'a Camera, frame: i64) -> PointContext<'a> {
