@@ -9,13 +9,13 @@ mod common;
 use common::*;
 use fresco::camera::Camera;
 use fresco::integrate::point::{
-    visibility_probe, MAX_PROBE_BSDF_DIRECTIONS, PROBE_LIGHT_DIRECTIONS,
+    visibility_probe, MAX_PROBE_BSDF_DIRECTIONS, MIN_PROBE_BSDF_DIRECTIONS, PROBE_LIGHT_DIRECTIONS,
 };
 use fresco::scene::{ChangeTracker, Scene};
 use fresco::shading::{gbuffer, RayCounts, World};
 
 /// The BSDF directions of a default (`--quality 1`) probe.
-const BSDF_DIRECTIONS: usize = 4;
+const BSDF_DIRECTIONS: usize = MIN_PROBE_BSDF_DIRECTIONS as usize;
 
 /// Every shadeable pixel's probe of `bsdf` BSDF directions from the surface
 /// of `gb` (the G-buffer of one frame), in the world's current frame.

@@ -252,7 +252,8 @@ pub struct CacheSettings {
     pub answer_initial: bool,
     /// Directions of a view-dependent entry's visibility probe drawn from
     /// its BSDF (`integrate::point::visibility_probe`, at most
-    /// `MAX_PROBE_BSDF_DIRECTIONS`; a Lambert entry's probe keeps 4): more
+    /// `MAX_PROBE_BSDF_DIRECTIONS`; a Lambert entry's probe keeps
+    /// `MIN_PROBE_BSDF_DIRECTIONS`): more
     /// find the occluders that enter a glossy lobe sooner, at one shadow
     /// ray each per entry and frame (`Quality::probe_bsdf_directions`).
     pub probe_bsdf_directions: u32,
@@ -294,7 +295,7 @@ impl Default for CacheSettings {
             temporal: true,
             key_light: true,
             answer_initial: true,
-            probe_bsdf_directions: 4,
+            probe_bsdf_directions: crate::integrate::point::MIN_PROBE_BSDF_DIRECTIONS,
             budget_bytes: DEFAULT_BUDGET_MB << 20,
         }
     }

@@ -209,6 +209,12 @@ fn unblocked(
 /// Directions of the visibility probe drawn from the environment's
 /// importance ([`visibility_probe`]).
 pub const PROBE_LIGHT_DIRECTIONS: u32 = 4;
+/// Fewest directions of the visibility probe drawn from the BSDF: the
+/// default budget's, and every Lambert entry's (its cosine lobe spans the
+/// hemisphere, where an occluder that enters between the directions covers
+/// a small part of the light, and the lamps it may cross have probes of
+/// their own, [`lamps_seen`]).
+pub const MIN_PROBE_BSDF_DIRECTIONS: u32 = 4;
 /// Most directions of the visibility probe drawn from the BSDF (the
 /// budget sets how many, `CacheSettings::probe_bsdf_directions`).
 pub const MAX_PROBE_BSDF_DIRECTIONS: u32 = 12;

@@ -290,31 +290,32 @@ impl<'s> Renderer<'s> {
             xs.len()
         ];
         let mut sums = vec![Vec3::ZERO; xs.len()];
-        // (pixel of the run, sample index), pixel by pixel
-        let samples: Vec<(usize, u32)> = (0..xs.len())
-            .flat_map(|j| (0..spp).map(move |s| (j, s)))
-            .collect();
-        for batch in samples.chunks(LANES) {
+        // lane l of the run is sample l % spp of its pixel l / spp
+        let (spp_lanes, total) = (spp as usize, xs.len() * spp as usize);
+        let of = |l: usize| (l / spp_lanes, (l % spp_lanes) as u32);
+        for start in (0..total).step_by(LANES) {
+            let batch = start..(start + LANES).min(total);
             let mut streams = Vec::with_capacity(batch.len());
-            for piece in batch.chunk_by(|a, b| a.0 == b.0) {
-                let (j, first) = piece[0];
-                streams.extend(
-                    dims[j]
-                        .streams(first, piece.len())
-                        .into_iter()
-                        .take(piece.len()),
-                );
+            let mut l = batch.start;
+            while l < batch.end {
+                // this pixel's samples in the batch, drawn together
+                let (j, first) = of(l);
+                let n = (spp_lanes - first as usize).min(batch.end - l);
+                streams.extend(dims[j].streams(first, n).into_iter().take(n));
+                l += n;
             }
             let mut camera_rays = [Ray::new(Vec3::ZERO, Vec3::ZERO); LANES];
             let mut dirs = [Vec3::ZERO; LANES];
-            for (k, (stream, &(j, _))) in streams.iter_mut().zip(batch).enumerate() {
+            for (k, stream) in streams.iter_mut().enumerate() {
                 let jitter = stream.next_2d();
-                let cr = camera.ray(Vec2::new((xs.start + j) as f32, y as f32) + jitter);
+                let x = xs.start + of(batch.start + k).0;
+                let cr = camera.ray(Vec2::new(x as f32, y as f32) + jitter);
                 camera_rays[k] = cr.traced();
                 dirs[k] = cr.dir;
             }
             let traced = camera_samples(world, &camera_rays[..batch.len()], &mut streams, rays);
-            for (k, &(j, sample)) in batch.iter().enumerate() {
+            for (k, l) in batch.enumerate() {
+                let (j, sample) = of(l);
                 if sample == 0 {
                     if let Some(s) = traced.hits[k] {
                         pixels[j].primary = PrimaryHit {

@@ -7,7 +7,9 @@
 use serde::Serialize;
 
 use crate::cache::CacheSettings;
-use crate::integrate::point::{PointSettings, MAX_PROBE_BSDF_DIRECTIONS};
+use crate::integrate::point::{
+    PointSettings, MAX_PROBE_BSDF_DIRECTIONS, MIN_PROBE_BSDF_DIRECTIONS,
+};
 use crate::reconstruct::FilterSettings;
 use crate::sampling::SamplingSettings;
 
@@ -156,7 +158,8 @@ impl Quality {
     /// and must keep below the points' noise as the budget lowers it; one
     /// shadow ray per glossy entry and frame each.
     pub fn probe_bsdf_directions(self) -> u32 {
-        ((4.0 * self.0).round() as u32).clamp(4, MAX_PROBE_BSDF_DIRECTIONS)
+        let k = (MIN_PROBE_BSDF_DIRECTIONS as f32 * self.0).round() as u32;
+        k.clamp(MIN_PROBE_BSDF_DIRECTIONS, MAX_PROBE_BSDF_DIRECTIONS)
     }
 
     pub fn refine(self) -> RefineSettings {

@@ -13,7 +13,9 @@ use crate::cache::{
 };
 use crate::camera::Camera;
 use crate::frequency::validity::lifespan;
-use crate::integrate::point::{lamps_seen, visibility_probe, RadiancePoint};
+use crate::integrate::point::{
+    lamps_seen, visibility_probe, RadiancePoint, MIN_PROBE_BSDF_DIRECTIONS,
+};
 use crate::render::stats::CacheFrameStats;
 use crate::sampling::thin_to_density;
 use crate::scene::ChangeSet;
@@ -245,16 +247,11 @@ fn probe(
     (rep.points, rep.entries) = (points, entries);
 }
 
-/// BSDF directions of a view-independent point's visibility probe: its
-/// cosine lobe spans the hemisphere, where an occluder that enters between
-/// the directions covers a small part of the light (the lamps it may cross
-/// have probes of their own, [`lamps_seen`]).
-const LAMBERT_PROBE_BSDF_DIRECTIONS: usize = 4;
-
 /// The visibility probe of point `p` ([`visibility_probe`]) from where it
 /// sits on the surface `sp` shows, seen from the view it was shaded for,
 /// along the directions of the pixel it was shaded on (`bsdf_directions`
-/// of them from a view-dependent BSDF): the same rays when
+/// of them from a view-dependent BSDF, [`MIN_PROBE_BSDF_DIRECTIONS`]
+/// from a Lambert one): the same rays when
 /// it is stored and in a later frame, as long as its object and the camera
 /// ray it was shaded for stay.
 fn entry_visibility(
@@ -270,7 +267,7 @@ fn entry_visibility(
         ..sp.surface
     };
     let bsdf_directions = if p.view_independent {
-        LAMBERT_PROBE_BSDF_DIRECTIONS
+        MIN_PROBE_BSDF_DIRECTIONS as usize
     } else {
         bsdf_directions
     };
