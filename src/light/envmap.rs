@@ -128,6 +128,20 @@ fn sin_cos_sum((sa, ca): (f32, f32), (sd, cd): (f32, f32)) -> (f32, f32) {
     (sa * cd + ca * sd, ca * cd - sa * sd)
 }
 
+/// [`sin_cos_small`] of eight lanes.
+fn sin_cos_small_x8(d: f32x8) -> (f32x8, f32x8) {
+    let (one, d2) = (f32x8::ONE, d * d);
+    let c = f32x8::splat;
+    let sin = d * (one - d2 * c(1.0 / 6.0) * (one - d2 * c(1.0 / 20.0)));
+    let cos = one - d2 * c(0.5) * (one - d2 * c(1.0 / 12.0) * (one - d2 * c(1.0 / 30.0)));
+    (sin, cos)
+}
+
+/// [`sin_cos_sum`] of eight lanes.
+fn sin_cos_sum_x8((sa, ca): (f32x8, f32x8), (sd, cd): (f32x8, f32x8)) -> (f32x8, f32x8) {
+    (sa * cd + ca * sd, ca * cd - sa * sd)
+}
+
 /// One texel: its radiance and its luminance x sin(theta of its row
 /// centre), the corner weight of the bilinear pdf. Aligned to 16 bytes so a
 /// texel never straddles two cache lines.
@@ -516,11 +530,71 @@ impl EnvMap {
                 (r[k], w[k], drawn[k]) = (rk, texels.map(|i| m.weights[i]), ([iu, iv], texels));
             }
             let p = sample_bilinear_x8(r, w);
+            let Some(angles) = &m.angles else {
+                for (k, o) in oc.iter_mut().enumerate() {
+                    let (uv, c) = m.at_drawn(drawn[k].0, drawn[k].1, p[k]);
+                    *o = self.sample_drawn(m, uv, &c);
+                }
+                continue;
+            };
+            let cells = std::array::from_fn(|k| drawn[k].0);
+            let (wi, sin_theta) = self.drawn_directions_x8(m, angles, &cells, &p);
             for (k, o) in oc.iter_mut().enumerate() {
-                let (uv, c) = m.at_drawn(drawn[k].0, drawn[k].1, p[k]);
-                *o = self.sample_drawn(m, uv, &c);
+                let c = Corners {
+                    cell: drawn[k].0,
+                    texels: drawn[k].1,
+                    frac: p[k],
+                };
+                *o = wi[k].and_then(|wi| Self::sample_read_off(m, &c, wi, sin_theta[k]));
             }
         }
+    }
+
+    /// The world directions, where they normalise, and the sines of the
+    /// polar angles of eight points drawn at fractions `p` of `cells`: what
+    /// [`LatLong::direction_in_cell`], `world_from_light *` and
+    /// `try_normalize` give lane by lane, bit for bit (the same IEEE
+    /// operations in the same order).
+    fn drawn_directions_x8(
+        &self,
+        m: &LatLong,
+        angles: &CellAngles,
+        cells: &[[usize; 2]; 8],
+        p: &[Vec2; 8],
+    ) -> ([Option<Vec3>; 8], [f32; 8]) {
+        let lanes = |f: &dyn Fn(usize) -> f32| f32x8::from(std::array::from_fn::<f32, 8, _>(f));
+        let column = |k: usize| angles.columns[cells[k][0]];
+        let row = |k: usize| angles.rows[cells[k][1]];
+        let d_phi = lanes(&|k| p[k].x) * f32x8::splat(TAU / m.width as f32);
+        let (sin_p, cos_p) = sin_cos_sum_x8(
+            (lanes(&|k| column(k).0), lanes(&|k| column(k).1)),
+            sin_cos_small_x8(d_phi),
+        );
+        let span = lanes(&|k| row(k).2);
+        let (sin_t, cos_t) = sin_cos_sum_x8(
+            (lanes(&|k| row(k).0), lanes(&|k| row(k).1)),
+            sin_cos_small_x8(lanes(&|k| p[k].y) * span),
+        );
+        let sin_t = sin_t.max(f32x8::ZERO);
+        let d = [-sin_t * sin_p, cos_t, sin_t * cos_p];
+        let w = &self.world_from_light;
+        let world = |c: usize| {
+            f32x8::splat(w.x_axis[c]) * d[0]
+                + f32x8::splat(w.y_axis[c]) * d[1]
+                + f32x8::splat(w.z_axis[c]) * d[2]
+        };
+        let (x, y, z) = (world(0), world(1), world(2));
+        let rcp = f32x8::ONE / (x * x + y * y + z * z).sqrt();
+        let valid = (rcp.is_finite() & rcp.simd_gt(f32x8::ZERO)).to_array();
+        let (x, y, z) = (
+            (x * rcp).to_array(),
+            (y * rcp).to_array(),
+            (z * rcp).to_array(),
+        );
+        (
+            std::array::from_fn(|k| (valid[k] != 0.0).then(|| Vec3::new(x[k], y[k], z[k]))),
+            sin_t.to_array(),
+        )
     }
 
     /// The sample at lat-long `uv`, drawn at `c`: its world direction, and
@@ -528,6 +602,13 @@ impl EnvMap {
     fn sample_drawn(&self, m: &LatLong, uv: Vec2, c: &Corners) -> Option<EnvSample> {
         let (d, sin_theta) = m.direction_in_cell(c.cell[0], c.cell[1], c.frac, uv);
         let wi = (self.world_from_light * d).try_normalize()?;
+        Self::sample_read_off(m, c, wi, sin_theta)
+    }
+
+    /// The sample towards `wi`, drawn at `c` with polar sine `sin_theta`:
+    /// its radiance and density read off the cell (none where the density
+    /// is 0).
+    fn sample_read_off(m: &LatLong, c: &Corners, wi: Vec3, sin_theta: f32) -> Option<EnvSample> {
         let pdf = Self::pdf_at(m, c, sin_theta.min(1.0));
         (pdf > 0.0).then(|| EnvSample {
             wi,
