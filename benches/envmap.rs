@@ -6,8 +6,11 @@
 //! - `eval_and_pdf`: random directions over the sphere (a BSDF sample's MIS
 //!   term: texel lookup without the sampler's cache lines);
 //! - `mixed`: one of each in turn, the pattern of a pixel sample;
+//! - `eval`: random directions, radiance only (an escaped camera ray);
 //! - `sample_many_pixels`: `EnvMap::sample_many` over a pixel's 64 points
-//!   at a time (the batched path, per point).
+//!   at a time (the batched path, per point);
+//! - `eval_and_pdf_many`, `eval_many`: the batched lookups, 64 random
+//!   directions at a time.
 //!
 //! A test with the default harness (the bench target has no manifest entry
 //! of its own), ignored unless asked for:
@@ -63,7 +66,7 @@ fn envmap_throughput() {
         .map(|i| Sampler::new(7, 0, (i / 64) as u32).get_2d((i % 64) as u32, 2))
         .collect();
 
-    let cases: [Case; 4] = [
+    let cases: [Case; 5] = [
         (
             "sample",
             Box::new(|i| map.sample(sobol[i]).map_or(0.0, |s| s.pdf)),
@@ -73,6 +76,7 @@ fn envmap_throughput() {
             Box::new(|i| map.sample(pixels[i]).map_or(0.0, |s| s.pdf)),
         ),
         ("eval_and_pdf", Box::new(|i| map.eval_and_pdf(random[i]).1)),
+        ("eval", Box::new(|i| map.eval(random[i]).x)),
         (
             "mixed",
             Box::new(|i| {
@@ -101,4 +105,10 @@ fn envmap_throughput() {
         looked_up.iter().map(|l| l.1).sum()
     }) / 64.0;
     println!("envmap bench: eval_and_pdf_many {ns:.1} ns");
+    let mut radiance = vec![Vec3::ZERO; 64];
+    let ns = best_ns(reps, dirs.len(), |i| {
+        map.eval_many(dirs[i], &mut radiance[..dirs[i].len()]);
+        radiance.iter().map(|l| l.x).sum()
+    }) / 64.0;
+    println!("envmap bench: eval_many {ns:.1} ns");
 }

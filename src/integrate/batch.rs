@@ -223,10 +223,13 @@ pub fn camera_samples(
     let mut mirrored = [(0usize, Vec3::ZERO, Vec3::ZERO); LANES];
     let mut n_mirrored = 0;
     let mut mirror_rays = [Ray::new(Vec3::ZERO, Vec3::ZERO); LANES];
+    // the environment along the rays that escape, looked up together
+    let (mut escaped, mut escaped_dirs, mut n_escaped) = ([0usize; LANES], [Vec3::ZERO; LANES], 0);
     for k in 0..n {
         let ray = &camera[k];
         let Some(s) = hits[k] else {
-            out.radiance[k] = world.env.eval(ray.dir);
+            (escaped[n_escaped], escaped_dirs[n_escaped]) = (k, ray.dir);
+            n_escaped += 1;
             continue;
         };
         let wo = -ray.dir;
@@ -254,9 +257,13 @@ pub fn camera_samples(
     }
     let mut seen = [None; LANES];
     world.intersect_many(&mirror_rays[..n_mirrored], &mut seen[..n_mirrored]);
+    // (the mirrors' escaped rays join the camera's, after them)
+    let mut escaped_weights = [(Vec3::ONE, Vec3::ONE); LANES];
     for (&(k, wi, weight), hit) in mirrored[..n_mirrored].iter().zip(seen) {
         let Some(h) = hit else {
-            out.radiance[k] = world.env.eval(wi) * weight * tex[k];
+            (escaped[n_escaped], escaped_dirs[n_escaped]) = (k, wi);
+            escaped_weights[n_escaped] = (weight, tex[k]);
+            n_escaped += 1;
             continue;
         };
         let bsdf = &world.bsdfs[h.material];
@@ -276,6 +283,14 @@ pub fn camera_samples(
             u_light,
             u_bsdf,
         });
+    }
+    let mut sky = [Vec3::ZERO; LANES];
+    world
+        .env
+        .eval_many(&escaped_dirs[..n_escaped], &mut sky[..n_escaped]);
+    for j in 0..n_escaped {
+        let (weight, tex) = escaped_weights[j];
+        out.radiance[escaped[j]] = sky[j] * weight * tex;
     }
     let mut direct = [Vec3::ZERO; LANES];
     direct_pairs(world, &lanes, rays, &mut direct[..lanes.len()]);

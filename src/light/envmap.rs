@@ -448,6 +448,33 @@ impl EnvMap {
         }
     }
 
+    /// [`Self::eval`] of each of `dirs` into `out` (same length), bit for
+    /// bit, the directions mapped eight at a time as in
+    /// [`Self::eval_and_pdf_many`].
+    pub fn eval_many(&self, dirs: &[Vec3], out: &mut [Vec3]) {
+        assert_eq!(dirs.len(), out.len(), "eval_many: lengths differ");
+        let Source::LatLong(m) = &self.source else {
+            for (o, d) in out.iter_mut().zip(dirs) {
+                *o = self.eval(*d);
+            }
+            return;
+        };
+        for (dc, oc) in dirs.chunks(8).zip(out.chunks_mut(8)) {
+            let (_, uv, valid) = self.light_directions_x8(dc);
+            let mut corners = [None; 8];
+            for (k, c) in corners[..dc.len()].iter_mut().enumerate() {
+                if valid[k] {
+                    let found = m.corners(uv[k]);
+                    m.prefetch_texels(&found);
+                    *c = Some(found);
+                }
+            }
+            for (o, c) in oc.iter_mut().zip(&corners) {
+                *o = c.as_ref().map_or(Vec3::ZERO, |c| m.bilinear(c));
+            }
+        }
+    }
+
     /// Up to eight world directions in light space, normalised, with their
     /// lat-long positions and whether they normalise at all: what
     /// `light_from_world * dir`, `try_normalize` and [`Self::direction_to_uv`]
@@ -1163,6 +1190,15 @@ mod tests {
                         got.0.to_array().map(f32::to_bits) == want.0.to_array().map(f32::to_bits)
                             && got.1.to_bits() == want.1.to_bits(),
                         "{d}: {got:?} vs {want:?}"
+                    );
+                }
+                let mut radiance = vec![Vec3::NAN; n];
+                map.eval_many(&dirs, &mut radiance);
+                for (d, got) in dirs.iter().zip(&radiance) {
+                    let want = map.eval(*d);
+                    assert!(
+                        got.to_array().map(f32::to_bits) == want.to_array().map(f32::to_bits),
+                        "{d}: {got} vs {want}"
                     );
                 }
             }

@@ -215,10 +215,14 @@ fn environment_pixel(
     let (mut lum_sum, mut lum_sq) = (0.0f64, 0.0f64);
     let mut taken = 0u32;
     let mut target = n;
+    let mut round = Vec::new();
     loop {
-        for i in taken..target {
-            let raster = Vec2::new(x as f32, y as f32) + jitter.get(i);
-            let p = pixel(world, camera, raster, rays);
+        let rasters: Vec<Vec2> = (taken..target)
+            .map(|i| Vec2::new(x as f32, y as f32) + jitter.get(i))
+            .collect();
+        round.resize(rasters.len(), GPixel::default());
+        pixels(world, camera, &rasters, rays, &mut round);
+        for p in &round {
             if p.shading.is_none() {
                 sum += p.direct;
                 count += 1;
@@ -269,8 +273,26 @@ pub fn pixels(
         let traced: [Ray; CHUNK] = std::array::from_fn(|k| camera_rays[k].traced());
         let mut hits = [None; CHUNK];
         world.intersect_many(&traced[..n], &mut hits[..n]);
+        // the environment along the rays that escape, looked up together
+        let (mut escaped, mut dirs, mut n_escaped) = ([0usize; CHUNK], [Vec3::ZERO; CHUNK], 0);
         for k in 0..n {
-            oc[k] = follow(world, camera, &camera_rays[k], hits[k], rays);
+            if hits[k].is_none() {
+                (escaped[n_escaped], dirs[n_escaped]) = (k, camera_rays[k].dir);
+                n_escaped += 1;
+            } else {
+                oc[k] = follow(world, camera, &camera_rays[k], hits[k], rays);
+            }
+        }
+        let mut sky = [Vec3::ZERO; CHUNK];
+        world
+            .env
+            .eval_many(&dirs[..n_escaped], &mut sky[..n_escaped]);
+        for (&k, direct) in escaped[..n_escaped].iter().zip(sky) {
+            rays.camera += 1;
+            oc[k] = GPixel {
+                direct,
+                ..GPixel::default()
+            };
         }
     }
 }
