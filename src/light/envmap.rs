@@ -554,6 +554,7 @@ impl EnvMap {
             for (k, u) in uc.iter().enumerate() {
                 let ([iu, iv], _, rk) = m.cells.sample_discrete(*u);
                 let texels = m.cell_texels(iu, iv);
+                m.prefetch_texel_indices(&texels);
                 (r[k], w[k], drawn[k]) = (rk, texels.map(|i| m.weights[i]), ([iu, iv], texels));
             }
             let p = sample_bilinear_x8(r, w);
@@ -749,8 +750,13 @@ impl LatLong {
 
     /// Asks the cache for the corner texels of `c` ahead of their reads.
     fn prefetch_texels(&self, c: &Corners) {
+        self.prefetch_texel_indices(&c.texels);
+    }
+
+    /// Asks the cache for `texels` ahead of their reads.
+    fn prefetch_texel_indices(&self, texels: &[usize; 4]) {
         #[cfg(target_arch = "x86_64")]
-        for i in c.texels {
+        for &i in texels {
             use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
             // SAFETY: SSE is part of x86-64, and a prefetch is a hint of an
             // address in the slice: it reads nothing and never faults.
