@@ -30,19 +30,19 @@ use crate::trace::Ray;
 pub const LANES: usize = 64;
 
 impl StreamDimensions {
-    /// The streams of samples `start..start + n` (`n <= LANES`; the rest
-    /// of the array is unused), their leading dimensions drawn together.
-    pub fn streams(&self, start: u32, n: usize) -> [SampleStream<'_>; LANES] {
+    /// Appends to `out` the streams of samples `start..start + n` (`n <=
+    /// LANES`), their leading dimensions drawn together.
+    pub fn push_streams<'a>(&'a self, start: u32, n: usize, out: &mut Vec<SampleStream<'a>>) {
         let mut drawn = [[Vec2::ZERO; LANES]; STREAM_DRAWN];
         for (d, values) in self.first.iter().zip(&mut drawn) {
             d.get_many(start, &mut values[..n]);
         }
-        std::array::from_fn(|k| SampleStream {
+        out.extend((0..n).map(|k| SampleStream {
             dims: self,
             index: start.wrapping_add(k as u32),
             dim: 0,
             drawn: std::array::from_fn(|d| drawn[d][k]),
-        })
+        }));
     }
 }
 

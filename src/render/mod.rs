@@ -301,7 +301,7 @@ impl<'s> Renderer<'s> {
                 // this pixel's samples in the batch, drawn together
                 let (j, first) = of(l);
                 let n = (spp_lanes - first as usize).min(batch.end - l);
-                streams.extend(dims[j].streams(first, n).into_iter().take(n));
+                dims[j].push_streams(first, n, &mut streams);
                 l += n;
             }
             let mut camera_rays = [Ray::new(Vec3::ZERO, Vec3::ZERO); LANES];
