@@ -23,6 +23,13 @@ so that the timed renders measure rendering, not compilation. The first repeat's
 written as EXR (outside the timing). `spp_actual` is the sampler's sample
 count after the render (`multijitter` rounds some counts up to a grid).
 
+With `--serve` (one `--scene`, no `--spp` or `-o`) the script loads the
+scene and answers on stdin/stdout instead, so that `fresco bench` can time
+Mitsuba and fresco in alternation within one run: it prints `ready
+LOAD_SECONDS` once loaded, then for each line `SPP` it reads renders once at
+that spp and prints the render's seconds (timed as above; the caller sends
+an untimed warm-up first); `error MESSAGE` on failure. EOF ends it.
+
 Writes `OUT/results_VARIANT.json`:
   {"variant", "available", "error", "threads", "mitsuba_version",
    "scenes": {SAMPLER: {"load_seconds", "first_render_seconds"}},
@@ -45,11 +52,18 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--variant", required=True)
     ap.add_argument("--scene", action="append", required=True, help="SAMPLER=path/to/scene.xml")
-    ap.add_argument("--spp", required=True, help="comma-separated ladder, e.g. 1,2,4,8")
+    ap.add_argument("--spp", help="comma-separated ladder, e.g. 1,2,4,8")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--threads", type=int, default=0, help="worker threads (0: Mitsuba's default)")
-    ap.add_argument("-o", "--output", required=True)
+    ap.add_argument("-o", "--output")
+    ap.add_argument("--serve", action="store_true", help="render the spp read from stdin, one line each")
     args = ap.parse_args()
+    if args.serve:
+        if len(args.scene) != 1 or "=" not in args.scene[0]:
+            ap.error("--serve takes one --scene SAMPLER=XML")
+        return serve(args.variant, args.scene[0].split("=", 1)[1], args.threads)
+    if not args.spp or not args.output:
+        ap.error("--spp and -o are required without --serve")
     try:
         ladder = [int(s) for s in args.spp.split(",") if s]
         scenes = [tuple(s.split("=", 1)) for s in args.scene]
@@ -132,6 +146,41 @@ def main():
                                    "seconds": seconds, "warmup_seconds": warmup, "exr": path})
             save()
     save()
+    return 0
+
+
+def serve(variant, xml, threads):
+    """The `--serve` loop (see the module doc)."""
+    def reply(line):
+        print(line, flush=True)
+
+    try:
+        import drjit as dr
+        import mitsuba as mi
+        if threads > 0:
+            dr.set_thread_count(threads)
+        mi.set_variant(variant)
+        mi.set_log_level(mi.LogLevel.Warn)
+        t = time.perf_counter()
+        scene = mi.load_file(xml)
+        reply(f"ready {time.perf_counter() - t}")
+    except Exception as e:
+        reply("error " + (str(e).strip().splitlines() or [type(e).__name__])[0])
+        return 0
+    llvm = variant.startswith("llvm") or variant.startswith("cuda")
+    for line in sys.stdin:
+        try:
+            spp = int(line)
+            assert spp > 0
+            t = time.perf_counter()
+            img = mi.render(scene, spp=spp, seed=0)
+            if llvm:
+                dr.eval(img)
+                dr.sync_thread()
+            reply(f"{time.perf_counter() - t}")
+        except Exception as e:
+            reply("error " + (str(e).strip().splitlines() or [type(e).__name__])[0])
+            return 0
     return 0
 
 

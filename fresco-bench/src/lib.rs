@@ -37,6 +37,7 @@ pub mod cli;
 pub mod format;
 pub mod mitsuba;
 pub mod plot;
+pub mod race;
 pub mod readout;
 pub mod record;
 pub mod report;
@@ -119,6 +120,11 @@ pub struct BenchConfig {
     /// Every Mitsuba variant that loads (else only the first that does:
     /// `llvm_ad_rgb`, or `scalar_rgb` without it).
     pub mitsuba_all_variants: bool,
+    /// The spp at which `mis` and Mitsuba are timed in alternation (empty:
+    /// no race).
+    pub race_spp: Vec<u32>,
+    /// Rounds of the race at each spp.
+    pub race_rounds: usize,
     /// The frame-sequence stage (`None`: skipped).
     pub sequence: Option<sequence::SequenceConfig>,
     /// Time floor of each throughput measurement.
@@ -223,6 +229,12 @@ impl BenchConfig {
                 vec![4, 16, 64, 256, 1024]
             },
             mitsuba_all_variants: !quick,
+            race_spp: if quick {
+                vec![16, 64]
+            } else {
+                vec![16, 64, 256]
+            },
+            race_rounds: if quick { 3 } else { 5 },
             sequence: Some(sequence::SequenceConfig::preset(quick, reference_spp)),
             throughput_seconds: if quick { 0.25 } else { 1.0 },
             root,

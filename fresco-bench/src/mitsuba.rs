@@ -27,6 +27,7 @@ use std::process::{Command, Stdio};
 
 use serde::{Deserialize, Serialize};
 
+use super::race::{race, RaceRow, RaceSetup};
 use super::record::{BenchRun, Budget, Findings};
 use super::{median, mode_runs, reference_for, spp_ladder, BenchConfig, BenchError, ShotSpec};
 use crate::scene_export::{write_scene, MitsubaOptions};
@@ -39,7 +40,7 @@ use fresco::scene::Scene;
 /// Mitsuba's variants, the one the comparison reads first.
 pub const VARIANTS: [&str; 2] = ["llvm_ad_rgb", "scalar_rgb"];
 pub const SAMPLERS: [&str; 2] = ["multijitter", "independent"];
-const LIBLLVM: &str = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so";
+pub const LIBLLVM: &str = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so";
 
 /// Timings of one scene (one sampler) in one variant.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -116,6 +117,9 @@ pub struct MitsubaShot {
     pub pixels: usize,
     pub variants: Vec<VariantResult>,
     pub sanity: Vec<Sanity>,
+    /// `mis` and Mitsuba `llvm_ad_rgb` `multijitter` timed in alternation
+    /// (`race`; empty when not run).
+    pub race: Vec<RaceRow>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -355,6 +359,7 @@ fn compare_shot(
         pixels: w * h,
         variants: Vec::new(),
         sanity: Vec::new(),
+        race: Vec::new(),
     };
     let runs_dir = dir.join("runs");
     let ladder = cfg
@@ -474,6 +479,40 @@ fn compare_shot(
         result.warmup_seconds_total = result.runs.iter().filter_map(|r| r.warmup_seconds).sum();
         result.runs.clear();
         done.variants.push(result);
+    }
+    let llvm = done
+        .variants
+        .iter()
+        .any(|v| v.available && v.variant == VARIANTS[0]);
+    let multijitter = scenes.iter().find(|(sampler, _)| *sampler == SAMPLERS[0]);
+    match (llvm, multijitter) {
+        _ if cfg.race_spp.is_empty() => {}
+        (true, Some((_, xml))) => {
+            let setup = RaceSetup {
+                scene: &scene,
+                frame,
+                width: w,
+                height: h,
+                seed: cfg.seed,
+                python: &tools.mitsuba_python,
+                script: &tools.script,
+                variant: VARIANTS[0],
+                xml,
+                threads: cfg.threads,
+            };
+            eprintln!("bench: mitsuba: {}: race at equal spp", shot.name);
+            match race(&setup, &cfg.race_spp, cfg.race_rounds) {
+                Ok(rows) => done.race = rows,
+                Err(why) => note(findings, format!("race on {} left out: {why}", shot.name)),
+            }
+        }
+        _ => note(
+            findings,
+            format!(
+                "race on {} left out: Mitsuba {} is not available",
+                shot.name, VARIANTS[0]
+            ),
+        ),
     }
     Ok(Ok(done))
 }

@@ -553,6 +553,43 @@ impl Report {
             md += &time_to_error::equal_spp_markdown(&self.equal_spp);
             md += "\n";
         }
+        let raced: Vec<_> = m.shots.iter().filter(|s| !s.race.is_empty()).collect();
+        if !raced.is_empty() {
+            md += "### `mis` against Mitsuba, timed in alternation\n\n";
+            md += "The two renderers take turns on the same frame (fresco `mis` in the bench's process, Mitsuba `llvm_ad_rgb` `multijitter` in a Python process that stays loaded, `tools/mitsuba_bench.py --serve`), each spp warmed up untimed by both, then one render each per round, the order flipped every round. The ratio is the median of the rounds' ratios, each between renders seconds apart, so the machine's drift between the ladders above does not enter it.\n\n";
+            let mut rows = Vec::new();
+            for s in &raced {
+                for r in &s.race {
+                    let (lo, hi) = r
+                        .round_ratios
+                        .iter()
+                        .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+                    rows.push(vec![
+                        format!("{} frame {}", s.shot, s.frame),
+                        r.spp.to_string(),
+                        r.round_ratios.len().to_string(),
+                        sig(crate::median(&r.fresco_seconds), 3),
+                        sig(crate::median(&r.mitsuba_seconds), 3),
+                        format!("{:.2}x", r.median_ratio()),
+                        format!("{lo:.2}-{hi:.2}x"),
+                    ]);
+                }
+            }
+            md += &md_table(
+                &[
+                    "shot",
+                    "spp",
+                    "rounds",
+                    "mis s",
+                    "Mitsuba s",
+                    "mis / Mitsuba",
+                    "rounds' range",
+                ],
+                &[L, R, R, R, R, R, R],
+                &rows,
+            );
+            md += "\n";
+        }
         if !self.time_to_error.is_empty() {
             md += "### Seconds to an error threshold\n\n";
             let thresholds = THRESHOLDS
@@ -795,6 +832,13 @@ mod tests {
                 pixels: 8,
                 variants: Vec::new(),
                 sanity: Vec::new(),
+                // the middle round's ratio is neither ratio of the medians
+                race: vec![crate::race::RaceRow {
+                    spp: 64,
+                    fresco_seconds: vec![2.0, 1.0, 3.0],
+                    mitsuba_seconds: vec![1.0, 1.0, 1.5],
+                    round_ratios: vec![2.0, 1.0, 2.0 / 1.5],
+                }],
             }],
             skipped: vec![SkippedShot {
                 shot: "t".into(),
@@ -829,6 +873,14 @@ mod tests {
         assert!(md.contains("### Seconds to an error threshold"), "{md}");
         assert!(md.contains("### `mis` at equal spp"), "{md}");
         assert!(md.contains("`mitsuba llvm_ad_rgb multijitter`"), "{md}");
+        let raced = md
+            .lines()
+            .find(|l| l.starts_with("| s frame 1 |") && l.contains("-2.00x"))
+            .unwrap_or_else(|| panic!("{md}"));
+        assert!(
+            raced.contains("|  64 |      3 |  2.00 |      1.00 |         1.33x |    1.00-2.00x |"),
+            "{raced}"
+        );
         // the ratio column of mis at RMSE 0.02 and 0.01 (Mitsuba at 1 and 4 s)
         let line = md
             .lines()

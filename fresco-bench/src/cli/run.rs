@@ -49,6 +49,13 @@ pub struct BenchArgs {
     /// Mitsuba 3's spp ladder, comma-separated (default 4,16,64,256,1024; --quick 4,16,64,256).
     #[arg(long)]
     pub mitsuba_spp: Option<String>,
+    /// The spp at which `mis` and Mitsuba 3 are timed in alternation,
+    /// comma-separated, or `none` (default 16,64,256; --quick 16,64).
+    #[arg(long)]
+    pub race_spp: Option<String>,
+    /// Rounds of that race at each spp (default 5; --quick 3).
+    #[arg(long)]
+    pub race_rounds: Option<usize>,
     /// Frames of the sequence stage, rendered in order by one renderer per
     /// run, e.g. `1-24` (default 1-24; --quick 1-8).
     #[arg(long)]
@@ -104,7 +111,18 @@ fn config(args: &BenchArgs) -> Result<BenchConfig, String> {
     }
     cfg.mitsuba = !args.no_mitsuba;
     if let Some(list) = &args.mitsuba_spp {
-        cfg.mitsuba_ladder = parse_spp_list(list)?;
+        cfg.mitsuba_ladder = parse_spp_list("--mitsuba-spp", list)?;
+    }
+    match args.race_spp.as_deref() {
+        Some("none") => cfg.race_spp.clear(),
+        Some(list) => cfg.race_spp = parse_spp_list("--race-spp", list)?,
+        None => {}
+    }
+    if let Some(r) = args.race_rounds {
+        if r == 0 {
+            return Err("--race-rounds must be at least 1".into());
+        }
+        cfg.race_rounds = r;
     }
     cfg.sequence = if args.no_sequence {
         None
@@ -115,22 +133,22 @@ fn config(args: &BenchArgs) -> Result<BenchConfig, String> {
     Ok(cfg)
 }
 
-/// `4,16,64`: positive, ascending, no repeats.
-fn parse_spp_list(list: &str) -> Result<Vec<u32>, String> {
+/// `4,16,64` given to `flag`: positive, ascending, no repeats.
+fn parse_spp_list(flag: &str, list: &str) -> Result<Vec<u32>, String> {
     let mut out: Vec<u32> = Vec::new();
     for item in list.split(',').map(str::trim).filter(|s| !s.is_empty()) {
         let n: u32 = item
             .parse()
             .ok()
             .filter(|&n| n > 0)
-            .ok_or_else(|| format!("--mitsuba-spp: '{item}' is not a positive integer"))?;
+            .ok_or_else(|| format!("{flag}: '{item}' is not a positive integer"))?;
         if out.last().is_some_and(|&last| n <= last) {
-            return Err("--mitsuba-spp: the ladder must be ascending".into());
+            return Err(format!("{flag}: the ladder must be ascending"));
         }
         out.push(n);
     }
     if out.is_empty() {
-        return Err("--mitsuba-spp: no spp given".into());
+        return Err(format!("{flag}: no spp given"));
     }
     Ok(out)
 }
@@ -184,10 +202,15 @@ mod tests {
 
     #[test]
     fn mitsuba_ladders() {
-        assert_eq!(parse_spp_list("4,16, 64").unwrap(), vec![4, 16, 64]);
-        assert!(parse_spp_list("").is_err());
-        assert!(parse_spp_list("0,4").is_err());
-        assert!(parse_spp_list("16,4").is_err());
-        assert!(parse_spp_list("4,x").is_err());
+        assert_eq!(
+            parse_spp_list("--mitsuba-spp", "4,16, 64").unwrap(),
+            vec![4, 16, 64]
+        );
+        assert!(parse_spp_list("--mitsuba-spp", "").is_err());
+        assert!(parse_spp_list("--mitsuba-spp", "0,4").is_err());
+        assert!(parse_spp_list("--mitsuba-spp", "16,4").is_err());
+        assert!(parse_spp_list("--mitsuba-spp", "4,x").is_err());
+        let e = parse_spp_list("--race-spp", "64,16").unwrap_err();
+        assert!(e.starts_with("--race-spp:"), "{e}");
     }
 }
