@@ -125,6 +125,8 @@ pub struct BenchConfig {
     pub race_spp: Vec<u32>,
     /// Rounds of the race at each spp.
     pub race_rounds: usize,
+    /// Only the race: no references, ladders, throughput or sequences.
+    pub race_only: bool,
     /// The frame-sequence stage (`None`: skipped).
     pub sequence: Option<sequence::SequenceConfig>,
     /// Time floor of each throughput measurement.
@@ -235,6 +237,7 @@ impl BenchConfig {
                 vec![16, 64, 256]
             },
             race_rounds: if quick { 3 } else { 5 },
+            race_only: false,
             sequence: Some(sequence::SequenceConfig::preset(quick, reference_spp)),
             throughput_seconds: if quick { 0.25 } else { 1.0 },
             root,
@@ -497,7 +500,8 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         plots: Vec::new(),
     };
     let modes = Mode::value_variants();
-    for shot in &cfg.shots {
+    let stills: &[ShotSpec] = if cfg.race_only { &[] } else { &cfg.shots };
+    for shot in stills {
         eprintln!("bench: {}: loading {}", shot.name, shot.path.display());
         let scene = Scene::load(&shot.path)?;
         for (i, &frame) in cfg.frames.iter().enumerate() {
@@ -530,7 +534,9 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
             ));
         }
     }
-    report.sequence = sequence::stage(cfg, &mut report.findings)?;
+    if !cfg.race_only {
+        report.sequence = sequence::stage(cfg, &mut report.findings)?;
+    }
     if cfg.mitsuba {
         report.mitsuba = mitsuba::stage(cfg, &mut report.findings)?;
     } else {

@@ -312,39 +312,6 @@ fn compare_shot(
             Err(e) => return Ok(Err(format!("no Mitsuba 3 export: {e}"))),
         }
     }
-    let reference = reference_for(cfg, &scene, &name, frame)?;
-    findings.references.push(reference.info.clone());
-    let mask = (!mirrors.is_empty()).then(|| mirror_mask(&reference.object_id, w, h, &mirrors));
-    let masked_pixels = mask
-        .as_ref()
-        .map_or(0, |m| m.iter().filter(|k| !**k).count());
-
-    // fresco on the same variant of the shot, every mode, same mask, its
-    // mis ladder up to Mitsuba's highest spp at least (the sparse modes'
-    // quality follows the ladder)
-    let ladder_max = cfg
-        .ladder
-        .iter()
-        .chain(&cfg.mitsuba_ladder)
-        .copied()
-        .max()
-        .unwrap_or(1);
-    let ours_cfg = BenchConfig {
-        ladder: spp_ladder(ladder_max),
-        ..cfg.clone()
-    };
-    let ours = mode_runs(
-        &ours_cfg,
-        &scene,
-        &name,
-        frame,
-        cache_after,
-        &reference,
-        mask.as_deref(),
-        Mode::value_variants(),
-    )?;
-    findings.runs.extend(ours);
-
     let mut done = MitsubaShot {
         shot: shot.name.clone(),
         compared_as: name.clone(),
@@ -355,135 +322,27 @@ fn compare_shot(
             .iter()
             .map(|&id| scene.prims[id].path.clone())
             .collect(),
-        masked_pixels,
+        masked_pixels: 0,
         pixels: w * h,
         variants: Vec::new(),
         sanity: Vec::new(),
         race: Vec::new(),
     };
-    let runs_dir = dir.join("runs");
-    let ladder = cfg
-        .mitsuba_ladder
-        .iter()
-        .map(|n| n.to_string())
-        .collect::<Vec<_>>()
-        .join(",");
-    for variant in VARIANTS {
-        if !cfg.mitsuba_all_variants && done.variants.iter().any(|v| v.available) {
-            break;
-        }
-        eprintln!(
-            "bench: mitsuba: {}: {variant}: running {}",
-            shot.name,
-            tools.script.display()
-        );
-        let mut cmd = Command::new(&tools.mitsuba_python);
-        cmd.arg(&tools.script)
-            .arg("--variant")
-            .arg(variant)
-            .arg("--spp")
-            .arg(&ladder)
-            .arg("--repeats")
-            .arg(cfg.repeats.to_string())
-            .arg("--threads")
-            .arg(cfg.threads.to_string())
-            .arg("-o")
-            .arg(&runs_dir);
-        for (sampler, xml) in &scenes {
-            cmd.arg("--scene")
-                .arg(format!("{sampler}={}", xml.display()));
-        }
-        if Path::new(LIBLLVM).exists() {
-            cmd.env("DRJIT_LIBLLVM_PATH", LIBLLVM);
-        }
-        let results_path = runs_dir.join(format!("results_{variant}.json"));
-        let _ = std::fs::remove_file(&results_path);
-        let status = cmd.status();
-        let result: Option<VariantResult> = std::fs::read_to_string(&results_path)
-            .ok()
-            .and_then(|s| serde_json::from_str(&s).ok());
-        let mut result = match (status, result) {
-            (_, Some(r)) => r,
-            (Ok(s), None) => VariantResult {
-                variant: variant.to_string(),
-                available: false,
-                error: Some(format!("mitsuba_bench.py wrote no results ({s})")),
-                threads: None,
-                mitsuba_version: None,
-                scenes: BTreeMap::new(),
-                warmup_seconds_total: 0.0,
-                runs: Vec::new(),
-            },
-            (Err(e), None) => {
-                return Err(BenchError(format!(
-                    "{}: {e}",
-                    tools.mitsuba_python.display()
-                )))
-            }
+    if !cfg.race_only {
+        let curves = Curves {
+            scene: &scene,
+            name: &name,
+            scenes: &scenes,
+            mirrors: &mirrors,
+            dir: &dir,
         };
-        eprintln!(
-            "bench: mitsuba: {}: {variant}: {}",
-            shot.name,
-            status_string(&result)
-        );
-        let mut top: BTreeMap<String, (u32, f64, f64)> = BTreeMap::new();
-        for run in &result.runs {
-            let channels = exr::read_channels(&run.exr)?;
-            let rgb = channels.rgb(&run.exr)?;
-            if rgb.len() != reference.rgb.len() {
-                return Err(BenchError(format!(
-                    "{}: {}x{} image, expected {w}x{h}",
-                    run.exr.display(),
-                    channels.width,
-                    channels.height
-                )));
-            }
-            let error = compare(&rgb, &reference.rgb, mask.as_deref());
-            let entry = top.entry(run.sampler.clone()).or_insert((0, 0.0, 0.0));
-            if run.spp >= entry.0 {
-                *entry = (run.spp, error.mean_relative_difference, error.rmse);
-            }
-            findings.runs.push(BenchRun {
-                shot: name.clone(),
-                frame,
-                width: w,
-                height: h,
-                renderer: "mitsuba".into(),
-                mode: "direct".into(),
-                variant: Some(variant.to_string()),
-                sampler: Some(run.sampler.clone()),
-                budget: Budget::Spp(run.spp),
-                spp: run.spp_actual,
-                seconds: median(&run.seconds),
-                seconds_repeats: run.seconds.clone(),
-                seconds_total: None,
-                rays: None,
-                after_frame: None,
-                error,
-                image: Some(run.exr.clone()),
-                stats: Some(serde_json::json!({
-                    "spp_actual": run.spp_actual,
-                    "warmup_seconds": run.warmup_seconds,
-                })),
-            });
-        }
-        for (sampler, (spp, mrd, rmse)) in top {
-            done.sanity.push(Sanity {
-                variant: variant.to_string(),
-                sampler,
-                spp,
-                mean_relative_difference: mrd,
-                rmse,
-            });
-        }
-        result.warmup_seconds_total = result.runs.iter().filter_map(|r| r.warmup_seconds).sum();
-        result.runs.clear();
-        done.variants.push(result);
+        curves.run(cfg, tools, findings, &mut done)?;
     }
-    let llvm = done
-        .variants
-        .iter()
-        .any(|v| v.available && v.variant == VARIANTS[0]);
+    let llvm = cfg.race_only
+        || done
+            .variants
+            .iter()
+            .any(|v| v.available && v.variant == VARIANTS[0]);
     let multijitter = scenes.iter().find(|(sampler, _)| *sampler == SAMPLERS[0]);
     match (llvm, multijitter) {
         _ if cfg.race_spp.is_empty() => {}
@@ -553,5 +412,192 @@ mod tests {
         let masked: Vec<usize> = (0..12).filter(|&i| !m[i]).collect();
         assert_eq!(masked, vec![1, 4, 5, 6, 9]);
         assert!(mirror_mask(&ids, 4, 3, &[]).iter().all(|k| *k));
+    }
+}
+
+/// What the curves of a compared shot read: its variant, the Mitsuba
+/// scenes of the frame, the mirror prims to mask.
+struct Curves<'a> {
+    scene: &'a Scene,
+    name: &'a str,
+    scenes: &'a [(&'static str, PathBuf)],
+    mirrors: &'a [usize],
+    dir: &'a Path,
+}
+
+impl Curves<'_> {
+    /// The reference of the variant, fresco's ladders on it and Mitsuba's
+    /// over its own, into `findings` and `done`.
+    fn run(
+        &self,
+        cfg: &BenchConfig,
+        tools: &Tools,
+        findings: &mut Findings,
+        done: &mut MitsubaShot,
+    ) -> Result<(), BenchError> {
+        let Curves {
+            scene,
+            name,
+            scenes,
+            mirrors,
+            dir,
+        } = *self;
+        let name = name.to_string();
+        let (frame, cache_after) = (done.frame, done.cache_after);
+        let (w, h) = (cfg.width, cfg.height);
+        let reference = reference_for(cfg, &scene, &name, frame)?;
+        findings.references.push(reference.info.clone());
+        let mask = (!mirrors.is_empty()).then(|| mirror_mask(&reference.object_id, w, h, &mirrors));
+        let masked_pixels = mask
+            .as_ref()
+            .map_or(0, |m| m.iter().filter(|k| !**k).count());
+
+        // fresco on the same variant of the shot, every mode, same mask, its
+        // mis ladder up to Mitsuba's highest spp at least (the sparse modes'
+        // quality follows the ladder)
+        let ladder_max = cfg
+            .ladder
+            .iter()
+            .chain(&cfg.mitsuba_ladder)
+            .copied()
+            .max()
+            .unwrap_or(1);
+        let ours_cfg = BenchConfig {
+            ladder: spp_ladder(ladder_max),
+            ..cfg.clone()
+        };
+        let ours = mode_runs(
+            &ours_cfg,
+            &scene,
+            &name,
+            frame,
+            cache_after,
+            &reference,
+            mask.as_deref(),
+            Mode::value_variants(),
+        )?;
+        findings.runs.extend(ours);
+
+        done.masked_pixels = masked_pixels;
+        let runs_dir = dir.join("runs");
+        let ladder = cfg
+            .mitsuba_ladder
+            .iter()
+            .map(|n| n.to_string())
+            .collect::<Vec<_>>()
+            .join(",");
+        for variant in VARIANTS {
+            if !cfg.mitsuba_all_variants && done.variants.iter().any(|v| v.available) {
+                break;
+            }
+            eprintln!(
+                "bench: mitsuba: {}: {variant}: running {}",
+                done.shot,
+                tools.script.display()
+            );
+            let mut cmd = Command::new(&tools.mitsuba_python);
+            cmd.arg(&tools.script)
+                .arg("--variant")
+                .arg(variant)
+                .arg("--spp")
+                .arg(&ladder)
+                .arg("--repeats")
+                .arg(cfg.repeats.to_string())
+                .arg("--threads")
+                .arg(cfg.threads.to_string())
+                .arg("-o")
+                .arg(&runs_dir);
+            for (sampler, xml) in scenes {
+                cmd.arg("--scene")
+                    .arg(format!("{sampler}={}", xml.display()));
+            }
+            if Path::new(LIBLLVM).exists() {
+                cmd.env("DRJIT_LIBLLVM_PATH", LIBLLVM);
+            }
+            let results_path = runs_dir.join(format!("results_{variant}.json"));
+            let _ = std::fs::remove_file(&results_path);
+            let status = cmd.status();
+            let result: Option<VariantResult> = std::fs::read_to_string(&results_path)
+                .ok()
+                .and_then(|s| serde_json::from_str(&s).ok());
+            let mut result = match (status, result) {
+                (_, Some(r)) => r,
+                (Ok(s), None) => VariantResult {
+                    variant: variant.to_string(),
+                    available: false,
+                    error: Some(format!("mitsuba_bench.py wrote no results ({s})")),
+                    threads: None,
+                    mitsuba_version: None,
+                    scenes: BTreeMap::new(),
+                    warmup_seconds_total: 0.0,
+                    runs: Vec::new(),
+                },
+                (Err(e), None) => {
+                    return Err(BenchError(format!(
+                        "{}: {e}",
+                        tools.mitsuba_python.display()
+                    )))
+                }
+            };
+            eprintln!(
+                "bench: mitsuba: {}: {variant}: {}",
+                done.shot,
+                status_string(&result)
+            );
+            let mut top: BTreeMap<String, (u32, f64, f64)> = BTreeMap::new();
+            for run in &result.runs {
+                let channels = exr::read_channels(&run.exr)?;
+                let rgb = channels.rgb(&run.exr)?;
+                if rgb.len() != reference.rgb.len() {
+                    return Err(BenchError(format!(
+                        "{}: {}x{} image, expected {w}x{h}",
+                        run.exr.display(),
+                        channels.width,
+                        channels.height
+                    )));
+                }
+                let error = compare(&rgb, &reference.rgb, mask.as_deref());
+                let entry = top.entry(run.sampler.clone()).or_insert((0, 0.0, 0.0));
+                if run.spp >= entry.0 {
+                    *entry = (run.spp, error.mean_relative_difference, error.rmse);
+                }
+                findings.runs.push(BenchRun {
+                    shot: name.clone(),
+                    frame,
+                    width: w,
+                    height: h,
+                    renderer: "mitsuba".into(),
+                    mode: "direct".into(),
+                    variant: Some(variant.to_string()),
+                    sampler: Some(run.sampler.clone()),
+                    budget: Budget::Spp(run.spp),
+                    spp: run.spp_actual,
+                    seconds: median(&run.seconds),
+                    seconds_repeats: run.seconds.clone(),
+                    seconds_total: None,
+                    rays: None,
+                    after_frame: None,
+                    error,
+                    image: Some(run.exr.clone()),
+                    stats: Some(serde_json::json!({
+                        "spp_actual": run.spp_actual,
+                        "warmup_seconds": run.warmup_seconds,
+                    })),
+                });
+            }
+            for (sampler, (spp, mrd, rmse)) in top {
+                done.sanity.push(Sanity {
+                    variant: variant.to_string(),
+                    sampler,
+                    spp,
+                    mean_relative_difference: mrd,
+                    rmse,
+                });
+            }
+            result.warmup_seconds_total = result.runs.iter().filter_map(|r| r.warmup_seconds).sum();
+            result.runs.clear();
+            done.variants.push(result);
+        }
+        Ok(())
     }
 }

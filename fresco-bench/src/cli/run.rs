@@ -56,6 +56,11 @@ pub struct BenchArgs {
     /// Rounds of that race at each spp (default 5; --quick 3).
     #[arg(long)]
     pub race_rounds: Option<usize>,
+    /// Only that race (each shot's Mitsuba variant exported and raced; no
+    /// references, ladders, throughput or sequences): the engine's speed
+    /// against Mitsuba's in a minute or two.
+    #[arg(long)]
+    pub race_only: bool,
     /// Frames of the sequence stage, rendered in order by one renderer per
     /// run, e.g. `1-24` (default 1-24; --quick 1-8).
     #[arg(long)]
@@ -118,6 +123,10 @@ fn config(args: &BenchArgs) -> Result<BenchConfig, String> {
         Some(list) => cfg.race_spp = parse_spp_list("--race-spp", list)?,
         None => {}
     }
+    if args.race_only && (args.no_mitsuba || cfg.race_spp.is_empty()) {
+        return Err("--race-only needs Mitsuba and --race-spp".into());
+    }
+    cfg.race_only = args.race_only;
     if let Some(r) = args.race_rounds {
         if r == 0 {
             return Err("--race-rounds must be at least 1".into());
