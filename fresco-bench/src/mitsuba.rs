@@ -40,7 +40,7 @@ use fresco::scene::Scene;
 /// Mitsuba's variants, the one the comparison reads first.
 pub const VARIANTS: [&str; 2] = ["llvm_ad_rgb", "scalar_rgb"];
 pub const SAMPLERS: [&str; 2] = ["multijitter", "independent"];
-pub const LIBLLVM: &str = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so";
+const LIBLLVM: &str = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so";
 
 /// Timings of one scene (one sampler) in one variant.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -358,6 +358,7 @@ fn compare_shot(
                 variant: VARIANTS[0],
                 xml,
                 threads: cfg.threads,
+                libllvm: Some(Path::new(LIBLLVM)).filter(|p| p.exists()),
             };
             eprintln!("bench: mitsuba: {}: race at equal spp", shot.name);
             match race(&setup, &cfg.race_spp, cfg.race_rounds) {

@@ -47,31 +47,25 @@ struct Server {
 }
 
 impl Server {
-    fn start(
-        python: &Path,
-        script: &Path,
-        variant: &str,
-        xml: &Path,
-        threads: usize,
-    ) -> Result<Server, String> {
-        let mut cmd = Command::new(python);
-        cmd.arg(script)
+    fn start(s: &RaceSetup) -> Result<Server, String> {
+        let mut cmd = Command::new(s.python);
+        cmd.arg(s.script)
             .arg("--serve")
             .arg("--variant")
-            .arg(variant)
+            .arg(s.variant)
             .arg("--scene")
-            .arg(format!("multijitter={}", xml.display()))
+            .arg(format!("multijitter={}", s.xml.display()))
             .arg("--threads")
-            .arg(threads.to_string())
+            .arg(s.threads.to_string())
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit());
-        if Path::new(super::mitsuba::LIBLLVM).exists() {
-            cmd.env("DRJIT_LIBLLVM_PATH", super::mitsuba::LIBLLVM);
+        if let Some(lib) = s.libllvm {
+            cmd.env("DRJIT_LIBLLVM_PATH", lib);
         }
         let mut child = cmd
             .spawn()
-            .map_err(|e| format!("{}: {e}", python.display()))?;
+            .map_err(|e| format!("{}: {e}", s.python.display()))?;
         let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
             return Err("no pipes to the Mitsuba process".into());
         };
@@ -130,6 +124,8 @@ pub struct RaceSetup<'a> {
     /// The `multijitter` scene of the frame.
     pub xml: &'a Path,
     pub threads: usize,
+    /// Dr.Jit's LLVM library, where it is not found by itself.
+    pub libllvm: Option<&'a Path>,
 }
 
 /// Seconds of fresco's render stage of `frame` at `spp`, a fresh renderer.
@@ -144,7 +140,7 @@ fn fresco_seconds(s: &RaceSetup, spp: u32) -> Result<f64, String> {
 
 /// The race at each of `spp`, `rounds` rounds each (see the module doc).
 pub fn race(s: &RaceSetup, spp: &[u32], rounds: usize) -> Result<Vec<RaceRow>, String> {
-    let mut server = Server::start(s.python, s.script, s.variant, s.xml, s.threads)?;
+    let mut server = Server::start(s)?;
     let mut rows = Vec::new();
     for &n in spp {
         // untimed: Dr.Jit compiles kernels for a new sample count

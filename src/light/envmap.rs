@@ -429,16 +429,7 @@ impl EnvMap {
             return;
         };
         for (dc, oc) in dirs.chunks(8).zip(out.chunks_mut(8)) {
-            let (d, uv, valid) = self.light_directions_x8(dc);
-            // the lanes' texels are fetched together, before any is read
-            let mut corners = [None; 8];
-            for (k, c) in corners[..dc.len()].iter_mut().enumerate() {
-                if valid[k] {
-                    let found = m.corners(uv[k]);
-                    m.prefetch_texels(&found);
-                    *c = Some(found);
-                }
-            }
+            let (d, corners) = self.corners_x8(m, dc);
             for (o, (c, d)) in oc.iter_mut().zip(corners.iter().zip(d)) {
                 *o = match c {
                     Some(c) => (m.bilinear(c), Self::solid_angle_pdf(m, c, d)),
@@ -460,19 +451,27 @@ impl EnvMap {
             return;
         };
         for (dc, oc) in dirs.chunks(8).zip(out.chunks_mut(8)) {
-            let (_, uv, valid) = self.light_directions_x8(dc);
-            let mut corners = [None; 8];
-            for (k, c) in corners[..dc.len()].iter_mut().enumerate() {
-                if valid[k] {
-                    let found = m.corners(uv[k]);
-                    m.prefetch_texels(&found);
-                    *c = Some(found);
-                }
-            }
+            let (_, corners) = self.corners_x8(m, dc);
             for (o, c) in oc.iter_mut().zip(&corners) {
                 *o = c.as_ref().map_or(Vec3::ZERO, |c| m.bilinear(c));
             }
         }
+    }
+
+    /// Up to eight world directions in light space (normalised) and the
+    /// corners of those that normalise, their texels asked for together
+    /// before any is read.
+    fn corners_x8(&self, m: &LatLong, dirs: &[Vec3]) -> ([Vec3; 8], [Option<Corners>; 8]) {
+        let (d, uv, valid) = self.light_directions_x8(dirs);
+        let mut corners = [None; 8];
+        for (k, c) in corners[..dirs.len()].iter_mut().enumerate() {
+            if valid[k] {
+                let found = m.corners(uv[k]);
+                m.prefetch_texels(&found);
+                *c = Some(found);
+            }
+        }
+        (d, corners)
     }
 
     /// Up to eight world directions in light space, normalised, with their
