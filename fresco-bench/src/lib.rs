@@ -538,7 +538,18 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         report.sequence = sequence::stage(cfg, &mut report.findings)?;
     }
     if cfg.mitsuba {
+        let notes_before = report.findings.notes.len();
         report.mitsuba = mitsuba::stage(cfg, &mut report.findings)?;
+        let raced = report
+            .mitsuba
+            .as_ref()
+            .is_some_and(|m| m.shots.iter().any(|s| !s.race.is_empty()));
+        if cfg.race_only && !raced {
+            return Err(BenchError(format!(
+                "--race-only: no shot could be raced: {}",
+                report.findings.notes[notes_before..].join("; ")
+            )));
+        }
     } else {
         report
             .findings
