@@ -175,3 +175,79 @@ pub fn race(s: &RaceSetup, spp: &[u32], rounds: usize) -> Result<Vec<RaceRow>, S
     }
     Ok(rows)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    /// A stand-in for `tools/mitsuba_bench.py --serve`: an `sh` script of
+    /// `body`, which ignores the arguments the race passes.
+    fn fake_server(dir: &Path, body: &str) -> PathBuf {
+        let script = dir.join("serve.sh");
+        std::fs::write(&script, body).unwrap();
+        script
+    }
+
+    fn fixture() -> Scene {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+        Scene::load(root.join("fixtures/shots/static.usda")).unwrap()
+    }
+
+    fn setup<'a>(scene: &'a Scene, script: &'a Path) -> RaceSetup<'a> {
+        RaceSetup {
+            scene,
+            frame: 1,
+            width: 8,
+            height: 6,
+            seed: 0,
+            python: Path::new("/bin/sh"),
+            script,
+            variant: "llvm_ad_rgb",
+            xml: Path::new("scene.xml"),
+            threads: 1,
+            libllvm: None,
+        }
+    }
+
+    #[test]
+    fn rounds_alternate_after_a_warm_up_and_ratios_are_per_round() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("sent.log");
+        let script = fake_server(
+            dir.path(),
+            &format!(
+                "echo ready 0.01\nwhile read spp; do echo \"$spp\" >> {}; echo 0.5; done\n",
+                log.display()
+            ),
+        );
+        let scene = fixture();
+        let rows = race(&setup(&scene, &script), &[1, 2], 3).unwrap();
+        assert_eq!(rows.iter().map(|r| r.spp).collect::<Vec<_>>(), vec![1, 2]);
+        for r in &rows {
+            assert_eq!(r.mitsuba_seconds, vec![0.5; 3]);
+            assert_eq!(r.fresco_seconds.len(), 3);
+            for (ratio, ours) in r.round_ratios.iter().zip(&r.fresco_seconds) {
+                assert_eq!(*ratio, ours / 0.5);
+            }
+        }
+        // one untimed warm-up, then one render a round, at each spp in turn
+        let sent = std::fs::read_to_string(&log).unwrap();
+        assert_eq!(sent, "1\n1\n1\n1\n2\n2\n2\n2\n");
+    }
+
+    #[test]
+    fn a_server_that_fails_ends_the_race_with_its_message() {
+        let dir = tempfile::tempdir().unwrap();
+        let scene = fixture();
+        let failing = fake_server(dir.path(), "echo ready 0.01\nread spp\necho error boom\n");
+        let e = race(&setup(&scene, &failing), &[1], 2).unwrap_err();
+        assert!(e.contains("boom"), "{e}");
+        let unloaded = fake_server(dir.path(), "echo error no such scene\n");
+        let e = race(&setup(&scene, &unloaded), &[1], 2).unwrap_err();
+        assert!(
+            e.contains("did not load") && e.contains("no such scene"),
+            "{e}"
+        );
+    }
+}
