@@ -29,13 +29,19 @@ pub struct RaceRow {
     pub fresco_seconds: Vec<f64>,
     /// Mitsuba's `mi.render` (+ `dr.eval`) of each round.
     pub mitsuba_seconds: Vec<f64>,
-    /// fresco over Mitsuba, round by round.
-    pub round_ratios: Vec<f64>,
 }
 
 impl RaceRow {
+    /// fresco over Mitsuba, round by round.
+    pub fn round_ratios(&self) -> Vec<f64> {
+        let rounds = self.fresco_seconds.iter().zip(&self.mitsuba_seconds);
+        rounds
+            .map(|(ours, theirs)| ours / theirs.max(1e-9))
+            .collect()
+    }
+
     pub fn median_ratio(&self) -> f64 {
-        median(&self.round_ratios)
+        median(&self.round_ratios())
     }
 }
 
@@ -150,7 +156,6 @@ pub fn race(s: &RaceSetup, spp: &[u32], rounds: usize) -> Result<Vec<RaceRow>, S
             spp: n,
             fresco_seconds: Vec::new(),
             mitsuba_seconds: Vec::new(),
-            round_ratios: Vec::new(),
         };
         for round in 0..rounds.max(1) {
             let (ours, theirs) = if round % 2 == 0 {
@@ -162,14 +167,13 @@ pub fn race(s: &RaceSetup, spp: &[u32], rounds: usize) -> Result<Vec<RaceRow>, S
             };
             row.fresco_seconds.push(ours);
             row.mitsuba_seconds.push(theirs);
-            row.round_ratios.push(ours / theirs.max(1e-9));
         }
         eprintln!(
             "bench: race: spp {n}: fresco {:.4} s, Mitsuba {:.4} s, ratio {:.2}x (median of {} rounds)",
             median(&row.fresco_seconds),
             median(&row.mitsuba_seconds),
             row.median_ratio(),
-            row.round_ratios.len()
+            row.fresco_seconds.len()
         );
         rows.push(row);
     }
@@ -227,7 +231,7 @@ mod tests {
         for r in &rows {
             assert_eq!(r.mitsuba_seconds, vec![0.5; 3]);
             assert_eq!(r.fresco_seconds.len(), 3);
-            for (ratio, ours) in r.round_ratios.iter().zip(&r.fresco_seconds) {
+            for (ratio, ours) in r.round_ratios().iter().zip(&r.fresco_seconds) {
                 assert_eq!(*ratio, ours / 0.5);
             }
         }

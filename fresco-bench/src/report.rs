@@ -561,13 +561,13 @@ impl Report {
             for s in &raced {
                 for r in &s.race {
                     let (lo, hi) = r
-                        .round_ratios
+                        .round_ratios()
                         .iter()
                         .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
                     rows.push(vec![
                         format!("{} frame {}", s.shot, s.frame),
                         r.spp.to_string(),
-                        r.round_ratios.len().to_string(),
+                        r.fresco_seconds.len().to_string(),
                         sig(crate::median(&r.fresco_seconds), 3),
                         sig(crate::median(&r.mitsuba_seconds), 3),
                         format!("{:.2}x", r.median_ratio()),
@@ -835,9 +835,8 @@ mod tests {
                 // the middle round's ratio is neither ratio of the medians
                 race: vec![crate::race::RaceRow {
                     spp: 64,
-                    fresco_seconds: vec![2.0, 1.0, 3.0],
+                    fresco_seconds: vec![2.0, 1.0, 2.0],
                     mitsuba_seconds: vec![1.0, 1.0, 1.5],
-                    round_ratios: vec![2.0, 1.0, 2.0 / 1.5],
                 }],
             }],
             skipped: vec![SkippedShot {

@@ -215,11 +215,10 @@ fn environment_pixel(
     let (mut lum_sum, mut lum_sq) = (0.0f64, 0.0f64);
     let mut taken = 0u32;
     let mut target = n;
-    let mut round = Vec::new();
+    let (mut rasters, mut round) = (Vec::new(), Vec::new());
     loop {
-        let rasters: Vec<Vec2> = (taken..target)
-            .map(|i| Vec2::new(x as f32, y as f32) + jitter.get(i))
-            .collect();
+        rasters.clear();
+        rasters.extend((taken..target).map(|i| Vec2::new(x as f32, y as f32) + jitter.get(i)));
         round.resize(rasters.len(), GPixel::default());
         pixels(world, camera, &rasters, rays, &mut round);
         for p in &round {
@@ -288,12 +287,18 @@ pub fn pixels(
             .env
             .eval_many(&dirs[..n_escaped], &mut sky[..n_escaped]);
         for (&k, direct) in escaped[..n_escaped].iter().zip(sky) {
-            rays.camera += 1;
-            oc[k] = GPixel {
-                direct,
-                ..GPixel::default()
-            };
+            oc[k] = sky_pixel(direct, rays);
         }
+    }
+}
+
+/// The G-buffer entry of a camera ray that escapes to environment radiance
+/// `direct`.
+fn sky_pixel(direct: Vec3, rays: &mut RayCounts) -> GPixel {
+    rays.camera += 1;
+    GPixel {
+        direct,
+        ..GPixel::default()
     }
 }
 
@@ -306,12 +311,11 @@ fn follow(
     first: Option<Surface>,
     rays: &mut RayCounts,
 ) -> GPixel {
+    let Some(first) = first else {
+        return sky_pixel(world.env.eval(cr.dir), rays);
+    };
     rays.camera += 1;
     let mut out = GPixel::default();
-    let Some(first) = first else {
-        out.direct = world.env.eval(cr.dir);
-        return out;
-    };
     out.depth = first.t * cr.dir.dot(camera.forward());
     out.normal = first.ns;
     out.object = first.prim as f32;
