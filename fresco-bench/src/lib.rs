@@ -10,7 +10,8 @@
 //!    incoherent closest-hit and occlusion rays, one thread and all threads;
 //!    and the integrators' thread scaling there (`scaling`: `mis` and
 //!    `adaptive` on one thread and all, rays per second per thread, whether
-//!    the images agree bit for bit);
+//!    the images agree bit for bit); and `mis`'s own rays replayed through
+//!    the bare tracer (`ray_mix`: how far a frame is from tracing-bound);
 //! 3. every mode that exists ([`Mode::value_variants`], so new modes join
 //!    without edits): `mis` over the spp ladder, the sparse modes over their
 //!    `--quality` (named by its N_max = 64 q); each run timed over repeats (median), its rays counted and its
@@ -38,6 +39,7 @@ pub mod format;
 pub mod mitsuba;
 pub mod plot;
 pub mod race;
+pub mod ray_mix;
 pub mod readout;
 pub mod record;
 pub mod report;
@@ -127,6 +129,9 @@ pub struct BenchConfig {
     pub race_rounds: usize,
     /// Only the race: no references, ladders, throughput or sequences.
     pub race_only: bool,
+    /// Only the engine's stages (throughput, scaling, ray mix) on each
+    /// shot's first frame.
+    pub engine_only: bool,
     /// The frame-sequence stage (`None`: skipped).
     pub sequence: Option<sequence::SequenceConfig>,
     /// Time floor of each throughput measurement.
@@ -238,6 +243,7 @@ impl BenchConfig {
             },
             race_rounds: if quick { 3 } else { 5 },
             race_only: false,
+            engine_only: false,
             sequence: Some(sequence::SequenceConfig::preset(quick, reference_spp)),
             throughput_seconds: if quick { 0.25 } else { 1.0 },
             root,
@@ -491,6 +497,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         wall_seconds: 0.0,
         throughput: Vec::new(),
         scaling: Vec::new(),
+        ray_mix: Vec::new(),
         findings: Findings::default(),
         readouts: Vec::new(),
         time_to_error: Vec::new(),
@@ -505,8 +512,16 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         eprintln!("bench: {}: loading {}", shot.name, shot.path.display());
         let scene = Scene::load(&shot.path)?;
         for (i, &frame) in cfg.frames.iter().enumerate() {
-            let reference = reference_for(cfg, &scene, &shot.name, frame)?;
-            report.findings.references.push(reference.info.clone());
+            if cfg.engine_only && i > 0 {
+                break;
+            }
+            let reference = if cfg.engine_only {
+                None
+            } else {
+                let reference = reference_for(cfg, &scene, &shot.name, frame)?;
+                report.findings.references.push(reference.info.clone());
+                Some(reference)
+            };
             if i == 0 {
                 report.throughput.extend(throughput::measure(
                     &scene,
@@ -519,14 +534,17 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
                 report
                     .scaling
                     .extend(scaling::measure(cfg, &scene, &shot.name, frame)?);
+                report
+                    .ray_mix
+                    .push(ray_mix::measure(cfg, &scene, &shot.name, frame)?);
             }
-            let runs = mode_runs(
-                cfg, &scene, &shot.name, frame, None, &reference, None, modes,
-            )?;
-            report.findings.runs.extend(runs);
+            if let Some(reference) = &reference {
+                let runs = mode_runs(cfg, &scene, &shot.name, frame, None, reference, None, modes)?;
+                report.findings.runs.extend(runs);
+            }
         }
     }
-    for &mode in modes {
+    for &mode in modes.iter().filter(|_| !cfg.engine_only) {
         if mode != Mode::Mis {
             report.findings.notes.push(format!(
                 "mode `{}` runs over --quality q = N_max / 64 (N_max twice each ladder spp from 4 up; every budget setting follows q, every other parameter at its default)",
@@ -551,10 +569,15 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
             )));
         }
     } else {
+        let why = if cfg.engine_only {
+            "--engine-only"
+        } else {
+            "--no-mitsuba"
+        };
         report
             .findings
             .notes
-            .push("Mitsuba curves skipped: --no-mitsuba".into());
+            .push(format!("Mitsuba curves skipped: {why}"));
     }
     report.findings.notes.push(format!(
         "errors include the reference's own noise: at ladder spp n against a reference of {} spp the measured MSE is about (1 + n/{}) times the true one",

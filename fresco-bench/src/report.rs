@@ -67,6 +67,8 @@ pub struct Report {
     pub throughput: Vec<ThroughputRun>,
     /// The integrators on one thread and on all (`scaling`).
     pub scaling: Vec<crate::scaling::ScalingRun>,
+    /// `mis`'s own rays through the bare tracer (`ray_mix`).
+    pub ray_mix: Vec<crate::ray_mix::RayMixRun>,
     #[serde(flatten)]
     pub findings: Findings,
     pub readouts: Vec<ReadoutRow>,
@@ -337,6 +339,10 @@ impl Report {
                 &rows,
             );
             md += "\n";
+        }
+
+        if !self.ray_mix.is_empty() {
+            md += &ray_mix_section(&self.ray_mix);
         }
 
         if !self.findings.references.is_empty() {
@@ -685,6 +691,52 @@ impl Report {
     }
 }
 
+/// The bench.md section of the replays ([`crate::ray_mix`]).
+fn ray_mix_section(runs: &[crate::ray_mix::RayMixRun]) -> String {
+    use Align::{Left as L, Right as R};
+    let mut md = String::from("## The integrator's rays through the bare tracer\n\n");
+    md += "A `mis` frame's own rays (logged call by call: camera rays and mirror bounces as closest-hit calls, shadow rays as occlusion calls) traced again by the tracer alone, the same calls on the same threads; M rays/s per thread; `frame / bare`: how many times the bare tracer's rate the frame's is below (1.0: a frame that only traces).\n\n";
+    let per_thread =
+        |rays: u64, s: f64, t: usize| sig(rays as f64 / s.max(1e-12) / t as f64 * 1e-6, 4);
+    let rows: Vec<Vec<String>> = runs
+        .iter()
+        .map(|r| {
+            vec![
+                r.shot.clone(),
+                format!("{} spp", r.spp),
+                r.threads.to_string(),
+                seconds(r.frame_seconds),
+                sig(r.frame_rays_per_thread_second() * 1e-6, 4),
+                sig(r.replay_rays_per_thread_second() * 1e-6, 4),
+                per_thread(r.closest_rays, r.closest_replay_seconds, r.threads),
+                per_thread(r.occlusion_rays, r.occlusion_replay_seconds, r.threads),
+                format!("{:.2}x", r.ratio()),
+                format!(
+                    "{:.0} %",
+                    100.0 * r.replay_seconds / r.frame_seconds.max(1e-12)
+                ),
+            ]
+        })
+        .collect();
+    md += &md_table(
+        &[
+            "shot",
+            "run",
+            "threads",
+            "frame s",
+            "frame",
+            "bare, all calls",
+            "bare, closest-hit",
+            "bare, occlusion",
+            "frame / bare",
+            "tracing's share of the frame",
+        ],
+        &[L, L, R, R, R, R, R, R, R, R],
+        &rows,
+    );
+    md + "\n"
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -741,6 +793,7 @@ mod tests {
             wall_seconds: 1.0,
             throughput: Vec::new(),
             scaling: Vec::new(),
+            ray_mix: Vec::new(),
             findings: Findings {
                 runs,
                 ..Findings::default()

@@ -25,7 +25,7 @@ use fresco::math::sampler::Rng;
 use fresco::scene::{ChangeTracker, Scene};
 use fresco::shading::tiles::TILE;
 use fresco::shading::World;
-use fresco::trace::{Hit, Ray, Tracer};
+use fresco::trace::{Hit, Query, Ray, Tracer};
 
 const BATCH: usize = TILE * TILE;
 
@@ -50,12 +50,6 @@ fn uniform_sphere(u: Vec2) -> Vec3 {
     let r = (1.0 - z * z).max(0.0).sqrt();
     let phi = std::f32::consts::TAU * u.y;
     Vec3::new(r * phi.cos(), r * phi.sin(), z)
-}
-
-#[derive(Clone, Copy)]
-enum Query {
-    Closest,
-    Occlusion,
 }
 
 /// Rays per pass and seconds of whole passes until `min_seconds`.

@@ -170,6 +170,11 @@ impl<'s> Renderer<'s> {
         &self.world
     }
 
+    /// The world, for what a caller measures of it (the tracer's log).
+    pub fn world_mut(&mut self) -> &mut World<'s> {
+        &mut self.world
+    }
+
     /// Renders time code `frame`.
     pub fn render(&mut self, frame: i64) -> Result<RenderedFrame, RenderError> {
         let start = Instant::now();

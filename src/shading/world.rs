@@ -196,6 +196,11 @@ impl<'s> World<'s> {
         &self.tracer
     }
 
+    /// The tracer, to start or take its log ([`Tracer::start_log`]).
+    pub fn tracer_mut(&mut self) -> &mut Tracer {
+        &mut self.tracer
+    }
+
     pub fn occluded(&self, ray: &Ray) -> bool {
         self.tracer.occluded1(ray)
     }

@@ -175,6 +175,53 @@ pub struct Tracer {
     live: bool,
     bounds: (Vec3, Vec3),
     errors: Box<ErrorSlot>,
+    /// Every query's rays while logging ([`Tracer::start_log`]).
+    log: Option<Mutex<Vec<TracedCall>>>,
+}
+
+/// What a query asks of its rays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Query {
+    /// The closest hit ([`Tracer::intersect`], [`Tracer::intersect1`]).
+    Closest,
+    /// Whether anything blocks ([`Tracer::occluded`], [`Tracer::occluded1`]).
+    Occlusion,
+}
+
+/// One call to the tracer, as the integrator made it: its query and rays,
+/// for replaying the integrator's own ray mix through the bare tracer (the
+/// bench's measure of what tracing alone costs of a frame).
+#[derive(Clone, Debug)]
+pub struct TracedCall {
+    pub query: Query,
+    pub rays: Vec<Ray>,
+}
+
+impl TracedCall {
+    /// Traces the call's rays again, as it first did, into `hits` or
+    /// `blocked` (grown to the call's size, kept for the next call).
+    pub fn replay(&self, tracer: &Tracer, hits: &mut Vec<Option<Hit>>, blocked: &mut Vec<bool>) {
+        let n = self.rays.len();
+        match (self.query, self.rays.as_slice()) {
+            (Query::Closest, [ray]) => {
+                hits.resize(hits.len().max(1), None);
+                hits[0] = tracer.intersect1(ray);
+            }
+            (Query::Occlusion, [ray]) => {
+                blocked.resize(blocked.len().max(1), false);
+                blocked[0] = tracer.occluded1(ray);
+            }
+            (Query::Closest, rays) => {
+                hits.resize(hits.len().max(n), None);
+                tracer.intersect(rays, &mut hits[..n]);
+            }
+            (Query::Occlusion, rays) => {
+                blocked.resize(blocked.len().max(n), false);
+                tracer.occluded(rays, &mut blocked[..n]);
+            }
+        }
+        std::hint::black_box((&hits, &blocked));
+    }
 }
 
 // SAFETY: Embree devices and scenes may be used from any thread; committed
@@ -216,6 +263,7 @@ impl Tracer {
                 live: false,
                 bounds: (Vec3::ZERO, Vec3::ZERO),
                 errors,
+                log: None,
             };
             tracer.check()?;
             if top.is_null() {
@@ -496,9 +544,36 @@ impl Tracer {
         Ok(stats)
     }
 
+    /// From now on, every query's rays are kept, call by call, until
+    /// [`Tracer::take_log`] (a bench's instrument: each call then copies its
+    /// rays under a lock).
+    pub fn start_log(&mut self) {
+        self.log = Some(Mutex::new(Vec::new()));
+    }
+
+    /// The calls logged since [`Tracer::start_log`], in the order they
+    /// finished logging; logging stops.
+    pub fn take_log(&mut self) -> Vec<TracedCall> {
+        self.log.take().map_or_else(Vec::new, |log| {
+            log.into_inner().unwrap_or_else(|e| e.into_inner())
+        })
+    }
+
+    #[inline]
+    fn logged(&self, query: Query, rays: &[Ray]) {
+        if let Some(log) = &self.log {
+            let call = TracedCall {
+                query,
+                rays: rays.to_vec(),
+            };
+            log.lock().unwrap_or_else(|e| e.into_inner()).push(call);
+        }
+    }
+
     /// Closest hit along the ray, in the last committed scene.
     #[inline]
     pub fn intersect1(&self, ray: &Ray) -> Option<Hit> {
+        self.logged(Query::Closest, std::slice::from_ref(ray));
         if !self.live || !active(ray) {
             return None;
         }
@@ -539,6 +614,7 @@ impl Tracer {
     /// Whether anything blocks the ray within `[tnear, tfar]`.
     #[inline]
     pub fn occluded1(&self, ray: &Ray) -> bool {
+        self.logged(Query::Occlusion, std::slice::from_ref(ray));
         if !self.live || !active(ray) {
             return false;
         }
@@ -555,6 +631,7 @@ impl Tracer {
             hits.len(),
             "intersect: rays and hits differ in length"
         );
+        self.logged(Query::Closest, rays);
         if !self.live {
             hits.fill(None);
             return;
@@ -573,6 +650,7 @@ impl Tracer {
             out.len(),
             "occluded: rays and out differ in length"
         );
+        self.logged(Query::Occlusion, rays);
         if !self.live {
             out.fill(false);
             return;

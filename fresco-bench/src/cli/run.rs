@@ -61,6 +61,11 @@ pub struct BenchArgs {
     /// against Mitsuba's in a minute or two.
     #[arg(long)]
     pub race_only: bool,
+    /// Only the engine's stages on each shot's first frame (tracer
+    /// throughput, thread scaling, `mis`'s own rays through the bare
+    /// tracer; no references, ladders, sequences or Mitsuba): a minute.
+    #[arg(long, conflicts_with = "race_only")]
+    pub engine_only: bool,
     /// Frames of the sequence stage, rendered in order by one renderer per
     /// run, e.g. `1-24` (default 1-24; --quick 1-8).
     #[arg(long)]
@@ -127,6 +132,7 @@ fn config(args: &BenchArgs) -> Result<BenchConfig, String> {
         return Err("--race-only needs Mitsuba and --race-spp".into());
     }
     cfg.race_only = args.race_only;
+    cfg.engine_only = args.engine_only;
     if let Some(r) = args.race_rounds {
         if r == 0 {
             return Err("--race-rounds must be at least 1".into());
@@ -139,6 +145,10 @@ fn config(args: &BenchArgs) -> Result<BenchConfig, String> {
         Some(sequence_config(args, &cfg)?)
     };
     cfg.command = std::env::args().collect::<Vec<_>>().join(" ");
+    if cfg.engine_only {
+        cfg.mitsuba = false;
+        cfg.sequence = None;
+    }
     Ok(cfg)
 }
 
