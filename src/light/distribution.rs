@@ -344,6 +344,37 @@ impl PiecewiseConstant2D {
         ([iu, iv], pmf, Vec2::new(ru, rv))
     }
 
+    /// [`Self::sample_discrete`] of each of `us` (at most eight), bit for
+    /// bit, in passes over all of them: the marginal draws, then the rows'
+    /// guide entries, then their searches, each pass prefetching what the
+    /// next reads, so that the rows' cache misses (a row's CDF is 2 KiB of
+    /// a table of megabytes) overlap instead of following one another.
+    pub fn sample_discrete_many(&self, us: &[Vec2], out: &mut [([usize; 2], f32, Vec2)]) {
+        assert!(us.len() <= 8 && us.len() == out.len());
+        let cells = guide_cells(self.nu);
+        let mut rows = [(0usize, 0.0f32, 0.0f32); 8];
+        for (row, u) in rows.iter_mut().zip(us) {
+            *row = self.marginal.sample_discrete(u.y);
+            if (0.0..1.0).contains(&u.x) {
+                let k = (u.x * cells as f32) as usize;
+                prefetch(&self.guide[row.0 * (cells + 1) + k]);
+            }
+        }
+        for (row, u) in rows.iter().zip(us) {
+            if (0.0..1.0).contains(&u.x) {
+                let k = (u.x * cells as f32) as usize;
+                let lo = self.guide[row.0 * (cells + 1) + k] as usize;
+                prefetch(&self.cdf[row.0 * (self.nu + 1) + lo]);
+            }
+        }
+        for ((o, &(iv, pmf_v, rv)), u) in out.iter_mut().zip(&rows).zip(us) {
+            let (iu, mass, ru) = self.sample_row(iv, u.x);
+            let pmf = (mass * pmf_v as f64) as f32;
+            let ru = (ru as f32).min(ONE_MINUS_EPSILON);
+            *o = ([iu, iv], pmf, Vec2::new(ru, rv));
+        }
+    }
+
     /// Probability that [`Self::sample_discrete`] draws bin `(iu, iv)` (0
     /// outside the table): [`Self::conditional_pmf`] times
     /// [`Self::marginal_pmf`].
@@ -392,6 +423,17 @@ impl PiecewiseConstant2D {
         let du = (p.x as f64 * self.nu as f64 - iu as f64).clamp(0.0, 1.0);
         let ux = cdf[iu] as f64 + du * Self::conditional_mass(cdf, iu);
         Some(Vec2::new(ux as f32, uy))
+    }
+}
+
+/// Asks for the cache line of `value` ahead of its read (a hint: it reads
+/// nothing and never faults).
+fn prefetch<T>(value: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE is part of x86-64; the address is a live reference's.
+    unsafe {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        _mm_prefetch::<_MM_HINT_T0>((value as *const T).cast());
     }
 }
 
@@ -800,6 +842,44 @@ mod tests {
         for _ in 0..10_000 {
             let (_, pdf, [_, iv]) = d.sample_continuous(rng.next_vec2());
             assert!(iv == 1 && pdf > 0.0);
+        }
+    }
+
+    #[test]
+    fn eight_discrete_draws_at_once_are_the_draws_one_by_one() {
+        // rows wide enough for guide cells of several bins, with empty bins
+        // and an empty row
+        let (nu, nv) = (37, 9);
+        let mut rng = Rng::new(8, 2);
+        let f: Vec<f32> = (0..nu * nv)
+            .map(|k| {
+                if k % 7 == 3 || k / nu == 4 {
+                    0.0
+                } else {
+                    rng.next_f32() * 5.0
+                }
+            })
+            .collect();
+        let d = PiecewiseConstant2D::new(&f, nu, nv);
+        for n in [1, 5, 8] {
+            for _ in 0..2000 {
+                let mut us = [Vec2::ZERO; 8];
+                for u in &mut us[..n] {
+                    *u = rng.next_vec2();
+                }
+                us[0].x = if n == 5 { 0.0 } else { us[0].x };
+                let mut out = [([0usize; 2], 0.0f32, Vec2::ZERO); 8];
+                d.sample_discrete_many(&us[..n], &mut out[..n]);
+                for (o, u) in out[..n].iter().zip(&us) {
+                    let one = d.sample_discrete(*u);
+                    assert_eq!(o.0, one.0);
+                    assert_eq!(o.1.to_bits(), one.1.to_bits());
+                    assert_eq!(
+                        (o.2.x.to_bits(), o.2.y.to_bits()),
+                        (one.2.x.to_bits(), one.2.y.to_bits())
+                    );
+                }
+            }
         }
     }
 

@@ -550,8 +550,9 @@ impl EnvMap {
             // lanes past the chunk warp a flat cell, unread
             let (mut r, mut w) = ([Vec2::splat(0.5); 8], [[1.0f32; 4]; 8]);
             let mut drawn = [([0usize; 2], [0usize; 4]); 8];
-            for (k, u) in uc.iter().enumerate() {
-                let ([iu, iv], _, rk) = m.cells.sample_discrete(*u);
+            let mut chosen = [([0usize; 2], 0.0f32, Vec2::ZERO); 8];
+            m.cells.sample_discrete_many(uc, &mut chosen[..uc.len()]);
+            for (k, &([iu, iv], _, rk)) in chosen[..uc.len()].iter().enumerate() {
                 let texels = m.cell_texels(iu, iv);
                 m.prefetch_texel_indices(&texels);
                 (r[k], w[k], drawn[k]) = (rk, texels.map(|i| m.weights[i]), ([iu, iv], texels));
