@@ -126,3 +126,99 @@ fn a_frame_that_cannot_be_written_stops_the_render_with_the_frames_before_it_who
         "only frame 1 and the directory in the way"
     );
 }
+
+#[test]
+fn aovs_and_compression_are_the_users_choice() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scene(dir.path());
+    let channels = |name: &str, args: &[&str]| -> Vec<String> {
+        let exr = dir.path().join(name);
+        let o = exr.to_string_lossy().to_string();
+        let mut all = vec!["--frames", "1", "-o", &o];
+        all.extend_from_slice(args);
+        if !args.contains(&"--mode") {
+            all.extend(["--mode", "cached"]);
+        }
+        let (code, err) = render(&scene, &all);
+        assert_eq!(code, Some(0), "{args:?}: {err}");
+        let mut names: Vec<String> = fresco::output::exr::read_channels(&exr)
+            .unwrap()
+            .channels
+            .into_iter()
+            .map(|(n, _)| n)
+            .collect();
+        names.sort();
+        names
+    };
+    let all = channels("all.exr", &[]);
+    // every mode writes what `aov_names` says it has, and nothing else
+    for mode in ["mis", "adaptive", "cached"] {
+        let parsed = <fresco::render::Mode as clap::ValueEnum>::from_str(mode, false).unwrap();
+        let mut want: Vec<String> = ["R", "G", "B"].map(String::from).to_vec();
+        for name in fresco::render::aov_names(parsed) {
+            match name {
+                "N" => want.extend(["N.X", "N.Y", "N.Z"].map(String::from)),
+                n => want.push(n.to_string()),
+            }
+        }
+        want.sort();
+        let got = channels(&format!("{mode}.exr"), &["--mode", mode]);
+        assert_eq!(got, want, "{mode}");
+    }
+    assert!(
+        all.len() == 3 + 5 + 5 && all.contains(&"discard".to_string()),
+        "{all:?}"
+    );
+    assert_eq!(channels("none.exr", &["--aovs", "none"]), ["B", "G", "R"]);
+    // --resume: a frame written with the same AOVs is finished, one with
+    // other AOVs is not
+    let modified = || {
+        std::fs::metadata(dir.path().join("none.exr"))
+            .unwrap()
+            .modified()
+            .unwrap()
+    };
+    let before = modified();
+    assert_eq!(
+        channels("none.exr", &["--aovs", "none", "--resume"]),
+        ["B", "G", "R"]
+    );
+    assert_eq!(modified(), before, "a finished frame was written again");
+    assert_eq!(channels("none.exr", &["--resume"]), all);
+    assert_eq!(
+        channels(
+            "some.exr",
+            &["--aovs", "N,density", "--exr-compression", "rle"]
+        ),
+        ["B", "G", "N.X", "N.Y", "N.Z", "R", "density"]
+    );
+    // the same pixels whatever the compression
+    channels("rle.exr", &["--exr-compression", "rle"]);
+    let read = |n: &str| {
+        fresco::output::exr::read_channels(&dir.path().join(n))
+            .unwrap()
+            .channels
+    };
+    assert_eq!(read("all.exr"), read("rle.exr"));
+    // an AOV the mode does not have: exit 2 before anything is written
+    let bad = dir.path().join("bad.exr").to_string_lossy().to_string();
+    let (code, err) = render(
+        &scene,
+        &[
+            "--frames",
+            "1",
+            "--mode",
+            "mis",
+            "--aovs",
+            "Z,discard",
+            "-o",
+            &bad,
+        ],
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("mode mis has no AOV 'discard'") && err.contains("Z, N, objectId"),
+        "{err}"
+    );
+    assert!(!Path::new(&bad).exists() && !Path::new(&bad.replace(".exr", ".json")).exists());
+}

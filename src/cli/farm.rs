@@ -255,6 +255,11 @@ fn render_flags(r: &RenderArgs, res: &str, threads: usize) -> Vec<String> {
         ("--preview-exposure", r.preview_exposure.to_string()),
         ("--threads", threads.to_string()),
         ("--cache-mb", r.cache_mb.to_string()),
+        ("--aovs", r.aovs.clone()),
+        (
+            "--exr-compression",
+            name(r.exr_compression.to_possible_value()),
+        ),
     ]
     .into_iter()
     .flat_map(|(k, v)| [k.to_string(), v])

@@ -6,7 +6,37 @@
 use std::path::{Path, PathBuf};
 
 use super::frames::frame_path;
+use crate::render::{aov_names, Mode};
 use crate::scene::{Material, Scene};
+
+/// The AOVs `--aovs LIST` keeps in `mode`'s EXRs: None for `all` (every
+/// one), none of them for `none`, else the names listed (comma-separated,
+/// each one of the mode's); an unknown or repeated name is an error that
+/// names the mode's AOVs.
+pub fn aov_selection(list: &str, mode: Mode) -> Result<Option<Vec<String>>, String> {
+    let names = aov_names(mode);
+    let known = || format!("{} (or all, none)", names.join(", "));
+    let mode_name = format!("{mode:?}").to_lowercase();
+    match list.trim() {
+        "all" => return Ok(None),
+        "none" => return Ok(Some(Vec::new())),
+        _ => {}
+    }
+    let mut keep: Vec<String> = Vec::new();
+    for name in list.split(',').map(str::trim) {
+        if !names.contains(&name) {
+            return Err(format!(
+                "--aovs '{list}': mode {mode_name} has no AOV '{name}'; its AOVs: {}",
+                known()
+            ));
+        }
+        if keep.iter().any(|k| k == name) {
+            return Err(format!("--aovs '{list}': '{name}' is listed twice"));
+        }
+        keep.push(name.to_string());
+    }
+    Ok(Some(keep))
+}
 
 /// The PNG preview beside an EXR.
 pub fn preview_path(exr: &Path) -> PathBuf {
@@ -147,6 +177,28 @@ pub fn summary_path(pattern: &str) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn aov_lists_are_checked_against_the_mode() {
+        assert_eq!(aov_selection("all", Mode::Cached), Ok(None));
+        assert_eq!(aov_selection("none", Mode::Mis), Ok(Some(vec![])));
+        assert_eq!(
+            aov_selection("Z, density", Mode::Adaptive),
+            Ok(Some(vec!["Z".to_string(), "density".to_string()]))
+        );
+        // `mis` has no sparse AOVs, `adaptive` no cache AOV
+        let e = aov_selection("Z,density", Mode::Mis).unwrap_err();
+        assert!(
+            e.contains("mode mis has no AOV 'density'") && e.contains("Z, N, objectId"),
+            "{e}"
+        );
+        assert!(aov_selection("discard", Mode::Adaptive).is_err());
+        assert!(aov_selection("discard", Mode::Cached).is_ok());
+        assert!(aov_selection("Z,Z", Mode::Mis)
+            .unwrap_err()
+            .contains("twice"));
+        assert!(aov_selection("", Mode::Mis).is_err());
+    }
 
     #[test]
     fn clashes_are_named() {

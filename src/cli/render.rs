@@ -13,6 +13,7 @@ use super::outputs::{preview_path, stats_path, summary_path};
 use super::writer::{with_writer, FrameFiles};
 use crate::cache::{CacheSettings, OcclusionTest};
 use crate::integrate::point::PointSettings;
+use crate::output::exr::ExrCompression;
 use crate::output::write_text;
 use crate::reconstruct::FilterSettings;
 use crate::render::params::Quality;
@@ -61,6 +62,15 @@ pub struct RenderArgs {
     /// Skip the PNG previews.
     #[arg(long)]
     pub no_preview: bool,
+    /// AOVs written beside the beauty: `all` (every AOV of the mode),
+    /// `none`, or names such as `Z,N,objectId` (`mis`: Z, N, objectId; the
+    /// sparse modes add density, B_S, spp, shaded; `cached` discard).
+    #[arg(long, default_value = "all", value_name = "LIST")]
+    pub aovs: String,
+    /// The EXRs' lossless compression (ZIP is what most renderers write;
+    /// RLE takes a fraction of its CPU for larger files).
+    #[arg(long, value_enum, default_value_t = ExrCompression::Zip)]
+    pub exr_compression: ExrCompression,
     /// Maximum reconstruction radius f_max (pixels); B_min = 1 / (2 f_max).
     #[arg(long, default_value_t = FilterSettings::default().f_max)]
     pub fmax: f32,
@@ -239,6 +249,10 @@ pub fn run(args: RenderArgs) -> ExitCode {
             "-o '{pattern}': several frames need a #### or $F4 frame token"
         ));
     }
+    let aovs = match super::outputs::aov_selection(&args.aovs, args.mode) {
+        Ok(aovs) => aovs,
+        Err(e) => return fail(e),
+    };
     let inputs = super::outputs::input_files(&scene, args.expect.as_deref());
     if let Err(e) = super::outputs::check(&pattern, &frames, !args.no_preview, &inputs) {
         return fail(e);
@@ -284,14 +298,17 @@ pub fn run(args: RenderArgs) -> ExitCode {
         Ok(p) => p,
         Err(e) => return fail(format!("--threads: {e}")),
     };
-    pool.install(|| render_frames(&scene, params, &frames, &pattern, &args))
+    pool.install(|| render_frames(&scene, params, &frames, &pattern, aovs.as_deref(), &args))
 }
 
+/// Renders `frames` and writes them to `pattern`, each EXR with the AOVs
+/// `aovs` (None: all of them).
 fn render_frames(
     scene: &Scene,
     params: RenderParams,
     frames: &[i64],
     pattern: &str,
+    aovs: Option<&[String]>,
     args: &RenderArgs,
 ) -> ExitCode {
     let start = Instant::now();
@@ -315,7 +332,7 @@ fn render_frames(
         .iter()
         .map(|&f| {
             let exr_path = PathBuf::from(frame_path(pattern, f));
-            args.resume && super::resume::is_finished(&exr_path, f, &renderer.params)
+            args.resume && super::resume::is_finished(&exr_path, f, &renderer.params, aovs)
         })
         .collect();
     let last_missing = finished.iter().rposition(|done| !done);
@@ -380,11 +397,16 @@ fn render_frames(
                     violations.push(format!("frame {f}: {v}"));
                 }
             }
+            let mut image = rendered.image;
+            if let Some(keep) = aovs {
+                image.aovs.retain(|a| keep.contains(&a.name));
+            }
             let files = FrameFiles {
                 preview: (!args.no_preview)
                     .then(|| (preview_path(&exr_path), args.preview_exposure)),
                 exr: exr_path,
-                image: rendered.image,
+                image,
+                compression: args.exr_compression,
                 stats,
                 line,
             };

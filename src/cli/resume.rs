@@ -14,7 +14,7 @@ use serde::Serialize;
 
 use super::frames::frame_path;
 use super::outputs::stats_path;
-use crate::render::{FrameStats, Mode, RenderParams};
+use crate::render::{aov_names, FrameStats, Mode, RenderParams};
 
 /// The version of the code that rendered a frame, written into its stats:
 /// the git commit of the build (`-dirty` if its sources differed from it),
@@ -58,22 +58,26 @@ pub fn params_digest(params: &RenderParams) -> String {
     format!("{h:016x}")
 }
 
-/// The channels of a frame's EXR in `mode`: beauty and AOVs.
-pub fn channels(mode: Mode) -> Vec<&'static str> {
-    let mut names = vec!["R", "G", "B", "Z", "N.X", "N.Y", "N.Z", "objectId"];
-    if mode != Mode::Mis {
-        names.extend(["density", "B_S", "spp", "shaded"]);
-    }
-    if mode == Mode::Cached {
-        names.push("discard");
+/// The channels of a frame's EXR in `mode` with the AOVs `aovs` (None:
+/// all of the mode's): beauty and AOVs, a vector AOV as its three.
+pub fn channels(mode: Mode, aovs: Option<&[String]>) -> Vec<String> {
+    let mut names: Vec<String> = ["R", "G", "B"].map(String::from).to_vec();
+    let kept = aov_names(mode)
+        .into_iter()
+        .filter(|n| aovs.is_none_or(|keep| keep.iter().any(|k| k == n)));
+    for name in kept {
+        match name {
+            "N" => names.extend(["N.X", "N.Y", "N.Z"].map(String::from)),
+            n => names.push(n.to_string()),
+        }
     }
     names
 }
 
 /// True when frame `frame`'s outputs at `exr` are complete and were written
-/// with `params`.
-pub fn is_finished(exr: &Path, frame: i64, params: &RenderParams) -> bool {
-    stats_match(&stats_path(exr), frame, params) && exr_matches(exr, params)
+/// with `params` and the AOVs `aovs` (None: all).
+pub fn is_finished(exr: &Path, frame: i64, params: &RenderParams, aovs: Option<&[String]>) -> bool {
+    stats_match(&stats_path(exr), frame, params) && exr_matches(exr, params, aovs)
 }
 
 fn stats_match(path: &Path, frame: i64, p: &RenderParams) -> bool {
@@ -98,12 +102,13 @@ fn stats_match(path: &Path, frame: i64, p: &RenderParams) -> bool {
         .all(|(field, value)| stats.get(field) == Some(value))
 }
 
-fn exr_matches(path: &Path, p: &RenderParams) -> bool {
+fn exr_matches(path: &Path, p: &RenderParams, aovs: Option<&[String]>) -> bool {
     let Ok(image) = crate::output::exr::read_channels(path) else {
         return false;
     };
     let mut found: Vec<&str> = image.channels.iter().map(|(n, _)| n.as_str()).collect();
-    let mut wanted = channels(p.mode);
+    let wanted = channels(p.mode, aovs);
+    let mut wanted: Vec<&str> = wanted.iter().map(String::as_str).collect();
     found.sort_unstable();
     wanted.sort_unstable();
     image.width == p.width

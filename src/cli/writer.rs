@@ -1,5 +1,5 @@
 //! A render's frame files written on a thread of their own: the EXR (its
-//! ZIP compression), the PNG preview and the stats JSON of one frame are
+//! compression), the PNG preview and the stats JSON of one frame are
 //! written while the next frame renders, instead of holding up the frame
 //! loop for a tenth of a second or more at 640x360.
 //!
@@ -14,12 +14,14 @@
 use std::path::PathBuf;
 use std::sync::mpsc::{sync_channel, SyncSender};
 
+use crate::output::exr::ExrCompression;
 use crate::output::{exr, png, write_text, FrameImage, OutputError};
 
 /// What one frame writes.
 pub struct FrameFiles {
     pub exr: PathBuf,
     pub image: FrameImage,
+    pub compression: ExrCompression,
     /// The PNG preview's path and exposure (none with `--no-preview`).
     pub preview: Option<(PathBuf, f32)>,
     /// The stats JSON's path and text.
@@ -31,7 +33,7 @@ pub struct FrameFiles {
 
 impl FrameFiles {
     fn write(&self) -> Result<(), OutputError> {
-        exr::write_frame(&self.exr, &self.image)?;
+        exr::write_frame_with(&self.exr, &self.image, self.compression)?;
         if let Some((path, exposure)) = &self.preview {
             let img = &self.image;
             png::write_preview(path, img.width, img.height, &img.rgb, *exposure)?;

@@ -1,5 +1,6 @@
 //! EXR frames: beauty as `R`, `G`, `B` and every AOV as dotted channels of one
-//! part (`N.X`, `N.Y`, `N.Z`, `Z`, `objectId`, ...), float32, ZIP-compressed.
+//! part (`N.X`, `N.Y`, `N.Z`, `Z`, `objectId`, ...), float32, compressed
+//! losslessly as asked (ZIP by default).
 
 use std::path::Path;
 
@@ -16,8 +17,45 @@ fn channel_name(aov: &str, component: &str) -> String {
     }
 }
 
-/// Writes `image` (beauty + AOVs) to `path` atomically.
+/// How a frame's EXR is compressed: the file format's lossless schemes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+pub enum ExrCompression {
+    /// Deflate over blocks of 16 scanlines (what most renderers write).
+    #[default]
+    Zip,
+    /// Deflate scanline by scanline.
+    Zips,
+    /// Run-length: a fraction of ZIP's CPU for larger files.
+    Rle,
+    /// Wavelet and Huffman coding.
+    Piz,
+    /// Stored as is.
+    None,
+}
+
+impl ExrCompression {
+    fn scheme(self) -> Compression {
+        match self {
+            ExrCompression::Zip => Compression::ZIP16,
+            ExrCompression::Zips => Compression::ZIP1,
+            ExrCompression::Rle => Compression::RLE,
+            ExrCompression::Piz => Compression::PIZ,
+            ExrCompression::None => Compression::Uncompressed,
+        }
+    }
+}
+
+/// Writes `image` (beauty + AOVs) to `path` atomically, ZIP-compressed.
 pub fn write_frame(path: &Path, image: &FrameImage) -> Result<(), OutputError> {
+    write_frame_with(path, image, ExrCompression::Zip)
+}
+
+/// [`write_frame`] with the compression `compression`.
+pub fn write_frame_with(
+    path: &Path,
+    image: &FrameImage,
+    compression: ExrCompression,
+) -> Result<(), OutputError> {
     let (w, h) = (image.width, image.height);
     let mut channels: Vec<AnyChannel<FlatSamples>> = (0..3)
         .map(|c| {
@@ -41,7 +79,10 @@ pub fn write_frame(path: &Path, image: &FrameImage) -> Result<(), OutputError> {
     let layer = Layer::new(
         (w, h),
         LayerAttributes::default(),
-        Encoding::SMALL_LOSSLESS,
+        Encoding {
+            compression: compression.scheme(),
+            ..Encoding::SMALL_LOSSLESS
+        },
         AnyChannels::sort(SmallVec::from_vec(channels)),
     );
     write_atomically(path, |tmp| {
@@ -145,6 +186,26 @@ mod tests {
         assert_eq!(back.get("N.Y").unwrap(), &[1.0, 4.0, 7.0, 10.0, 13.0, 16.0]);
         // no temporary left behind
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn every_compression_round_trips_bit_for_bit() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut img = FrameImage::new(37, 21);
+        for (i, p) in img.rgb.iter_mut().enumerate() {
+            *p = [(i as f32 * 0.37).sin() * 7.0, 0.5, i as f32 * 1e-3];
+        }
+        img.aovs.push(Aov::scalar(
+            "Z",
+            (0..37 * 21).map(|i| 1.0 / (i as f32 + 0.5)).collect(),
+        ));
+        for c in <ExrCompression as clap::ValueEnum>::value_variants() {
+            let path = dir.path().join(format!("{c:?}.exr"));
+            write_frame_with(&path, &img, *c).unwrap();
+            let back = read_channels(&path).unwrap();
+            assert_eq!(back.rgb(&path).unwrap(), img.rgb, "{c:?}");
+            assert_eq!(back.get("Z").unwrap(), &img.aovs[0].data[..], "{c:?}");
+        }
     }
 
     #[test]

@@ -99,19 +99,33 @@ struct PrimaryHit {
     object: f32,
 }
 
-/// The AOVs `Z`, `N` and `objectId`, in scanline order.
+/// Every mode's AOVs, of the primary hit: depth, shading normal, prim index.
+pub const PRIMARY_AOVS: [&str; 3] = ["Z", "N", "objectId"];
+
+/// The AOVs a mode's frames carry beside the beauty, in their order.
+pub fn aov_names(mode: Mode) -> Vec<&'static str> {
+    let mut names = PRIMARY_AOVS.to_vec();
+    if mode != Mode::Mis {
+        names.extend(sparse::SPARSE_AOVS);
+    }
+    if mode == Mode::Cached {
+        names.push(sparse::CACHE_AOV);
+    }
+    names
+}
+
+/// The [`PRIMARY_AOVS`], in scanline order.
 fn push_primary_aovs(image: &mut FrameImage, hits: &[PrimaryHit]) {
+    let [z, n, object] = PRIMARY_AOVS;
     image
         .aovs
-        .push(Aov::scalar("Z", hits.iter().map(|h| h.depth).collect()));
-    image.aovs.push(Aov::vector(
-        "N",
-        hits.iter().flat_map(|h| h.normal).collect(),
-    ));
-    image.aovs.push(Aov::scalar(
-        "objectId",
-        hits.iter().map(|h| h.object).collect(),
-    ));
+        .push(Aov::scalar(z, hits.iter().map(|h| h.depth).collect()));
+    image
+        .aovs
+        .push(Aov::vector(n, hits.iter().flat_map(|h| h.normal).collect()));
+    image
+        .aovs
+        .push(Aov::scalar(object, hits.iter().map(|h| h.object).collect()));
 }
 
 impl<'s> Renderer<'s> {

@@ -43,6 +43,15 @@ use reconstruction::{reconstruct_frame, Reconstructed, ReconstructionInputs};
 use statistics::{new_point_pixels, Statistics};
 use surfaces::{SurfaceHistory, Surfaces};
 
+/// The sparse modes' AOVs: the density section 7 asked for, B_S, the
+/// spherical sample count of new points, and 1 / 2 where a new / reused
+/// point sits.
+pub const SPARSE_AOVS: [&str; 4] = ["density", "B_S", "spp", "shaded"];
+
+/// `cached`'s AOV: why a reused point that landed on a pixel failed
+/// (`DiscardReason::code`).
+pub const CACHE_AOV: &str = "discard";
+
 /// What a frame keeps of the previous one, decided once from the change
 /// set ([`Reuse::decide`]).
 #[derive(Clone, Copy)]
@@ -219,17 +228,18 @@ impl SparseFrame {
         &self.surfaces.gbuffer
     }
 
-    /// The sparse modes' AOVs: `density`, `B_S`, `spp`, `shaded`, and in
-    /// `cached` `discard`.
+    /// The sparse modes' AOVs ([`SPARSE_AOVS`]), and in `cached`
+    /// [`CACHE_AOV`].
     pub fn aovs(&self, cached: bool) -> Vec<Aov> {
+        let [density, b_s, spp, shaded] = SPARSE_AOVS;
         let mut aovs = vec![
-            Aov::scalar("density", self.statistics.density.clone()),
-            Aov::scalar("B_S", self.statistics.b_s.clone()),
-            Aov::scalar("spp", self.samples.clone()),
-            Aov::scalar("shaded", self.mask.clone()),
+            Aov::scalar(density, self.statistics.density.clone()),
+            Aov::scalar(b_s, self.statistics.b_s.clone()),
+            Aov::scalar(spp, self.samples.clone()),
+            Aov::scalar(shaded, self.mask.clone()),
         ];
         if cached {
-            aovs.push(Aov::scalar("discard", self.discard.clone()));
+            aovs.push(Aov::scalar(CACHE_AOV, self.discard.clone()));
         }
         aovs
     }
