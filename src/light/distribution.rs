@@ -13,7 +13,7 @@
 //! f32 (see [`PiecewiseConstant2D`]) and derive every probability from the
 //! stored values.
 
-use crate::math::ONE_MINUS_EPSILON;
+use crate::math::{prefetch, ONE_MINUS_EPSILON};
 use glam::Vec2;
 use wide::f32x8;
 
@@ -388,6 +388,14 @@ impl PiecewiseConstant2D {
         self.marginal.pmf(iv)
     }
 
+    /// Asks for what [`Self::conditional_pmf`]`(iu, iv)` reads ahead of
+    /// the read.
+    pub fn prefetch_conditional(&self, iu: usize, iv: usize) {
+        if let Some(c) = self.cdf.get(iv * (self.nu + 1) + iu) {
+            prefetch(c);
+        }
+    }
+
     /// Probability that [`Self::sample_discrete`] draws bin `iu` once it
     /// has drawn row `iv` (0 outside the table), in f64 as stored.
     pub fn conditional_pmf(&self, iu: usize, iv: usize) -> f64 {
@@ -423,17 +431,6 @@ impl PiecewiseConstant2D {
         let du = (p.x as f64 * self.nu as f64 - iu as f64).clamp(0.0, 1.0);
         let ux = cdf[iu] as f64 + du * Self::conditional_mass(cdf, iu);
         Some(Vec2::new(ux as f32, uy))
-    }
-}
-
-/// Asks for the cache line of `value` ahead of its read (a hint: it reads
-/// nothing and never faults).
-fn prefetch<T>(value: &T) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: SSE is part of x86-64; the address is a live reference's.
-    unsafe {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        _mm_prefetch::<_MM_HINT_T0>((value as *const T).cast());
     }
 }
 

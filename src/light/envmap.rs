@@ -429,7 +429,7 @@ impl EnvMap {
             return;
         };
         for (dc, oc) in dirs.chunks(8).zip(out.chunks_mut(8)) {
-            let (d, corners) = self.corners_x8(m, dc);
+            let (d, corners) = self.corners_x8(m, dc, true);
             for (o, (c, d)) in oc.iter_mut().zip(corners.iter().zip(d)) {
                 *o = match c {
                     Some(c) => (m.bilinear(c), Self::solid_angle_pdf(m, c, d)),
@@ -451,7 +451,7 @@ impl EnvMap {
             return;
         };
         for (dc, oc) in dirs.chunks(8).zip(out.chunks_mut(8)) {
-            let (_, corners) = self.corners_x8(m, dc);
+            let (_, corners) = self.corners_x8(m, dc, false);
             for (o, c) in oc.iter_mut().zip(&corners) {
                 *o = c.as_ref().map_or(Vec3::ZERO, |c| m.bilinear(c));
             }
@@ -459,15 +459,23 @@ impl EnvMap {
     }
 
     /// Up to eight world directions in light space (normalised) and the
-    /// corners of those that normalise, their texels asked for together
-    /// before any is read.
-    fn corners_x8(&self, m: &LatLong, dirs: &[Vec3]) -> ([Vec3; 8], [Option<Corners>; 8]) {
+    /// corners of those that normalise, their texels (and with `density`
+    /// the cells' probabilities) asked for together before any is read.
+    fn corners_x8(
+        &self,
+        m: &LatLong,
+        dirs: &[Vec3],
+        density: bool,
+    ) -> ([Vec3; 8], [Option<Corners>; 8]) {
         let (d, uv, valid) = self.light_directions_x8(dirs);
         let mut corners = [None; 8];
         for (k, c) in corners[..dirs.len()].iter_mut().enumerate() {
             if valid[k] {
                 let found = m.corners(uv[k]);
                 m.prefetch_texels(&found);
+                if density {
+                    m.cells.prefetch_conditional(found.cell[0], found.cell[1]);
+                }
                 *c = Some(found);
             }
         }
@@ -755,12 +763,8 @@ impl LatLong {
 
     /// Asks the cache for `texels` ahead of their reads.
     fn prefetch_texel_indices(&self, texels: &[usize; 4]) {
-        #[cfg(target_arch = "x86_64")]
         for &i in texels {
-            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-            // SAFETY: SSE is part of x86-64, and a prefetch is a hint of an
-            // address in the slice: it reads nothing and never faults.
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(std::ptr::addr_of!(self.texels[i]).cast()) };
+            crate::math::prefetch(&self.texels[i]);
         }
     }
 
