@@ -154,13 +154,7 @@ fn aovs_and_compression_are_the_users_choice() {
     // every mode writes what `aov_names` says it has, and nothing else
     for mode in ["mis", "adaptive", "cached"] {
         let parsed = <fresco::render::Mode as clap::ValueEnum>::from_str(mode, false).unwrap();
-        let mut want: Vec<String> = ["R", "G", "B"].map(String::from).to_vec();
-        for name in fresco::render::aov_names(parsed) {
-            match name {
-                "N" => want.extend(["N.X", "N.Y", "N.Z"].map(String::from)),
-                n => want.push(n.to_string()),
-            }
-        }
+        let mut want = fresco::render::aov_channels(parsed, None);
         want.sort();
         let got = channels(&format!("{mode}.exr"), &["--mode", mode]);
         assert_eq!(got, want, "{mode}");

@@ -93,9 +93,6 @@ pub fn measure(
             .map(|c| c.rays.len() as u64)
             .sum()
     };
-    let of =
-        |q: Query| -> Vec<TracedCall> { calls.iter().filter(|c| c.query == q).cloned().collect() };
-    let (closest, occlusion) = (of(Query::Closest), of(Query::Occlusion));
     let floor = cfg.throughput_seconds;
     let run = RayMixRun {
         shot: name.to_string(),
@@ -107,9 +104,9 @@ pub fn measure(
         closest_rays: rays(Query::Closest),
         occlusion_rays: rays(Query::Occlusion),
         calls: calls.len(),
-        replay_seconds: replay_seconds(tracer, &calls, floor),
-        closest_replay_seconds: replay_seconds(tracer, &closest, floor),
-        occlusion_replay_seconds: replay_seconds(tracer, &occlusion, floor),
+        replay_seconds: replay_seconds(tracer, &calls, None, floor),
+        closest_replay_seconds: replay_seconds(tracer, &calls, Some(Query::Closest), floor),
+        occlusion_replay_seconds: replay_seconds(tracer, &calls, Some(Query::Occlusion), floor),
     };
     eprintln!(
         "bench: {name} frame {frame}: `mis` {SPP} spp traces {} M rays/s per thread, its own rays replayed {} M rays/s per thread ({:.2}x)",
@@ -120,16 +117,19 @@ pub fn measure(
     Ok(run)
 }
 
-/// The median of the passes over `calls` (all threads of the current pool,
-/// calls in parallel), repeated until `floor` seconds have passed (at least
-/// three passes).
-fn replay_seconds(tracer: &Tracer, calls: &[TracedCall], floor: f64) -> f64 {
+/// The median of the passes over `calls` (those of query `only`, or all;
+/// all threads of the current pool, calls in parallel), repeated until
+/// `floor` seconds have passed (at least three passes).
+fn replay_seconds(tracer: &Tracer, calls: &[TracedCall], only: Option<Query>, floor: f64) -> f64 {
     let pass = || {
         let start = Instant::now();
-        calls.par_iter().for_each_init(
-            || (Vec::new(), Vec::new()),
-            |(hits, blocked), call| call.replay(tracer, hits, blocked),
-        );
+        calls
+            .par_iter()
+            .filter(|c| only.is_none_or(|q| c.query == q))
+            .for_each_init(
+                || (Vec::new(), Vec::new()),
+                |(hits, blocked), call| call.replay(tracer, hits, blocked),
+            );
         start.elapsed().as_secs_f64()
     };
     let start = Instant::now();

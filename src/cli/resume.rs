@@ -14,7 +14,7 @@ use serde::Serialize;
 
 use super::frames::frame_path;
 use super::outputs::stats_path;
-use crate::render::{aov_names, FrameStats, Mode, RenderParams};
+use crate::render::{aov_channels, FrameStats, RenderParams};
 
 /// The version of the code that rendered a frame, written into its stats:
 /// the git commit of the build (`-dirty` if its sources differed from it),
@@ -58,22 +58,6 @@ pub fn params_digest(params: &RenderParams) -> String {
     format!("{h:016x}")
 }
 
-/// The channels of a frame's EXR in `mode` with the AOVs `aovs` (None:
-/// all of the mode's): beauty and AOVs, a vector AOV as its three.
-pub fn channels(mode: Mode, aovs: Option<&[String]>) -> Vec<String> {
-    let mut names: Vec<String> = ["R", "G", "B"].map(String::from).to_vec();
-    let kept = aov_names(mode)
-        .into_iter()
-        .filter(|n| aovs.is_none_or(|keep| keep.iter().any(|k| k == n)));
-    for name in kept {
-        match name {
-            "N" => names.extend(["N.X", "N.Y", "N.Z"].map(String::from)),
-            n => names.push(n.to_string()),
-        }
-    }
-    names
-}
-
 /// True when frame `frame`'s outputs at `exr` are complete and were written
 /// with `params` and the AOVs `aovs` (None: all).
 pub fn is_finished(exr: &Path, frame: i64, params: &RenderParams, aovs: Option<&[String]>) -> bool {
@@ -107,7 +91,7 @@ fn exr_matches(path: &Path, p: &RenderParams, aovs: Option<&[String]>) -> bool {
         return false;
     };
     let mut found: Vec<&str> = image.channels.iter().map(|(n, _)| n.as_str()).collect();
-    let wanted = channels(p.mode, aovs);
+    let wanted = aov_channels(p.mode, aovs);
     let mut wanted: Vec<&str> = wanted.iter().map(String::as_str).collect();
     found.sort_unstable();
     wanted.sort_unstable();

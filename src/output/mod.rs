@@ -37,11 +37,14 @@ impl Aov {
     pub fn vector(name: &str, data: Vec<f32>) -> Aov {
         Aov {
             name: name.to_string(),
-            components: vec!["X", "Y", "Z"],
+            components: VECTOR_COMPONENTS.to_vec(),
             data,
         }
     }
 }
+
+/// The components of a vector AOV, its EXR channels `NAME.X` and so on.
+pub const VECTOR_COMPONENTS: [&str; 3] = ["X", "Y", "Z"];
 
 /// A rendered frame: linear RGB beauty plus AOVs, row 0 at the top.
 #[derive(Clone, Debug)]

@@ -114,6 +114,23 @@ pub fn aov_names(mode: Mode) -> Vec<&'static str> {
     names
 }
 
+/// The EXR channels of a `mode` frame with the AOVs `aovs` (None: all of
+/// them): the beauty's, then each AOV's, `N` as its components.
+pub fn aov_channels(mode: Mode, aovs: Option<&[String]>) -> Vec<String> {
+    let mut names: Vec<String> = ["R", "G", "B"].map(String::from).to_vec();
+    let kept = aov_names(mode)
+        .into_iter()
+        .filter(|n| aovs.is_none_or(|keep| keep.iter().any(|k| k == n)));
+    for name in kept {
+        if name == PRIMARY_AOVS[1] {
+            names.extend(crate::output::VECTOR_COMPONENTS.map(|c| format!("{name}.{c}")));
+        } else {
+            names.push(name.to_string());
+        }
+    }
+    names
+}
+
 /// The [`PRIMARY_AOVS`], in scanline order.
 fn push_primary_aovs(image: &mut FrameImage, hits: &[PrimaryHit]) {
     let [z, n, object] = PRIMARY_AOVS;
