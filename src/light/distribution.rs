@@ -292,15 +292,21 @@ impl PiecewiseConstant2D {
     /// (as [`PiecewiseConstant1D`] does).
     fn find_in_row(&self, iv: usize, u: f32) -> usize {
         let cdf = self.row_cdf(iv);
-        if !(0.0..1.0).contains(&u) {
+        let Some(g) = self.guide_entry(iv, u) else {
             return search_cdf(cdf, u);
-        }
-        let cells = guide_cells(self.nu);
-        let guide = &self.guide[iv * (cells + 1)..(iv + 1) * (cells + 1)];
-        // Exact: cells is a power of two.
-        let k = (u * cells as f32) as usize;
-        let (lo, hi) = (guide[k] as usize, guide[k + 1] as usize);
+        };
+        let (lo, hi) = (self.guide[g] as usize, self.guide[g + 1] as usize);
         lo + cdf[lo + 1..=hi].partition_point(|&c| c <= u)
+    }
+
+    /// Where in `guide` the entry of row `iv` at `u` sits (its end is the
+    /// next one); None for `u` outside [0, 1), which is searched in full.
+    fn guide_entry(&self, iv: usize, u: f32) -> Option<usize> {
+        let cells = guide_cells(self.nu);
+        // Exact: cells is a power of two.
+        (0.0..1.0)
+            .contains(&u)
+            .then(|| iv * (cells + 1) + (u * cells as f32) as usize)
     }
 
     /// Probability of bin `iu` within row `iv`, from the stored CDF.
@@ -337,8 +343,13 @@ impl PiecewiseConstant2D {
     /// its probability and `u` remapped to [0, 1)^2 inside the bin (uniform
     /// and independent of the choice), for sampling within the bin.
     pub fn sample_discrete(&self, u: Vec2) -> ([usize; 2], f32, Vec2) {
-        let (iv, pmf_v, rv) = self.marginal.sample_discrete(u.y);
-        let (iu, mass, ru) = self.sample_row(iv, u.x);
+        self.sample_in_row(self.marginal.sample_discrete(u.y), u.x)
+    }
+
+    /// The second half of [`Self::sample_discrete`]: the bin of the row
+    /// `(iv, pmf_v, rv)` the marginal drew, at `u`.
+    fn sample_in_row(&self, (iv, pmf_v, rv): (usize, f32, f32), u: f32) -> ([usize; 2], f32, Vec2) {
+        let (iu, mass, ru) = self.sample_row(iv, u);
         let pmf = (mass * pmf_v as f64) as f32;
         let ru = (ru as f32).min(ONE_MINUS_EPSILON);
         ([iu, iv], pmf, Vec2::new(ru, rv))
@@ -351,27 +362,20 @@ impl PiecewiseConstant2D {
     /// a table of megabytes) overlap instead of following one another.
     pub fn sample_discrete_many(&self, us: &[Vec2], out: &mut [([usize; 2], f32, Vec2)]) {
         assert!(us.len() <= 8 && us.len() == out.len());
-        let cells = guide_cells(self.nu);
         let mut rows = [(0usize, 0.0f32, 0.0f32); 8];
         for (row, u) in rows.iter_mut().zip(us) {
             *row = self.marginal.sample_discrete(u.y);
-            if (0.0..1.0).contains(&u.x) {
-                let k = (u.x * cells as f32) as usize;
-                prefetch(&self.guide[row.0 * (cells + 1) + k]);
+            if let Some(g) = self.guide_entry(row.0, u.x) {
+                prefetch(&self.guide[g]);
             }
         }
         for (row, u) in rows.iter().zip(us) {
-            if (0.0..1.0).contains(&u.x) {
-                let k = (u.x * cells as f32) as usize;
-                let lo = self.guide[row.0 * (cells + 1) + k] as usize;
-                prefetch(&self.cdf[row.0 * (self.nu + 1) + lo]);
+            if let Some(g) = self.guide_entry(row.0, u.x) {
+                prefetch(&self.cdf[row.0 * (self.nu + 1) + self.guide[g] as usize]);
             }
         }
-        for ((o, &(iv, pmf_v, rv)), u) in out.iter_mut().zip(&rows).zip(us) {
-            let (iu, mass, ru) = self.sample_row(iv, u.x);
-            let pmf = (mass * pmf_v as f64) as f32;
-            let ru = (ru as f32).min(ONE_MINUS_EPSILON);
-            *o = ([iu, iv], pmf, Vec2::new(ru, rv));
+        for ((o, &row), u) in out.iter_mut().zip(&rows).zip(us) {
+            *o = self.sample_in_row(row, u.x);
         }
     }
 
