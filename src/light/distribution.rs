@@ -359,7 +359,7 @@ impl PiecewiseConstant2D {
     /// bit, in passes over all of them: the marginal draws, then the rows'
     /// guide entries, then their searches, each pass prefetching what the
     /// next reads, so that the rows' cache misses (a row's CDF is 2 KiB of
-    /// a table of megabytes) overlap instead of following one another.
+    /// a table of half a megabyte) overlap instead of following one another.
     pub fn sample_discrete_many(&self, us: &[Vec2], out: &mut [([usize; 2], f32, Vec2)]) {
         assert!(us.len() <= 8 && us.len() == out.len());
         let mut rows = [(0usize, 0.0f32, 0.0f32); 8];
