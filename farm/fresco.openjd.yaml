@@ -49,6 +49,15 @@ parameterDefinitions:
     objectType: FILE
     dataFlow: OUT
     description: 'EXR per frame; #### or $F4 is the zero-padded frame number. A folder every worker sees.'
+  - name: Aovs
+    type: STRING
+    default: 'all'
+    minLength: 3
+    description: "AOVs beside the beauty: all, none, or names such as Z,N,objectId (fresco render --aovs)."
+  - name: ExrCompression
+    type: STRING
+    default: 'zip'
+    allowedValues: ['zip', 'zips', 'rle', 'piz', 'none']
   - name: Threads
     type: INT
     default: 0
@@ -99,6 +108,7 @@ steps:
             exec '{{Param.Fresco}}' render '{{Param.Shot}}' \
               --frames "$first-$last" --warmup "$warmup" --resume --quiet \
               --res '{{Param.Resolution}}' --mode '{{Param.Mode}}' "${threads[@]}" \
+              --aovs '{{Param.Aovs}}' --exr-compression '{{Param.ExrCompression}}' \
               -o "$pattern" --summary "$summary"
   - name: Summary
     # the shot's summary merged from the chunks', and every frame's stats,

@@ -356,6 +356,8 @@ fn the_openjd_template_checks_and_runs_two_chunks() {
         .args(param("Warmup", "4"))
         .args(param("Resolution", RES))
         .args(param("Threads", "1"))
+        // the same pixels whatever the compression
+        .args(param("ExrCompression", "rle"))
         .args(param(
             "OutputPattern",
             d.join("o.####.exr").to_str().unwrap(),
