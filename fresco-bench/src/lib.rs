@@ -289,10 +289,7 @@ pub fn machine_line() -> String {
 
 /// The CLI name of a mode (`mis`, `adaptive`, `cached`).
 pub fn mode_name(mode: Mode) -> String {
-    mode.to_possible_value()
-        .map_or(format!("{mode:?}").to_lowercase(), |v| {
-            v.get_name().to_string()
-        })
+    mode.name().to_string()
 }
 
 /// The cached reference of (shot, frame) at the bench's resolution.

@@ -16,7 +16,6 @@ use crate::scene::{Material, Scene};
 pub fn aov_selection(list: &str, mode: Mode) -> Result<Option<Vec<String>>, String> {
     let names = aov_names(mode);
     let known = || format!("{} (or all, none)", names.join(", "));
-    let mode_name = format!("{mode:?}").to_lowercase();
     match list.trim() {
         "all" => return Ok(None),
         "none" => return Ok(Some(Vec::new())),
@@ -26,7 +25,8 @@ pub fn aov_selection(list: &str, mode: Mode) -> Result<Option<Vec<String>>, Stri
     for name in list.split(',').map(str::trim) {
         if !names.contains(&name) {
             return Err(format!(
-                "--aovs '{list}': mode {mode_name} has no AOV '{name}'; its AOVs: {}",
+                "--aovs '{list}': mode {} has no AOV '{name}'; its AOVs: {}",
+                mode.name(),
                 known()
             ));
         }

@@ -18,7 +18,7 @@ fn channel_name(aov: &str, component: &str) -> String {
 }
 
 /// How a frame's EXR is compressed: the file format's lossless schemes.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum ExrCompression {
     /// Deflate over blocks of 16 scanlines (what most renderers write).
     #[default]
@@ -47,7 +47,7 @@ impl ExrCompression {
 
 /// Writes `image` (beauty + AOVs) to `path` atomically, ZIP-compressed.
 pub fn write_frame(path: &Path, image: &FrameImage) -> Result<(), OutputError> {
-    write_frame_with(path, image, ExrCompression::Zip)
+    write_frame_with(path, image, ExrCompression::default())
 }
 
 /// [`write_frame`] with the compression `compression`.

@@ -28,6 +28,17 @@ pub enum Mode {
     Cached,
 }
 
+impl Mode {
+    /// The mode's name on the command line and in the stats.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Mis => "mis",
+            Mode::Adaptive => "adaptive",
+            Mode::Cached => "cached",
+        }
+    }
+}
+
 /// Every setting of a render (the CLI's flags, the summary's `params`).
 #[derive(Clone, Debug, Serialize)]
 pub struct RenderParams {
@@ -195,6 +206,21 @@ impl Default for Ablations {
             area_sampling: true,
             reuse_unchanged: true,
             continue_points: true,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::ValueEnum;
+
+    #[test]
+    fn a_modes_name_is_its_flag_value_and_its_stats_value() {
+        for mode in Mode::value_variants() {
+            let flag = mode.to_possible_value().unwrap();
+            assert_eq!(mode.name(), flag.get_name());
+            assert_eq!(serde_json::to_value(mode).unwrap(), mode.name());
         }
     }
 }

@@ -552,7 +552,8 @@ impl Tracer {
     }
 
     /// The calls logged since [`Tracer::start_log`], in the order they
-    /// finished logging; logging stops.
+    /// were made (across threads, as they took the log's lock); logging
+    /// stops.
     pub fn take_log(&mut self) -> Vec<TracedCall> {
         self.log.take().map_or_else(Vec::new, |log| {
             log.into_inner().unwrap_or_else(|e| e.into_inner())
