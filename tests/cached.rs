@@ -79,6 +79,16 @@ fn helico_discards_by_lifespan_and_reuses_the_rest() {
             f.stats.frame, c.reuse_ratio, c.discards
         );
     }
+    // the refinement points the cache keeps are shown again, and the
+    // refinement does not start over: from frame 2 a share of the refined
+    // pixels is the cache's
+    let refine = |f: &RenderedFrame| f.stats.sparse.as_ref().unwrap().refine;
+    assert_eq!(refine(&fs[0]).kept, 0);
+    for f in &fs[1..] {
+        let r = refine(f);
+        eprintln!("frame {}: refinement {r:?}", f.stats.frame);
+        assert!(r.kept > 0 && r.pixels > 0, "frame {}: {r:?}", f.stats.frame);
+    }
     for f in &fs[1..] {
         let c = cache(f);
         assert!(

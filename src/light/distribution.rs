@@ -392,14 +392,6 @@ impl PiecewiseConstant2D {
         self.marginal.pmf(iv)
     }
 
-    /// Asks for what [`Self::conditional_pmf`]`(iu, iv)` reads ahead of
-    /// the read.
-    pub fn prefetch_conditional(&self, iu: usize, iv: usize) {
-        if let Some(c) = self.cdf.get(iv * (self.nu + 1) + iu) {
-            prefetch(c);
-        }
-    }
-
     /// Probability that [`Self::sample_discrete`] draws bin `iu` once it
     /// has drawn row `iv` (0 outside the table), in f64 as stored.
     pub fn conditional_pmf(&self, iu: usize, iv: usize) -> f64 {

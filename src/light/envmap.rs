@@ -28,9 +28,7 @@
 //!
 //! This module does not own visibility, MIS or the USD parsing of the dome.
 
-use crate::light::distribution::{
-    bilinear_pdf, sample_bilinear, sample_bilinear_x8, PiecewiseConstant2D,
-};
+use crate::light::distribution::{sample_bilinear, sample_bilinear_x8, PiecewiseConstant2D};
 use crate::light::LightError;
 use crate::math::trig;
 use crate::math::warp::{sample_uniform_sphere, uniform_sphere_pdf};
@@ -88,10 +86,11 @@ struct LatLong {
     /// doc), weighted by their integral of the bilinear pdf. The pdf takes
     /// a cell's probability from here, as drawn.
     cells: PiecewiseConstant2D,
-    /// Per cell row `iv`: the probability of drawing the row over a cell's
-    /// area in it (`1 / width` by `v1 - v0`), the pdf's factor shared by
-    /// the row's cells.
-    row_density: Vec<f64>,
+    /// Per cell, row by row as `cells`: what the solid-angle density of a
+    /// direction in it is besides its bilinear weight and its polar sine
+    /// ([`cell_density`]), so that a density costs one read and one
+    /// division.
+    cell_density: Vec<f32>,
     /// The sampled direction's angles by table ([`CellAngles`]); `None` for
     /// maps too coarse for its short series.
     angles: Option<CellAngles>,
@@ -474,7 +473,7 @@ impl EnvMap {
                 let found = m.corners(uv[k]);
                 m.prefetch_texels(&found);
                 if density {
-                    m.cells.prefetch_conditional(found.cell[0], found.cell[1]);
+                    m.prefetch_density(&found);
                 }
                 *c = Some(found);
             }
@@ -677,7 +676,7 @@ impl EnvMap {
         if sin_theta <= 0.0 {
             return 0.0;
         }
-        let pdf = m.pdf_uv(c) / (2.0 * PI * PI * sin_theta);
+        let pdf = m.pdf_uv_over_2_pi2(c) / sin_theta;
         if pdf.is_finite() {
             pdf
         } else {
@@ -707,7 +706,7 @@ impl LatLong {
             weights,
             // Replaced below, once the corner weights can be looked up.
             cells: PiecewiseConstant2D::new(&[1.0], 1, 1),
-            row_density: Vec::new(),
+            cell_density: Vec::new(),
             angles: None,
         };
         let integrals: Vec<f32> = (0..width * (height + 1))
@@ -727,10 +726,19 @@ impl LatLong {
             .collect();
         map.cells = PiecewiseConstant2D::new(&integrals, width, height + 1);
         map.angles = map.cell_angles();
-        map.row_density = (0..=height)
+        let row_density: Vec<f64> = (0..=height)
             .map(|iv| {
                 let (v0, v1) = map.cell_rows(iv);
                 map.cells.marginal_pmf(iv) as f64 * width as f64 / (v1 - v0) as f64
+            })
+            .collect();
+        map.cell_density = (0..width * (height + 1))
+            .into_par_iter()
+            .map(|k| {
+                // the inverse of `cell_index`
+                let (iu, iv) = (k % width, k / width);
+                let cell_pdf = map.cells.conditional_pmf(iu, iv) * row_density[iv];
+                cell_density(cell_pdf, map.cell_corners(iu, iv))
             })
             .collect();
         map
@@ -869,17 +877,39 @@ impl LatLong {
         (uv, c)
     }
 
-    /// Density in uv of [`Self::sample_uv`]: the cell's probability (its
-    /// row's, then its own in the row) times the bilinear density inside it
-    /// over the cell's area. The cell and the fractions inside it are found
+    /// Density in uv of [`Self::sample_uv`] over `2 pi^2` (the Jacobian's
+    /// constant, [`EnvMap::pdf_at`]): the cell's probability (its row's,
+    /// then its own in the row) times the bilinear density inside it over
+    /// the cell's area, all but the bilinear weight read from
+    /// `cell_density`. The cell and the fractions inside it are found
     /// exactly as `bilinear` does. A cell without mass has probability 0;
     /// in a map without any, every cell is drawn uniformly and the bilinear
     /// density is 1.
-    fn pdf_uv(&self, c: &Corners) -> f32 {
+    fn pdf_uv_over_2_pi2(&self, c: &Corners) -> f32 {
+        let k = self.cell_density[self.cell_index(c.cell)];
+        if k < 0.0 {
+            return -k;
+        }
+        let p = c.frac;
+        if !((0.0..=1.0).contains(&p.x) && (0.0..=1.0).contains(&p.y)) {
+            return 0.0;
+        }
         let w = c.texels.map(|i| self.texels[i].weight);
-        let [iu, iv] = c.cell;
-        let row = self.cells.conditional_pmf(iu, iv) * self.row_density[iv];
-        (row * bilinear_pdf(c.frac, w) as f64) as f32
+        let top = w[0] + p.x * (w[1] - w[0]);
+        let bottom = w[2] + p.x * (w[3] - w[2]);
+        k * (top + p.y * (bottom - top))
+    }
+
+    /// Asks the cache for what the density at `c` reads besides its texels.
+    fn prefetch_density(&self, c: &Corners) {
+        if let Some(k) = self.cell_density.get(self.cell_index(c.cell)) {
+            crate::math::prefetch(k);
+        }
+    }
+
+    /// Index of cell `[iu, iv]` in the per-cell tables (`cell_density`).
+    fn cell_index(&self, [iu, iv]: [usize; 2]) -> usize {
+        iv * self.width + iu
     }
 
     fn bilinear(&self, c: &Corners) -> Vec3 {
@@ -900,6 +930,23 @@ fn floor_i64(x: f32) -> i64 {
         t - 1
     } else {
         t
+    }
+}
+
+/// A cell's factor of the solid-angle density (`LatLong::cell_density`):
+/// its probability over its uv area (`cell_pdf`), times the bilinear
+/// density's normalisation `4 / sum(w)` over the corner weights `w`, over
+/// the Jacobian's `2 pi^2`; the density at a point of the cell is this times
+/// the bilinear interpolation of `w` there, over the polar sine. A cell
+/// whose corners weigh nothing (a map without any mass, drawn uniformly)
+/// has a flat bilinear density of 1, which a negative factor stands for.
+fn cell_density(cell_pdf: f64, w: [f32; 4]) -> f32 {
+    let sum: f64 = w.iter().map(|&v| v as f64).sum();
+    let jacobian = 2.0 * std::f64::consts::PI * std::f64::consts::PI;
+    if sum > 0.0 {
+        (cell_pdf * 4.0 / sum / jacobian) as f32
+    } else {
+        -((cell_pdf / jacobian) as f32)
     }
 }
 

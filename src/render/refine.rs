@@ -94,6 +94,10 @@ pub struct RefineStats {
     pub budget_exhausted: bool,
     /// The frame's earlier points on refined pixels, dropped (not cached).
     pub superseded: usize,
+    /// Pixels shown by a refinement point the cache gave back (refined when
+    /// it was shaded, and still valid): the refinement a frame did not have
+    /// to do again.
+    pub kept: usize,
     /// Refined pixels whose point this frame shaded was continued to the
     /// full count rather than shaded anew (`integrate::point::continue_point`).
     pub continued: usize,
@@ -145,6 +149,7 @@ pub fn refine(
     }
     for (i, p) in own.iter().enumerate() {
         if let Some(p) = p.filter(|p| p.refined) {
+            stats.kept += 1;
             refined[i] = true;
             rec.radiance[i] = p.radiance;
             rec.rgb[i] = p.radiance * filter.textures[i];
