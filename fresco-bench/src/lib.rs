@@ -287,11 +287,6 @@ pub fn machine_line() -> String {
     format!("{model}, {cores} cores")
 }
 
-/// The CLI name of a mode (`mis`, `adaptive`, `cached`).
-pub fn mode_name(mode: Mode) -> String {
-    mode.name().to_string()
-}
-
 /// The cached reference of (shot, frame) at the bench's resolution.
 pub fn reference_for(
     cfg: &BenchConfig,
@@ -354,7 +349,7 @@ fn render_run(
     reference: &cache::Reference,
     mask: Option<&[bool]>,
 ) -> Result<BenchRun, BenchError> {
-    let mode = mode_name(params.mode);
+    let mode = params.mode.name().to_string();
     let mut seconds = Vec::new();
     let mut totals = Vec::new();
     let mut first = None;
@@ -545,7 +540,7 @@ pub fn run(cfg: &BenchConfig) -> Result<Report, BenchError> {
         if mode != Mode::Mis {
             report.findings.notes.push(format!(
                 "mode `{}` runs over --quality q = N_max / 64 (N_max twice each ladder spp from 4 up; every budget setting follows q, every other parameter at its default)",
-                mode_name(mode)
+                mode.name()
             ));
         }
     }

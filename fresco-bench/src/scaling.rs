@@ -11,7 +11,7 @@ use fresco::render::{Mode, RenderParams, Renderer};
 use fresco::scene::Scene;
 
 use crate::record::Budget;
-use crate::{format, median, mode_name, run_params, BenchConfig, BenchError};
+use crate::{format, median, run_params, BenchConfig, BenchError};
 
 /// One frame rendered with one thread count.
 #[derive(Clone, Debug, Serialize)]
@@ -80,7 +80,7 @@ pub fn measure(
             let run = ScalingRun {
                 shot: name.to_string(),
                 frame,
-                mode: mode_name(mode),
+                mode: mode.name().to_string(),
                 budget: budget.label(),
                 threads,
                 seconds,

@@ -47,7 +47,7 @@ use super::format::{fmt_count, md_table, sig, Align};
 use super::plot::{self, Series};
 use super::readout::{time_to_reach, Readout};
 use super::record::{Budget, Findings, ReferenceInfo};
-use super::{mode_name, reference_at, run_params, BenchConfig, BenchError};
+use super::{reference_at, run_params, BenchConfig, BenchError};
 use fresco::cache::DiscardCounts;
 use fresco::metrics::{compare, ImageError};
 use fresco::output::exr;
@@ -357,7 +357,7 @@ fn run_sequence(
         previous = Some((rgb.clone(), reference));
         last = Some(rendered);
     }
-    let mode = mode_name(mode);
+    let mode = mode.name();
     let image = match &last {
         Some(l) => {
             let path = cfg.out_dir.join("images").join(format!(
@@ -372,7 +372,7 @@ fn run_sequence(
     };
     let run = SequenceRun {
         shot: name.to_string(),
-        mode,
+        mode: mode.to_string(),
         budget,
         width: params.width,
         height: params.height,
