@@ -338,6 +338,9 @@ pub struct Reprojection {
     pub discards: DiscardCounts,
     /// Entries folded into (or dropped for) another entry of their pixel.
     pub merged: usize,
+    /// Refinement entries reused as points the filter blends: they moved
+    /// within their pixel, off the patch of its centre's hit.
+    pub demoted: usize,
     /// Pixel and reason of every discard that landed on the screen (all but
     /// off-screen ones), for the Figure 8a AOV.
     pub discard_map: Vec<(u32, DiscardReason)>,
@@ -532,6 +535,9 @@ struct Candidate {
     r_x: f64,
     r_theta: f64,
     slack_x: f64,
+    /// A refinement entry that moved off its pixel centre's patch: reused
+    /// as a point the filter blends, no longer shown alone.
+    demoted: bool,
 }
 
 /// A failed entry: its slot, the pixel it landed on (none off-screen), why.
@@ -640,13 +646,17 @@ impl<O: PixelOcclusion + ?Sized> Validator<'_, O> {
         }
 
         // (3) spatial patch; an entry off its pixel's centre is granted its
-        // offset when the filter blends it (weighing it by where it sits),
-        // not when it is a refinement point, which its pixel shows alone
+        // offset when the filter blends it (weighing it by where it sits).
+        // A refinement point, which its pixel shows alone, is shown alone
+        // only inside the patch of its pixel centre's hit; moved within its
+        // pixel (a turning object, a moving camera) it is still a point of
+        // the budget's full count, which the filter blends as any other
         let [b_x, b_theta, b_t] = e.bandwidths();
         let r_x = spatial_radius(b_x as f64, s.q_x);
         let d = (sp.surface.p - p).length() as f64;
-        let offset = if e.is(REFINED) { 0.0 } else { sub_pixel };
-        let inside_patch = d <= r_x + slack_x + offset * self.pixel_footprint(&sp); // false for NaN
+        let patch = r_x + slack_x;
+        let demoted = e.is(REFINED) && !(d <= patch);
+        let inside_patch = d <= patch + sub_pixel * self.pixel_footprint(&sp); // false for NaN
         if !inside_patch {
             return fail(DiscardReason::Bx);
         }
@@ -707,6 +717,7 @@ impl<O: PixelOcclusion + ?Sized> Validator<'_, O> {
             r_x,
             r_theta,
             slack_x,
+            demoted,
         })
     }
 }
@@ -997,6 +1008,7 @@ impl Cache {
                         s.r_x = s.r_x.min(c.r_x);
                         s.r_theta = s.r_theta.min(c.r_theta);
                         s.view_independent &= c.view_independent;
+                        s.demoted |= c.demoted;
                     }
                     obj.remove(c.slot);
                     out.merged += 1;
@@ -1004,6 +1016,7 @@ impl Cache {
                 _ => survivors.push(c),
             }
         }
+        out.demoted = survivors.iter().filter(|c| c.demoted).count();
 
         out.entries = survivors
             .iter()
@@ -1041,7 +1054,7 @@ impl Cache {
                     density: e.statistics()[2],
                     samples: e.samples as u32,
                     view_independent: e.is(VIEW_INDEPENDENT),
-                    refined: e.is(REFINED),
+                    refined: e.is(REFINED) && !c.demoted,
                     partial: e.is(PARTIAL),
                     key_light: e.key_light().map_or(Vec3::ZERO, |d| world_from_light * d),
                     lamps_seen: e.lamps_seen(),

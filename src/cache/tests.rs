@@ -1161,8 +1161,10 @@ fn an_entry_landing_off_a_pixel_centre_keeps_its_patch() {
     assert!(r.points.len() + r.merged + r.discards.off_screen == points.len());
     assert!(r.points.len() > points.len() / 2);
 
-    // refinement points, which their pixels show alone, are not granted
-    // the offset: the same move drops every one that lands on screen
+    // refinement points, which their pixels show alone, are shown alone
+    // only inside their pixel centre's patch: unmoved, every one is; after
+    // the same move, the ones that land on screen are reused as points the
+    // filter blends (demoted), none shown alone
     let refined: Vec<RadiancePoint> = points
         .iter()
         .map(|p| RadiancePoint {
@@ -1172,14 +1174,16 @@ fn an_entry_landing_off_a_pixel_centre_keeps_its_patch() {
         .collect();
     let mut cache = Cache::new();
     cache.insert(&refined, &frame0, 0.0);
+    let still = reproject(&mut cache, &frame0, &gb0, FRAME, &CacheSettings::default());
+    assert_eq!(still.points.len(), refined.len(), "{:?}", still.discards);
+    assert!(still.points.iter().all(|p| p.refined));
+    assert_eq!(still.demoted, 0);
     let r = reproject(&mut cache, &moved, &gb, FRAME, &CacheSettings::default());
-    assert!(r.points.is_empty(), "{:?}", r.discards);
-    assert_eq!(
-        r.discards.b_x + r.discards.off_screen,
-        refined.len(),
-        "{:?}",
-        r.discards
-    );
+    assert_eq!(r.discards.b_x, 0, "{:?}", r.discards);
+    assert!(r.points.len() > refined.len() / 2);
+    assert!(r.points.iter().all(|p| !p.refined));
+    assert_eq!(r.demoted, r.points.len());
+    assert!(r.points.len() + r.merged + r.discards.off_screen == refined.len());
 }
 
 #[test]

@@ -245,6 +245,10 @@ pub struct CacheFrameStats {
     pub reuse_ratio: f64,
     pub discards: DiscardCounts,
     pub merged: usize,
+    /// Refinement entries that moved within their pixel, off the patch of
+    /// its centre's hit, and were reused as points the filter blends rather
+    /// than shown alone (counted before the visibility probe).
+    pub demoted: usize,
     /// Newly shaded points the cache refused (non-finite position or
     /// radiance, or a singular object transform): a clamp, 0 expected.
     pub not_stored: usize,

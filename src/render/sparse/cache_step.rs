@@ -119,6 +119,7 @@ pub(super) fn reproject(
             reused: rep.points.len(),
             discards: rep.discards,
             merged: rep.merged,
+            demoted: rep.demoted,
             ..Default::default()
         }),
         discard_map: rep.discard_map,
