@@ -655,7 +655,8 @@ impl<O: PixelOcclusion + ?Sized> Validator<'_, O> {
         let r_x = spatial_radius(b_x as f64, s.q_x);
         let d = (sp.surface.p - p).length() as f64;
         let patch = r_x + slack_x;
-        let demoted = e.is(REFINED) && !(d <= patch);
+        let on_centre = d <= patch;
+        let demoted = e.is(REFINED) && !on_centre;
         let inside_patch = d <= patch + sub_pixel * self.pixel_footprint(&sp); // false for NaN
         if !inside_patch {
             return fail(DiscardReason::Bx);
