@@ -886,13 +886,13 @@ impl LatLong {
     /// in a map without any, every cell is drawn uniformly and the bilinear
     /// density is 1.
     fn pdf_uv_over_2_pi2(&self, c: &Corners) -> f32 {
-        let k = self.cell_density[self.cell_index(c.cell)];
-        if k < 0.0 {
-            return -k;
-        }
         let p = c.frac;
         if !((0.0..=1.0).contains(&p.x) && (0.0..=1.0).contains(&p.y)) {
             return 0.0;
+        }
+        let k = self.cell_density[self.cell_index(c.cell)];
+        if k < 0.0 {
+            return -k;
         }
         let w = c.texels.map(|i| self.texels[i].weight);
         let top = w[0] + p.x * (w[1] - w[0]);
