@@ -58,6 +58,8 @@ impl FilterSettings {
 pub struct FilterSigmas {
     /// World-space distance, in units of the local point spacing.
     pub position: f32,
+    /// The same, for pixels seen through a mirror.
+    pub position_mirrored: f32,
     /// Normal difference |n_i - n_p|.
     pub normal: f32,
     /// Mean-occluder-direction difference |mu_v,i - mu_v,p|.
@@ -69,10 +71,18 @@ pub struct FilterSigmas {
 impl Default for FilterSigmas {
     fn default() -> Self {
         FilterSigmas {
-            // 0.35 rather than 0.5 of the spacing: at density 1 a 0.5 kernel
-            // gives the 8 neighbours 0.6 of the pixel's own weight, which
-            // flattens a highlight one pixel wide (docs/method.md)
-            position: 0.35,
+            // 0.7 of the spacing: most of a reconstructed pixel's error on
+            // smooth surfaces is its points' noise, which a wider kernel
+            // averages down, and the pixels a wider kernel would blur (a
+            // highlight one pixel wide) are the ones the refinement shows
+            // alone, whose points it keeps out of their neighbours' sums
+            // ([`Filter::local`]; docs/method.md)
+            position: 0.7,
+            // through a curved mirror the next pixel shows a place much
+            // farther away than the spacing says (the ball's footprint is
+            // about 30x the path's, docs/method.md): kept at the narrower
+            // kernel the mirror-ball test holds
+            position_mirrored: 0.35,
             normal: 0.25,
             occluder_direction: 0.3,
             occluder_spread: 0.15,
@@ -241,6 +251,8 @@ pub struct Reconstruction {
     /// well the filter predicts it from its neighbours.
     pub predicted: Vec<Option<Vec3>>,
     pub holes: Vec<usize>,
+    /// The filter's [`Filter::local`] pixels (the refinement adds to them).
+    pub local: Vec<bool>,
 }
 
 /// Material of the surface at the pixel a point sits on: where it was shaded,
@@ -262,6 +274,10 @@ pub struct Filter<'a> {
     pub radius_px: &'a [f32],
     pub f_max: f32,
     pub sigmas: &'a FilterSigmas,
+    /// Pixels whose points only their own pixel reads (`None`: none): the
+    /// points the refinement found its filter cannot predict, which for
+    /// the same reason must not predict their neighbours.
+    pub local: Option<&'a [bool]>,
 }
 
 /// One pixel's filter output.
@@ -294,11 +310,22 @@ pub fn estimate(f: &Filter, points: &FilterPoints, i: usize) -> PixelEstimate {
     let radius = f.radius_px[i].clamp(1.0, f.f_max).ceil() as usize;
     let (mut sum, mut weight) = (Vec3::ZERO, 0.0f32);
     let (mut own_sum, mut own_weight) = (Vec3::ZERO, 0.0f32);
+    let local = |p: &FilterPoint| f.local.is_some_and(|l| l[p.pixel as usize]);
+    let mirrored;
+    let sigmas = if sp.via_mirror.is_some() {
+        mirrored = FilterSigmas {
+            position: f.sigmas.position_mirrored,
+            ..*f.sigmas
+        };
+        &mirrored
+    } else {
+        f.sigmas
+    };
     for p in points.around(x, y, radius) {
-        if p.group != group || p.material != material {
+        if p.group != group || p.material != material || (p.pixel as usize != i && local(p)) {
             continue;
         }
-        let wgt = bilateral_weight(f.sigmas, sp.surface.p, sp.surface.ns, &f.features[i], p);
+        let wgt = bilateral_weight(sigmas, sp.surface.p, sp.surface.ns, &f.features[i], p);
         sum += p.radiance * wgt;
         weight += wgt;
         if p.pixel as usize == i {
@@ -335,6 +362,9 @@ pub fn reconstruct(f: &Filter, points: &FilterPoints) -> Reconstruction {
             .collect(),
         predicted: results.iter().map(|r| r.predicted).collect(),
         holes,
+        local: f
+            .local
+            .map_or_else(|| vec![false; results.len()], <[bool]>::to_vec),
     }
 }
 
@@ -360,6 +390,93 @@ mod tests {
         near.sort();
         assert_eq!(near, vec![1, 2, 3]);
         assert_eq!(grid.around(9, 9, 0).collect::<Vec<_>>(), vec![4]);
+    }
+
+    /// A row of eight pixels on one flat surface, one point on each, all
+    /// of radiance 1 but a bright one on pixel 3.
+    fn flat_row() -> (GBuffer, Vec<RadiancePoint>) {
+        use crate::shading::gbuffer::GPixel;
+        use crate::shading::{RayCounts, ShadingPoint, Surface};
+        let at = |x: usize| Vec3::new(x as f32, 0.0, 0.0);
+        let pixels = (0..8)
+            .map(|x| GPixel {
+                shading: Some(ShadingPoint {
+                    surface: Surface {
+                        p: at(x),
+                        ng: Vec3::Z,
+                        ns: Vec3::Z,
+                        uv: None,
+                        prim: 0,
+                        triangle: 0,
+                        material: 0,
+                        t: 1.0,
+                        eps: 1e-4,
+                    },
+                    wo: Vec3::Z,
+                    throughput: Vec3::ONE,
+                    via_mirror: None,
+                    distance: 1.0,
+                }),
+                ..GPixel::default()
+            })
+            .collect();
+        let gb = GBuffer {
+            width: 8,
+            height: 1,
+            pixels,
+            rays: RayCounts::default(),
+        };
+        let group = gb.pixels[0].shading.unwrap().group();
+        let points = (0..8)
+            .map(|x| RadiancePoint {
+                pixel: x as u32,
+                group,
+                p: at(x),
+                n: Vec3::Z,
+                radiance: Vec3::splat(if x == 3 { 100.0 } else { 1.0 }),
+                ..RadiancePoint::default()
+            })
+            .collect();
+        (gb, points)
+    }
+
+    #[test]
+    fn a_local_point_is_read_by_its_own_pixel_alone() {
+        let (gb, points) = flat_row();
+        let features = vec![
+            PixelFeatures {
+                spacing: 1.0,
+                ..PixelFeatures::default()
+            };
+            8
+        ];
+        let textures = vec![Vec3::ONE; 8];
+        let radius = vec![3.0f32; 8];
+        let mut local = vec![false; 8];
+        local[3] = true;
+        let sigmas = FilterSigmas::default();
+        let blended = Filter {
+            gbuffer: &gb,
+            features: &features,
+            textures: &textures,
+            radius_px: &radius,
+            f_max: 8.0,
+            sigmas: &sigmas,
+            local: None,
+        };
+        let kept_apart = Filter {
+            local: Some(&local),
+            ..blended
+        };
+        let grid = FilterPoints::new(&gb, &points);
+        let luma = |e: PixelEstimate| e.radiance.unwrap().x;
+        // blended, the bright point lifts its neighbours
+        assert!(luma(estimate(&blended, &grid, 4)) > 10.0);
+        // local, they read only the others; its own pixel still reads it
+        let beside = estimate(&kept_apart, &grid, 4);
+        assert!((luma(beside) - 1.0).abs() < 1e-6, "{beside:?}");
+        assert!((beside.predicted.unwrap().x - 1.0).abs() < 1e-6);
+        assert!(luma(estimate(&kept_apart, &grid, 3)) > 10.0);
     }
 
     #[test]

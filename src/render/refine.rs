@@ -26,6 +26,12 @@
 //! A refined pixel's value is its own point alone: an area-sampled MIS
 //! estimate over the pixel's group, the estimator `mis` uses, unbiased
 //! where the filter's blend of neighbours is not.
+//!
+//! The test is symmetric: a point its neighbours do not predict (a seed,
+//! or a refinement point that fails in turn) does not predict them either,
+//! so from then on only its own pixel reads it ([`Filter::local`]): a lamp
+//! highlight, or one bright sample of a lamp, no longer spreads over the
+//! pixels the filter's kernel reaches beyond the refined neighbourhood.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -170,12 +176,23 @@ pub fn refine(
         .collect();
     stats.seeds = scored.len();
     let mut all: Vec<RadiancePoint> = points.to_vec();
-    // pixels whose filter window holds a point the refinement added since
-    // they were last estimated: estimated again when the next round tests
-    // them, and the rest once at the end (a pixel no later point reaches
-    // gets the same estimate then as right after the point that reached it)
+    // pixels whose filter window holds a point the refinement added or
+    // made local since they were last estimated: estimated again when the
+    // next round tests them, and the rest once at the end (a pixel no later
+    // point reaches gets the same estimate then as right after the point
+    // that reached it)
     let mut stale = vec![false; n];
-    let mut grid = None;
+    // a seed's point is one its neighbours do not predict, so it does not
+    // predict them either: only its own pixel reads it from now on
+    let seeds: Vec<RadiancePoint> = scored
+        .iter()
+        .filter_map(|&(_, i)| own[i].copied())
+        .collect();
+    for p in &seeds {
+        rec.local[p.pixel as usize] = true;
+    }
+    mark_within_reach(gb, &seeds, filter, &refined, &mut stale);
+    let mut grid = (!seeds.is_empty()).then(|| FilterPoints::new(gb, &all));
     let mut frontier = neighbourhoods(gb, &mut scored, &refined);
     while !frontier.is_empty() && budget > 0 {
         stats.rounds += 1;
@@ -195,6 +212,7 @@ pub fn refine(
             let e = prediction_error(before, p.radiance);
             if e > settings.tolerance {
                 failing.push((e, i));
+                rec.local[i] = true;
             }
             rec.radiance[i] = p.radiance;
             rec.rgb[i] = p.radiance * filter.textures[i];
@@ -274,7 +292,8 @@ fn mark_within_reach(
 }
 
 /// Estimates again the stale ones of `pixels` from `points` (eq. 20 and its
-/// leave-one-out prediction), and clears their marks.
+/// leave-one-out prediction), the points of `rec.local` read by their own
+/// pixels alone, and clears their marks.
 fn reestimate(
     filter: &Filter,
     points: &FilterPoints,
@@ -282,10 +301,14 @@ fn reestimate(
     stale: &mut [bool],
     rec: &mut Reconstruction,
 ) {
+    let filter = Filter {
+        local: Some(&rec.local),
+        ..*filter
+    };
     let updated: Vec<_> = pixels
         .par_iter()
         .filter(|&&i| stale[i])
-        .map(|&i| (i, estimate(filter, points, i)))
+        .map(|&i| (i, estimate(&filter, points, i)))
         .collect();
     for (i, e) in updated {
         stale[i] = false;

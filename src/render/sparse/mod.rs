@@ -506,6 +506,7 @@ pub fn render_sparse(
                 env_frame,
                 held: held.is_some(),
                 kept_edges: kept_surfaces.map(|p| &p.reconstructed.edge_radiance[..]),
+                kept_local: held.map(|p| &p.reconstructed.local[..]),
             },
             &mut points,
             ledger,

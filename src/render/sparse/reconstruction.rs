@@ -22,6 +22,9 @@ use crate::render::refine::{refine, RefineStats};
 pub(super) struct Reconstructed {
     pub rgb: Vec<Vec3>,
     pub edge_radiance: Vec<Vec3>,
+    /// Pixels whose points the filter read for them alone (`Filter::local`),
+    /// which a frame that holds this one reads the same way.
+    pub local: Vec<bool>,
     /// Points the stage shaded: holes, refinement, boundary pixels.
     pub shaded: usize,
 }
@@ -41,6 +44,8 @@ pub(super) struct ReconstructionInputs<'a> {
     /// The boundary pixels' radiance of the previous frame, when this frame
     /// keeps its surfaces.
     pub kept_edges: Option<&'a [Vec3]>,
+    /// The previous frame's local pixels, when this frame holds it.
+    pub kept_local: Option<&'a [bool]>,
 }
 
 /// Reconstructs the frame from `points` (the frame's newly shaded points,
@@ -78,6 +83,7 @@ pub(super) fn reconstruct_frame(
         radius_px: &radius,
         f_max: input.params.filter.f_max,
         sigmas: &input.params.filter.sigmas,
+        local: input.kept_local,
     };
     let mut rec = reconstruct(&filter, &FilterPoints::new(gb, &all));
     // a hole with a point of its own (whose features matched nothing) keeps it
@@ -171,6 +177,7 @@ pub(super) fn reconstruct_frame(
     Reconstructed {
         rgb: rec.rgb,
         edge_radiance,
+        local: rec.local,
         shaded: stats.points_holes + stats.points_refined + stats.points_edge,
     }
 }
