@@ -396,27 +396,11 @@ mod tests {
     /// of radiance 1 but a bright one on pixel 3.
     fn flat_row() -> (GBuffer, Vec<RadiancePoint>) {
         use crate::shading::gbuffer::GPixel;
-        use crate::shading::{RayCounts, ShadingPoint, Surface};
+        use crate::shading::{RayCounts, ShadingPoint};
         let at = |x: usize| Vec3::new(x as f32, 0.0, 0.0);
         let pixels = (0..8)
             .map(|x| GPixel {
-                shading: Some(ShadingPoint {
-                    surface: Surface {
-                        p: at(x),
-                        ng: Vec3::Z,
-                        ns: Vec3::Z,
-                        uv: None,
-                        prim: 0,
-                        triangle: 0,
-                        material: 0,
-                        t: 1.0,
-                        eps: 1e-4,
-                    },
-                    wo: Vec3::Z,
-                    throughput: Vec3::ONE,
-                    via_mirror: None,
-                    distance: 1.0,
-                }),
+                shading: Some(ShadingPoint::facing_viewer(at(x), 0)),
                 ..GPixel::default()
             })
             .collect();

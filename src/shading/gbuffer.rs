@@ -31,6 +31,31 @@ pub struct ShadingPoint {
     pub distance: f32,
 }
 
+#[cfg(test)]
+impl ShadingPoint {
+    /// A pixel of the unit tests: prim `prim` seen directly at `p`, facing
+    /// +z and the viewer, at distance 1.
+    pub(crate) fn facing_viewer(p: Vec3, prim: u32) -> ShadingPoint {
+        ShadingPoint {
+            surface: Surface {
+                p,
+                ng: Vec3::Z,
+                ns: Vec3::Z,
+                uv: None,
+                prim,
+                triangle: 0,
+                material: 0,
+                t: 1.0,
+                eps: 1e-4,
+            },
+            wo: Vec3::Z,
+            throughput: Vec3::ONE,
+            via_mirror: None,
+            distance: 1.0,
+        }
+    }
+}
+
 /// Smallest |n . wo| a pixel's footprint is foreshortened by (about 78
 /// degrees): the footprint of a grazing pixel is long, not infinite.
 pub const MIN_FORESHORTENING: f32 = 0.2;

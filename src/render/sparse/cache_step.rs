@@ -427,7 +427,7 @@ pub(super) fn update(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::shading::{GPixel, Surface};
+    use crate::shading::GPixel;
 
     /// An 8x4 G-buffer of prim 0, but for column 3, prim 1.
     fn two_prims() -> GBuffer {
@@ -435,23 +435,7 @@ mod tests {
             .map(|i| {
                 let prim = u32::from(i % 8 == 3);
                 GPixel {
-                    shading: Some(ShadingPoint {
-                        surface: Surface {
-                            p: Vec3::ZERO,
-                            ng: Vec3::Z,
-                            ns: Vec3::Z,
-                            uv: None,
-                            prim,
-                            triangle: 0,
-                            material: 0,
-                            t: 1.0,
-                            eps: 1e-4,
-                        },
-                        wo: Vec3::Z,
-                        throughput: Vec3::ONE,
-                        via_mirror: None,
-                        distance: 1.0,
-                    }),
+                    shading: Some(ShadingPoint::facing_viewer(Vec3::ZERO, prim)),
                     ..GPixel::default()
                 }
             })
