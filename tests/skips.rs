@@ -233,6 +233,22 @@ fn mirror_pixels_are_traced_not_integrated() {
     assert_eq!(k.mirror_surface_samples, 0);
 }
 
+/// Without a cache nothing reads eq. 19's temporal statistics, so
+/// `adaptive` does no velocity work on a moving shot either (its images do
+/// not change: the shadow rays it no longer traces as closest hits answer
+/// the same occlusion, which `tests/identity.rs` checks bit for bit).
+#[test]
+fn adaptive_does_no_velocity_work_on_a_moving_shot() {
+    let scene = Scene::load(shot("helico.usda")).unwrap();
+    let run = frames(&scene, params(Mode::Adaptive, 96, 54), 1..=2);
+    for f in &run {
+        let k = &f.stats.skips;
+        assert!(!k.velocity_work, "frame {}", f.stats.frame);
+        assert_eq!(k.points_with_velocity_work, 0);
+        assert_eq!(k.points_without_velocity_work, shaded(&f.stats));
+    }
+}
+
 #[test]
 fn animated_shot_does_velocity_work() {
     let scene = Scene::load(shot("helico.usda")).unwrap();

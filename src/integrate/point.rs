@@ -150,8 +150,11 @@ pub struct PointContext<'a> {
     pub seed: u32,
     pub frame: u32,
     pub settings: PointSettings,
-    /// Whether anything in the scene moves (else no velocity work at all).
-    pub animated: bool,
+    /// Whether the points' temporal statistics are wanted: something in the
+    /// scene moves and a cache will test the points in later frames (eq. 19's
+    /// B_t, the key light). Else no velocity work at all, and the shadow
+    /// rays past the first batch are plain occlusion queries.
+    pub temporal: bool,
     /// t_min used where nothing occludes (Appendix A).
     pub t_min_unoccluded: f64,
     /// Mean luminance of the environment (the scale below which a blocked
@@ -405,7 +408,7 @@ fn lighting_rotation(ctx: &PointContext, prim: u32) -> DVec3 {
         return DVec3::ZERO;
     };
     let receiver = match ctx.settings.motion {
-        MotionModel::Rigid if ctx.animated => frame.prims[prim as usize].motion.angular,
+        MotionModel::Rigid if ctx.temporal => frame.prims[prim as usize].motion.angular,
         _ => DVec3::ZERO,
     };
     frame.dome.angular_velocity - receiver
@@ -566,7 +569,7 @@ fn occluder_hit(
 ) -> Option<OccluderHit> {
     hit.map(|h| {
         let offset = ray.dir * h.t;
-        let speed = if ctx.animated {
+        let speed = if ctx.temporal {
             let q = ray.org + offset;
             relative_angular_speed(
                 q.as_dvec3(),
@@ -610,7 +613,7 @@ pub fn shade_point(
     let sampler = &pairs.sampler;
     let cone_frame = ConeFrame::from_axis(cone.mu.as_dvec3());
     let mut stats = VisibilityStats::new(cone_frame);
-    let receiver_velocity = if ctx.animated {
+    let receiver_velocity = if ctx.temporal {
         velocity(ctx, s.prim, s.p)
     } else {
         DVec3::ZERO
@@ -668,14 +671,14 @@ pub fn shade_point(
                 energy += t.contribution as f64;
                 if hit.is_some() {
                     energy_blocked += t.contribution as f64;
-                } else if ctx.animated {
+                } else if ctx.temporal {
                     light.add(ray.dir.as_dvec3(), t.contribution as f64);
                 }
                 let occluder = occluder_of(ray, hit);
                 if in_cone(ray) {
                     stats.add(t.pdf_bsdf as f64, occluder);
                 }
-                if ctx.animated {
+                if ctx.temporal {
                     motion.add(motion_weight(t.pdf_bsdf), occluder);
                 }
                 *b = hit.is_some();
@@ -699,7 +702,7 @@ pub fn shade_point(
     // remaining samples: the same estimator, with plain occlusion queries on
     // a static shot and closest hits feeding eq. 19 on an animated one
     let rest = if single.is_some() { 0..0 } else { n_l..n_omega };
-    if ctx.animated {
+    if ctx.temporal {
         pairs.add_pairs(rest, rays, &mut acc, &mut |shadow, terms, blocked| {
             let hits = closest_hits(ctx, shadow);
             for (((ray, t), hit), b) in shadow.iter().zip(terms).zip(&hits).zip(blocked) {
@@ -793,7 +796,7 @@ pub fn shade_point(
     };
     let report = PointReport {
         clamped,
-        velocity_work: ctx.animated,
+        velocity_work: ctx.temporal,
         hemisphere_cone: matches!(bsdf, crate::material::Bsdf::Lambert(_)),
         single_sample: single.is_some(),
     };
@@ -835,13 +838,13 @@ pub fn continue_point(
     let frame = shading_frame(s, sp.wo);
     let cone = brdf_cone(&world.bsdfs[s.material], frame.n, sp.wo);
     let mut motion = VisibilityStats::new(ConeFrame::from_axis(cone.mu.as_dvec3()));
-    let (b_l, receiver_velocity) = if ctx.animated {
+    let (b_l, receiver_velocity) = if ctx.temporal {
         (light_bandwidth(ctx, &cone), velocity(ctx, s.prim, s.p))
     } else {
         (0.0, DVec3::ZERO)
     };
     let mut acc = PairSum::default();
-    if ctx.animated {
+    if ctx.temporal {
         pairs.add_pairs(
             first..n_target,
             rays,

@@ -245,7 +245,7 @@ impl<'s> Renderer<'s> {
                 (image, rays, nonfinite, Some(stats), skips)
             }
         };
-        skips.velocity_work = self.animated && self.params.mode != Mode::Mis;
+        skips.velocity_work = self.temporal();
         skips.acceleration_commit_skipped = !commit.top_level_committed
             && commit.meshes_rebuilt == 0
             && commit.instances_updated == 0;
@@ -375,6 +375,12 @@ impl<'s> Renderer<'s> {
         out.extend(pixels);
     }
 
+    /// Whether points need their temporal statistics (velocities, eq. 19):
+    /// only the cache reads them, and only where something moves.
+    fn temporal(&self) -> bool {
+        self.animated && self.params.mode == Mode::Cached
+    }
+
     fn point_context<'a>(&'a self, camera: &'a Camera, frame: i64) -> PointContext<'a> {
         let (lo, hi) = self.world.tracer().bounds();
         PointContext {
@@ -386,7 +392,7 @@ impl<'s> Renderer<'s> {
             seed: self.params.sampling.seed,
             frame: frame as u32,
             settings: self.params.points,
-            animated: self.animated,
+            temporal: self.temporal(),
             t_min_unoccluded: crate::frequency::t_min_unoccluded(((hi - lo).length() * 0.5) as f64),
             mean_radiance: self.mean_radiance,
             lamps: &self.lamps,

@@ -550,7 +550,7 @@ pub fn render_sparse(
                 step,
                 world,
                 gb,
-                ctx.animated,
+                ctx.temporal,
                 &storing,
                 reused.len(),
                 points.len(),

@@ -138,7 +138,7 @@ pub(super) fn refine_pixels(
                     ..point
                 };
                 let report = PointReport {
-                    velocity_work: ctx.animated,
+                    velocity_work: ctx.temporal,
                     ..PointReport::default()
                 };
                 return Some(((sp, point, report, rays), true));
