@@ -14,6 +14,7 @@
 //! its terms are added in the same order, so images do not change.
 
 use glam::{Vec2, Vec3};
+use smallvec::SmallVec;
 
 use super::{
     bsdf_direction, bsdf_term_lit, light_direction, light_term_reflected, mirror_ray, shade,
@@ -32,7 +33,12 @@ pub const LANES: usize = 64;
 impl StreamDimensions {
     /// Appends to `out` the streams of samples `start..start + n` (`n <=
     /// LANES`), their leading dimensions drawn together.
-    pub fn push_streams<'a>(&'a self, start: u32, n: usize, out: &mut Vec<SampleStream<'a>>) {
+    pub fn push_streams<'a>(
+        &'a self,
+        start: u32,
+        n: usize,
+        out: &mut impl Extend<SampleStream<'a>>,
+    ) {
         let mut drawn = [[Vec2::ZERO; LANES]; STREAM_DRAWN];
         for (d, values) in self.first.iter().zip(&mut drawn) {
             d.get_many(start, &mut values[..n]);
@@ -92,7 +98,7 @@ pub fn direct_pairs_with(
 ) {
     assert!(lanes.len() <= LANES && lanes.len() == out.len());
     let n = lanes.len();
-    let viewed: Vec<ViewedBsdf> = lanes
+    let viewed: SmallVec<[ViewedBsdf; LANES]> = lanes
         .iter()
         .map(|l| l.bsdf.at_view(l.frame.to_local(l.wo)))
         .collect();
@@ -213,7 +219,7 @@ pub fn camera_samples(
         radiance: [Vec3::ZERO; LANES],
         hits,
     };
-    let mut lanes: Vec<PairLane> = Vec::with_capacity(n);
+    let mut lanes: SmallVec<[PairLane; LANES]> = SmallVec::new();
     let mut lane_of = [0usize; LANES];
     // what multiplies a lane's direct light after it: the texture of the
     // surface it shades, then, seen in a mirror, the mirror's weight

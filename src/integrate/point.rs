@@ -489,7 +489,7 @@ impl<'a> PixelPairs<'a> {
         resolve: &mut ShadowResolve,
     ) {
         let world = self.ctx.world;
-        let mut lanes: Vec<PairLane> = Vec::with_capacity(LANES);
+        let mut lanes: smallvec::SmallVec<[PairLane; LANES]> = smallvec::SmallVec::new();
         let mut throughput = [Vec3::ZERO; LANES];
         let mut out = [Vec3::ZERO; LANES];
         let mut subs = [None; LANES];

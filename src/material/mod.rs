@@ -141,7 +141,7 @@ fn beckmann_lanes_apart<'v, In, Job, Out: Copy + Default>(
         .zip(inputs.chunks(chunk))
         .zip(out.chunks_mut(chunk))
     {
-        let mut jobs = Vec::with_capacity(viewed.len());
+        let mut jobs: smallvec::SmallVec<[Job; beckmann::MAX_DRAWS]> = smallvec::SmallVec::new();
         let mut lanes = [0usize; beckmann::MAX_DRAWS];
         for (k, (v, input)) in viewed.iter().zip(inputs).enumerate() {
             match job(v, input) {

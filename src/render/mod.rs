@@ -27,9 +27,10 @@ use crate::light::bandwidth::EnvBandwidth;
 use crate::math::sampler::Sampler;
 use crate::output::{Aov, FrameImage};
 use crate::scene::{ChangeSet, ChangeTracker, Scene};
-use crate::shading::tiles::map_pixel_runs;
+use crate::shading::tiles::{map_pixel_runs, TILE};
 use crate::shading::{RayCounts, World, WorldError};
 use crate::trace::Ray;
+use smallvec::{smallvec, SmallVec};
 use sparse::{render_sparse, CacheStep, OcclusionCheck, Reuse, Seeds, SparseFrame};
 
 /// Anything that stops a render.
@@ -307,14 +308,15 @@ impl<'s> Renderer<'s> {
     ) {
         let world = &self.world;
         let spp = self.params.sampling.spp;
-        let dims: Vec<StreamDimensions> = xs
+        // a run is at most a tile's row: its buffers live on the stack
+        let dims: SmallVec<[StreamDimensions; TILE]> = xs
             .clone()
             .map(|x| {
                 let pixel = (y * self.params.width + x) as u32;
                 StreamDimensions::new(Sampler::new(self.params.sampling.seed, frame as u32, pixel))
             })
             .collect();
-        let mut pixels = vec![
+        let mut pixels: SmallVec<[PixelOut; TILE]> = smallvec![
             PixelOut {
                 primary: PrimaryHit {
                     depth: f32::INFINITY,
@@ -325,13 +327,13 @@ impl<'s> Renderer<'s> {
             };
             xs.len()
         ];
-        let mut sums = vec![Vec3::ZERO; xs.len()];
+        let mut sums: SmallVec<[Vec3; TILE]> = smallvec![Vec3::ZERO; xs.len()];
         // lane l of the run is sample l % spp of its pixel l / spp
         let (spp_lanes, total) = (spp as usize, xs.len() * spp as usize);
         let of = |l: usize| (l / spp_lanes, (l % spp_lanes) as u32);
         for start in (0..total).step_by(LANES) {
             let batch = start..(start + LANES).min(total);
-            let mut streams = Vec::with_capacity(batch.len());
+            let mut streams: SmallVec<[_; LANES]> = SmallVec::new();
             let mut l = batch.start;
             while l < batch.end {
                 // this pixel's samples in the batch, drawn together

@@ -7,6 +7,7 @@
 //! ID describing the reflected object"), carried with the mirror's tint.
 
 use glam::{Vec2, Vec3};
+use smallvec::SmallVec;
 
 use crate::camera::{Camera, CameraRay};
 use crate::material::Bsdf;
@@ -240,7 +241,9 @@ fn environment_pixel(
     let (mut lum_sum, mut lum_sq) = (0.0f64, 0.0f64);
     let mut taken = 0u32;
     let mut target = n;
-    let (mut rasters, mut round) = (Vec::new(), Vec::new());
+    // on the stack unless the pixel asks for more than its first round
+    let mut rasters: SmallVec<[Vec2; 16]> = SmallVec::new();
+    let mut round: SmallVec<[GPixel; 16]> = SmallVec::new();
     loop {
         rasters.clear();
         rasters.extend((taken..target).map(|i| Vec2::new(x as f32, y as f32) + jitter.get(i)));
