@@ -121,27 +121,45 @@ fn helico_discards_by_lifespan_and_reuses_the_rest() {
             cache(f).reuse_ratio
         );
     }
-    // lifespan discards sit on the rotor or on the ground (its shadow), never on the static body
+    // lifespan discards sit on the rotor, on the ground (its shadow) and on
+    // the top of the body the blades turn above, never on the body's
+    // underside, which no blade can reach: a static surface gets B_t only
+    // from what moves in its hemisphere
     let last = fs.last().unwrap();
     let aov = |n: &str| &last.image.aovs.iter().find(|a| a.name == n).unwrap().data;
-    let (discard, ids) = (aov("discard"), aov("objectId"));
+    let (discard, ids, normals) = (aov("discard"), aov("objectId"), aov("N"));
     let body = Some(
         scene
             .prim_by_path("/World/Helico/Body")
             .expect("the body prim") as f32,
     );
     let bt = fresco::cache::DiscardReason::Bt.code() as f32;
-    let on_body = discard
-        .iter()
-        .zip(ids.iter())
-        .filter(|(&d, &id)| d == bt && Some(id) == body)
+    // "N" holds x, y, z per pixel
+    let under_body = (0..discard.len())
+        .filter(|&i| discard[i] == bt && Some(ids[i]) == body && normals[3 * i + 1] < -0.5)
+        .count();
+    let underside = (0..discard.len())
+        .filter(|&i| Some(ids[i]) == body && normals[3 * i + 1] < -0.5)
         .count();
     let total = discard.iter().filter(|&&d| d == bt).count();
-    eprintln!("{on_body} of {total} B_t discards on the body");
+    let on_body = (0..discard.len())
+        .filter(|&i| discard[i] == bt && Some(ids[i]) == body)
+        .count();
+    let on_top = (0..discard.len())
+        .filter(|&i| discard[i] == bt && Some(ids[i]) == body && normals[3 * i + 1] > 0.5)
+        .count();
+    eprintln!("{under_body} of {total} B_t discards on the body's underside ({underside} pixels), {on_top} of the body's {on_body} on its top");
     assert!(total > 0);
+    // measured: none of 1199 on the underside's 15 pixels, 125 of the
+    // body's 134 on its top
+    assert!(underside > 10, "the underside is in view");
     assert!(
-        on_body * 10 <= total,
-        "{on_body} of {total} B_t discards on the static body"
+        on_top * 10 >= on_body * 8,
+        "{on_top} of the body's {on_body} B_t discards on its top"
+    );
+    assert_eq!(
+        under_body, 0,
+        "{under_body} of {total} B_t discards on the body's underside"
     );
 }
 
@@ -459,11 +477,19 @@ fn cached_one_and_two_threads_give_identical_images() {
 /// the visibility probe traces the same few directions again and drops an
 /// entry only where one of them changed.
 #[test]
-fn the_visibility_probe_drops_fewer_entries_than_the_ratio_test_at_no_cost_in_error() {
+fn the_visibility_probe_drops_fewer_entries_than_the_ratio_test_at_about_its_error() {
     // measured at 160x90, frames 2-6 against 256-spp `mis`, seeds 5-8:
     // occlusion discards 0.58-0.62x the ratio test's, reuse 1.22-1.24x;
     // mean display RMSE 0.94-1.02x, relative MSE 0.83-1.004x, linear RMSE
-    // 0.87-1.15x (a handful of lamp-highlight pixels, a firefly either way)
+    // 0.87-1.15x (a handful of lamp-highlight pixels, a firefly either way).
+    // Since eq. 18 reads the lobe's bandwidth beside the light's (B_t now
+    // ends the entries a blade's soft shadow crosses, which the ratio
+    // test's drops used to refresh and the probe kept), this seed reads
+    // discards 0.42x, reuse 1.14x, display RMSE 1.02x and relative MSE
+    // 1.07x (both tests' errors fell: relative MSE 0.00174 -> 0.00168 with
+    // the probe, 0.00202 -> 0.00157 with the ratio test), so the relative
+    // MSE bound is 1.1 where it was 1.05: the probe now buys its reuse with
+    // a little relative MSE
     let (w, h) = (160, 90);
     let run = |test: OcclusionTest| {
         let mut p = params(w, h);
@@ -502,7 +528,7 @@ fn the_visibility_probe_drops_fewer_entries_than_the_ratio_test_at_no_cost_in_er
     assert!(probe.0 > 0.0, "the rotor's blades must cross some probes");
     assert!(probe.0 <= 0.75 * ratio.0, "{probe:?} {ratio:?}");
     assert!(probe.1 >= 1.12 * ratio.1, "{probe:?} {ratio:?}");
-    for (k, bound) in [(0, 1.2), (1, 1.05), (2, 1.05)] {
+    for (k, bound) in [(0, 1.2), (1, 1.05), (2, 1.1)] {
         assert!(
             probe.2[k] <= bound * ratio.2[k],
             "error {k}: probe {probe:?} ratio {ratio:?}"
@@ -527,11 +553,10 @@ fn the_visibility_probe_leaves_a_moving_camera_over_a_still_scene_alone() {
 }
 
 /// At four times the default budget the points' noise is a quarter of q 1's,
-/// and a reused glossy entry whose lobe a blade entered between its probe's
-/// directions is off by more than that noise: the probe's BSDF directions
-/// grow with the budget (`Quality::probe_bsdf_directions`, 12 at q 4), and
-/// with them `cached` keeps `adaptive`'s error at the budget where 4
-/// directions did not.
+/// and a reused glossy entry whose lobe a blade entered is off by more than
+/// that noise: `cached` keeps `adaptive`'s error there, with the probe's
+/// BSDF directions grown with the budget (`Quality::probe_bsdf_directions`,
+/// 12 at q 4) and with 4.
 #[test]
 fn at_four_times_the_budget_the_probe_keeps_cached_at_the_error_of_adaptive() {
     // measured at 160x90, frames 4 and 8 against 1024-spp `mis`, seeds 5-8:
@@ -581,8 +606,14 @@ fn at_four_times_the_budget_the_probe_keeps_cached_at_the_error_of_adaptive() {
         linear <= 1.1 && display <= 1.03 && relative <= 1.08,
         "{cached:?} {adaptive:?}"
     );
+    // since eq. 18 reads the lobe's bandwidth beside the light's, a blade
+    // entering a glossy lobe ends the entry's lifespan whether or not a
+    // probe direction sees it, so 4 directions keep `cached` at `adaptive`'s
+    // error too (before: display RMSE 1.10-1.14x and relative MSE
+    // 1.26-1.32x cached's with 12)
+    let [linear, display, relative] = [0, 1, 2].map(|k| four[k] / adaptive[k]);
     assert!(
-        four[1] >= 1.06 * cached[1] && four[2] >= 1.15 * cached[2] && four[2] >= 1.12 * adaptive[2],
-        "4 directions must miss blades that 12 see: {four:?} {cached:?}"
+        linear <= 1.1 && display <= 1.03 && relative <= 1.08,
+        "4 directions: {four:?} {adaptive:?}"
     );
 }

@@ -340,3 +340,23 @@ fn arriving_shadows_and_a_still_tail_keep_the_error_of_rendering_afresh() {
         moving(3)
     );
 }
+
+/// Under a constant sky the light's bandwidth B_L is 0 everywhere, and eq.
+/// 18's |v_dot| B_L alone would give every point the spinning bar occludes
+/// B_t = 0: its soft shadow would move on and leave the cached points
+/// behind. The lobe's own bandwidth (`frequency::temporal::
+/// occluded_light_bandwidth`) keeps the occluder's motion in B_t, so the
+/// points it occludes expire by their lifespan every frame.
+#[test]
+fn a_moving_occluder_expires_points_under_a_constant_sky() {
+    let run = render_shot("sweep_sky.usda", 6, params(Mode::Cached));
+    for f in &run[1..] {
+        let c = f.stats.sparse.as_ref().unwrap().cache.as_ref().unwrap();
+        assert!(
+            c.discards.b_t > 20,
+            "frame {}: {} discards by lifespan",
+            f.stats.frame,
+            c.discards.b_t
+        );
+    }
+}

@@ -72,6 +72,9 @@ sweep.usda (24 tc/s): /World/Bar (a 2.4 x 0.08 x 0.08 m bar) translate (0, 1, 0)
     covers little of the hemisphere (the occlusion-ratio test cannot see its shadow
     move) while it blocks the lamp fully: only the temporal bandwidth expires the
     points its shadow leaves.
+sweep_sky.usda: sweep.usda under the constant (1, 1, 1) dome: the bar's soft
+    shadow moves over a light of bandwidth 0, which eq. 18's |v_dot| B_L alone
+    reads as no change at all.
 constant_env.usda: static Lambert ground (albedo 0.5) and sphere (albedo 0.8, r = 1,
     centre (0, 1, 0)) under the constant (1, 1, 1) dome.
 
@@ -776,7 +779,7 @@ def shot_motion():
     return stage
 
 
-def shot_sweep():
+def shot_sweep(dome=SKY_LAMPS):
     stage = new_stage()
     F = frames(stage)
     ground_mat = add_material(stage, "Ground", (0.5, 0.5, 0.5), roughness=0.9)
@@ -786,7 +789,7 @@ def shot_sweep():
     add_mesh(stage, "/World/Bar", box(1.2, 0.04, 0.04), bar_mat,
              translate=(0.0, 1.0, 0.0), rotate_y={t: lin(t, 1, 2.5) for t in F})
     add_camera(stage, eye=(0.0, 4.5, 3.5), target=(-0.2, 0.0, -0.4))
-    add_dome(stage, SKY_LAMPS)
+    add_dome(stage, dome)
     return stage
 
 
@@ -858,6 +861,7 @@ SHOTS = [
     ("motion.usda", shot_motion),
     ("constant_env.usda", shot_constant_env),
     ("sweep.usda", shot_sweep),
+    ("sweep_sky.usda", lambda: shot_sweep(CONSTANT)),
     ("keyed.usda", shot_keyed),
     ("glossy.usda", shot_glossy),
     ("arrival.usda", shot_arrival),

@@ -33,10 +33,35 @@ pub fn relative_angular_speed(
 }
 
 /// Eq. 18: bandwidth bound of a single moving occluder patch,
-/// B_t,single = |v_dot| B_L (radians / second x cycles / radian = cycles /
-/// second).
-pub fn occluder_temporal_bandwidth(angular_speed: f64, b_l: f64) -> f64 {
-    angular_speed.abs() * b_l
+/// B_t,single = |v_dot| B (radians / second x cycles / radian = cycles /
+/// second), B the angular bandwidth of what the occluder slides across
+/// ([`occluded_light_bandwidth`]; the paper's B_L).
+pub fn occluder_temporal_bandwidth(angular_speed: f64, b: f64) -> f64 {
+    angular_speed.abs() * b
+}
+
+/// The angular bandwidth an occluder's motion is read against in eq. 18,
+/// beyond the paper's B_L alone. A point's radiance is the integral of the
+/// BRDF-weighted light f L under the visibility V; as a sharp occluder
+/// slides across the lobe, the radiance follows the correlation of V with
+/// f L, whose spectrum reaches the light's bandwidth plus the lobe's own
+/// (the spectrum of a product is the convolution of the two). With B_L
+/// alone, a point under a smooth stretch of sky (B_L = 0) whose samples
+/// meet a spinning blade gets B_t = 0 and lives on in a shadow that moves.
+pub fn occluded_light_bandwidth(b_l: f64, lobe_sigma: f64) -> f64 {
+    b_l + lobe_bandwidth(lobe_sigma)
+}
+
+/// Angular bandwidth of a lobe of standard deviation `sigma` radians:
+/// three standard deviations of its spectrum, 3 / (2 pi sigma) cycles /
+/// radian (0 for a lobe without width, which has no finite bound here and
+/// is left to B_L).
+pub fn lobe_bandwidth(sigma: f64) -> f64 {
+    if sigma > 0.0 {
+        3.0 / (std::f64::consts::TAU * sigma)
+    } else {
+        0.0
+    }
 }
 
 /// Eq. 19: B_t = mu[|v_dot| B_L] + 3 sigma[|v_dot| B_L] over the occluded
@@ -148,6 +173,27 @@ mod tests {
         );
         assert_eq!(relative_angular_speed(o, v, o, DVec3::ZERO), f64::INFINITY);
         assert_eq!(relative_angular_speed(o, v, o, v), 0.0);
+    }
+
+    #[test]
+    fn a_moving_occluder_under_a_smooth_sky_still_has_a_bandwidth() {
+        // a Lambert-wide lobe (sigma pi / 6) under constant light: the lobe's
+        // own bandwidth, about 0.9 cycles / radian
+        let b = occluded_light_bandwidth(0.0, std::f64::consts::FRAC_PI_6);
+        assert!((b - 3.0 / (std::f64::consts::TAU * std::f64::consts::FRAC_PI_6)).abs() < 1e-12);
+        assert!(b > 0.9 && b < 0.92, "{b}");
+        // a blade at 10 radians / second ends the point's life within a frame
+        // at 24 fps (eq. 19's lifespan 2 pi eps_t / B_t, eps_t 4.5e-4)
+        let b_t = occluder_temporal_bandwidth(10.0, b);
+        assert!(2.0 * std::f64::consts::PI * 4.5e-4 / b_t < 1.0 / 24.0);
+        // a narrower lobe resolves the occluder's motion more finely
+        assert!(occluded_light_bandwidth(0.0, 0.05) > b);
+        // the light's bandwidth adds to the lobe's
+        assert_eq!(
+            occluded_light_bandwidth(2.0, 0.1),
+            2.0 + lobe_bandwidth(0.1)
+        );
+        assert_eq!(lobe_bandwidth(0.0), 0.0);
     }
 
     #[test]

@@ -17,7 +17,8 @@ use crate::frequency::sample_count::{
     cone_light_bandwidth, coverage_ratio, n_light_samples, spherical_sample_count,
 };
 use crate::frequency::temporal::{
-    combined_temporal_bandwidth, dome_rotation_bandwidth, relative_angular_speed, LightMoments,
+    combined_temporal_bandwidth, dome_rotation_bandwidth, occluded_light_bandwidth,
+    occluder_temporal_bandwidth, relative_angular_speed, LightMoments,
 };
 use crate::frequency::{
     occluded_bandwidths, ChainInputs, ChainParams, ConeFrame, OccluderHit, VisibilityStats,
@@ -558,12 +559,13 @@ fn motion_weight(pdf_bsdf: f32) -> f64 {
 }
 
 /// The occluder a closest-hit shadow ray from `s` found, with its angular
-/// speed seen from `s` (moving at `receiver_velocity`) times B_L (eq. 18).
+/// speed seen from `s` (moving at `receiver_velocity`) times the bandwidth
+/// `b` it slides across (eq. 18, [`occluded_light_bandwidth`]).
 fn occluder_hit(
     ctx: &PointContext,
     s: &Surface,
     receiver_velocity: DVec3,
-    b_l: f64,
+    b: f64,
     ray: &Ray,
     hit: &Option<crate::trace::Hit>,
 ) -> Option<OccluderHit> {
@@ -582,7 +584,7 @@ fn occluder_hit(
         };
         OccluderHit {
             point: offset.as_dvec3(),
-            angular_speed_times_bl: speed * b_l,
+            angular_speed_times_bl: occluder_temporal_bandwidth(speed, b),
         }
     })
 }
@@ -642,8 +644,9 @@ pub fn shade_point(
     let in_cone = |ray: &Ray| -> bool {
         ray.dir.dot(cone.mu) >= cos_cone - 1e-6 || cone.sigma as f64 >= MAX_CONE_SIGMA
     };
+    let b_occluded = occluded_light_bandwidth(b_l, sigma);
     let occluder_of = |ray: &Ray, hit: &Option<crate::trace::Hit>| {
-        occluder_hit(ctx, s, receiver_velocity, b_l, ray, hit)
+        occluder_hit(ctx, s, receiver_velocity, b_occluded, ray, hit)
     };
     // eq. 19 over every sample, both batches: a thin moving occluder that the
     // first N_L samples miss but the remaining ones hit darkens the point, so
@@ -838,8 +841,12 @@ pub fn continue_point(
     let frame = shading_frame(s, sp.wo);
     let cone = brdf_cone(&world.bsdfs[s.material], frame.n, sp.wo);
     let mut motion = VisibilityStats::new(ConeFrame::from_axis(cone.mu.as_dvec3()));
-    let (b_l, receiver_velocity) = if ctx.temporal {
-        (light_bandwidth(ctx, &cone), velocity(ctx, s.prim, s.p))
+    let (b_occluded, receiver_velocity) = if ctx.temporal {
+        let b_l = light_bandwidth(ctx, &cone);
+        (
+            occluded_light_bandwidth(b_l, cone.sigma as f64),
+            velocity(ctx, s.prim, s.p),
+        )
     } else {
         (0.0, DVec3::ZERO)
     };
@@ -852,7 +859,7 @@ pub fn continue_point(
             &mut |shadow, terms, blocked| {
                 let hits = closest_hits(ctx, shadow);
                 for (((ray, t), hit), b) in shadow.iter().zip(terms).zip(&hits).zip(blocked) {
-                    let occluder = occluder_hit(ctx, s, receiver_velocity, b_l, ray, hit);
+                    let occluder = occluder_hit(ctx, s, receiver_velocity, b_occluded, ray, hit);
                     motion.add(motion_weight(t.pdf_bsdf), occluder);
                     *b = hit.is_some();
                 }
