@@ -1,6 +1,7 @@
 //! Temporal bandwidth of a radiance point (section 5.2-5.3): the angular
 //! speed of an occluder seen from the shading point, eq. 18's single-patch
-//! bound |v_dot| B_L, eq. 19's mean + 3 std over the occluded samples, the
+//! bound |v_dot| B (B_L plus the lobe's own bandwidth, beyond the paper),
+//! eq. 19's mean + 3 std over the occluded samples, the
 //! lighting-rotation bandwidth of an animated dome (Egan et al. 2009) and
 //! their maximum, the B_t that sets a cached point's lifespan; and the key
 //! light, the direction an occluder that the point's samples never met can
@@ -64,7 +65,7 @@ pub fn lobe_bandwidth(sigma: f64) -> f64 {
     }
 }
 
-/// Eq. 19: B_t = mu[|v_dot| B_L] + 3 sigma[|v_dot| B_L] over the occluded
+/// Eq. 19: B_t = mu[|v_dot| B] + 3 sigma[|v_dot| B] over the occluded
 /// samples ([`super::visibility::Occlusion`] has both), cycles / second.
 pub fn temporal_bandwidth(mean: f64, std: f64) -> f64 {
     mean + 3.0 * std

@@ -83,8 +83,9 @@ pub struct OccluderHit {
     pub point: DVec3,
     /// |v_dot| B_L for this sample: the occluder's angular speed seen from
     /// the shading point ([`super::temporal::relative_angular_speed`],
-    /// radians / second) times the environment bandwidth (cycles / radian).
-    pub angular_speed_times_bl: f64,
+    /// radians / second) times the bandwidth it slides across (eq. 18,
+    /// [`super::temporal::occluded_light_bandwidth`], cycles / radian).
+    pub angular_speed_times_b: f64,
 }
 
 /// Running weighted moments of one quantity (a point or a scalar), kept
@@ -203,7 +204,7 @@ impl VisibilityStats {
             self.clamped_inputs += 1;
             return;
         }
-        let x = super::clamp_flag(hit.angular_speed_times_bl, 0.0, MAX_TEMPORAL_SAMPLE, 0.0);
+        let x = super::clamp_flag(hit.angular_speed_times_b, 0.0, MAX_TEMPORAL_SAMPLE, 0.0);
         if x.clamped {
             self.clamped_inputs += 1;
         }
@@ -218,12 +219,12 @@ impl VisibilityStats {
     }
 
     /// Adds an occluded sample.
-    pub fn add_occluded(&mut self, weight: f64, point: DVec3, angular_speed_times_bl: f64) {
+    pub fn add_occluded(&mut self, weight: f64, point: DVec3, angular_speed_times_b: f64) {
         self.add(
             weight,
             Some(OccluderHit {
                 point,
-                angular_speed_times_bl,
+                angular_speed_times_b,
             }),
         );
     }
@@ -409,7 +410,7 @@ mod tests {
                 s.w,
                 s.hit.map(|(p, x)| OccluderHit {
                     point: p,
-                    angular_speed_times_bl: x,
+                    angular_speed_times_b: x,
                 }),
             );
         }

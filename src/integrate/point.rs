@@ -584,7 +584,7 @@ fn occluder_hit(
         };
         OccluderHit {
             point: offset.as_dvec3(),
-            angular_speed_times_bl: occluder_temporal_bandwidth(speed, b),
+            angular_speed_times_b: occluder_temporal_bandwidth(speed, b),
         }
     })
 }
