@@ -134,20 +134,19 @@ fn helico_discards_by_lifespan_and_reuses_the_rest() {
             .expect("the body prim") as f32,
     );
     let bt = fresco::cache::DiscardReason::Bt.code() as f32;
-    // "N" holds x, y, z per pixel
-    let under_body = (0..discard.len())
-        .filter(|&i| discard[i] == bt && Some(ids[i]) == body && normals[3 * i + 1] < -0.5)
-        .count();
-    let underside = (0..discard.len())
-        .filter(|&i| Some(ids[i]) == body && normals[3 * i + 1] < -0.5)
-        .count();
-    let total = discard.iter().filter(|&&d| d == bt).count();
-    let on_body = (0..discard.len())
-        .filter(|&i| discard[i] == bt && Some(ids[i]) == body)
-        .count();
-    let on_top = (0..discard.len())
-        .filter(|&i| discard[i] == bt && Some(ids[i]) == body && normals[3 * i + 1] > 0.5)
-        .count();
+    // per pixel: a B_t discard, on the body, facing down, facing up ("N"
+    // holds x, y, z per pixel)
+    let (mut total, mut on_body, mut on_top, mut under_body, mut underside) = (0, 0, 0, 0, 0);
+    for i in 0..discard.len() {
+        let is_bt = discard[i] == bt;
+        let is_body = Some(ids[i]) == body;
+        let (down, up) = (normals[3 * i + 1] < -0.5, normals[3 * i + 1] > 0.5);
+        total += is_bt as usize;
+        on_body += (is_bt && is_body) as usize;
+        on_top += (is_bt && is_body && up) as usize;
+        under_body += (is_bt && is_body && down) as usize;
+        underside += (is_body && down) as usize;
+    }
     eprintln!("{under_body} of {total} B_t discards on the body's underside ({underside} pixels), {on_top} of the body's {on_body} on its top");
     assert!(total > 0);
     // measured: none of 1199 on the underside's 15 pixels, 125 of the
