@@ -54,12 +54,12 @@ pub fn occluded_light_bandwidth(b_l: f64, lobe_sigma: f64) -> f64 {
 }
 
 /// Angular bandwidth of a lobe of standard deviation `sigma` radians:
-/// three standard deviations of its spectrum, 3 / (2 pi sigma) cycles /
-/// radian (0 for a lobe without width, which has no finite bound here and
-/// is left to B_L).
+/// eq. 8's three standard deviations of its spectrum, 3 / (2 pi sigma)
+/// cycles / radian (0 for a lobe without width, which has no finite bound
+/// here and is left to B_L).
 pub fn lobe_bandwidth(sigma: f64) -> f64 {
     if sigma > 0.0 {
-        3.0 / (std::f64::consts::TAU * sigma)
+        super::BANDWIDTH_SIGMAS / (std::f64::consts::TAU * sigma)
     } else {
         0.0
     }
