@@ -11,7 +11,8 @@ tools/sequence_check.py does).
         [--frames 1-3] [--runs 5] [--res 256x144] [--errors]
         [fresco render flags, e.g. --spp 64]
 
-Prints one line per build: `NAME render S cpu S rays R [lin / disp / rel]`.
+Prints one line per build: `NAME render S (min S max S) cpu S rays R [lin /
+disp / rel]`.
 """
 
 import argparse
@@ -55,6 +56,7 @@ def main():
                 errs[k] = errors(builds[k], out, ref, checked)
     for k, binary in builds.items():
         line = (f"{binary.name} render {statistics.median(seconds[k]):.3f} "
+                f"(min {min(seconds[k]):.3f} max {max(seconds[k]):.3f}) "
                 f"cpu {statistics.median(cpu[k]):.3f} rays {rays[k]}")
         if k in errs:
             line += " lin / disp / rel {:.5f} / {:.5f} / {:.6f}".format(*errs[k])

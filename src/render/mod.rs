@@ -249,7 +249,8 @@ impl<'s> Renderer<'s> {
         skips.velocity_work = self.temporal();
         skips.acceleration_commit_skipped = !commit.top_level_committed
             && commit.meshes_rebuilt == 0
-            && commit.instances_updated == 0;
+            && commit.instances_updated == 0
+            && commit.prims_baked == 0;
         skips.unchanged_frame = unchanged;
         let t_render = start.elapsed().as_secs_f64() - t_scene - t_commit;
         let total = start.elapsed().as_secs_f64();

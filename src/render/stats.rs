@@ -152,6 +152,7 @@ pub struct CommitReport {
     pub meshes_rebuilt: u32,
     pub instances_updated: u32,
     pub top_level_committed: bool,
+    pub prims_baked: u32,
 }
 
 impl From<CommitStats> for CommitReport {
@@ -160,6 +161,7 @@ impl From<CommitStats> for CommitReport {
             meshes_rebuilt: c.meshes_rebuilt,
             instances_updated: c.instances_updated,
             top_level_committed: c.top_level_committed,
+            prims_baked: c.prims_baked,
         }
     }
 }

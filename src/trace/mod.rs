@@ -1,7 +1,12 @@
 //! Ray tracing: Intel Embree 4 behind one small safe API.
 //!
-//! One bottom-level scene (BLAS) per mesh, one Embree instance per prim, all in
-//! a single top-level scene. Everything that changes the scene (new meshes,
+//! One top-level scene holds every prim. A prim whose mesh does not deform is
+//! *baked*: its triangles are placed in the top-level scene in world space,
+//! so a ray reaches them without an instance's transform and Embree's builder
+//! sees all of them together (a tenth of a `mis` frame, docs/performance.md,
+//! "Twenty-first pass"). A deforming mesh, and a shared mesh past
+//! [`BAKED_COPIES`], keep a bottom-level scene (BLAS) of their own, placed by
+//! an Embree instance. Everything that changes the scene (new meshes,
 //! new instances, new transforms, new vertex positions) is staged on the Rust
 //! side and handed to Embree only by [`Tracer::commit`], so queries always see
 //! the last committed scene and never a half-updated one.
@@ -17,6 +22,7 @@
 //! from the triangle (Embree's own geometric normal is `(p1-p0) x (p2-p0)`,
 //! unnormalized and in *object* space for instanced geometry, so it would need
 //! the instance's inverse transpose anyway). There is no backface culling.
+//! A hit names the prim ([`InstanceId`]) whichever way it is placed.
 
 mod ffi;
 #[cfg(test)]
@@ -94,6 +100,18 @@ pub struct CommitStats {
     pub instances_updated: u32,
     /// Whether the top-level scene was (re)built.
     pub top_level_committed: bool,
+    /// Baked prims placed anew: new prims and moved ones.
+    pub prims_baked: u32,
+}
+
+/// How a tracer places the prims it may bake (see the module's notes).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Placement {
+    /// In world space in the top-level scene.
+    #[default]
+    Baked,
+    /// Each by an instance of its mesh's BLAS, as a deforming mesh is.
+    Instanced,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -149,7 +167,10 @@ struct Mesh {
     /// Null for a mesh without triangles.
     geometry: sys::RTCGeometry,
     point_count: usize,
+    triangle_count: usize,
     deforming: bool,
+    /// Instances that place its BLAS (the baked ones do not need it built).
+    placed: usize,
     /// Needs `rtcCommitScene` (new, or new points staged in `pending`).
     dirty: bool,
     /// Staged positions of a deforming mesh (reused between frames).
@@ -159,11 +180,22 @@ struct Mesh {
 }
 
 struct Instance {
+    /// An instance geometry, or for a baked prim its world-space triangles
+    /// (null for a baked mesh without triangles).
     geometry: sys::RTCGeometry,
+    mesh: MeshId,
+    baked: bool,
+    /// Baked at least once: a later bake means the prim moves.
+    built: bool,
     world_from_object: Mat4,
     attached: bool,
     dirty: bool,
 }
+
+/// Triangles the copies of shared meshes may add by baking (every use of a
+/// mesh after its first is a copy); uses past this stay instances, so a
+/// point instancer's thousands of copies cost one BLAS, not thousands.
+pub const BAKED_COPIES: usize = 1 << 20;
 
 /// An Embree device with one top-level scene of instanced meshes.
 pub struct Tracer {
@@ -173,6 +205,9 @@ pub struct Tracer {
     instances: Vec<Instance>,
     /// The top-level scene has been committed and not modified since.
     live: bool,
+    placement: Placement,
+    /// Triangles added by baked copies of shared meshes (see [`BAKED_COPIES`]).
+    copied_triangles: usize,
     bounds: (Vec3, Vec3),
     errors: Box<ErrorSlot>,
     /// Every query's rays while logging ([`Tracer::start_log`]).
@@ -233,7 +268,12 @@ unsafe impl Sync for Tracer {}
 const PACKET: usize = 16;
 
 impl Tracer {
+    /// A tracer that bakes what it can.
     pub fn new() -> Result<Tracer, TraceError> {
+        Self::with_placement(Placement::Baked)
+    }
+
+    pub fn with_placement(placement: Placement) -> Result<Tracer, TraceError> {
         // SAFETY: plain FFI calls; the handles are owned by the returned Tracer.
         unsafe {
             let device = sys::rtcNewDevice(ptr::null());
@@ -261,6 +301,8 @@ impl Tracer {
                 meshes: Vec::new(),
                 instances: Vec::new(),
                 live: false,
+                placement,
+                copied_triangles: 0,
                 bounds: (Vec3::ZERO, Vec3::ZERO),
                 errors,
                 log: None,
@@ -323,7 +365,9 @@ impl Tracer {
                 scene,
                 geometry: ptr::null_mut(),
                 point_count: n,
+                triangle_count: triangles.len(),
                 deforming,
+                placed: 0,
                 dirty: true,
                 pending: Vec::new(),
                 has_pending: false,
@@ -418,6 +462,8 @@ impl Tracer {
     }
 
     /// One instance per prim; ids are handed out densely from 0 in call order.
+    /// It is baked (see the module's notes) unless its mesh deforms or it
+    /// is a copy of a shared mesh past [`BAKED_COPIES`].
     pub fn add_instance(
         &mut self,
         mesh: MeshId,
@@ -431,22 +477,78 @@ impl Tracer {
             .meshes
             .get_mut(mesh.0 as usize)
             .ok_or(TraceError::UnknownMesh(mesh.0))?;
-        // SAFETY: FFI on handles we own.
-        unsafe {
-            let geom = sys::rtcNewGeometry(self.device, sys::RTCGeometryType::INSTANCE);
-            if geom.is_null() {
-                self.check()?;
-                return Err(TraceError::Device("rtcNewGeometry returned null".into()));
+        let copy = if m.instances.is_empty() {
+            0
+        } else {
+            m.triangle_count
+        };
+        let baked = self.placement == Placement::Baked
+            && !m.deforming
+            && self.copied_triangles + copy <= BAKED_COPIES;
+        // SAFETY: FFI on handles we own; the index buffer is copied within
+        // the sizes Embree allocated for both meshes.
+        let geom = unsafe {
+            if baked && m.geometry.is_null() {
+                ptr::null_mut()
+            } else if baked {
+                let geom = sys::rtcNewGeometry(self.device, sys::RTCGeometryType::TRIANGLE);
+                if geom.is_null() {
+                    self.check()?;
+                    return Err(TraceError::Device("rtcNewGeometry returned null".into()));
+                }
+                sys::rtcSetGeometryBuildQuality(geom, sys::RTCBuildQuality::HIGH);
+                let vb = sys::rtcSetNewGeometryBuffer(
+                    geom,
+                    sys::RTCBufferType::VERTEX,
+                    0,
+                    sys::RTCFormat::FLOAT3,
+                    12,
+                    m.point_count,
+                );
+                let ib = sys::rtcSetNewGeometryBuffer(
+                    geom,
+                    sys::RTCBufferType::INDEX,
+                    0,
+                    sys::RTCFormat::UINT3,
+                    12,
+                    m.triangle_count,
+                ) as *mut [u32; 3];
+                let src = sys::rtcGetGeometryBufferData(m.geometry, sys::RTCBufferType::INDEX, 0)
+                    as *const [u32; 3];
+                if vb.is_null() || ib.is_null() || src.is_null() {
+                    let err = self.check().err();
+                    sys::rtcReleaseGeometry(geom);
+                    return Err(err.unwrap_or(TraceError::Embree {
+                        code: 4,
+                        message: "rtcSetNewGeometryBuffer returned null".into(),
+                    }));
+                }
+                ptr::copy_nonoverlapping(src, ib, m.triangle_count);
+                geom
+            } else {
+                let geom = sys::rtcNewGeometry(self.device, sys::RTCGeometryType::INSTANCE);
+                if geom.is_null() {
+                    self.check()?;
+                    return Err(TraceError::Device("rtcNewGeometry returned null".into()));
+                }
+                sys::rtcSetGeometryInstancedScene(geom, m.scene);
+                m.placed += 1;
+                geom
             }
-            sys::rtcSetGeometryInstancedScene(geom, m.scene);
-            m.instances.push(id);
-            self.instances.push(Instance {
-                geometry: geom,
-                world_from_object,
-                attached: false,
-                dirty: true,
-            });
+        };
+        if baked {
+            self.copied_triangles += copy;
         }
+        m.instances.push(id);
+        self.instances.push(Instance {
+            geometry: geom,
+            mesh,
+            baked,
+            built: false,
+            world_from_object,
+            attached: false,
+            dirty: true,
+        });
         self.check()?;
         Ok(InstanceId(id))
     }
@@ -462,9 +564,10 @@ impl Tracer {
         }
     }
 
-    /// Commits only what changed since the last commit: dirty meshes are
-    /// built or refit, dirty instances recommitted, then one top-level commit.
-    /// When nothing changed it commits nothing.
+    /// Commits only what changed since the last commit: dirty meshes that an
+    /// instance places are built or refit, dirty instances recommitted (a
+    /// baked prim's triangles moved to its new place and rebuilt), then one
+    /// top-level commit. When nothing changed it commits nothing.
     pub fn commit(&mut self) -> Result<CommitStats, TraceError> {
         let mut stats = CommitStats::default();
         self.check()?;
@@ -472,7 +575,9 @@ impl Tracer {
         unsafe {
             for mi in 0..self.meshes.len() {
                 let m = &mut self.meshes[mi];
-                if !m.dirty {
+                // (a mesh only baked is never built: it stays dirty until an
+                // instance places it)
+                if !m.dirty || m.placed == 0 {
                     continue;
                 }
                 if m.has_pending && !m.geometry.is_null() {
@@ -499,6 +604,19 @@ impl Tracer {
                 if !inst.dirty {
                     continue;
                 }
+                if inst.baked {
+                    if !inst.geometry.is_null() {
+                        let m = &self.meshes[inst.mesh.0 as usize];
+                        bake(inst, m.geometry, m.point_count);
+                        if !inst.attached {
+                            sys::rtcAttachGeometryByID(self.top, inst.geometry, id as u32);
+                        }
+                    }
+                    inst.attached = true;
+                    inst.dirty = false;
+                    stats.prims_baked += 1;
+                    continue;
+                }
                 let cols = inst.world_from_object.to_cols_array();
                 sys::rtcSetGeometryTransform(
                     inst.geometry,
@@ -515,7 +633,7 @@ impl Tracer {
                 stats.instances_updated += 1;
             }
             self.check()?;
-            if stats.instances_updated > 0 || !self.live {
+            if stats.instances_updated > 0 || stats.prims_baked > 0 || !self.live {
                 self.live = false;
                 sys::rtcCommitScene(self.top);
                 self.check()?;
@@ -605,7 +723,7 @@ impl Tracer {
         }
         Some(Hit {
             t: rh.ray.tfar,
-            instance: rh.hit.inst_id[0],
+            instance: prim_of(rh.hit.geom_id, rh.hit.inst_id[0]),
             triangle: rh.hit.prim_id,
             u: rh.hit.u,
             v: rh.hit.v,
@@ -704,7 +822,7 @@ impl Tracer {
             *h = if valid.0[k] != 0 && p.hit.geom_id[k] != INVALID_ID {
                 Some(Hit {
                     t: p.ray.tfar[k],
-                    instance: p.hit.inst_id[0][k],
+                    instance: prim_of(p.hit.geom_id[k], p.hit.inst_id[0][k]),
                     triangle: p.hit.prim_id[k],
                     u: p.hit.u[k],
                     v: p.hit.v[k],
@@ -752,7 +870,9 @@ impl Drop for Tracer {
         // SAFETY: we hold one reference to each handle; Embree refcounts the rest.
         unsafe {
             for inst in &self.instances {
-                sys::rtcReleaseGeometry(inst.geometry);
+                if !inst.geometry.is_null() {
+                    sys::rtcReleaseGeometry(inst.geometry);
+                }
             }
             sys::rtcReleaseScene(self.top);
             for m in &self.meshes {
@@ -763,6 +883,17 @@ impl Drop for Tracer {
             }
             sys::rtcReleaseDevice(self.device);
         }
+    }
+}
+
+/// The prim a hit names: its instance, or the baked geometry itself (both
+/// attached under the prim's id).
+#[inline]
+fn prim_of(geom_id: u32, inst_id: u32) -> u32 {
+    if inst_id == INVALID_ID {
+        geom_id
+    } else {
+        inst_id
     }
 }
 
@@ -797,6 +928,40 @@ fn check_points(positions: &[Vec3]) -> Result<(), TraceError> {
             "point {i} is not finite: {:?}",
             positions[i]
         ))),
+    }
+}
+
+/// Places a baked prim's triangles: the mesh's points moved by the prim's
+/// transform into its own vertex buffer, then its geometry committed. The
+/// first bake builds for tracing (high quality); a prim baked again moves,
+/// and is rebuilt every frame it does, so it builds for speed.
+///
+/// # Safety
+/// `inst.geometry` must be the baked triangle geometry made for `mesh`, a
+/// live triangle geometry of `points` points, and no query may run.
+unsafe fn bake(inst: &mut Instance, mesh: sys::RTCGeometry, points: usize) {
+    // SAFETY: both vertex buffers hold `points` FLOAT3 values (the caller's
+    // contract, and `add_instance` sized the baked one so).
+    unsafe {
+        let src =
+            sys::rtcGetGeometryBufferData(mesh, sys::RTCBufferType::VERTEX, 0) as *const [f32; 3];
+        let dst = sys::rtcGetGeometryBufferData(inst.geometry, sys::RTCBufferType::VERTEX, 0)
+            as *mut [f32; 3];
+        if src.is_null() || dst.is_null() {
+            return;
+        }
+        for i in 0..points {
+            let p = inst
+                .world_from_object
+                .transform_point3(Vec3::from(src.add(i).read()));
+            dst.add(i).write(p.to_array());
+        }
+        if inst.built {
+            sys::rtcSetGeometryBuildQuality(inst.geometry, sys::RTCBuildQuality::MEDIUM);
+        }
+        sys::rtcUpdateGeometryBuffer(inst.geometry, sys::RTCBufferType::VERTEX, 0);
+        sys::rtcCommitGeometry(inst.geometry);
+        inst.built = true;
     }
 }
 

@@ -85,8 +85,10 @@ fn sphere(n: u32, radius: f32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
     (p, t)
 }
 
+/// One instanced prim: the layout and conventions of Embree's instance path
+/// are what the tests using it pin down.
 fn single(positions: &[Vec3], triangles: &[[u32; 3]], xf: Mat4) -> (Tracer, MeshId, InstanceId) {
-    let mut tr = Tracer::new().unwrap();
+    let mut tr = Tracer::with_placement(Placement::Instanced).unwrap();
     let m = tr.add_mesh(positions, triangles, false).unwrap();
     let i = tr.add_instance(m, xf).unwrap();
     tr.commit().unwrap();
@@ -439,7 +441,7 @@ fn bounds_of_committed_scene() {
 #[test]
 fn instances_and_incremental_commit() {
     let (p, t) = cube();
-    let mut tr = Tracer::new().unwrap();
+    let mut tr = Tracer::with_placement(Placement::Instanced).unwrap();
     let m = tr.add_mesh(&p, &t, false).unwrap();
     let a = tr
         .add_instance(m, Mat4::from_translation(Vec3::new(-5.0, 0.0, 0.0)))
@@ -466,7 +468,8 @@ fn instances_and_incremental_commit() {
         CommitStats {
             meshes_rebuilt: 1,
             instances_updated: 2,
-            top_level_committed: true
+            top_level_committed: true,
+            prims_baked: 0,
         }
     );
     let ha = tr.intersect1(&down_a).unwrap();
@@ -500,7 +503,8 @@ fn instances_and_incremental_commit() {
         CommitStats {
             meshes_rebuilt: 0,
             instances_updated: 1,
-            top_level_committed: true
+            top_level_committed: true,
+            prims_baked: 0,
         }
     );
     assert!(close(tr.intersect1(&down_b).unwrap().t, 7.5));
@@ -522,16 +526,26 @@ fn instances_and_incremental_commit() {
 
 #[test]
 fn two_meshes_report_their_triangles() {
+    for placement in [Placement::Baked, Placement::Instanced] {
+        two_meshes_report_their_triangles_placed(placement);
+    }
+}
+
+fn two_meshes_report_their_triangles_placed(placement: Placement) {
     let (tp, tt) = unit_triangle();
     let (cp, ct) = cube();
-    let mut tr = Tracer::new().unwrap();
+    let mut tr = Tracer::with_placement(placement).unwrap();
     let mc = tr.add_mesh(&cp, &ct, false).unwrap();
     let mt = tr.add_mesh(&tp, &tt, false).unwrap();
     assert_eq!((mc, mt), (MeshId(0), MeshId(1)));
     tr.add_instance(mt, Mat4::from_translation(Vec3::new(0.0, 0.0, 5.0)))
         .unwrap();
     tr.add_instance(mc, Mat4::IDENTITY).unwrap();
-    assert_eq!(tr.commit().unwrap().meshes_rebuilt, 2);
+    let s = tr.commit().unwrap();
+    match placement {
+        Placement::Baked => assert_eq!((s.meshes_rebuilt, s.prims_baked), (0, 2)),
+        Placement::Instanced => assert_eq!((s.meshes_rebuilt, s.instances_updated), (2, 2)),
+    }
     let h = tr
         .intersect1(&Ray::new(Vec3::new(0.1, 0.1, 10.0), -Vec3::Z))
         .unwrap();
@@ -543,6 +557,182 @@ fn two_meshes_report_their_triangles() {
     assert_eq!(h.instance, 1);
     assert!([10, 11].contains(&h.triangle));
     assert!(close(h.t, 9.0));
+}
+
+// ---------------------------------------------------------------- baking
+
+/// A few prims of two meshes, scaled, rotated and moved, one mesh shared.
+fn placed_scene(placement: Placement) -> Tracer {
+    let mut tr = Tracer::with_placement(placement).unwrap();
+    let (cp, ct) = cube();
+    let (sp, st) = sphere(24, 1.0);
+    let cube = tr.add_mesh(&cp, &ct, false).unwrap();
+    let ball = tr.add_mesh(&sp, &st, false).unwrap();
+    tr.add_instance(cube, Mat4::from_scale(Vec3::new(8.0, 0.1, 8.0)))
+        .unwrap();
+    tr.add_instance(
+        cube,
+        Mat4::from_scale_rotation_translation(
+            Vec3::splat(0.7),
+            Quat::from_rotation_y(0.6) * Quat::from_rotation_x(0.3),
+            Vec3::new(-1.5, 1.0, 0.5),
+        ),
+    )
+    .unwrap();
+    tr.add_instance(
+        ball,
+        Mat4::from_scale_rotation_translation(
+            Vec3::new(1.0, 0.6, 1.2),
+            Quat::from_rotation_z(1.1),
+            Vec3::new(1.5, 0.9, -0.5),
+        ),
+    )
+    .unwrap();
+    tr.commit().unwrap();
+    tr
+}
+
+/// Rays into [`placed_scene`] from around it, towards points near its middle.
+fn rays_into_placed_scene(n: usize) -> Vec<Ray> {
+    let mut rng = Rng(17);
+    (0..n)
+        .map(|_| {
+            let org = rng.unit() * 12.0 + Vec3::Y * 3.0;
+            let target = Vec3::new(
+                rng.range(-3.0, 3.0),
+                rng.range(0.0, 2.0),
+                rng.range(-3.0, 3.0),
+            );
+            Ray::new(org, (target - org).normalize())
+        })
+        .collect()
+}
+
+#[test]
+fn baked_prims_are_hit_as_their_instances_are() {
+    let (baked, instanced) = (
+        placed_scene(Placement::Baked),
+        placed_scene(Placement::Instanced),
+    );
+    let rays = rays_into_placed_scene(4000);
+    let (mut hb, mut hi) = (vec![None; rays.len()], vec![None; rays.len()]);
+    baked.intersect(&rays, &mut hb);
+    instanced.intersect(&rays, &mut hi);
+    let (mut same, mut hit, mut one_only) = (0, 0, 0);
+    for (b, i) in hb.iter().zip(&hi) {
+        match (b, i) {
+            (Some(b), Some(i)) => {
+                hit += 1;
+                // the two differ only by where the transform is rounded
+                assert!((b.t - i.t).abs() < 1e-4 * (1.0 + i.t), "{b:?} {i:?}");
+                if (b.instance, b.triangle) == (i.instance, i.triangle) {
+                    same += 1;
+                    assert!(
+                        (b.u - i.u).abs() < 1e-3 && (b.v - i.v).abs() < 1e-3,
+                        "{b:?} {i:?}"
+                    );
+                }
+            }
+            (None, None) => {}
+            // a ray may graze a silhouette in one and not the other
+            _ => one_only += 1,
+        }
+    }
+    assert!(hit > 2000, "{hit} of {} rays hit", rays.len());
+    assert!(
+        one_only <= rays.len() / 500,
+        "{one_only} rays hit in one only"
+    );
+    // an edge between two triangles may fall to either
+    assert!(same as f64 > 0.995 * hit as f64, "{same} of {hit}");
+    let (mut ob, mut oi) = (vec![false; rays.len()], vec![false; rays.len()]);
+    baked.occluded(&rays, &mut ob);
+    instanced.occluded(&rays, &mut oi);
+    let differ = ob.iter().zip(&oi).filter(|(a, b)| a != b).count();
+    assert!(
+        differ <= rays.len() / 500,
+        "{differ} occlusion answers differ"
+    );
+    assert_eq!(
+        baked.bounds().0.abs_diff_eq(instanced.bounds().0, 1e-3),
+        baked.bounds().1.abs_diff_eq(instanced.bounds().1, 1e-3)
+    );
+}
+
+#[test]
+fn a_moved_baked_prim_is_baked_again() {
+    let (p, t) = cube();
+    let mut tr = Tracer::new().unwrap();
+    let m = tr.add_mesh(&p, &t, false).unwrap();
+    let a = tr.add_instance(m, Mat4::IDENTITY).unwrap();
+    let b = tr
+        .add_instance(m, Mat4::from_translation(Vec3::new(5.0, 0.0, 0.0)))
+        .unwrap();
+    let s = tr.commit().unwrap();
+    assert_eq!(
+        s,
+        CommitStats {
+            meshes_rebuilt: 0,
+            instances_updated: 0,
+            top_level_committed: true,
+            prims_baked: 2,
+        }
+    );
+    let down_b = Ray::new(Vec3::new(5.0, 0.0, 10.0), -Vec3::Z);
+    assert_eq!(tr.intersect1(&down_b).map(|h| h.instance), Some(b.0));
+    assert!(close(tr.intersect1(&down_b).unwrap().t, 9.0));
+    // an unchanged transform is no change; a new one bakes that prim alone
+    tr.set_transform(a, Mat4::IDENTITY);
+    assert_eq!(tr.commit().unwrap(), CommitStats::default());
+    tr.set_transform(b, Mat4::from_translation(Vec3::new(5.0, 0.0, 2.0)));
+    assert!(close(tr.intersect1(&down_b).unwrap().t, 9.0), "staged only");
+    let s = tr.commit().unwrap();
+    assert_eq!((s.prims_baked, s.top_level_committed), (1, true));
+    assert!(close(tr.intersect1(&down_b).unwrap().t, 7.0));
+    // baked again and again, as a moving prim is every frame
+    for k in 0..4 {
+        let x = 5.0 + k as f32;
+        tr.set_transform(b, Mat4::from_translation(Vec3::new(x, 0.0, 0.0)));
+        tr.commit().unwrap();
+        let h = tr.intersect1(&Ray::new(Vec3::new(x, 0.0, 10.0), -Vec3::Z));
+        assert!(
+            h.is_some_and(|h| h.instance == b.0 && close(h.t, 9.0)),
+            "{h:?}"
+        );
+    }
+    assert!(tr
+        .intersect1(&Ray::new(Vec3::new(0.0, 0.0, 10.0), -Vec3::Z))
+        .is_some_and(|h| h.instance == a.0));
+}
+
+#[test]
+fn copies_of_a_shared_mesh_past_the_budget_stay_instances() {
+    // 2^16 triangles: its first use and 16 copies fill the budget exactly
+    let (p, t) = sphere(256, 1.0);
+    assert_eq!(t.len() << 4, BAKED_COPIES);
+    let mut tr = Tracer::new().unwrap();
+    let m = tr.add_mesh(&p, &t, false).unwrap();
+    for k in 0..18 {
+        tr.add_instance(
+            m,
+            Mat4::from_translation(Vec3::new(3.0 * k as f32, 0.0, 0.0)),
+        )
+        .unwrap();
+    }
+    let s = tr.commit().unwrap();
+    assert_eq!(
+        (s.prims_baked, s.instances_updated, s.meshes_rebuilt),
+        (17, 1, 1)
+    );
+    // every prim is hit where it stands, baked or not
+    for k in 0..18 {
+        let x = 3.0 * k as f32;
+        let h = tr.intersect1(&Ray::new(Vec3::new(x + 0.05, 0.05, 10.0), -Vec3::Z));
+        assert!(
+            h.is_some_and(|h| h.instance == k && (h.t - 9.0).abs() < 0.01),
+            "{k}: {h:?}"
+        );
+    }
 }
 
 // ---------------------------------------------------------------- deforming
@@ -888,9 +1078,9 @@ fn empty_scene_misses() {
     assert!(s.top_level_committed);
     check(&tr); // committed, empty
     assert_eq!(tr.commit().unwrap(), CommitStats::default());
-    // A mesh without instances is not in the scene.
+    // A mesh without instances is not in the scene, and nothing builds it.
     let (p, t) = cube();
     tr.add_mesh(&p, &t, false).unwrap();
-    assert_eq!(tr.commit().unwrap().meshes_rebuilt, 1);
+    assert_eq!(tr.commit().unwrap(), CommitStats::default());
     check(&tr);
 }
