@@ -8,13 +8,15 @@
 //! (`intersect` / `occluded`, fed one tile = 256 rays at a time).
 //!
 //! Besides criterion's throughput lines, the rays/s of every case are printed
-//! directly (`trace bench: ...`) from a plain timed loop.
+//! directly (`trace bench: ...`) from a plain timed loop, and for two cases
+//! with the prims baked and instanced, with what moving a torus costs a
+//! commit each way.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use fresco::trace::{Hit, Ray, Tracer};
+use fresco::trace::{Hit, Placement, Ray, Tracer};
 use glam::{Mat4, Quat, Vec3};
 
 const TILE: usize = 256;
@@ -98,8 +100,12 @@ struct Scene {
 }
 
 fn scene() -> Scene {
+    scene_placed(Placement::Baked)
+}
+
+fn scene_placed(placement: Placement) -> Scene {
     let meshes = vec![torus(160, 160, 1.0, 0.35), grid(16, 8.0)];
-    let mut tracer = Tracer::new().unwrap();
+    let mut tracer = Tracer::with_placement(placement).unwrap();
     let ids: Vec<_> = meshes
         .iter()
         .map(|m| tracer.add_mesh(&m.p, &m.t, false).unwrap())
@@ -329,9 +335,46 @@ fn direct_report(c: &Cases) {
     });
 }
 
+/// The same rays through the scene with its prims baked and instanced, and
+/// what moving a small prim among them costs a commit either way.
+fn placement_report(c: &Cases) {
+    for placement in [Placement::Baked, Placement::Instanced] {
+        let mut s = scene_placed(placement);
+        let mut hits = vec![None; TILE];
+        let mut out = vec![false; TILE];
+        let t = &s.tracer;
+        report(
+            &format!("{placement:?}: incoherent bulk"),
+            c.incoherent.len(),
+            || bulk_intersect(t, &c.incoherent, &mut hits),
+        );
+        report(
+            &format!("{placement:?}: shadow bulk"),
+            c.shadow.len(),
+            || bulk_occluded(t, &c.shadow, &mut out),
+        );
+        let small = grid(4, 0.3);
+        let mesh = s.tracer.add_mesh(&small.p, &small.t, false).unwrap();
+        let prim = s.tracer.add_instance(mesh, Mat4::IDENTITY).unwrap();
+        s.tracer.commit().unwrap();
+        let (moves, start) = (20, Instant::now());
+        for k in 0..moves {
+            let xf = Mat4::from_translation(Vec3::new(0.0, 0.01 * (k + 1) as f32, 2.5));
+            s.tracer.set_transform(prim, xf);
+            s.tracer.commit().unwrap();
+        }
+        println!(
+            "trace bench: {placement:?}: moving a prim of {} triangles among them: {:.3} ms a commit",
+            small.t.len(),
+            start.elapsed().as_secs_f64() / moves as f64 * 1e3
+        );
+    }
+}
+
 fn bench(cr: &mut Criterion) {
     let c = cases();
     direct_report(&c);
+    placement_report(&c);
     let t = &c.scene.tracer;
     let mut hits = vec![None; TILE];
     let mut out = vec![false; TILE];

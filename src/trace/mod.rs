@@ -1,12 +1,16 @@
 //! Ray tracing: Intel Embree 4 behind one small safe API.
 //!
-//! One top-level scene holds every prim. A prim whose mesh does not deform is
-//! *baked*: its triangles are placed in the top-level scene in world space,
-//! so a ray reaches them without an instance's transform and Embree's builder
-//! sees all of them together (a tenth of a `mis` frame, docs/performance.md,
-//! "Twenty-first pass"). A deforming mesh, and a shared mesh past
-//! [`BAKED_COPIES`], keep a bottom-level scene (BLAS) of their own, placed by
-//! an Embree instance. Everything that changes the scene (new meshes,
+//! One top-level scene holds every prim. A small prim whose mesh does not
+//! deform is *baked*: its triangles are placed in the top-level scene in
+//! world space, so a ray reaches them without an instance's transform and
+//! the box of an instance around a few triangles (a tenth of a `mis` frame
+//! on the fixtures, docs/performance.md, "Twenty-first pass"). Every other
+//! prim (a deforming mesh, a mesh of more than [`BAKED_MESH`] triangles, and
+//! the prims past [`BAKED_TOTAL`]) is placed by an Embree instance of its
+//! mesh's bottom-level scene (BLAS): a large mesh traces faster through its
+//! own BVH, built in object space (`benches/trace.rs`), and moving an
+//! instance costs nothing, where a top-level commit rebuilds every baked
+//! triangle. Everything that changes the scene (new meshes,
 //! new instances, new transforms, new vertex positions) is staged on the Rust
 //! side and handed to Embree only by [`Tracer::commit`], so queries always see
 //! the last committed scene and never a half-updated one.
@@ -192,10 +196,14 @@ struct Instance {
     dirty: bool,
 }
 
-/// Triangles the copies of shared meshes may add by baking (every use of a
-/// mesh after its first is a copy); uses past this stay instances, so a
-/// point instancer's thousands of copies cost one BLAS, not thousands.
-pub const BAKED_COPIES: usize = 1 << 20;
+/// The most triangles a baked prim's mesh may have.
+pub const BAKED_MESH: usize = 1 << 14;
+
+/// The most triangles baked in all. Each top-level commit (every frame in
+/// which anything moves) rebuilds them, at about 0.17 us a triangle on two
+/// cores, so this bounds that near 11 ms; it also bounds what copies of a
+/// shared mesh cost, where instances of one BLAS would share it.
+pub const BAKED_TOTAL: usize = 1 << 16;
 
 /// An Embree device with one top-level scene of instanced meshes.
 pub struct Tracer {
@@ -206,8 +214,8 @@ pub struct Tracer {
     /// The top-level scene has been committed and not modified since.
     live: bool,
     placement: Placement,
-    /// Triangles added by baked copies of shared meshes (see [`BAKED_COPIES`]).
-    copied_triangles: usize,
+    /// Triangles baked so far (see [`BAKED_TOTAL`]).
+    baked_triangles: usize,
     bounds: (Vec3, Vec3),
     errors: Box<ErrorSlot>,
     /// Every query's rays while logging ([`Tracer::start_log`]).
@@ -302,7 +310,7 @@ impl Tracer {
                 instances: Vec::new(),
                 live: false,
                 placement,
-                copied_triangles: 0,
+                baked_triangles: 0,
                 bounds: (Vec3::ZERO, Vec3::ZERO),
                 errors,
                 log: None,
@@ -462,8 +470,8 @@ impl Tracer {
     }
 
     /// One instance per prim; ids are handed out densely from 0 in call order.
-    /// It is baked (see the module's notes) unless its mesh deforms or it
-    /// is a copy of a shared mesh past [`BAKED_COPIES`].
+    /// It is baked (see the module's notes) if its mesh does not deform and
+    /// is small, while the baked triangles stay within [`BAKED_TOTAL`].
     pub fn add_instance(
         &mut self,
         mesh: MeshId,
@@ -477,14 +485,10 @@ impl Tracer {
             .meshes
             .get_mut(mesh.0 as usize)
             .ok_or(TraceError::UnknownMesh(mesh.0))?;
-        let copy = if m.instances.is_empty() {
-            0
-        } else {
-            m.triangle_count
-        };
         let baked = self.placement == Placement::Baked
             && !m.deforming
-            && self.copied_triangles + copy <= BAKED_COPIES;
+            && m.triangle_count <= BAKED_MESH
+            && self.baked_triangles + m.triangle_count <= BAKED_TOTAL;
         // SAFETY: FFI on handles we own; the index buffer is copied within
         // the sizes Embree allocated for both meshes.
         let geom = unsafe {
@@ -537,7 +541,7 @@ impl Tracer {
             }
         };
         if baked {
-            self.copied_triangles += copy;
+            self.baked_triangles += m.triangle_count;
         }
         m.instances.push(id);
         self.instances.push(Instance {

@@ -706,32 +706,45 @@ fn a_moved_baked_prim_is_baked_again() {
 }
 
 #[test]
-fn copies_of_a_shared_mesh_past_the_budget_stay_instances() {
-    // 2^16 triangles: its first use and 16 copies fill the budget exactly
-    let (p, t) = sphere(256, 1.0);
-    assert_eq!(t.len() << 4, BAKED_COPIES);
+fn large_meshes_and_prims_past_the_budget_stay_instances() {
+    // the largest mesh baked: its first four uses fill the budget exactly
+    let (p, t) = sphere(128, 1.0);
+    assert_eq!((t.len(), t.len() << 2), (BAKED_MESH, BAKED_TOTAL));
+    // one more ring: too large to bake
+    let (lp, lt) = sphere(130, 1.0);
+    assert!(lt.len() > BAKED_MESH);
     let mut tr = Tracer::new().unwrap();
-    let m = tr.add_mesh(&p, &t, false).unwrap();
-    for k in 0..18 {
-        tr.add_instance(
-            m,
-            Mat4::from_translation(Vec3::new(3.0 * k as f32, 0.0, 0.0)),
-        )
-        .unwrap();
+    let (small, large) = (
+        tr.add_mesh(&p, &t, false).unwrap(),
+        tr.add_mesh(&lp, &lt, false).unwrap(),
+    );
+    let n = 7;
+    let place = |k: u32| Mat4::from_translation(Vec3::new(3.0 * k as f32, 0.0, 0.0));
+    for k in 0..n {
+        let mesh = if k == 2 { large } else { small };
+        tr.add_instance(mesh, place(k)).unwrap();
     }
     let s = tr.commit().unwrap();
+    // small: four baked, two past the budget instanced; large: instanced
     assert_eq!(
         (s.prims_baked, s.instances_updated, s.meshes_rebuilt),
-        (17, 1, 1)
+        (4, 3, 2)
     );
-    // every prim is hit where it stands, baked or not
-    for k in 0..18 {
-        let x = 3.0 * k as f32;
-        let h = tr.intersect1(&Ray::new(Vec3::new(x + 0.05, 0.05, 10.0), -Vec3::Z));
-        assert!(
-            h.is_some_and(|h| h.instance == k && (h.t - 9.0).abs() < 0.01),
-            "{k}: {h:?}"
-        );
+    // every prim is hit where it stands, baked or not, and moves either way
+    for frame in 0..3 {
+        for k in 0..n {
+            let lift = Mat4::from_translation(Vec3::new(0.0, frame as f32, 0.0));
+            tr.set_transform(InstanceId(k), lift * place(k));
+        }
+        tr.commit().unwrap();
+        for k in 0..n {
+            let org = Vec3::new(3.0 * k as f32 + 0.05, frame as f32 + 0.05, 10.0);
+            let h = tr.intersect1(&Ray::new(org, -Vec3::Z));
+            assert!(
+                h.is_some_and(|h| h.instance == k && (h.t - 9.0).abs() < 0.01),
+                "{frame} {k}: {h:?}"
+            );
+        }
     }
 }
 
