@@ -7,13 +7,18 @@
 //! 1.0 would mean the frame does nothing but trace; the target is
 //! 1.5 at most. Closest-hit calls are the camera rays and the mirror
 //! bounces, occlusion calls the shadow rays.
+//!
+//! The same frame is also rendered, and the same calls replayed, with every
+//! prim placed by an Embree instance instead of the small ones baked
+//! ([`Ablations::baked_prims`] off), in alternation with the baked runs, so
+//! the machine's drift falls on both alike: what baking buys.
 
 use std::time::Instant;
 
 use rayon::prelude::*;
 use serde::Serialize;
 
-use fresco::render::{Mode, Renderer};
+use fresco::render::{Ablations, Mode, Renderer};
 use fresco::scene::Scene;
 use fresco::trace::{Query, TracedCall, Tracer};
 
@@ -43,6 +48,10 @@ pub struct RayMixRun {
     /// The same split by query, each replayed alone.
     pub closest_replay_seconds: f64,
     pub occlusion_replay_seconds: f64,
+    /// The frame's render stage and the replay of every call with every prim
+    /// an instance (medians, alternated with the baked runs above).
+    pub instanced_frame_seconds: f64,
+    pub instanced_replay_seconds: f64,
 }
 
 impl RayMixRun {
@@ -72,15 +81,22 @@ pub fn measure(
     frame: i64,
 ) -> Result<RayMixRun, BenchError> {
     let params = run_params(cfg, Mode::Mis, Budget::Spp(SPP));
-    let mut renderer = Renderer::new(scene, params)?;
+    let mut renderer = Renderer::new(scene, params.clone())?;
+    let instanced = Ablations {
+        baked_prims: false,
+        ..Ablations::default()
+    };
+    let mut instanced = Renderer::with_ablations(scene, params, instanced)?;
     // warm-up, then the timed renders (the frame's BVH stays built)
     renderer.render(frame)?;
-    let mut seconds = Vec::new();
+    instanced.render(frame)?;
+    let (mut seconds, mut instanced_seconds) = (Vec::new(), Vec::new());
     let mut frame_rays = 0;
     for _ in 0..cfg.repeats.max(1) {
         let rendered = renderer.render(frame)?;
         seconds.push(rendered.stats.seconds.render);
         frame_rays = rendered.stats.rays_total;
+        instanced_seconds.push(instanced.render(frame)?.stats.seconds.render);
     }
     renderer.world_mut().tracer_mut().start_log();
     renderer.render(frame)?;
@@ -94,6 +110,8 @@ pub fn measure(
             .sum()
     };
     let floor = cfg.throughput_seconds;
+    let [replay, instanced_replay] =
+        replay_alternated([tracer, instanced.world().tracer()], &calls, floor);
     let run = RayMixRun {
         shot: name.to_string(),
         frame,
@@ -104,15 +122,24 @@ pub fn measure(
         closest_rays: rays(Query::Closest),
         occlusion_rays: rays(Query::Occlusion),
         calls: calls.len(),
-        replay_seconds: replay_seconds(tracer, &calls, None, floor),
+        replay_seconds: replay,
         closest_replay_seconds: replay_seconds(tracer, &calls, Some(Query::Closest), floor),
         occlusion_replay_seconds: replay_seconds(tracer, &calls, Some(Query::Occlusion), floor),
+        instanced_frame_seconds: median(&instanced_seconds),
+        instanced_replay_seconds: instanced_replay,
     };
     eprintln!(
         "bench: {name} frame {frame}: `mis` {SPP} spp traces {} M rays/s per thread, its own rays replayed {} M rays/s per thread ({:.2}x)",
         format::sig(run.frame_rays_per_thread_second() * 1e-6, 4),
         format::sig(run.replay_rays_per_thread_second() * 1e-6, 4),
         run.ratio()
+    );
+    eprintln!(
+        "bench: {name} frame {frame}: baked / instanced prims: frame {} / {} s, replay {} / {} s",
+        format::sig(run.frame_seconds, 4),
+        format::sig(run.instanced_frame_seconds, 4),
+        format::sig(run.replay_seconds, 4),
+        format::sig(run.instanced_replay_seconds, 4),
     );
     Ok(run)
 }
@@ -121,6 +148,29 @@ pub fn measure(
 /// all threads of the current pool, calls in parallel), repeated until
 /// `floor` seconds have passed (at least three passes).
 fn replay_seconds(tracer: &Tracer, calls: &[TracedCall], only: Option<Query>, floor: f64) -> f64 {
+    let start = Instant::now();
+    let mut passes = Vec::new();
+    while passes.len() < 3 || start.elapsed().as_secs_f64() < floor {
+        passes.push(replay_pass(tracer, calls, only));
+    }
+    median(&passes)
+}
+
+/// [`replay_seconds`] of every call through each of `tracers`, their passes
+/// alternated.
+fn replay_alternated(tracers: [&Tracer; 2], calls: &[TracedCall], floor: f64) -> [f64; 2] {
+    let start = Instant::now();
+    let mut passes = [Vec::new(), Vec::new()];
+    while passes[0].len() < 3 || start.elapsed().as_secs_f64() < 2.0 * floor {
+        for (t, p) in tracers.iter().zip(&mut passes) {
+            p.push(replay_pass(t, calls, None));
+        }
+    }
+    passes.map(|p| median(&p))
+}
+
+/// Seconds of one pass over `calls` (see [`replay_seconds`]).
+fn replay_pass(tracer: &Tracer, calls: &[TracedCall], only: Option<Query>) -> f64 {
     let pass = || {
         let start = Instant::now();
         calls
@@ -132,12 +182,7 @@ fn replay_seconds(tracer: &Tracer, calls: &[TracedCall], only: Option<Query>, fl
             );
         start.elapsed().as_secs_f64()
     };
-    let start = Instant::now();
-    let mut passes = Vec::new();
-    while passes.len() < 3 || start.elapsed().as_secs_f64() < floor {
-        passes.push(pass());
-    }
-    median(&passes)
+    pass()
 }
 
 #[cfg(test)]
@@ -181,5 +226,6 @@ mod tests {
         let run = measure(&cfg, &scene, "car", 1).unwrap();
         assert_eq!(run.closest_rays + run.occlusion_rays, run.frame_rays);
         assert!(run.replay_seconds > 0.0 && run.ratio().is_finite());
+        assert!(run.instanced_replay_seconds > 0.0 && run.instanced_frame_seconds > 0.0);
     }
 }

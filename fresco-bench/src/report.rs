@@ -695,7 +695,7 @@ impl Report {
 fn ray_mix_section(runs: &[crate::ray_mix::RayMixRun]) -> String {
     use Align::{Left as L, Right as R};
     let mut md = String::from("## The integrator's rays through the bare tracer\n\n");
-    md += "A `mis` frame's own rays (logged call by call: camera rays and mirror bounces as closest-hit calls, shadow rays as occlusion calls) traced again by the tracer alone, the same calls on the same threads; M rays/s per thread; `frame / bare`: how many times the bare tracer's rate the frame's is below (1.0: a frame that only traces).\n\n";
+    md += "A `mis` frame's own rays (logged call by call: camera rays and mirror bounces as closest-hit calls, shadow rays as occlusion calls) traced again by the tracer alone, the same calls on the same threads; M rays/s per thread; `frame / bare`: how many times the bare tracer's rate the frame's is below (1.0: a frame that only traces). The last two columns render the frame and replay its calls with every prim an Embree instance (no prim baked into the top-level scene), alternated with the runs before them: the frame's time and the replay's, baked over instanced.\n\n";
     let per_thread =
         |rays: u64, s: f64, t: usize| sig(rays as f64 / s.max(1e-12) / t as f64 * 1e-6, 4);
     let rows: Vec<Vec<String>> = runs
@@ -715,6 +715,12 @@ fn ray_mix_section(runs: &[crate::ray_mix::RayMixRun]) -> String {
                     "{:.0} %",
                     100.0 * r.replay_seconds / r.frame_seconds.max(1e-12)
                 ),
+                seconds(r.instanced_frame_seconds),
+                format!(
+                    "{:.2}x / {:.2}x",
+                    r.frame_seconds / r.instanced_frame_seconds.max(1e-12),
+                    r.replay_seconds / r.instanced_replay_seconds.max(1e-12)
+                ),
             ]
         })
         .collect();
@@ -730,8 +736,10 @@ fn ray_mix_section(runs: &[crate::ray_mix::RayMixRun]) -> String {
             "bare, occlusion",
             "frame / bare",
             "tracing's share of the frame",
+            "frame s, instanced",
+            "baked / instanced: frame, replay",
         ],
-        &[L, L, R, R, R, R, R, R, R, R],
+        &[L, L, R, R, R, R, R, R, R, R, R, R],
         &rows,
     );
     md + "\n"

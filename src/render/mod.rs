@@ -29,7 +29,7 @@ use crate::output::{Aov, FrameImage};
 use crate::scene::{ChangeSet, ChangeTracker, Scene};
 use crate::shading::tiles::{map_pixel_runs, TILE};
 use crate::shading::{RayCounts, World, WorldError};
-use crate::trace::Ray;
+use crate::trace::{Placement, Ray};
 use smallvec::{smallvec, SmallVec};
 use sparse::{render_sparse, CacheStep, OcclusionCheck, Reuse, Seeds, SparseFrame};
 
@@ -159,7 +159,12 @@ impl<'s> Renderer<'s> {
         ablations: Ablations,
     ) -> Result<Renderer<'s>, RenderError> {
         params.validate().map_err(RenderError::Invalid)?;
-        let world = World::new(scene)?;
+        let placement = if ablations.baked_prims {
+            Placement::Baked
+        } else {
+            Placement::Instanced
+        };
+        let world = World::with_placement(scene, placement)?;
         let bandwidth = if params.mode == Mode::Mis || world.env.is_constant() {
             EnvBandwidth::zero()
         } else {

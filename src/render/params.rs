@@ -198,6 +198,10 @@ pub struct Ablations {
     /// to the full sample count (off: it shades them anew, the same
     /// estimate at more cost, for the test that says so).
     pub continue_points: bool,
+    /// The tracer bakes small prims into its top-level scene in world
+    /// space (off: every prim an Embree instance, for the bench that
+    /// measures what baking buys; see `trace`).
+    pub baked_prims: bool,
 }
 
 impl Default for Ablations {
@@ -206,6 +210,7 @@ impl Default for Ablations {
             area_sampling: true,
             reuse_unchanged: true,
             continue_points: true,
+            baked_prims: true,
         }
     }
 }

@@ -11,7 +11,7 @@ use crate::light::EnvMap;
 use crate::material::{Bsdf, Phong};
 use crate::scene::{ChangeSet, FrameScene, Material, Scene};
 use crate::texture::Texture;
-use crate::trace::{CommitStats, Hit, InstanceId, MeshId, Ray, TraceError, Tracer};
+use crate::trace::{CommitStats, Hit, InstanceId, MeshId, Placement, Ray, TraceError, Tracer};
 
 use super::Surface;
 
@@ -73,7 +73,12 @@ fn input_error(scene: &Scene, prim: &str, field: &str, e: impl std::fmt::Display
 impl<'s> World<'s> {
     /// Builds every BLAS and the environment; nothing is committed until the first frame.
     pub fn new(scene: &'s Scene) -> Result<World<'s>, WorldError> {
-        let mut tracer = Tracer::new()?;
+        Self::with_placement(scene, Placement::Baked)
+    }
+
+    /// [`Self::new`] with the tracer placing prims by `placement`.
+    pub fn with_placement(scene: &'s Scene, placement: Placement) -> Result<World<'s>, WorldError> {
+        let mut tracer = Tracer::with_placement(placement)?;
         let mut mesh_ids: Vec<Option<MeshId>> = vec![None; scene.meshes.len()];
         let mut prim_mesh = Vec::with_capacity(scene.prims.len());
         for prim in &scene.prims {
