@@ -171,18 +171,15 @@ fn replay_alternated(tracers: [&Tracer; 2], calls: &[TracedCall], floor: f64) ->
 
 /// Seconds of one pass over `calls` (see [`replay_seconds`]).
 fn replay_pass(tracer: &Tracer, calls: &[TracedCall], only: Option<Query>) -> f64 {
-    let pass = || {
-        let start = Instant::now();
-        calls
-            .par_iter()
-            .filter(|c| only.is_none_or(|q| c.query == q))
-            .for_each_init(
-                || (Vec::new(), Vec::new()),
-                |(hits, blocked), call| call.replay(tracer, hits, blocked),
-            );
-        start.elapsed().as_secs_f64()
-    };
-    pass()
+    let start = Instant::now();
+    calls
+        .par_iter()
+        .filter(|c| only.is_none_or(|q| c.query == q))
+        .for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(hits, blocked), call| call.replay(tracer, hits, blocked),
+        );
+    start.elapsed().as_secs_f64()
 }
 
 #[cfg(test)]
