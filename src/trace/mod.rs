@@ -388,47 +388,19 @@ impl Tracer {
                 sys::rtcSetSceneBuildQuality(scene, sys::RTCBuildQuality::HIGH);
             }
             if !triangles.is_empty() {
-                let geom = sys::rtcNewGeometry(self.device, sys::RTCGeometryType::TRIANGLE);
-                if geom.is_null() {
-                    sys::rtcReleaseScene(scene);
-                    self.check()?;
-                    return Err(TraceError::Device("rtcNewGeometry returned null".into()));
-                }
+                let quality = if deforming {
+                    sys::RTCBuildQuality::REFIT
+                } else {
+                    sys::RTCBuildQuality::HIGH
+                };
+                let (geom, vb, ib) = match self.new_triangles(n, triangles.len(), quality) {
+                    Ok(g) => g,
+                    Err(e) => {
+                        sys::rtcReleaseScene(scene);
+                        return Err(e);
+                    }
+                };
                 mesh.geometry = geom;
-                sys::rtcSetGeometryBuildQuality(
-                    geom,
-                    if deforming {
-                        sys::RTCBuildQuality::REFIT
-                    } else {
-                        sys::RTCBuildQuality::HIGH
-                    },
-                );
-                // rtcSetNewGeometryBuffer pads vertex buffers as Embree requires.
-                let vb = sys::rtcSetNewGeometryBuffer(
-                    geom,
-                    sys::RTCBufferType::VERTEX,
-                    0,
-                    sys::RTCFormat::FLOAT3,
-                    12,
-                    n,
-                ) as *mut [f32; 3];
-                let ib = sys::rtcSetNewGeometryBuffer(
-                    geom,
-                    sys::RTCBufferType::INDEX,
-                    0,
-                    sys::RTCFormat::UINT3,
-                    12,
-                    triangles.len(),
-                ) as *mut [u32; 3];
-                if vb.is_null() || ib.is_null() {
-                    let err = self.check().err();
-                    sys::rtcReleaseGeometry(geom);
-                    sys::rtcReleaseScene(scene);
-                    return Err(err.unwrap_or(TraceError::Embree {
-                        code: 4,
-                        message: "rtcSetNewGeometryBuffer returned null".into(),
-                    }));
-                }
                 write_points(vb, positions);
                 ptr::copy_nonoverlapping(triangles.as_ptr(), ib, triangles.len());
                 sys::rtcCommitGeometry(geom);
@@ -438,6 +410,44 @@ impl Tracer {
             self.check()?;
         }
         Ok(MeshId(id))
+    }
+
+    /// A new triangle geometry built at `quality`, with its vertex and index
+    /// buffers for `points` points and `triangles` triangles (unwritten).
+    ///
+    /// # Safety
+    /// Plain FFI on our device; the caller writes the buffers within those
+    /// sizes and owns the geometry.
+    unsafe fn new_triangles(
+        &self,
+        points: usize,
+        triangles: usize,
+        quality: sys::RTCBuildQuality,
+    ) -> Result<(sys::RTCGeometry, *mut [f32; 3], *mut [u32; 3]), TraceError> {
+        // SAFETY: the caller's contract.
+        unsafe {
+            let geom = sys::rtcNewGeometry(self.device, sys::RTCGeometryType::TRIANGLE);
+            if geom.is_null() {
+                self.check()?;
+                return Err(TraceError::Device("rtcNewGeometry returned null".into()));
+            }
+            sys::rtcSetGeometryBuildQuality(geom, quality);
+            // rtcSetNewGeometryBuffer pads vertex buffers as Embree requires.
+            let buffer = |kind, format, count| {
+                sys::rtcSetNewGeometryBuffer(geom, kind, 0, format, 12, count)
+            };
+            let vb = buffer(sys::RTCBufferType::VERTEX, sys::RTCFormat::FLOAT3, points);
+            let ib = buffer(sys::RTCBufferType::INDEX, sys::RTCFormat::UINT3, triangles);
+            if vb.is_null() || ib.is_null() {
+                let err = self.check().err();
+                sys::rtcReleaseGeometry(geom);
+                return Err(err.unwrap_or(TraceError::Embree {
+                    code: 4,
+                    message: "rtcSetNewGeometryBuffer returned null".into(),
+                }));
+            }
+            Ok((geom, vb as *mut [f32; 3], ib as *mut [u32; 3]))
+        }
     }
 
     /// New vertex positions for a deforming mesh (same count): refit before
@@ -483,51 +493,29 @@ impl Tracer {
             .ok_or(TraceError::TooMany("instances"))?;
         let m = self
             .meshes
-            .get_mut(mesh.0 as usize)
+            .get(mesh.0 as usize)
             .ok_or(TraceError::UnknownMesh(mesh.0))?;
+        let (points, count, source, blas) = (m.point_count, m.triangle_count, m.geometry, m.scene);
         let baked = self.placement == Placement::Baked
             && !m.deforming
-            && m.triangle_count <= BAKED_MESH
-            && self.baked_triangles + m.triangle_count <= BAKED_TOTAL;
+            && count <= BAKED_MESH
+            && self.baked_triangles + count <= BAKED_TOTAL;
         // SAFETY: FFI on handles we own; the index buffer is copied within
         // the sizes Embree allocated for both meshes.
         let geom = unsafe {
-            if baked && m.geometry.is_null() {
+            if baked && source.is_null() {
                 ptr::null_mut()
             } else if baked {
-                let geom = sys::rtcNewGeometry(self.device, sys::RTCGeometryType::TRIANGLE);
-                if geom.is_null() {
-                    self.check()?;
-                    return Err(TraceError::Device("rtcNewGeometry returned null".into()));
-                }
-                sys::rtcSetGeometryBuildQuality(geom, sys::RTCBuildQuality::HIGH);
-                let vb = sys::rtcSetNewGeometryBuffer(
-                    geom,
-                    sys::RTCBufferType::VERTEX,
-                    0,
-                    sys::RTCFormat::FLOAT3,
-                    12,
-                    m.point_count,
-                );
-                let ib = sys::rtcSetNewGeometryBuffer(
-                    geom,
-                    sys::RTCBufferType::INDEX,
-                    0,
-                    sys::RTCFormat::UINT3,
-                    12,
-                    m.triangle_count,
-                ) as *mut [u32; 3];
-                let src = sys::rtcGetGeometryBufferData(m.geometry, sys::RTCBufferType::INDEX, 0)
+                let (geom, _, ib) =
+                    self.new_triangles(points, count, sys::RTCBuildQuality::HIGH)?;
+                let src = sys::rtcGetGeometryBufferData(source, sys::RTCBufferType::INDEX, 0)
                     as *const [u32; 3];
-                if vb.is_null() || ib.is_null() || src.is_null() {
-                    let err = self.check().err();
+                if src.is_null() {
                     sys::rtcReleaseGeometry(geom);
-                    return Err(err.unwrap_or(TraceError::Embree {
-                        code: 4,
-                        message: "rtcSetNewGeometryBuffer returned null".into(),
-                    }));
+                    self.check()?;
+                    return Err(TraceError::Device("a mesh without its index buffer".into()));
                 }
-                ptr::copy_nonoverlapping(src, ib, m.triangle_count);
+                ptr::copy_nonoverlapping(src, ib, count);
                 geom
             } else {
                 let geom = sys::rtcNewGeometry(self.device, sys::RTCGeometryType::INSTANCE);
@@ -535,13 +523,15 @@ impl Tracer {
                     self.check()?;
                     return Err(TraceError::Device("rtcNewGeometry returned null".into()));
                 }
-                sys::rtcSetGeometryInstancedScene(geom, m.scene);
-                m.placed += 1;
+                sys::rtcSetGeometryInstancedScene(geom, blas);
                 geom
             }
         };
+        let m = &mut self.meshes[mesh.0 as usize];
         if baked {
-            self.baked_triangles += m.triangle_count;
+            self.baked_triangles += count;
+        } else {
+            m.placed += 1;
         }
         m.instances.push(id);
         self.instances.push(Instance {
