@@ -3,8 +3,9 @@
 //! One top-level scene holds every prim. A small prim whose mesh does not
 //! deform is *baked*: its triangles are placed in the top-level scene in
 //! world space, so a ray reaches them without an instance's transform and
-//! the box of an instance around a few triangles (a tenth of a `mis` frame
-//! on the fixtures, docs/performance.md, "Twenty-first pass"). Every other
+//! the box of an instance around a few triangles (a tenth to a fifth of a
+//! `mis` frame's tracing on the fixtures, docs/performance.md, "Twenty-first
+//! pass"). Every other
 //! prim (a deforming mesh, a mesh of more than [`BAKED_MESH`] triangles, and
 //! the prims past [`BAKED_TOTAL`]) is placed by an Embree instance of its
 //! mesh's bottom-level scene (BLAS): a large mesh traces faster through its
@@ -205,7 +206,7 @@ pub const BAKED_MESH: usize = 1 << 14;
 /// shared mesh cost, where instances of one BLAS would share it.
 pub const BAKED_TOTAL: usize = 1 << 16;
 
-/// An Embree device with one top-level scene of instanced meshes.
+/// An Embree device with one top-level scene of baked prims and instanced meshes.
 pub struct Tracer {
     device: sys::RTCDevice,
     top: sys::RTCScene,
