@@ -653,10 +653,21 @@ fn baked_prims_are_hit_as_their_instances_are() {
         differ <= rays.len() / 500,
         "{differ} occlusion answers differ"
     );
-    assert_eq!(
-        baked.bounds().0.abs_diff_eq(instanced.bounds().0, 1e-3),
-        baked.bounds().1.abs_diff_eq(instanced.bounds().1, 1e-3)
+    // baked, the box is the triangles' own; instanced, the boxes of the
+    // moved object-space boxes, which hold it
+    let ((bl, bh), (il, ih)) = (baked.bounds(), instanced.bounds());
+    assert!(bl.cmplt(bh).all(), "{bl} {bh}");
+    assert!(
+        bl.cmpge(il - 1e-4).all() && bh.cmple(ih + 1e-4).all(),
+        "baked {bl} {bh}, instanced {il} {ih}"
     );
+    // and every hit lies in it
+    for (h, r) in hb.iter().zip(&rays) {
+        if let Some(h) = h {
+            let p = r.org + h.t * r.dir;
+            assert!(p.cmpge(bl - 1e-3).all() && p.cmple(bh + 1e-3).all(), "{p}");
+        }
+    }
 }
 
 #[test]
