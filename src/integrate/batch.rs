@@ -124,8 +124,9 @@ pub fn direct_pairs_with(
     let mut lit = 0;
     for k in 0..n {
         let l = &lanes[k];
-        toward[k] = scattered[k].and_then(|bs| bsdf_direction(&l.surface, &l.frame, &bs));
-        if let Some(wi) = toward[k] {
+        let wi = scattered[k].and_then(|bs| bsdf_direction(&l.surface, &l.frame, &bs));
+        toward[k] = wi;
+        if let Some(wi) = wi {
             (lit_dirs[lit], lit_of[k]) = (wi, lit);
             lit += 1;
         }
@@ -140,8 +141,9 @@ pub fn direct_pairs_with(
     let mut towards_light = [Vec3::Z; LANES];
     for k in 0..n {
         let l = &lanes[k];
-        light_dirs[k] = light_samples[k].and_then(|e| light_direction(&l.surface, &l.frame, &e));
-        towards_light[k] = light_dirs[k].unwrap_or(Vec3::Z);
+        let wi_l = light_samples[k].and_then(|e| light_direction(&l.surface, &l.frame, &e));
+        light_dirs[k] = wi_l;
+        towards_light[k] = wi_l.unwrap_or(Vec3::Z);
     }
     let mut reflected = [(Vec3::ZERO, 0.0f32); LANES];
     ViewedBsdf::eval_and_pdf_many(&viewed, &towards_light[..n], &mut reflected[..n]);

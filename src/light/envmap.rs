@@ -76,12 +76,9 @@ enum Source {
 struct LatLong {
     width: usize,
     height: usize,
-    /// Radiance and pdf weight of each texel, side by side: `eval` and
-    /// `pdf` read both at the same texels.
+    /// Radiance and pdf weight of each texel, side by side: `eval`, `pdf`
+    /// and `sample` read both at the same texels.
     texels: Vec<Texel>,
-    /// The texels' weights again, packed: sampling reads only weights, a
-    /// quarter of the bytes, so the rows it visits stay in cache.
-    weights: Vec<f32>,
     /// Cell choice: `(height + 1)` rows of `width` cells (see the module
     /// doc), weighted by their integral of the bilinear pdf. The pdf takes
     /// a cell's probability from here, as drawn.
@@ -559,10 +556,16 @@ impl EnvMap {
             let mut drawn = [([0usize; 2], [0usize; 4]); 8];
             let mut chosen = [([0usize; 2], 0.0f32, Vec2::ZERO); 8];
             m.cells.sample_discrete_many(uc, &mut chosen[..uc.len()]);
+            // every lane's texels and density asked for before any is read,
+            // so that their cache misses overlap
             for (k, &([iu, iv], _, rk)) in chosen[..uc.len()].iter().enumerate() {
                 let texels = m.cell_texels(iu, iv);
                 m.prefetch_texel_indices(&texels);
-                (r[k], w[k], drawn[k]) = (rk, texels.map(|i| m.weights[i]), ([iu, iv], texels));
+                m.prefetch_cell_density([iu, iv]);
+                (r[k], drawn[k]) = (rk, ([iu, iv], texels));
+            }
+            for (wk, (_, texels)) in w.iter_mut().zip(&drawn[..uc.len()]) {
+                *wk = m.cell_corners_at(texels);
             }
             let p = sample_bilinear_x8(r, w);
             let Some(angles) = &m.angles else {
@@ -698,12 +701,10 @@ impl LatLong {
                 })
             })
             .collect();
-        let weights = texels.iter().map(|t| t.weight).collect();
         let mut map = Self {
             width,
             height,
             texels,
-            weights,
             // Replaced below, once the corner weights can be looked up.
             cells: PiecewiseConstant2D::new(&[1.0], 1, 1),
             cell_density: Vec::new(),
@@ -761,7 +762,12 @@ impl LatLong {
 
     /// Corner weights `[w(0,0), w(1,0), w(0,1), w(1,1)]` of cell `(iu, iv)`.
     fn cell_corners(&self, iu: usize, iv: usize) -> [f32; 4] {
-        self.cell_texels(iu, iv).map(|i| self.weights[i])
+        self.cell_corners_at(&self.cell_texels(iu, iv))
+    }
+
+    /// The weights of a cell's corner `texels`.
+    fn cell_corners_at(&self, texels: &[usize; 4]) -> [f32; 4] {
+        texels.map(|i| self.texels[i].weight)
     }
 
     /// Asks the cache for the corner texels of `c` ahead of their reads.
@@ -851,7 +857,7 @@ impl LatLong {
     fn sample_uv(&self, u: Vec2) -> (Vec2, Corners) {
         let ([iu, iv], _, r) = self.cells.sample_discrete(u);
         let texels = self.cell_texels(iu, iv);
-        let p = sample_bilinear(r, texels.map(|i| self.weights[i]));
+        let p = sample_bilinear(r, self.cell_corners_at(&texels));
         self.at_drawn([iu, iv], texels, p)
     }
 
@@ -902,7 +908,12 @@ impl LatLong {
 
     /// Asks the cache for what the density at `c` reads besides its texels.
     fn prefetch_density(&self, c: &Corners) {
-        if let Some(k) = self.cell_density.get(self.cell_index(c.cell)) {
+        self.prefetch_cell_density(c.cell);
+    }
+
+    /// Asks the cache for the density table's entry of `cell`.
+    fn prefetch_cell_density(&self, cell: [usize; 2]) {
+        if let Some(k) = self.cell_density.get(self.cell_index(cell)) {
             crate::math::prefetch(k);
         }
     }
@@ -912,6 +923,7 @@ impl LatLong {
         iv * self.width + iu
     }
 
+    #[inline(always)]
     fn bilinear(&self, c: &Corners) -> Vec3 {
         let t = c.texels.map(|i| self.texels[i].radiance);
         let top = t[0].lerp(t[1], c.frac.x);
