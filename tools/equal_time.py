@@ -8,11 +8,15 @@ interpolated log-log).
     python3 tools/equal_time.py OUT_DIR [--res 256x144 640x360]
         [--shots helico car killeroo glossy] [--frame glossy=4]
         [--quality 0.5 1 2 4 8] [--spp 4 16 64 256] [--ref-spp 1024]
+        [--bin target/release/fresco] [--tolerance-exponent 1]
 
 Renders what OUT_DIR does not hold yet (so a rerun only prints), with
-`target/release/fresco` (build it first), and prints two markdown tables:
+`--bin` (default `target/release/fresco`; build it first), and prints two
+markdown tables:
 the runs with their ratios to `mis`, and linear RMSE's fall per 4x of
-budget. Cost is the stats' `seconds.cpu` (all threads).
+budget. Cost is the stats' `seconds.cpu` (all threads). With
+`--tolerance-exponent E`, `adaptive` at quality q runs with
+`--refine-tolerance 0.02 / q^E` (the default, `--quality`'s own, is E = 1).
 """
 import argparse
 import json
@@ -22,19 +26,20 @@ import subprocess
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-FRESCO = os.path.join(ROOT, "target", "release", "fresco")
+# the binary that renders and compares (`--bin`)
+fresco = os.path.join(ROOT, "target", "release", "fresco")
 
 
 def render(shot, frame, res, out, args):
     if os.path.exists(out):
         return
-    cmd = [FRESCO, "render", os.path.join(ROOT, "fixtures", "shots", shot + ".usda"),
+    cmd = [fresco, "render", os.path.join(ROOT, "fixtures", "shots", shot + ".usda"),
            "--frames", str(frame), "--res", res, "-o", out, "--quiet", "--no-preview"] + args
     subprocess.run(cmd, check=True)
 
 
 def compare(test, ref):
-    out = subprocess.run([FRESCO, "compare", "--json", test, ref],
+    out = subprocess.run([fresco, "compare", "--json", test, ref],
                          check=True, capture_output=True, text=True).stdout
     return json.loads(out)
 
@@ -58,6 +63,7 @@ METRICS = ("rmse", "display_rmse", "rel_mse")
 
 
 def main():
+    global fresco
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("out")
     p.add_argument("--res", nargs="+", default=["256x144", "640x360"])
@@ -67,7 +73,10 @@ def main():
     p.add_argument("--quality", nargs="+", default=["0.5", "1", "2", "4", "8"])
     p.add_argument("--spp", nargs="+", default=["4", "16", "64", "256"])
     p.add_argument("--ref-spp", default="1024")
+    p.add_argument("--bin", default=fresco)
+    p.add_argument("--tolerance-exponent", type=float, default=1.0)
     a = p.parse_args()
+    fresco = os.path.abspath(a.bin)
     frames = dict(f.split("=") for f in a.frame)
     os.makedirs(a.out, exist_ok=True)
 
@@ -84,9 +93,15 @@ def main():
             ref = os.path.join(a.out, f"ref_{shot}_{res}.exr")
             render(shot, frame, res, ref, ["--mode", "mis", "--spp", a.ref_spp, "--seed", "11"])
             runs = {}
+            e = a.tolerance_exponent
             for q in a.quality:
-                render(shot, frame, res, at("a" + q), ["--mode", "adaptive", "--quality", q])
-                runs["a" + q] = at("a" + q)
+                args = ["--mode", "adaptive", "--quality", q]
+                tag = "a" + q
+                if e != 1.0:
+                    args += ["--refine-tolerance", f"{0.02 / float(q) ** e:.6g}"]
+                    tag += f"_t{e:g}"
+                render(shot, frame, res, at(tag), args)
+                runs["a" + q] = at(tag)
             for spp in a.spp:
                 render(shot, frame, res, at("m" + spp), ["--mode", "mis", "--spp", spp])
                 runs["m" + spp] = at("m" + spp)
