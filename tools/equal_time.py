@@ -8,7 +8,7 @@ interpolated log-log).
     python3 tools/equal_time.py OUT_DIR [--res 256x144 640x360]
         [--shots helico car killeroo glossy] [--frame glossy=4]
         [--quality 0.5 1 2 4 8] [--spp 4 16 64 256] [--ref-spp 1024]
-        [--bin target/release/fresco] [--tolerance-exponent 1]
+        [--bin target/release/fresco] [--tolerance-exponent E]
 
 Renders what OUT_DIR does not hold yet (so a rerun only prints), with
 `--bin` (default `target/release/fresco`; build it first), and prints two
@@ -16,7 +16,8 @@ markdown tables:
 the runs with their ratios to `mis`, and linear RMSE's fall per 4x of
 budget. Cost is the stats' `seconds.cpu` (all threads). With
 `--tolerance-exponent E`, `adaptive` at quality q runs with
-`--refine-tolerance 0.02 / q^E` (the default, `--quality`'s own, is E = 1).
+`--refine-tolerance 0.02 / q^E` (without it, `--quality`'s own schedule:
+E = 1 up to q = 1, 1.5 above).
 """
 import argparse
 import json
@@ -74,7 +75,7 @@ def main():
     p.add_argument("--spp", nargs="+", default=["4", "16", "64", "256"])
     p.add_argument("--ref-spp", default="1024")
     p.add_argument("--bin", default=fresco)
-    p.add_argument("--tolerance-exponent", type=float, default=1.0)
+    p.add_argument("--tolerance-exponent", type=float)
     a = p.parse_args()
     fresco = os.path.abspath(a.bin)
     frames = dict(f.split("=") for f in a.frame)
@@ -97,7 +98,7 @@ def main():
             for q in a.quality:
                 args = ["--mode", "adaptive", "--quality", q]
                 tag = "a" + q
-                if e != 1.0:
+                if e is not None:
                     args += ["--refine-tolerance", f"{0.02 / float(q) ** e:.6g}"]
                     tag += f"_t{e:g}"
                 render(shot, frame, res, at(tag), args)

@@ -75,8 +75,9 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = FilterSettings::default().f_max)]
     pub fmax: f32,
     /// Quality q: every budget flag's default moves with it (--spp 16 q,
-    /// --nmax 64 q, --nmin 8 q, --refine-tolerance 0.02 / q, --refine-max
-    /// min(1, 0.3 q)); each doubling about doubles the shading work.
+    /// --nmax 64 q, --nmin 8 q, --refine-tolerance 0.02 / q, 0.02 / q^1.5
+    /// above 1, --refine-max min(1, 0.3 q)); each doubling about doubles
+    /// the shading work.
     #[arg(long, default_value_t = Quality::default().0)]
     pub quality: f32,
     /// Spherical sampling budget N_max (MIS pairs per radiance point;

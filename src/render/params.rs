@@ -113,13 +113,17 @@ impl RenderParams {
 /// that each doubling of `q` roughly doubles a frame's shading work:
 /// 16 q samples per pixel (`mis`) or sub-pixel rays per environment,
 /// texture and boundary pixel, N_max = 64 q and N_min = 8 q pairs per
-/// point, refinement tolerance 0.02 / q and budget min(1, 0.3 q) of the
-/// shadeable pixels, and from q = 1 on 4 q (at most 12) directions of a
+/// point, refinement tolerance 0.02 / q (0.02 / q^1.5 above q = 1) and
+/// budget min(1, 0.3 q) of the shadeable pixels, and from q = 1 on 4 q (at most 12) directions of a
 /// glossy cache entry's visibility probe. 1 is the default; the expert
 /// flags (`--spp`, `--nmax`, `--nmin`, `--refine-tolerance`,
 /// `--refine-max`, `--probe-directions`) override single settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Quality(pub f32);
+
+/// How fast the refinement's tolerance falls with `--quality` above 1
+/// ([`Quality::refine`]).
+pub const REFINE_TOLERANCE_EXPONENT: f32 = 1.5;
 
 /// The range of `--quality`: below 1/8, N_min would round to one pair;
 /// above 64, N_max exceeds 4096 pairs per point.
@@ -173,10 +177,20 @@ impl Quality {
         k.clamp(MIN_PROBE_BSDF_DIRECTIONS, MAX_PROBE_BSDF_DIRECTIONS)
     }
 
+    /// The refinement: tolerance 0.02 / q up to q = 1 and 0.02 / q^1.5
+    /// above, budget min(1, 0.3 q). Above q = 1 the points' noise falls
+    /// with the budget and `mis`'s with it, while the filter's bias at a
+    /// pixel it reconstructs does not, so the test must tighten faster than
+    /// the noise (docs/performance.md, "Twenty-second pass").
     pub fn refine(self) -> RefineSettings {
         let d = RefineSettings::default();
+        let exponent = if self.0 > 1.0 {
+            REFINE_TOLERANCE_EXPONENT
+        } else {
+            1.0
+        };
         RefineSettings {
-            tolerance: d.tolerance / self.0,
+            tolerance: d.tolerance / self.0.powf(exponent),
             max_fraction: (d.max_fraction * self.0).min(1.0),
         }
     }
@@ -219,6 +233,20 @@ impl Default for Ablations {
 mod tests {
     use super::*;
     use clap::ValueEnum;
+
+    #[test]
+    fn the_refinement_tightens_faster_than_the_noise_above_quality_1() {
+        let tolerance = |q: f32| Quality::new(q).unwrap().refine().tolerance;
+        assert_eq!(tolerance(1.0), RefineSettings::default().tolerance);
+        assert_eq!(tolerance(0.5), 2.0 * tolerance(1.0));
+        // 4x the budget: 4x tighter up to 1, 8x above
+        assert!((tolerance(1.0) / tolerance(4.0) - 8.0).abs() < 1e-4);
+        assert!((tolerance(4.0) / tolerance(16.0) - 8.0).abs() < 1e-4);
+        let qs = [0.125, 0.5, 1.0, 1.001, 2.0, 8.0, 64.0];
+        for w in qs.windows(2) {
+            assert!(tolerance(w[1]) < tolerance(w[0]), "{w:?}");
+        }
+    }
 
     #[test]
     fn a_modes_name_is_its_flag_value_and_its_stats_value() {
