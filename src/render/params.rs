@@ -114,8 +114,8 @@ impl RenderParams {
 /// 16 q samples per pixel (`mis`) or sub-pixel rays per environment,
 /// texture and boundary pixel, N_max = 64 q and N_min = 8 q pairs per
 /// point, refinement tolerance 0.02 / q (0.02 / q^1.5 above q = 1) and
-/// budget min(1, 0.3 q) of the shadeable pixels, and from q = 1 on 4 q (at most 12) directions of a
-/// glossy cache entry's visibility probe. 1 is the default; the expert
+/// budget min(1, 0.3 q) of the shadeable pixels, and from q = 1 on 4 q (at
+/// most 12) directions of a glossy cache entry's visibility probe. 1 is the default; the expert
 /// flags (`--spp`, `--nmax`, `--nmin`, `--refine-tolerance`,
 /// `--refine-max`, `--probe-directions`) override single settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
