@@ -7,11 +7,17 @@
 //! files that make the frames (src, the USD exporter, the manifests) differ
 //! from it;
 //! the package version outside a git checkout (a crate tarball).
+//!
+//! Sets `FRESCO_SOURCE_DIGEST`, a digest of those same files' contents:
+//! `fresco bench` hands it to the `fresco-bench` beside it, which refuses
+//! to run when it was built from other sources (a `cargo build -p fresco`
+//! leaves it stale, and a benchmark of stale code reads as a measurement).
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn main() {
     code_version();
+    source_digest();
     println!("cargo:rerun-if-env-changed=EMBREE_DIR");
     let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap());
     let candidates: Vec<PathBuf> = match std::env::var_os("EMBREE_DIR") {
@@ -66,6 +72,44 @@ fn code_version() {
     let version =
         git_version(&manifest).unwrap_or_else(|| std::env::var("CARGO_PKG_VERSION").unwrap());
     println!("cargo:rustc-env=FRESCO_CODE_VERSION={version}");
+}
+
+/// FNV-1a over the relative path and bytes of every file of [`SOURCES`],
+/// in path order: equal exactly when the files that make the frames are.
+fn source_digest() {
+    let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap());
+    let mut files = Vec::new();
+    for source in SOURCES {
+        collect_files(&manifest.join(source), &mut files);
+        println!("cargo:rerun-if-changed={source}");
+    }
+    files.sort();
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            hash = (hash ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for file in &files {
+        let relative = file.strip_prefix(&manifest).unwrap_or(file);
+        eat(relative.to_string_lossy().as_bytes());
+        eat(&std::fs::read(file).unwrap_or_default());
+    }
+    println!("cargo:rustc-env=FRESCO_SOURCE_DIGEST={hash:016x}");
+}
+
+/// The files under `path` (itself, if it is one), skipping Python caches.
+fn collect_files(path: &Path, out: &mut Vec<PathBuf>) {
+    if path.is_file() {
+        out.push(path.to_path_buf());
+    } else if let Ok(entries) = std::fs::read_dir(path) {
+        for entry in entries.flatten() {
+            let p = entry.path();
+            if p.file_name().is_some_and(|n| n != "__pycache__") {
+                collect_files(&p, out);
+            }
+        }
+    }
 }
 
 /// `COMMIT` or `COMMIT-dirty`, when `manifest` is the top of a git work

@@ -9,6 +9,7 @@ pub mod run;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use fresco::cli::handover;
 
 #[derive(Parser)]
 #[command(
@@ -30,7 +31,13 @@ pub enum Command {
 }
 
 pub fn main() -> ExitCode {
-    match Cli::parse().command {
+    let cli = Cli::parse();
+    let expected = std::env::var(handover::EXPECTED_SOURCES_ENV).ok();
+    if let Err(e) = handover::check_same_sources(expected.as_deref()) {
+        eprintln!("fresco-bench: error: {e}");
+        return ExitCode::from(2);
+    }
+    match cli.command {
         Command::Run(args) => run::run(args),
         Command::Mitsuba(args) => export::run(args),
     }
