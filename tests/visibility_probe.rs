@@ -128,3 +128,50 @@ fn more_bsdf_directions_extend_the_probe_and_see_more_of_the_rotor() {
         "the directions between the few find crossings they miss"
     );
 }
+
+/// The sub-pixel rays of a radiance point take only the shading point of
+/// the G-buffer entry (`gbuffer::shading_points`): it must be the entry's,
+/// with the same ray counts, through mirrors too (car's body is one).
+#[test]
+fn shading_points_are_the_g_buffer_entries_shading() {
+    let scene = Scene::load(shot("car.usda")).unwrap();
+    let mut world = World::new(&scene).unwrap();
+    let state = scene.at(1.0);
+    let changes = ChangeTracker::new().observe(&scene, &state);
+    let camera = Camera::new(&state.camera, 48, 27);
+    world.set_frame(state, &changes).unwrap();
+    let rasters: Vec<glam::Vec2> = (0..48 * 27)
+        .map(|i| glam::Vec2::new((i % 48) as f32 + 0.37, (i / 48) as f32 + 0.61))
+        .collect();
+    let (mut full_rays, mut lean_rays) = (RayCounts::default(), RayCounts::default());
+    let mut full = vec![gbuffer::GPixel::default(); rasters.len()];
+    gbuffer::pixels(&world, &camera, &rasters, &mut full_rays, &mut full);
+    let mut lean = vec![None; rasters.len()];
+    gbuffer::shading_points(&world, &camera, &rasters, &mut lean_rays, &mut lean);
+    let key = |s: &Option<gbuffer::ShadingPoint>| {
+        s.map(|s| {
+            (
+                s.surface_key(),
+                s.surface.p.to_array(),
+                s.wo.to_array(),
+                s.throughput.to_array(),
+                s.distance,
+            )
+        })
+    };
+    let through_mirrors = full
+        .iter()
+        .filter(|p| p.through_mirror && p.shading.is_some())
+        .count();
+    assert!(
+        through_mirrors > 20,
+        "{through_mirrors} pixels see a surface in a mirror"
+    );
+    for (f, l) in full.iter().zip(&lean) {
+        assert_eq!(key(&f.shading), key(l));
+    }
+    assert_eq!(
+        (full_rays.camera, full_rays.mirror),
+        (lean_rays.camera, lean_rays.mirror)
+    );
+}

@@ -27,7 +27,7 @@ use crate::material::cone::{brdf_cone, BrdfCone};
 use crate::material::ViewedBsdf;
 use crate::math::sampler::Sampler;
 use crate::shading::dimension::{AREA_JITTER, PAIR_BSDF, PAIR_LIGHT};
-use crate::shading::{gbuffer, shading_frame, GPixel, RayCounts, ShadingPoint, Surface, World};
+use crate::shading::{gbuffer, shading_frame, RayCounts, ShadingPoint, Surface, World};
 use crate::trace::Ray;
 
 /// One shaded radiance point.
@@ -463,18 +463,10 @@ impl<'a> PixelPairs<'a> {
         for r in &mut rasters[..n] {
             *r += self.corner;
         }
-        let mut hits = [GPixel::default(); LANES];
-        gbuffer::pixels(
-            self.ctx.world,
-            self.ctx.camera,
-            &rasters[..n],
-            rays,
-            &mut hits[..n],
-        );
-        for (o, h) in out.iter_mut().zip(&hits) {
-            *o = h
-                .shading
-                .filter(|h| h.surface_key() == self.sp.surface_key());
+        gbuffer::shading_points(self.ctx.world, self.ctx.camera, &rasters[..n], rays, out);
+        let key = self.sp.surface_key();
+        for o in out.iter_mut() {
+            *o = o.filter(|h| h.surface_key() == key);
         }
     }
 

@@ -320,6 +320,37 @@ pub fn pixels(
     }
 }
 
+/// The shading point of each of `rasters` into `out` (same length): the
+/// `shading` of [`pixels`], bit for bit and with the same ray counts,
+/// without the rest of the entry (the sub-pixel rays of a radiance point
+/// read nothing else).
+pub fn shading_points(
+    world: &World,
+    camera: &Camera,
+    rasters: &[Vec2],
+    rays: &mut RayCounts,
+    out: &mut [Option<ShadingPoint>],
+) {
+    assert_eq!(rasters.len(), out.len(), "shading_points: lengths differ");
+    const CHUNK: usize = 16;
+    for (rc, oc) in rasters.chunks(CHUNK).zip(out.chunks_mut(CHUNK)) {
+        let n = rc.len();
+        let camera_rays: [_; CHUNK] = std::array::from_fn(|k| camera.ray(rc[k.min(n - 1)]));
+        let traced: [Ray; CHUNK] = std::array::from_fn(|k| camera_rays[k].traced());
+        let mut hits = [None; CHUNK];
+        world.intersect_many(&traced[..n], &mut hits[..n]);
+        for ((o, hit), cr) in oc.iter_mut().zip(&hits).zip(&camera_rays) {
+            *o = match hit {
+                Some(first) => follow_mirrors(world, *first, cr.dir, rays).shading,
+                None => {
+                    rays.camera += 1;
+                    None
+                }
+            };
+        }
+    }
+}
+
 /// The G-buffer entry of a camera ray that escapes to environment radiance
 /// `direct`.
 fn sky_pixel(direct: Vec3, rays: &mut RayCounts) -> GPixel {
@@ -342,38 +373,64 @@ fn follow(
     let Some(first) = first else {
         return sky_pixel(world.env.eval(cr.dir), rays);
     };
+    let seen = follow_mirrors(world, first, cr.dir, rays);
+    GPixel {
+        shading: seen.shading,
+        direct: seen.escaped.map_or(Vec3::ZERO, |(wi, throughput)| {
+            world.env.eval(wi) * throughput
+        }),
+        depth: first.t * cr.dir.dot(camera.forward()),
+        normal: first.ns,
+        object: first.prim as f32,
+        through_mirror: seen.through_mirror,
+    }
+}
+
+/// What a camera ray shows past the mirrors it meets.
+struct Seen {
+    shading: Option<ShadingPoint>,
+    /// The ray left the scene off a mirror: towards, and the mirrors'
+    /// throughput.
+    escaped: Option<(Vec3, Vec3)>,
+    through_mirror: bool,
+}
+
+/// A camera ray along `dir` whose first hit is `first`, followed through
+/// mirrors (at most [`MAX_MIRROR_DEPTH`]) to the surface it shows.
+fn follow_mirrors(world: &World, first: Surface, dir: Vec3, rays: &mut RayCounts) -> Seen {
     rays.camera += 1;
-    let mut out = GPixel::default();
-    out.depth = first.t * cr.dir.dot(camera.forward());
-    out.normal = first.ns;
-    out.object = first.prim as f32;
+    let mut seen = Seen {
+        shading: None,
+        escaped: None,
+        through_mirror: false,
+    };
     let mut surface = first;
-    let mut dir = cr.dir;
+    let mut dir = dir;
     let mut throughput = Vec3::ONE;
     let mut via_mirror = None;
     let mut distance = first.t;
     for _ in 0..MAX_MIRROR_DEPTH {
         let bsdf = &world.bsdfs[surface.material];
         if !matches!(bsdf, Bsdf::Mirror(_)) {
-            out.shading = Some(ShadingPoint {
+            seen.shading = Some(ShadingPoint {
                 surface,
                 wo: -dir,
                 throughput,
                 via_mirror,
                 distance,
             });
-            return out;
+            return seen;
         }
         via_mirror.get_or_insert(surface.prim);
-        out.through_mirror = true;
+        seen.through_mirror = true;
         let frame = shading_frame(&surface, -dir);
         let Some(bs) = bsdf.sample(frame.to_local(-dir), Vec2::ZERO) else {
-            return out;
+            return seen;
         };
         throughput *= bs.weight() * world.texture(&surface);
         let wi = frame.to_world(bs.wi);
         if wi.dot(surface.ng) <= 0.0 {
-            return out;
+            return seen;
         }
         rays.mirror += 1;
         match world.intersect(&surface.spawn(wi, f32::INFINITY)) {
@@ -383,10 +440,10 @@ fn follow(
                 dir = wi;
             }
             None => {
-                out.direct = world.env.eval(wi) * throughput;
-                return out;
+                seen.escaped = Some((wi, throughput));
+                return seen;
             }
         }
     }
-    out
+    seen
 }
