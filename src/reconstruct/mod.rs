@@ -14,6 +14,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::integrate::point::RadiancePoint;
+use crate::math::lanes::{exp_each, exp_f32_x8};
 use crate::shading::GBuffer;
 
 /// The reconstruction filter's settings.
@@ -200,13 +201,25 @@ pub fn bilateral_weight(
     f_i: &PixelFeatures,
     point: &FilterPoint,
 ) -> f32 {
+    exp_f32_x8([bilateral_exponent(sig, p_i, n_i, f_i, point); 8])[0]
+}
+
+/// The exponent of eq. 21's weight: minus half the squared feature
+/// distances, each over its standard deviation.
+fn bilateral_exponent(
+    sig: &FilterSigmas,
+    p_i: Vec3,
+    n_i: Vec3,
+    f_i: &PixelFeatures,
+    point: &FilterPoint,
+) -> f32 {
     let spacing = (f_i.spacing * sig.position).max(1e-20);
     let dp = (p_i - point.p).length_squared() / (spacing * spacing);
     let dn = (n_i - point.n).length_squared() / (sig.normal * sig.normal);
     let dmu = (f_i.mu_v - point.mu_v).length_squared()
         / (sig.occluder_direction * sig.occluder_direction);
     let ds = (f_i.sigma_v - point.sigma_v).powi(2) / (sig.occluder_spread * sig.occluder_spread);
-    (-0.5 * (dp + dn + dmu + ds)).exp()
+    -0.5 * (dp + dn + dmu + ds)
 }
 
 /// The points eq. 20 reads, bucketed by pixel, each bucket's points
@@ -321,18 +334,22 @@ pub fn estimate(f: &Filter, points: &FilterPoints, i: usize) -> PixelEstimate {
     } else {
         f.sigmas
     };
-    for p in points.around(x, y, radius) {
-        if p.group != group || p.material != material || (p.pixel as usize != i && local(p)) {
-            continue;
-        }
-        let wgt = bilateral_weight(sigmas, sp.surface.p, sp.surface.ns, &f.features[i], p);
+    let usable = points.around(x, y, radius).filter(|p| {
+        p.group == group && p.material == material && (p.pixel as usize == i || !local(p))
+    });
+    let features = &f.features[i];
+    let weighted = usable.map(|p| {
+        let e = bilateral_exponent(sigmas, sp.surface.p, sp.surface.ns, features, p);
+        (p, e)
+    });
+    exp_each(weighted, |p, wgt| {
         sum += p.radiance * wgt;
         weight += wgt;
         if p.pixel as usize == i {
             own_sum += p.radiance * wgt;
             own_weight += wgt;
         }
-    }
+    });
     let mean = |s: Vec3, w: f32| (w > 1e-6 && s.is_finite()).then(|| s / w);
     let radiance = mean(sum, weight);
     PixelEstimate {

@@ -12,6 +12,7 @@ use crate::camera::Camera;
 use crate::frequency::{occluded_bandwidths, pixel_density, ChainInputs, ChainParams};
 use crate::integrate::point::{light_bandwidth, PointContext, RadiancePoint};
 use crate::material::cone::brdf_cone;
+use crate::math::lanes::exp_each;
 use crate::reconstruct::{PixelFeatures, PointGrid};
 use crate::render::params::RenderParams;
 use crate::sampling::{covered_density, rejection_sample};
@@ -178,15 +179,20 @@ impl Upsampler {
             (0.0f32, Vec3::ZERO, 0.0f32, 0.0f32, 0.0f32);
         // relative to the distance from the eye: the world origin is no scale
         let scale = sp.distance.max(1e-30);
-        for id in self.grid.around(x, y, radius) {
-            let p = &self.points[id as usize];
-            if p.group != sp.group() {
-                continue;
-            }
+        let group = sp.group();
+        let same_group = self
+            .grid
+            .around(x, y, radius)
+            .map(|id| &self.points[id as usize])
+            .filter(|p| p.group == group);
+        let depth_exponents = same_group.map(|p| {
+            let e = -((p.p - sp.surface.p).length() / scale * 20.0).powi(2);
+            (p, e)
+        });
+        exp_each(depth_exponents, |p, w_depth| {
             let (px, py) = (p.pixel as usize % gb.width, p.pixel as usize / gb.width);
             let w_screen = screen_weights[py.abs_diff(y) * side + px.abs_diff(x)];
             let w_normal = p.n.dot(sp.surface.ns).max(0.0).powi(8);
-            let w_depth = (-((p.p - sp.surface.p).length() / scale * 20.0).powi(2)).exp();
             let w = w_screen * w_normal * w_depth.max(1e-3);
             wsum += w;
             mu += p.mu_v * w;
@@ -199,7 +205,7 @@ impl Upsampler {
             } else {
                 0.0
             };
-        }
+        });
         if wsum <= 0.0 {
             return none;
         }
