@@ -55,9 +55,9 @@ pub fn exp_x8(x: f64x8) -> f64x8 {
 
 /// `e^x` of eight f32 lanes: `x = k ln 2 + r` with `|r| <= ln 2 / 2`, the
 /// Taylor series of `e^r` to degree 7 (its first omitted term is below
-/// 6e-9, a tenth of an f32 ulp), times `2^k` built in the exponent bits;
-/// 0 below -87 (where `e^x` is under 2e-38). Plain IEEE operations, as
-/// [`exp_x8`]: the same bits on every x86-64.
+/// 6e-9, a tenth of an f32 ulp), times `2^k` built in the exponent bits; 0
+/// below -87 (where `e^x` is under 2e-38, a subnormal) and `e^88` above 88.
+/// Plain IEEE operations, as [`exp_x8`]: the same bits on every x86-64.
 pub fn exp_f32_x8(x: [f32; 8]) -> [f32; 8] {
     let x = f32x8::from(x);
     let underflow = x.simd_lt(f32x8::splat(-87.0));
@@ -89,7 +89,9 @@ pub fn exp_f32_x8(x: [f32; 8]) -> [f32; 8] {
 /// `2^23`: an integer below it added to it lands in the mantissa bits.
 const TWO_23: f32 = 8_388_608.0;
 
-/// `ln 2` split so that `k * LN2_HI_F32` is exact for `|k| < 2^8`.
+/// `ln 2` split so that `k * LN2_HI_F32` is exact for `|k| < 2^8`
+/// (`LN2_HI_F32` is 1419 / 2048, written out exactly).
+#[allow(clippy::excessive_precision)]
 const LN2_HI_F32: f32 = 0.693_359_375;
 const LN2_LO_F32: f32 = -2.121_944_4e-4;
 
