@@ -23,6 +23,24 @@ const ROUNDING: f64 = 6_755_399_441_055_744.0;
 /// `2^52`: an integer below it added to it lands in the mantissa bits.
 const TWO_52: f64 = 4_503_599_627_370_496.0;
 
+/// 1 / n! for n = 0 to 13: the Taylor series of `e^r`.
+const INVERSE_FACTORIALS: [f64; 14] = [
+    1.0,
+    1.0,
+    0.5,
+    1.0 / 6.0,
+    1.0 / 24.0,
+    1.0 / 120.0,
+    1.0 / 720.0,
+    1.0 / 5_040.0,
+    1.0 / 40_320.0,
+    1.0 / 362_880.0,
+    1.0 / 3_628_800.0,
+    1.0 / 39_916_800.0,
+    1.0 / 479_001_600.0,
+    1.0 / 6_227_020_800.0,
+];
+
 /// `e^x` lane by lane for `x` in [-708, 709] (clamped there): `x = k ln 2 + r` with `|r| <= ln 2 / 2`, the Taylor series of
 /// `e^r` to degree 13 (its first omitted term is below 5e-18), times `2^k`
 /// built in the exponent bits.
@@ -30,23 +48,6 @@ pub fn exp_x8(x: f64x8) -> f64x8 {
     let x = x.max(f64x8::splat(-708.0)).min(f64x8::splat(709.0));
     let k = (x * f64x8::splat(1.0 / LN_2) + f64x8::splat(ROUNDING)) - f64x8::splat(ROUNDING);
     let r = (x - k * f64x8::splat(LN2_HI)) - k * f64x8::splat(LN2_LO);
-    // 1 / n! for n = 0 to 13
-    const INVERSE_FACTORIALS: [f64; 14] = [
-        1.0,
-        1.0,
-        0.5,
-        1.0 / 6.0,
-        1.0 / 24.0,
-        1.0 / 120.0,
-        1.0 / 720.0,
-        1.0 / 5_040.0,
-        1.0 / 40_320.0,
-        1.0 / 362_880.0,
-        1.0 / 3_628_800.0,
-        1.0 / 39_916_800.0,
-        1.0 / 479_001_600.0,
-        1.0 / 6_227_020_800.0,
-    ];
     let e_r = polynomial(INVERSE_FACTORIALS, r);
     // 2^k: k + 1023 (in [1, 2046]) as the exponent field
     let biased = (k + f64x8::splat(1023.0 + TWO_52)).to_bits();
@@ -66,20 +67,10 @@ pub fn exp_f32_x8(x: [f32; 8]) -> [f32; 8] {
     let rounding = f32x8::splat(12_582_912.0);
     let k = (x * f32x8::splat(std::f32::consts::LOG2_E) + rounding) - rounding;
     let r = (x - k * f32x8::splat(LN2_HI_F32)) - k * f32x8::splat(LN2_LO_F32);
-    const INVERSE_FACTORIALS: [f32; 8] = [
-        1.0,
-        1.0,
-        0.5,
-        1.0 / 6.0,
-        1.0 / 24.0,
-        1.0 / 120.0,
-        1.0 / 720.0,
-        1.0 / 5_040.0,
-    ];
-    let e_r = INVERSE_FACTORIALS
+    let e_r = INVERSE_FACTORIALS[..8]
         .iter()
         .rev()
-        .fold(f32x8::ZERO, |p, &c| p * r + f32x8::splat(c));
+        .fold(f32x8::ZERO, |p, &c| p * r + f32x8::splat(c as f32));
     // 2^k: k + 127 (in [1, 254]) as the exponent field
     let biased = (k + f32x8::splat(127.0 + TWO_23)).to_bits();
     let e = e_r * f32x8::from_bits(biased << 23u32);

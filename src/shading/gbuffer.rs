@@ -282,6 +282,24 @@ pub fn pixel(world: &World, camera: &Camera, raster: Vec2, rays: &mut RayCounts)
     follow(world, camera, &cr, first, rays)
 }
 
+/// Camera rays traced together: one 16-wide packet.
+const CHUNK: usize = 16;
+
+/// The camera rays through `rasters` (at most [`CHUNK`]; the lanes past
+/// them repeat the last) and their first hits, traced as one packet.
+fn first_hits(
+    world: &World,
+    camera: &Camera,
+    rasters: &[Vec2],
+) -> ([CameraRay; CHUNK], [Option<Surface>; CHUNK]) {
+    let n = rasters.len();
+    let camera_rays: [_; CHUNK] = std::array::from_fn(|k| camera.ray(rasters[k.min(n - 1)]));
+    let traced: [Ray; CHUNK] = std::array::from_fn(|k| camera_rays[k].traced());
+    let mut hits = [None; CHUNK];
+    world.intersect_many(&traced[..n], &mut hits[..n]);
+    (camera_rays, hits)
+}
+
 /// [`pixel`] of each of `rasters` into `out` (same length), bit for bit,
 /// the camera rays traced as packets (a pixel's jittered rays are
 /// coherent).
@@ -293,13 +311,9 @@ pub fn pixels(
     out: &mut [GPixel],
 ) {
     assert_eq!(rasters.len(), out.len(), "pixels: lengths differ");
-    const CHUNK: usize = 16;
     for (rc, oc) in rasters.chunks(CHUNK).zip(out.chunks_mut(CHUNK)) {
         let n = rc.len();
-        let camera_rays: [_; CHUNK] = std::array::from_fn(|k| camera.ray(rc[k.min(n - 1)]));
-        let traced: [Ray; CHUNK] = std::array::from_fn(|k| camera_rays[k].traced());
-        let mut hits = [None; CHUNK];
-        world.intersect_many(&traced[..n], &mut hits[..n]);
+        let (camera_rays, hits) = first_hits(world, camera, rc);
         // the environment along the rays that escape, looked up together
         let (mut escaped, mut dirs, mut n_escaped) = ([0usize; CHUNK], [Vec3::ZERO; CHUNK], 0);
         for k in 0..n {
@@ -332,13 +346,8 @@ pub fn shading_points(
     out: &mut [Option<ShadingPoint>],
 ) {
     assert_eq!(rasters.len(), out.len(), "shading_points: lengths differ");
-    const CHUNK: usize = 16;
     for (rc, oc) in rasters.chunks(CHUNK).zip(out.chunks_mut(CHUNK)) {
-        let n = rc.len();
-        let camera_rays: [_; CHUNK] = std::array::from_fn(|k| camera.ray(rc[k.min(n - 1)]));
-        let traced: [Ray; CHUNK] = std::array::from_fn(|k| camera_rays[k].traced());
-        let mut hits = [None; CHUNK];
-        world.intersect_many(&traced[..n], &mut hits[..n]);
+        let (camera_rays, hits) = first_hits(world, camera, rc);
         for ((o, hit), cr) in oc.iter_mut().zip(&hits).zip(&camera_rays) {
             *o = match hit {
                 Some(first) => follow_mirrors(world, *first, cr.dir, rays).shading,
