@@ -185,8 +185,11 @@ impl Upsampler {
             .around(x, y, radius)
             .map(|id| &self.points[id as usize])
             .filter(|p| p.group == group);
+        // (20 d / scale)^2 with one division a pixel (at most f32::MAX, so
+        // that a point at the pixel's own position weighs exp(0))
+        let depth_scale = (20.0 / scale).powi(2).min(f32::MAX);
         let depth_exponents = same_group.map(|p| {
-            let e = -((p.p - sp.surface.p).length() / scale * 20.0).powi(2);
+            let e = -((p.p - sp.surface.p).length_squared() * depth_scale);
             (p, e)
         });
         exp_each(depth_exponents, |p, w_depth| {
