@@ -1,13 +1,12 @@
 //! `exp` and `ln` of eight f64 lanes, for the kernels that run a batch's
-//! samples side by side (Beckmann's visible slopes), and the exponentials
-//! of the filters' weights, eight at a time ([`exp_each`]). Plain IEEE operations
+//! samples side by side (Beckmann's visible slopes). Plain IEEE operations
 //! only (no fused multiply-add, no table): the same bits on every x86-64,
 //! whatever instruction set the binary was built for, so an image does not
 //! depend on the machine that rendered it. Both stay within 1 ulp of the
 //! correctly rounded result (tests), where libm's are within 1 ulp too.
 
 use std::f64::consts::LN_2;
-use wide::{f32x8, f64x8, u64x8};
+use wide::{f64x8, u64x8};
 
 /// `ln 2` split so that `k * LN2_HI` is exact for `|k| < 2^11`
 /// (fdlibm's constants, written as fdlibm prints them).
@@ -23,24 +22,6 @@ const ROUNDING: f64 = 6_755_399_441_055_744.0;
 /// `2^52`: an integer below it added to it lands in the mantissa bits.
 const TWO_52: f64 = 4_503_599_627_370_496.0;
 
-/// 1 / n! for n = 0 to 13: the Taylor series of `e^r`.
-const INVERSE_FACTORIALS: [f64; 14] = [
-    1.0,
-    1.0,
-    0.5,
-    1.0 / 6.0,
-    1.0 / 24.0,
-    1.0 / 120.0,
-    1.0 / 720.0,
-    1.0 / 5_040.0,
-    1.0 / 40_320.0,
-    1.0 / 362_880.0,
-    1.0 / 3_628_800.0,
-    1.0 / 39_916_800.0,
-    1.0 / 479_001_600.0,
-    1.0 / 6_227_020_800.0,
-];
-
 /// `e^x` lane by lane for `x` in [-708, 709] (clamped there): `x = k ln 2 + r` with `|r| <= ln 2 / 2`, the Taylor series of
 /// `e^r` to degree 13 (its first omitted term is below 5e-18), times `2^k`
 /// built in the exponent bits.
@@ -48,68 +29,27 @@ pub fn exp_x8(x: f64x8) -> f64x8 {
     let x = x.max(f64x8::splat(-708.0)).min(f64x8::splat(709.0));
     let k = (x * f64x8::splat(1.0 / LN_2) + f64x8::splat(ROUNDING)) - f64x8::splat(ROUNDING);
     let r = (x - k * f64x8::splat(LN2_HI)) - k * f64x8::splat(LN2_LO);
+    // 1 / n! for n = 0 to 13
+    const INVERSE_FACTORIALS: [f64; 14] = [
+        1.0,
+        1.0,
+        0.5,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5_040.0,
+        1.0 / 40_320.0,
+        1.0 / 362_880.0,
+        1.0 / 3_628_800.0,
+        1.0 / 39_916_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 6_227_020_800.0,
+    ];
     let e_r = polynomial(INVERSE_FACTORIALS, r);
     // 2^k: k + 1023 (in [1, 2046]) as the exponent field
     let biased = (k + f64x8::splat(1023.0 + TWO_52)).to_bits();
     e_r * f64x8::from_bits(biased << 52u32)
-}
-
-/// `e^x` of eight f32 lanes: `x = k ln 2 + r` with `|r| <= ln 2 / 2`, the
-/// Taylor series of `e^r` to degree 7 (its first omitted term is below
-/// 6e-9, a tenth of an f32 ulp), times `2^k` built in the exponent bits; 0
-/// below -87 (where `e^x` is under 2e-38, a subnormal) and `e^88` above 88.
-/// Plain IEEE operations, as [`exp_x8`]: the same bits on every x86-64.
-pub fn exp_f32_x8(x: [f32; 8]) -> [f32; 8] {
-    let x = f32x8::from(x);
-    let underflow = x.simd_lt(f32x8::splat(-87.0));
-    let x = x.max(f32x8::splat(-87.0)).min(f32x8::splat(88.0));
-    // adding and subtracting 1.5 * 2^23 rounds to the nearest integer
-    let rounding = f32x8::splat(12_582_912.0);
-    let k = (x * f32x8::splat(std::f32::consts::LOG2_E) + rounding) - rounding;
-    let r = (x - k * f32x8::splat(LN2_HI_F32)) - k * f32x8::splat(LN2_LO_F32);
-    let e_r = INVERSE_FACTORIALS[..8]
-        .iter()
-        .rev()
-        .fold(f32x8::ZERO, |p, &c| p * r + f32x8::splat(c as f32));
-    // 2^k: k + 127 (in [1, 254]) as the exponent field
-    let biased = (k + f32x8::splat(127.0 + TWO_23)).to_bits();
-    let e = e_r * f32x8::from_bits(biased << 23u32);
-    underflow.select(f32x8::ZERO, e).to_array()
-}
-
-/// `2^23`: an integer below it added to it lands in the mantissa bits.
-const TWO_23: f32 = 8_388_608.0;
-
-/// `ln 2` split so that `k * LN2_HI_F32` is exact for `|k| < 2^8`
-/// (`LN2_HI_F32` is 1419 / 2048, written out exactly).
-#[allow(clippy::excessive_precision)]
-const LN2_HI_F32: f32 = 0.693_359_375;
-const LN2_LO_F32: f32 = -2.121_944_4e-4;
-
-/// Calls `f(item, e^x)` for each `(item, x)` of `items`, in order, the
-/// exponentials taken eight at a time ([`exp_f32_x8`]): a filter's weights
-/// without a libm call per point, its sums in the order they were.
-pub fn exp_each<T: Copy>(items: impl Iterator<Item = (T, f32)>, mut f: impl FnMut(T, f32)) {
-    let mut held: [Option<T>; 8] = [None; 8];
-    let mut x = [0.0f32; 8];
-    let mut n = 0;
-    let mut flush = |held: &[Option<T>; 8], x: &[f32; 8], n: usize| {
-        let e = exp_f32_x8(*x);
-        for (item, e) in held[..n].iter().zip(e) {
-            f(item.expect("held"), e);
-        }
-    };
-    for (item, xi) in items {
-        (held[n], x[n]) = (Some(item), xi);
-        n += 1;
-        if n == 8 {
-            flush(&held, &x, n);
-            n = 0;
-        }
-    }
-    if n > 0 {
-        flush(&held, &x, n);
-    }
 }
 
 /// `c[0] + c[1] x + ... + c[N - 1] x^(N - 1)` by Horner's rule.
@@ -175,34 +115,6 @@ mod tests {
 
     fn lanes(f: impl Fn(f64x8) -> f64x8, x: f64) -> f64 {
         f(f64x8::splat(x)).to_array()[0]
-    }
-
-    #[test]
-    fn f32_exponentials_are_within_two_ulp_and_come_in_order() {
-        let mut rng = Rng::new(7, 3);
-        let xs: Vec<f32> = (0..1000)
-            .map(|k| match k {
-                0 => 0.0,
-                1 => -200.0,
-                2 => -103.0,
-                _ => (rng.next_f32() - 0.9) * 60.0,
-            })
-            .collect();
-        let mut seen = Vec::new();
-        exp_each(xs.iter().copied().enumerate(), |k, e| seen.push((k, e)));
-        assert_eq!(seen.len(), xs.len());
-        for (j, &(k, e)) in seen.iter().enumerate() {
-            assert_eq!(j, k, "in order");
-            let want = (xs[k] as f64).exp();
-            let spacing = f32::EPSILON as f64 * want.abs().max(f32::MIN_POSITIVE as f64);
-            assert!(
-                (e as f64 - want).abs() <= 2.0 * spacing,
-                "e^{} = {e}, want {want}",
-                xs[k]
-            );
-        }
-        assert_eq!(seen[0].1, 1.0);
-        assert_eq!(seen[1].1, 0.0);
     }
 
     #[test]

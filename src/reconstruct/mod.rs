@@ -14,7 +14,6 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::integrate::point::RadiancePoint;
-use crate::math::lanes::{exp_each, exp_f32_x8};
 use crate::shading::GBuffer;
 
 /// The reconstruction filter's settings.
@@ -201,46 +200,13 @@ pub fn bilateral_weight(
     f_i: &PixelFeatures,
     point: &FilterPoint,
 ) -> f32 {
-    let inverse = InverseVariances::new(sig, f_i);
-    exp_f32_x8([bilateral_exponent(&inverse, p_i, n_i, f_i, point); 8])[0]
-}
-
-/// One over the squares of eq. 21's standard deviations at a pixel: the
-/// divisions every point of the pixel's window shares, taken once.
-struct InverseVariances {
-    position: f32,
-    normal: f32,
-    occluder_direction: f32,
-    occluder_spread: f32,
-}
-
-impl InverseVariances {
-    fn new(sig: &FilterSigmas, f_i: &PixelFeatures) -> InverseVariances {
-        // at most f32::MAX: a zero distance then still weighs exp(0)
-        let inverse_square = |s: f32| (1.0 / (s * s)).min(f32::MAX);
-        InverseVariances {
-            position: inverse_square((f_i.spacing * sig.position).max(1e-20)),
-            normal: inverse_square(sig.normal),
-            occluder_direction: inverse_square(sig.occluder_direction),
-            occluder_spread: inverse_square(sig.occluder_spread),
-        }
-    }
-}
-
-/// The exponent of eq. 21's weight: minus half the squared feature
-/// distances, each over its variance.
-fn bilateral_exponent(
-    inverse: &InverseVariances,
-    p_i: Vec3,
-    n_i: Vec3,
-    f_i: &PixelFeatures,
-    point: &FilterPoint,
-) -> f32 {
-    let dp = (p_i - point.p).length_squared() * inverse.position;
-    let dn = (n_i - point.n).length_squared() * inverse.normal;
-    let dmu = (f_i.mu_v - point.mu_v).length_squared() * inverse.occluder_direction;
-    let ds = (f_i.sigma_v - point.sigma_v).powi(2) * inverse.occluder_spread;
-    -0.5 * (dp + dn + dmu + ds)
+    let spacing = (f_i.spacing * sig.position).max(1e-20);
+    let dp = (p_i - point.p).length_squared() / (spacing * spacing);
+    let dn = (n_i - point.n).length_squared() / (sig.normal * sig.normal);
+    let dmu = (f_i.mu_v - point.mu_v).length_squared()
+        / (sig.occluder_direction * sig.occluder_direction);
+    let ds = (f_i.sigma_v - point.sigma_v).powi(2) / (sig.occluder_spread * sig.occluder_spread);
+    (-0.5 * (dp + dn + dmu + ds)).exp()
 }
 
 /// The points eq. 20 reads, bucketed by pixel, each bucket's points
@@ -355,23 +321,18 @@ pub fn estimate(f: &Filter, points: &FilterPoints, i: usize) -> PixelEstimate {
     } else {
         f.sigmas
     };
-    let usable = points.around(x, y, radius).filter(|p| {
-        p.group == group && p.material == material && (p.pixel as usize == i || !local(p))
-    });
-    let features = &f.features[i];
-    let inverse = InverseVariances::new(sigmas, features);
-    let weighted = usable.map(|p| {
-        let e = bilateral_exponent(&inverse, sp.surface.p, sp.surface.ns, features, p);
-        (p, e)
-    });
-    exp_each(weighted, |p, wgt| {
+    for p in points.around(x, y, radius) {
+        if p.group != group || p.material != material || (p.pixel as usize != i && local(p)) {
+            continue;
+        }
+        let wgt = bilateral_weight(sigmas, sp.surface.p, sp.surface.ns, &f.features[i], p);
         sum += p.radiance * wgt;
         weight += wgt;
         if p.pixel as usize == i {
             own_sum += p.radiance * wgt;
             own_weight += wgt;
         }
-    });
+    }
     let mean = |s: Vec3, w: f32| (w > 1e-6 && s.is_finite()).then(|| s / w);
     let radiance = mean(sum, weight);
     PixelEstimate {

@@ -12,7 +12,6 @@ use crate::camera::Camera;
 use crate::frequency::{occluded_bandwidths, pixel_density, ChainInputs, ChainParams};
 use crate::integrate::point::{light_bandwidth, PointContext, RadiancePoint};
 use crate::material::cone::brdf_cone;
-use crate::math::lanes::exp_each;
 use crate::reconstruct::{PixelFeatures, PointGrid};
 use crate::render::params::RenderParams;
 use crate::sampling::{covered_density, rejection_sample};
@@ -179,23 +178,15 @@ impl Upsampler {
             (0.0f32, Vec3::ZERO, 0.0f32, 0.0f32, 0.0f32);
         // relative to the distance from the eye: the world origin is no scale
         let scale = sp.distance.max(1e-30);
-        let group = sp.group();
-        let same_group = self
-            .grid
-            .around(x, y, radius)
-            .map(|id| &self.points[id as usize])
-            .filter(|p| p.group == group);
-        // (20 d / scale)^2 with one division a pixel (at most f32::MAX, so
-        // that a point at the pixel's own position weighs exp(0))
-        let depth_scale = (20.0 / scale).powi(2).min(f32::MAX);
-        let depth_exponents = same_group.map(|p| {
-            let e = -((p.p - sp.surface.p).length_squared() * depth_scale);
-            (p, e)
-        });
-        exp_each(depth_exponents, |p, w_depth| {
+        for id in self.grid.around(x, y, radius) {
+            let p = &self.points[id as usize];
+            if p.group != sp.group() {
+                continue;
+            }
             let (px, py) = (p.pixel as usize % gb.width, p.pixel as usize / gb.width);
             let w_screen = screen_weights[py.abs_diff(y) * side + px.abs_diff(x)];
             let w_normal = p.n.dot(sp.surface.ns).max(0.0).powi(8);
+            let w_depth = (-((p.p - sp.surface.p).length() / scale * 20.0).powi(2)).exp();
             let w = w_screen * w_normal * w_depth.max(1e-3);
             wsum += w;
             mu += p.mu_v * w;
@@ -208,7 +199,7 @@ impl Upsampler {
             } else {
                 0.0
             };
-        });
+        }
         if wsum <= 0.0 {
             return none;
         }
