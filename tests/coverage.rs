@@ -1,13 +1,16 @@
 //! Pixels that straddle several surfaces (`render::coverage`) and pixels
 //! that see the environment (`gbuffer::environment_pixel`) in the sparse
-//! modes: both must average what the pixel covers, as `mis` does.
+//! modes: both must average what the pixel covers, as `mis` does; and the
+//! sub-pixel rays a radiance point averages over (`gbuffer::shading_points`).
 
 mod common;
 
 use common::*;
+use fresco::camera::Camera;
 use fresco::metrics::{compare, ImageError};
 use fresco::render::{Mode, RenderParams, RenderedFrame};
-use fresco::scene::Scene;
+use fresco::scene::{ChangeTracker, Scene};
+use fresco::shading::{gbuffer, RayCounts, World};
 
 fn params(mode: Mode, width: usize, height: usize) -> RenderParams {
     test_params(mode, width, height)
@@ -245,4 +248,51 @@ fn surfaces_seen_in_a_mirror_are_not_borrowed_from_neighbours() {
     let e = compare(&adaptive.image.rgb, &reference.image.rgb, Some(&ball));
     eprintln!("mirror ball: {e:?}");
     assert!(e.rel_mse < 0.0020, "{e:?}");
+}
+
+/// The sub-pixel rays of a radiance point take only the shading point of
+/// the G-buffer entry (`gbuffer::shading_points`): it must be the entry's,
+/// with the same ray counts, through mirrors too (car's body is one).
+#[test]
+fn shading_points_are_the_g_buffer_entries_shading() {
+    let scene = Scene::load(shot("car.usda")).unwrap();
+    let mut world = World::new(&scene).unwrap();
+    let state = scene.at(1.0);
+    let changes = ChangeTracker::new().observe(&scene, &state);
+    let camera = Camera::new(&state.camera, 48, 27);
+    world.set_frame(state, &changes).unwrap();
+    let rasters: Vec<glam::Vec2> = (0..48 * 27)
+        .map(|i| glam::Vec2::new((i % 48) as f32 + 0.37, (i / 48) as f32 + 0.61))
+        .collect();
+    let (mut full_rays, mut lean_rays) = (RayCounts::default(), RayCounts::default());
+    let mut full = vec![gbuffer::GPixel::default(); rasters.len()];
+    gbuffer::pixels(&world, &camera, &rasters, &mut full_rays, &mut full);
+    let mut lean = vec![None; rasters.len()];
+    gbuffer::shading_points(&world, &camera, &rasters, &mut lean_rays, &mut lean);
+    let key = |s: &Option<gbuffer::ShadingPoint>| {
+        s.map(|s| {
+            (
+                s.surface_key(),
+                s.surface.p.to_array(),
+                s.wo.to_array(),
+                s.throughput.to_array(),
+                s.distance,
+            )
+        })
+    };
+    let through_mirrors = full
+        .iter()
+        .filter(|p| p.through_mirror && p.shading.is_some())
+        .count();
+    assert!(
+        through_mirrors > 20,
+        "{through_mirrors} pixels see a surface in a mirror"
+    );
+    for (f, l) in full.iter().zip(&lean) {
+        assert_eq!(key(&f.shading), key(l));
+    }
+    assert_eq!(
+        (full_rays.camera, full_rays.mirror),
+        (lean_rays.camera, lean_rays.mirror)
+    );
 }
