@@ -114,8 +114,8 @@ fn collect_files(path: &Path, out: &mut Vec<PathBuf>) {
 
 /// `COMMIT` or `COMMIT-dirty`, when `manifest` is the top of a git work
 /// tree. Re-run when HEAD moves (a checkout or a commit: HEAD and the ref it
-/// names) and when a source file changes (which rebuilds the crate anyway),
-/// never on every build.
+/// names) and when a source file changes (which rebuilds the crate anyway;
+/// [`source_digest`] watches them), never on every build.
 fn git_version(manifest: &Path) -> Option<String> {
     let top = git(manifest, &["rev-parse", "--show-toplevel"])?;
     // a crate unpacked inside some other repository is not a checkout of it
@@ -135,9 +135,6 @@ fn git_version(manifest: &Path) -> Option<String> {
         if path.exists() {
             println!("cargo:rerun-if-changed={}", path.display());
         }
-    }
-    for source in SOURCES {
-        println!("cargo:rerun-if-changed={source}");
     }
     let mut status = vec!["status", "--porcelain", "--"];
     status.extend(SOURCES);
